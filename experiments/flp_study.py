@@ -51,7 +51,7 @@ import numpy as np
 from scipy import signal
 
 from gimbal_sim.filters import ForwardLinearPredictor, ForwardLinearPredictorSpec, measurement_at
-from gimbal_sim.signals import Measurement, SensorGeometry
+from gimbal_sim.signals import Measurement
 
 DEG = math.pi / 180.0
 RATE_HZ = 1000.0
@@ -88,7 +88,7 @@ def case_record(truth: np.ndarray, rng: np.random.Generator, batch: int = SEEDS)
 def noise_ratio(order: int, step: float, record: Measurement, truth: np.ndarray) -> float:
     """Variance of (output − truth) over the second half / raw noise variance (1 (deg/s)²)."""
     flp = ForwardLinearPredictor(ForwardLinearPredictorSpec(order=order, step_size=step))
-    flp.reset(SEEDS, 1.0 / RATE_HZ, SensorGeometry(np.array([0.05, 0.05])))
+    flp.reset(SEEDS, 1.0 / RATE_HZ)
     rate = flp.run(record).rate
     half = truth.size // 2
     error = rate[:, half:, :] - truth[None, half:, None]
@@ -98,7 +98,7 @@ def noise_ratio(order: int, step: float, record: Measurement, truth: np.ndarray)
 def step_cost(order: int, batch: int = 256, ticks: int = 500) -> float:
     """µs per gimbal-tick of one predictor step at ``batch`` (best of three blocks)."""
     flp = ForwardLinearPredictor(ForwardLinearPredictorSpec(order=order))
-    flp.reset(batch, 1.0 / RATE_HZ, SensorGeometry(np.array([0.05, 0.05])))
+    flp.reset(batch, 1.0 / RATE_HZ)
     record = case_record(np.zeros(ticks), np.random.default_rng(0), batch)
     ticks_at = [measurement_at(record, k) for k in range(ticks)]
     best = math.inf

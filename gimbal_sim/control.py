@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
@@ -28,24 +28,6 @@ from gimbal_sim.validation import (
 
 class NonFiniteInputError(ValueError):
     """A controller input (command, estimate or encoder) holds NaN or ±inf."""
-
-
-@runtime_checkable
-class Controller(Protocol):
-    """What the closed loop needs from a controller stage.
-
-    ``reset(batch, dt, indices=None)`` starts B controllers with control
-    period ``dt`` (s), or restarts only the batch elements ``indices``.
-    ``step(command, estimate, measurement)`` takes the rate command (B, 2)
-    (rad/s; azimuth, elevation) and returns the motor torque command (B, 2)
-    (N·m).
-    """
-
-    def reset(self, batch: int, dt: float, indices: np.ndarray | None = None) -> None: ...
-
-    def step(
-        self, command: np.ndarray, estimate: Estimate, measurement: Measurement
-    ) -> np.ndarray: ...
 
 
 def _pair(key: str, value: Any) -> tuple[float, float]:

@@ -17,35 +17,13 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
-from gimbal_sim.control import Controller
-from gimbal_sim.filters.base import Filter
 from gimbal_sim.plant import GimbalPlant, SimulationDiverged, stabilizing_joint_rates
 from gimbal_sim.signals import Estimate, Measurement, PlantTruth
+from gimbal_sim.stages import Controller, Filter, Profile, Sensors
 from gimbal_sim.validation import SpecError, require_choice, require_positive
-
-
-class SensorStage(Protocol):
-    """Turns truth into measurements; called once per physics step."""
-
-    def reset(
-        self, batch: int, rng: np.random.Generator, indices: np.ndarray | None = None
-    ) -> None: ...
-
-    def step(self, truth: PlantTruth) -> Measurement: ...
-
-
-class ProfileStage(Protocol):
-    """A prescribed motion: position, velocity and acceleration of each channel."""
-
-    def reset(
-        self, batch: int, rng: np.random.Generator, indices: np.ndarray | None = None
-    ) -> None: ...
-
-    def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)
@@ -89,12 +67,12 @@ class ClosedLoop:
     Parameters
     ----------
     plant : GimbalPlant
-    sensors : SensorStage
+    sensors : Sensors
     filter : Filter
     controller : Controller
-    carrier : ProfileStage
+    carrier : Profile
         Carrier (base) motion, 6 channels.
-    command : ProfileStage, optional
+    command : Profile, optional
         Rate command of the two axes (its "position" is the rate, rad/s); zero
         when omitted.
     spec : LoopSpec, optional
@@ -103,11 +81,11 @@ class ClosedLoop:
     def __init__(
         self,
         plant: GimbalPlant,
-        sensors: SensorStage,
+        sensors: Sensors,
         filter: Filter,
         controller: Controller,
-        carrier: ProfileStage,
-        command: ProfileStage | None = None,
+        carrier: Profile,
+        command: Profile | None = None,
         spec: LoopSpec | None = None,
     ) -> None:
         self.spec = spec or LoopSpec()
@@ -180,7 +158,7 @@ class ClosedLoop:
             joint_rate=joint_rate,
         )
         self.sensors.reset(batch, sensor_rng, indices)
-        self.filter.reset(batch, self.dt, self.plant.geometry, indices)
+        self.filter.reset(batch, self.dt, indices)
         self.controller.reset(batch, self.dt, indices)
         self._torque[idx] = 0.0
 

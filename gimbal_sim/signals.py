@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gimbal_sim.units import STANDARD_GRAVITY
+
 AXES = ("azimuth", "elevation")
 """Gimbal axis names, in array order."""
 
@@ -43,9 +45,6 @@ CARRIER_CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 The rotations are applied yaw (about z), then pitch (about the new y), then
 roll (about the newest x): R = Rz(yaw)·Ry(pitch)·Rx(roll).
 """
-
-STANDARD_GRAVITY = 9.80665
-"""m/s², the value in the shipped model's ``<option gravity>``."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +62,10 @@ class SensorGeometry:
 
     pair_distance: np.ndarray
     gravity: float = STANDARD_GRAVITY
+
+
+NOMINAL_GEOMETRY = SensorGeometry(pair_distance=np.array([0.05, 0.05]))
+"""Pair distances and gravity of the shipped ``gimbal.xml``: what a filter assumes by default."""
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -107,29 +107,62 @@ def spec_from_mapping(cls: type[T], mapping: Mapping[str, Any], context: str = "
 
 
 def as_float(key: str, value: Any) -> float:
-    """``float(value)``, or a :class:`SpecError` naming ``key`` if it is not a finite number."""
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise SpecError(f"{key} = {value!r} is not a number") from None
+    """``value`` as a float; a :class:`SpecError` naming ``key`` unless it is a finite real number.
+
+    Booleans and strings are refused: ``True`` is not a duration and ``"0.2"``
+    is text, however numeric it looks.
+    """
+    if isinstance(value, bool | str | bytes) or not isinstance(value, int | float | np.number):
+        raise SpecError(f"{key} = {value!r} is not a number; a finite real number is required")
+    out = float(value)
     if not math.isfinite(out):
         raise SpecError(f"{key} = {value!r} is not finite; a finite real number is required")
     return out
 
 
+def per_axis(key: str, value: Any, *, minimum: float | None = None) -> tuple[float, float]:
+    """A per-axis value (azimuth, elevation) from a number or a pair of numbers.
+
+    With ``minimum``, each entry must be ≥ it. The one parser of "scalar or
+    pair" that every spec uses.
+    """
+    if isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes):
+        items = list(np.asarray(value, dtype=object).reshape(-1)) if np.ndim(value) else [value]
+        if len(items) != 2 or np.ndim(value) != 1:
+            raise SpecError(
+                f"{key} = {value!r} has {len(items)} entries; allowed: a number or a pair "
+                "(azimuth, elevation)"
+            )
+    else:
+        items = [value, value]
+    pair = (as_float(key, items[0]), as_float(key, items[1]))
+    if minimum is not None and min(pair) < minimum:
+        raise SpecError(f"{key} = {value!r} is below {minimum:g}; allowed: ≥ {minimum:g}")
+    return pair
+
+
+def require_batch(batch: Any) -> int:
+    """``batch`` as an int, or a :class:`SpecError` unless it is a whole number ≥ 1."""
+    if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
+        raise SpecError(f"batch = {batch!r}; a whole number ≥ 1 is required")
+    return int(batch)
+
+
 def require_reset_indices(indices: Any, batch: int) -> np.ndarray | None:
-    """Validate the ``indices`` argument of a stage's ``reset``.
+    """Validate the ``indices`` argument of a stage's ``reset``; every stage uses this one.
 
     Returns ``None`` (reset everything) or a 1-D int array of distinct batch
-    indices in ``[0, batch)``.
+    indices in ``[0, batch)``. Booleans, floats and duplicates are refused.
     """
     if indices is None:
         return None
     arr = np.asarray(indices)
     if arr.ndim != 1 or not (arr.size == 0 or np.issubdtype(arr.dtype, np.integer)):
-        raise SpecError(f"indices = {indices!r} must be a 1-D array of integers")
+        raise SpecError(f"indices = {indices!r}; a 1-D array of batch indices (int) is required")
     if np.any((arr < 0) | (arr >= batch)) or np.unique(arr).size != arr.size:
+        problem = "repeats an index" if np.unique(arr).size != arr.size else "is outside the batch"
         raise SpecError(
-            f"indices = {indices!r} must be distinct batch indices in [0, {batch - 1}]"
+            f"indices = {arr.tolist()} {problem}; distinct batch indices in [0, {batch - 1}] "
+            "are required"
         )
     return arr.astype(np.intp)

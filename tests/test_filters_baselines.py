@@ -92,7 +92,7 @@ def test_lowpass_equals_sosfilt(order, cutoff):
     rng = np.random.default_rng(order)
     record = random_record(rng, 3, 500)
     lp = LowPassFilter(LowPassSpec(order=order, cutoff_hz=cutoff))
-    lp.reset(3, DT, GEOMETRY)
+    lp.reset(3, DT)
     out = lp.run(record).rate
     sos = signal.butter(order, cutoff, fs=1.0 / DT, output="sos")
     expected = signal.sosfilt(sos, record.gyro[..., [2, 1]], axis=1)
@@ -103,7 +103,7 @@ def test_lowpass_first_sample_start_equals_sosfilt_steady_state():
     rng = np.random.default_rng(4)
     record = random_record(rng, 2, 300)
     lp = LowPassFilter(LowPassSpec(initial_state="first_sample"))
-    lp.reset(2, DT, GEOMETRY)
+    lp.reset(2, DT)
     out = lp.run(record).rate
     sos = signal.butter(2, 20.0, fs=1.0 / DT, output="sos")
     x = record.gyro[..., [2, 1]]
@@ -115,7 +115,7 @@ def test_lowpass_first_sample_start_equals_sosfilt_steady_state():
 
 def test_lowpass_cutoff_above_nyquist_is_refused():
     with pytest.raises(SpecError, match="Nyquist"):
-        LowPassFilter(LowPassSpec(cutoff_hz=600.0)).reset(1, DT, GEOMETRY)
+        LowPassFilter(LowPassSpec(cutoff_hz=600.0)).reset(1, DT)
 
 
 # --- forward linear prediction -----------------------------------------------------------
@@ -148,7 +148,7 @@ def test_predictor_converges_to_ar2_coefficients(variant, step, order):
         initial_weights="zero",
     )
     flp = ForwardLinearPredictor(spec)
-    flp.reset(2, DT, GEOMETRY)
+    flp.reset(2, DT)
     history = []
     for k in range(record.time.shape[1]):
         flp.step(measurement_at(record, k))
@@ -181,7 +181,7 @@ def test_predictor_bad_spec_is_refused(changes, message):
 def test_lms_sample_beyond_input_bound_is_rejected():
     spec = ForwardLinearPredictorSpec(variant="lms", order=2, step_size=1e-3, input_bound=1.0)
     flp = ForwardLinearPredictor(spec)
-    flp.reset(1, DT, GEOMETRY)
+    flp.reset(1, DT)
     rates = np.full((1, 3, 2), 0.5)
     rates[0, 2, 1] = 2.0
     est = flp.run(from_rates(rates))
@@ -196,7 +196,7 @@ def test_complementary_angle_equals_lfilter():
     record = random_record(rng, 2, 400)
     spec = ComplementarySpec(angle_crossover_hz=2.0)
     filt = ComplementaryFilter(spec)
-    filt.reset(2, DT, GEOMETRY)
+    filt.reset(2, DT)
     angle = filt.run(record).angle[..., 1]
     tau = 1.0 / (2 * math.pi * 2.0)
     a = tau / (tau + DT)
@@ -216,7 +216,7 @@ def test_complementary_steady_angle_error_is_drift_times_tau():
     rates = np.full((1, ticks, 2), drift)
     pairs = np.full((1, ticks, 2, 2), -STANDARD_GRAVITY * math.sin(theta))
     filt = ComplementaryFilter(ComplementarySpec(angle_crossover_hz=hz))
-    filt.reset(1, DT, GEOMETRY)
+    filt.reset(1, DT)
     angle = filt.run(from_rates(rates, pairs)).angle[0, -1, 1]
     assert angle - theta == pytest.approx(drift / (2 * math.pi * hz), rel=1e-6)
 
@@ -226,7 +226,7 @@ def test_passthrough_gives_axis_rates_and_holds_on_nan():
     record = random_record(rng, 2, 5)
     record.gyro[1, 3, 2] = np.nan
     filt = PassThrough()
-    filt.reset(2, DT, GEOMETRY)
+    filt.reset(2, DT)
     est = filt.run(record)
     np.testing.assert_array_equal(est.rate[0], record.gyro[0][:, [2, 1]])
     assert est.rejected[1].tolist() == [False, False, False, True, False]
@@ -248,24 +248,24 @@ def test_batch_equals_single_runs(name):
     record.gyro[5, 10, 1] = np.nan
     resets = {15: np.array([3, batch - 1]), 25: np.array([0])}
     filt = build(name)
-    filt.reset(batch, DT, GEOMETRY)
+    filt.reset(batch, DT)
     outputs = []
     for k in range(ticks):
         if k in resets:
-            filt.reset(batch, DT, GEOMETRY, indices=resets[k])
+            filt.reset(batch, DT, indices=resets[k])
         outputs.append(filt.step(measurement_at(record, k)))
     together = stack_estimates(outputs)
     singles = []
     for b in range(batch):
         one = build(name)
-        one.reset(1, DT, GEOMETRY)
+        one.reset(1, DT)
         row = Measurement(
             *(getattr(record, f)[b : b + 1] for f in ("time", "gyro", "accel_pairs", "encoder"))
         )
         steps = []
         for k in range(ticks):
             if k in resets and b in resets[k]:
-                one.reset(1, DT, GEOMETRY)
+                one.reset(1, DT)
             steps.append(one.step(measurement_at(row, k)))
         singles.append(stack_estimates(steps))
     for field in ("rate", "angle", "gyro_drift", "angular_acceleration", "accel_drift"):
@@ -288,8 +288,8 @@ def test_run_equals_steps(name):
     rng = np.random.default_rng(5)
     record = random_record(rng, 3, 60)
     a, b = build(name), build(name)
-    a.reset(3, DT, GEOMETRY)
-    b.reset(3, DT, GEOMETRY)
+    a.reset(3, DT)
+    b.reset(3, DT)
     ran = a.run(record)
     stepped = stack_estimates([b.step(measurement_at(record, k)) for k in range(60)])
     for field in (
@@ -311,12 +311,12 @@ def test_step_before_reset_and_partial_reset_checks(name):
     with pytest.raises(SpecError, match="before reset"):
         filt.step(one)
     with pytest.raises(SpecError, match="before any full reset"):
-        filt.reset(1, DT, GEOMETRY, indices=np.array([0]))
-    filt.reset(2, DT, GEOMETRY)
+        filt.reset(1, DT, indices=np.array([0]))
+    filt.reset(2, DT)
     with pytest.raises(SpecError, match="partial reset keeps"):
-        filt.reset(2, 2 * DT, GEOMETRY, indices=np.array([0]))
+        filt.reset(2, 2 * DT, indices=np.array([0]))
     with pytest.raises(SpecError, match="outside the batch"):
-        filt.reset(2, DT, GEOMETRY, indices=np.array([2]))
+        filt.reset(2, DT, indices=np.array([2]))
 
 
 # --- factory ------------------------------------------------------------------------------

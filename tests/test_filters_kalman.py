@@ -146,7 +146,7 @@ def tick(record: Measurement, k: int) -> Measurement:
 def test_matches_filterpy_kalman_filter(tolerance, ticks, state_tol):
     rng = np.random.default_rng(1)
     filt = FusionKalmanFilter(FusionKalmanSpec(**FAST, gain_tolerance=tolerance))
-    filt.reset(1, DT, GEOMETRY)
+    filt.reset(1, DT)
     model, schedule = filt.model, filt.schedule
     kf = filterpy_twin(model)
     record = sine_record(ticks, rng)
@@ -211,10 +211,10 @@ def test_paper_static_simulation():
     record = record_of(zero, zero, zero, rng)
     gyro, accel = paper_sensors()
     kalman = FusionKalmanFilter(gyro=gyro, accelerometer=accel)
-    kalman.reset(1, DT, GEOMETRY)
+    kalman.reset(1, DT)
     est = kalman.run(record)
     flp = ForwardLinearPredictor()
-    flp.reset(1, DT, GEOMETRY)
+    flp.reset(1, DT)
     predicted = flp.run(record).rate
     late = slice(n // 2, None)  # after convergence
     raw = np.var(record.gyro[0, late][:, [2, 1]], axis=0) / DEG**2
@@ -333,7 +333,7 @@ def test_nonfinite_measurement_is_skipped_and_flagged():
     spec = FusionKalmanSpec(**FAST)
     filt, twin = FusionKalmanFilter(spec), FusionKalmanFilter(spec)
     for f in (filt, twin):
-        f.reset(3, DT, GEOMETRY)
+        f.reset(3, DT)
     for _ in range(50):
         m = Measurement(
             time=np.zeros(3),
@@ -354,7 +354,7 @@ def test_nonfinite_measurement_is_skipped_and_flagged():
     np.testing.assert_allclose(filt.state[1], before[1] @ filt.model.A.T, rtol=1e-14, atol=0)
     np.testing.assert_array_equal(filt.state[[0, 2]], twin.state[[0, 2]])
     strict = FusionKalmanFilter(FusionKalmanSpec(**FAST, on_nonfinite="raise"))
-    strict.reset(3, DT, GEOMETRY)
+    strict.reset(3, DT)
     with pytest.raises(NonFiniteMeasurementError, match=r"element\(s\) \[1\]"):
         strict.step(bad)
     assert np.array_equal(strict.state, np.zeros_like(strict.state))
@@ -381,7 +381,7 @@ def test_sensor_without_white_noise_is_refused_at_reset():
     gyro.angle_random_walk = 0.0
     filt = FusionKalmanFilter(gyro=gyro, accelerometer=accel)
     with pytest.raises(SpecError, match=r"'rate' measurement is 0\.0; R must be positive"):
-        filt.reset(1, DT, GEOMETRY)
+        filt.reset(1, DT)
 
 
 def test_missing_sensor_spec_is_refused_at_construction():
@@ -391,7 +391,7 @@ def test_missing_sensor_spec_is_refused_at_construction():
 
 def test_wrong_measurement_shape_is_refused():
     filt = FusionKalmanFilter(FusionKalmanSpec(**FAST))
-    filt.reset(2, DT, GEOMETRY)
+    filt.reset(2, DT)
     m = Measurement(
         time=np.zeros(2), gyro=np.zeros((3, 3)), accel_pairs=np.zeros((2, 2, 2)), encoder=None
     )
@@ -405,7 +405,7 @@ def test_filterpy_adapter_default_matches_fusion_filter():
     record = sine_record(400, rng)
     fusion, adapter = FusionKalmanFilter(spec), FilterPyAdapter(spec=spec)
     for f in (fusion, adapter):
-        f.reset(1, DT, GEOMETRY)
+        f.reset(1, DT)
     a, b = fusion.run(record), adapter.run(record)
     for name in ("rate", "angle", "gyro_drift", "angular_acceleration", "accel_drift"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-9)
@@ -425,7 +425,7 @@ def test_filterpy_adapter_with_own_factory_and_mappings():
         to_measurement=lambda m: m.axis_rates(),
         to_estimate=lambda x: Estimate(rate=x),
     )
-    adapter.reset(2, DT, GEOMETRY)
+    adapter.reset(2, DT)
     rng = np.random.default_rng(6)
     rates = 0.01 + 0.01 * rng.standard_normal((2, 30, 2))
     rates[1, 12, 0] = np.inf

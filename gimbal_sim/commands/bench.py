@@ -156,16 +156,16 @@ def entry(name: str, batch: int, regime: str, seconds: float, ticks: int) -> dic
 
 def stagger(filt, batch: int, geometry, data) -> None:
     """Reset, then restart element b at tick b: afterwards all ages differ (untimed)."""
-    filt.reset(batch, DT, geometry)
+    filt.reset(batch, DT)
     for b in range(1, batch):
         filt.step(data[b % CYCLE])
-        filt.reset(batch, DT, geometry, indices=np.array([b]))
+        filt.reset(batch, DT, indices=np.array([b]))
 
 
 def bench_filter(name: str, batch: int, data, geometry, spec, args) -> list[dict]:
     """Entries of one filter at one batch size (two for the Kalman filter)."""
     filt = FusionKalmanFilter(spec) if name == "kalman" else make_filter(name)
-    filt.reset(batch, DT, geometry)
+    filt.reset(batch, DT)
     out = []
     regime = "steady"
     if name == "kalman":
@@ -179,7 +179,7 @@ def bench_filter(name: str, batch: int, data, geometry, spec, args) -> list[dict
         filt.schedule.ensure(args.ticks + batch)
         seconds = timed(transient, args.ticks, args.repeat)
         out.append(entry(name, batch, "transient", seconds, args.ticks))
-        filt.reset(batch, DT, geometry)
+        filt.reset(batch, DT)
         filt.schedule.ensure(10**9)  # to the freeze (the bench model has one), untimed
         stepper(filt, data)(filt.schedule.frozen_age + 1)
         regime = "frozen"
@@ -200,7 +200,7 @@ def bench_filter(name: str, batch: int, data, geometry, spec, args) -> list[dict
 def bench_filterpy(batch: int, data, geometry, spec, args) -> list[dict]:
     """filterpy's KalmanFilter on the same model (z prepared), and the adapter's whole steps."""
     fusion = FusionKalmanFilter(spec)
-    fusion.reset(batch, DT, geometry)
+    fusion.reset(batch, DT)
     zs = [fusion.layout.measurement_vector(m) for m in data]
     objects = [fusion.model.filterpy_filter() for _ in range(batch)]
     ticks = max(1, args.filterpy_gimbal_ticks // batch)
@@ -229,7 +229,7 @@ def bench_filterpy(batch: int, data, geometry, spec, args) -> list[dict]:
     seconds = timed(run_per_axis, ticks, args.repeat)
     split = entry("filterpy KF ×2", batch, "per axis", seconds, ticks)
     adapter = FilterPyAdapter(spec=spec)
-    adapter.reset(batch, DT, geometry)
+    adapter.reset(batch, DT)
     seconds = timed(stepper(adapter, data), ticks, args.repeat)
     return [reference, split, entry("FilterPyAdapter", batch, "step", seconds, ticks)]
 
@@ -253,7 +253,7 @@ def axis_filters(model) -> list:
 def bench_schedule(geometry, spec) -> dict:
     """Cost per age of building the gain schedule (once per model and process)."""
     fusion = FusionKalmanFilter(spec)
-    fusion.reset(1, DT, geometry)
+    fusion.reset(1, DT)
     m = fusion.model
     ages = 4096
 

@@ -3,17 +3,20 @@
 A filter turns the :class:`~gimbal_sim.signals.Measurement` of one control
 tick into an :class:`~gimbal_sim.signals.Estimate`, for B gimbals at once:
 
->>> f.reset(batch, dt, geometry)            # doctest: +SKIP
+>>> f.reset(batch, dt)                      # doctest: +SKIP
 >>> estimate = f.step(measurement)          # once per tick   # doctest: +SKIP
->>> estimates = f.run(record)               # a whole record  # doctest: +SKIP
+>>> estimates = run_filter(f, record)       # a whole record  # doctest: +SKIP
+
+The contract is :class:`gimbal_sim.stages.Filter`; :class:`FilterBase` is the
+shared machinery of the shipped filters, not a base a user's filter needs.
 
 Records
 -------
-``run`` takes a *record*: a :class:`~gimbal_sim.signals.Measurement` whose
+:func:`run_filter` takes a *record*: a :class:`~gimbal_sim.signals.Measurement` whose
 arrays carry a time axis right after the batch axis, ``time`` (B, T), ``gyro``
 (B, T, 3), ``accel_pairs`` (B, T, 2, 2), ``encoder`` (B, T, 2). It returns an
 :class:`~gimbal_sim.signals.Estimate` whose arrays are (B, T, 2) (``rejected``
-(B, T)). ``run`` continues from the filter's current state, exactly as T calls
+(B, T)). It continues from the filter's current state, exactly as T calls
 of ``step`` would (it *is* T calls of ``step``), so call ``reset`` first for
 an offline study. :func:`stack_measurements` and :func:`stack_estimates` turn
 per-tick lists into records.
@@ -31,12 +34,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import fields
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
-from gimbal_sim.validation import SpecError, require_choice
+from gimbal_sim.signals import NOMINAL_GEOMETRY, Estimate, Measurement, SensorGeometry
+from gimbal_sim.stages import Filter
+from gimbal_sim.validation import (
+    SpecError,
+    as_float,
+    require_batch,
+    require_choice,
+    require_reset_indices,
+)
 
 ON_NONFINITE = ("skip", "raise")
 """Allowed values of every filter spec's ``on_nonfinite``."""
@@ -44,31 +53,6 @@ ON_NONFINITE = ("skip", "raise")
 
 class NonFiniteMeasurementError(ValueError):
     """A measurement held NaN or ±inf, and the spec said ``on_nonfinite = "raise"``."""
-
-
-@runtime_checkable
-class Filter(Protocol):
-    """The filter stage of the loop: batch-first, one ``step`` per control tick."""
-
-    def reset(
-        self,
-        batch: int,
-        dt: float,
-        geometry: SensorGeometry,
-        indices: np.ndarray | None = None,
-    ) -> None:
-        """Start B = ``batch`` gimbals sampled every ``dt`` seconds.
-
-        With ``indices`` (an int array) only those batch elements restart; the
-        others continue untouched, and ``batch``, ``dt`` and ``geometry`` must
-        be those of the last full reset.
-        """
-
-    def step(self, measurement: Measurement) -> Estimate:
-        """Filter one tick of measurements, arrays (B, ...)."""
-
-    def run(self, record: Measurement) -> Estimate:
-        """Filter a record, arrays (B, T, ...), from the current state (see the module doc)."""
 
 
 def check_on_nonfinite(value: str) -> None:
@@ -89,39 +73,28 @@ class FilterBase:
         self.on_nonfinite = on_nonfinite
         self.batch = 0
         self.dt = 0.0
-        self.geometry: SensorGeometry | None = None
 
     # -- reset ---------------------------------------------------------------------------
-    def reset(
-        self,
-        batch: int,
-        dt: float,
-        geometry: SensorGeometry,
-        indices: np.ndarray | None = None,
-    ) -> None:
+    def reset(self, batch: int, dt: float, indices: np.ndarray | None = None) -> None:
         if indices is None:
-            batch, dt = _check_batch_and_dt(batch, dt)
-            _check_geometry(geometry)
-            self._setup(batch, dt, geometry)
-            self.batch, self.dt, self.geometry = batch, dt, geometry
+            batch = require_batch(batch)
+            dt = as_float("dt", dt)
+            if dt <= 0:
+                raise SpecError(f"dt = {dt!r} s; a finite time step > 0 is required")
+            self._setup(batch, dt)
+            self.batch, self.dt = batch, dt
             self._reset_elements(None)
             return
-        if self.geometry is None:
+        if self.batch == 0:
+            raise SpecError("reset(..., indices) before any full reset; call reset(batch, dt)")
+        if batch != self.batch or float(dt) != self.dt:
             raise SpecError(
-                "reset(..., indices) before any full reset; call reset(batch, dt, ...)"
-            )
-        if (
-            batch != self.batch
-            or float(dt) != self.dt
-            or not _same_geometry(geometry, self.geometry)
-        ):
-            raise SpecError(
-                f"a partial reset keeps batch, dt and geometry; got batch={batch}, dt={dt}, "
+                f"a partial reset keeps batch and dt; got batch={batch}, dt={dt}, "
                 f"while the filter runs batch={self.batch}, dt={self.dt}"
             )
-        self._reset_elements(_check_indices(indices, self.batch))
+        self._reset_elements(require_reset_indices(indices, self.batch))
 
-    def _setup(self, batch: int, dt: float, geometry: SensorGeometry) -> None:
+    def _setup(self, batch: int, dt: float) -> None:
         """Per-configuration work of a full reset (design, tables); nothing by default."""
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:
@@ -132,7 +105,7 @@ class FilterBase:
         """Refuse a step before reset and a measurement of the wrong shape (arrays expected)."""
         b = self.batch
         if measurement.gyro.shape != (b, 3) or measurement.accel_pairs.shape != (b, 2, 2):
-            if self.geometry is None:
+            if self.batch == 0:
                 raise SpecError(f"{type(self).__name__}.step before reset")
             raise SpecError(
                 f"Measurement.gyro has shape {np.shape(measurement.gyro)} and accel_pairs "
@@ -156,10 +129,19 @@ class FilterBase:
         raise NotImplementedError
 
     def run(self, record: Measurement) -> Estimate:
-        ticks = _check_record(record, self.batch)
-        return stack_estimates(
-            [self.step(measurement_at(record, k)) for k in range(ticks)],
-        )
+        """Filter a record from the current state: :func:`run_filter` on this filter."""
+        return run_filter(self, record)
+
+
+def run_filter(filter: Filter, record: Measurement) -> Estimate:
+    """Run any filter over a record (arrays (B, T, ...)) from its current state.
+
+    Exactly T calls of ``filter.step``, so it agrees with stepping by hand;
+    call ``filter.reset`` first for an offline study. A loop
+    :class:`~gimbal_sim.loop.Record` gives its record as ``record.measurement``.
+    """
+    ticks = _check_record(record, filter.batch if hasattr(filter, "batch") else None)
+    return stack_estimates([filter.step(measurement_at(record, k)) for k in range(ticks)])
 
 
 def measurement_at(record: Measurement, tick: int) -> Measurement:
@@ -191,11 +173,11 @@ def stack_estimates(ticks: Sequence[Estimate]) -> Estimate:
     return Estimate(**out)
 
 
-def _check_record(record: Measurement, batch: int) -> int:
+def _check_record(record: Measurement, batch: int | None) -> int:
     time = np.asarray(record.time)
-    if time.ndim != 2 or time.shape[0] != batch:
+    if time.ndim != 2 or (batch is not None and time.shape[0] != batch):
         raise SpecError(f"record.time has shape {time.shape}; expected (B={batch}, T)")
-    ticks = time.shape[1]
+    batch, ticks = time.shape
     for name, tail in (("gyro", (3,)), ("accel_pairs", (2, 2)), ("encoder", (2,))):
         got = np.shape(getattr(record, name))
         if got != (batch, ticks, *tail):
@@ -203,16 +185,12 @@ def _check_record(record: Measurement, batch: int) -> int:
     return ticks
 
 
-def _check_batch_and_dt(batch: int, dt: float) -> tuple[int, float]:
-    if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
-        raise SpecError(f"batch = {batch!r}; a whole number ≥ 1 is required")
-    dt = float(dt)
-    if not np.isfinite(dt) or dt <= 0:
-        raise SpecError(f"dt = {dt!r} s; a finite time step > 0 is required")
-    return int(batch), dt
-
-
-def _check_geometry(geometry: SensorGeometry) -> None:
+def check_geometry(geometry: SensorGeometry | None) -> SensorGeometry:
+    """``geometry``, or the nominal model's when None; refused unless d > 0 and g > 0."""
+    if geometry is None:
+        return NOMINAL_GEOMETRY
+    if not isinstance(geometry, SensorGeometry):
+        raise SpecError(f"geometry = {geometry!r} is not a SensorGeometry")
     d = np.asarray(geometry.pair_distance, dtype=float)
     if d.shape != (2,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
         raise SpecError(
@@ -221,19 +199,4 @@ def _check_geometry(geometry: SensorGeometry) -> None:
         )
     if not np.isfinite(geometry.gravity) or geometry.gravity <= 0:
         raise SpecError(f"geometry.gravity = {geometry.gravity!r}; a value > 0 (m/s²) is required")
-
-
-def _same_geometry(a: SensorGeometry, b: SensorGeometry) -> bool:
-    return a is b or (
-        np.array_equal(np.asarray(a.pair_distance), np.asarray(b.pair_distance))
-        and a.gravity == b.gravity
-    )
-
-
-def _check_indices(indices: np.ndarray, batch: int) -> np.ndarray:
-    idx = np.asarray(indices)
-    if idx.dtype == bool or not np.issubdtype(idx.dtype, np.integer) or idx.ndim != 1:
-        raise SpecError(f"indices = {indices!r}; a 1-d array of batch indices (int) is required")
-    if idx.size and (idx.min() < 0 or idx.max() >= batch):
-        raise SpecError(f"indices = {idx.tolist()} outside the batch [0, {batch})")
-    return idx
+    return geometry

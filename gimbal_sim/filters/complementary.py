@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gimbal_sim.filters.base import FilterBase, check_on_nonfinite
-from gimbal_sim.signals import Estimate, Measurement, pair_angle_and_acceleration
+from gimbal_sim.filters.base import FilterBase, check_geometry, check_on_nonfinite
+from gimbal_sim.signals import Estimate, Measurement, SensorGeometry, pair_angle_and_acceleration
 from gimbal_sim.validation import SpecError, require_positive
 
 
@@ -71,11 +71,14 @@ class ComplementaryFilter(FilterBase):
     no drift estimate (``gyro_drift`` is None).
     """
 
-    def __init__(self, spec: ComplementarySpec | None = None) -> None:
+    def __init__(
+        self, spec: ComplementarySpec | None = None, geometry: SensorGeometry | None = None
+    ) -> None:
         self.spec = spec or ComplementarySpec()
         super().__init__(self.spec.on_nonfinite)
+        self.geometry = check_geometry(geometry)
 
-    def _setup(self, batch, dt, geometry) -> None:
+    def _setup(self, batch, dt) -> None:
         nyquist = 0.5 / dt
         for key in ("angle_crossover_hz", "rate_crossover_hz"):
             value = getattr(self.spec, key)

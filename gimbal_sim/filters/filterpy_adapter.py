@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_sim.filters.base import FilterBase
+from gimbal_sim.filters.base import FilterBase, check_geometry
 from gimbal_sim.filters.kalman import FusionKalmanSpec, FusionLayout, fusion_model
 from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
 
@@ -54,6 +54,9 @@ class FilterPyAdapter(FilterBase):
         ExtendedKalmanFilter, whose update needs Jacobians, wants its own).
     spec, gyro, accelerometer
         Only for the default factory (see :class:`FusionKalmanFilter`).
+    geometry : SensorGeometry, optional
+        Pair distances and gravity the filter assumes, passed to the factory
+        (:data:`~gimbal_sim.signals.NOMINAL_GEOMETRY` by default).
     on_nonfinite : {"skip", "raise"}
     """
 
@@ -67,9 +70,11 @@ class FilterPyAdapter(FilterBase):
         spec: FusionKalmanSpec | None = None,
         gyro: Any = None,
         accelerometer: Any = None,
+        geometry: SensorGeometry | None = None,
         on_nonfinite: str = "skip",
     ) -> None:
         super().__init__(on_nonfinite)
+        self.geometry = check_geometry(geometry)
         if factory is not None and (to_measurement is None or to_estimate is None):
             raise TypeError("with a factory of your own, give to_measurement and to_estimate")
         self._factory, self._to_measurement, self._to_estimate = (
@@ -82,10 +87,10 @@ class FilterPyAdapter(FilterBase):
         self._sensors = (gyro, accelerometer)
         self.objects: list[Any] = []
 
-    def _setup(self, batch, dt, geometry) -> None:
+    def _setup(self, batch, dt) -> None:
         if self._factory is None:
-            model = fusion_model(self._fusion_spec, dt, geometry, *self._sensors)
-            layout = FusionLayout(model, geometry)
+            model = fusion_model(self._fusion_spec, dt, self.geometry, *self._sensors)
+            layout = FusionLayout(model, self.geometry)
 
             def fusion_factory(dt: float, geometry: SensorGeometry) -> Any:
                 return model.filterpy_filter()

@@ -97,7 +97,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from gimbal_sim.filters.base import FilterBase, check_on_nonfinite
+from gimbal_sim.filters.base import FilterBase, check_geometry, check_on_nonfinite
 from gimbal_sim.signals import (
     AXES,
     GYRO_COMPONENT,
@@ -956,6 +956,10 @@ class FusionKalmanFilter(FilterBase):
         ``AccelerometerSpec`` (``velocity_random_walk``,
         ``acceleration_random_walk`` instead of the gyro's white and walk
         terms). Needed for every noise value the spec leaves None.
+    geometry : SensorGeometry, optional
+        The pair distances and gravity the filter assumes in θ_acc, α_acc and
+        in Q and R: configuration, not truth (the nominal model's,
+        :data:`~gimbal_sim.signals.NOMINAL_GEOMETRY`, by default).
 
     Notes
     -----
@@ -981,13 +985,15 @@ class FusionKalmanFilter(FilterBase):
         spec: FusionKalmanSpec | None = None,
         gyro: Any = None,
         accelerometer: Any = None,
+        geometry: SensorGeometry | None = None,
     ) -> None:
         self.spec = spec or FusionKalmanSpec()
         super().__init__(self.spec.on_nonfinite)
         self.gyro, self.accelerometer = gyro, accelerometer
+        self.geometry = check_geometry(geometry)
         # fail now, not at reset, on a missing sensor spec or attribute: a trial
-        # derivation with a placeholder dt and geometry (the real ones come at reset)
-        noise_levels(self.spec, 1e-3, SensorGeometry(np.ones(2)), gyro, accelerometer)
+        # derivation with a placeholder dt (the real one comes at reset)
+        noise_levels(self.spec, 1e-3, self.geometry, gyro, accelerometer)
         self.model: FusionModel | None = None
         self.schedule: GainSchedule | None = None
 
@@ -1001,10 +1007,12 @@ class FusionKalmanFilter(FilterBase):
         """Ticks since each element's reset (B,), the index into the gain schedule."""
         return self._age.copy()
 
-    def _setup(self, batch, dt, geometry) -> None:
-        self.model = model = fusion_model(self.spec, dt, geometry, self.gyro, self.accelerometer)
+    def _setup(self, batch, dt) -> None:
+        self.model = model = fusion_model(
+            self.spec, dt, self.geometry, self.gyro, self.accelerometer
+        )
         self.schedule = gain_schedule(model, self.spec.gain_tolerance)
-        self.layout = FusionLayout(model, geometry)
+        self.layout = FusionLayout(model, self.geometry)
         self._at, self._ct = model.A.T.copy(), model.C.T.copy()
         self._x = np.zeros((batch, model.A.shape[0]))
         self._age = np.zeros(batch, dtype=np.int64)

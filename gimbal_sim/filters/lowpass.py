@@ -72,7 +72,7 @@ class LowPassFilter(FilterBase):
         self.spec = spec or LowPassSpec()
         super().__init__(self.spec.on_nonfinite)
 
-    def _setup(self, batch, dt, geometry) -> None:
+    def _setup(self, batch, dt) -> None:
         nyquist = 0.5 / dt
         if self.spec.cutoff_hz >= nyquist:
             raise SpecError(

@@ -38,7 +38,7 @@ class PassThrough(FilterBase):
         self.spec = spec or PassThroughSpec()
         super().__init__(self.spec.on_nonfinite)
 
-    def _setup(self, batch, dt, geometry) -> None:
+    def _setup(self, batch, dt) -> None:
         self._last = np.zeros((batch, 2))
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:

@@ -134,7 +134,7 @@ class ForwardLinearPredictor(FilterBase):
         """Current weights, (B, 2, K): [batch, axis, tap], tap 0 multiplying y_{k−1}."""
         return self._weights.copy()
 
-    def _setup(self, batch, dt, geometry) -> None:
+    def _setup(self, batch, dt) -> None:
         k = self.spec.order
         self._taps = np.zeros((batch, 2, k))
         self._weights = np.zeros((batch, 2, k))
