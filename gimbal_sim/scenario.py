@@ -57,7 +57,7 @@ from gimbal_sim.plant import GimbalParameters, GimbalPlant
 from gimbal_sim.profiles import make_profile
 from gimbal_sim.resources import model_path, shipped_file
 from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
-from gimbal_sim.signals import AXES, CARRIER_CHANNELS
+from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.validation import SpecError, require_positive, spec_from_mapping
 
 DEFAULT_SCENARIO = "sway"
@@ -89,6 +89,26 @@ def sensor_suite_spec(table: Mapping[str, Any] | str) -> SensorSuiteSpec:
             )
         return load_preset(table["preset"])
     return SensorSuiteSpec.from_mapping(table, "[sensors]")
+
+
+def check_pair_distance(sensors: SensorSuiteSpec, geometry: SensorGeometry) -> None:
+    """Refuse a sensor preset whose ``[pairs] distance_m`` is not the plant's pair distance.
+
+    The plant (model and ``[plant.parameters] pair_distance``) owns d; a
+    preset states the d its pair-combined noise was converted with, and the
+    two must agree, or the angular-acceleration noise would be silently
+    rescaled by (d_plant/d_preset)².
+    """
+    if sensors.pair_distance is None:
+        return
+    plant_d = np.asarray(geometry.pair_distance, dtype=float)
+    if not np.allclose(plant_d, sensors.pair_distance, rtol=1e-9, atol=0.0):
+        raise SpecError(
+            f"[sensors] pair distance_m = {sensors.pair_distance!r} m, but the plant's "
+            f"accelerometer pairs sit at d = {plant_d.tolist()} m (azimuth, elevation); the "
+            "plant owns d: set [plant.parameters] pair_distance to the preset's, or give "
+            "the preset's [pairs] values for the plant's d"
+        )
 
 
 @dataclass(frozen=True)
@@ -141,6 +161,7 @@ class Scenario:
             model = str(model_path(model))
         plant = GimbalPlant(model, self.parameters, self.physics_rate)
         sensors = sensor_suite_spec(self.sensors)
+        check_pair_distance(sensors, plant.geometry)
         return ClosedLoop(
             plant,
             SensorSuite(sensors, 1.0 / plant.timestep),

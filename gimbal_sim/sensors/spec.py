@@ -440,6 +440,11 @@ class SensorSuiteSpec:
         pair's angular acceleration (a₊ − a₋)/(2d) carries a bias value/d.
     description : str
         Free text (the preset's title).
+    pair_distance : float or None
+        The pair distance d (m) that the preset's ``[pairs]`` values assume
+        (they are converted to per-member noise and bias with it); None when
+        the preset gives none. The plant's geometry is the one owner of d: a
+        scenario refuses a preset whose d differs from its plant's.
     """
 
     gyro: GyroSpec = field(default_factory=GyroSpec)
@@ -447,6 +452,7 @@ class SensorSuiteSpec:
     encoder_resolution: float = 0.0
     pair_bias: float | tuple[float, float] = 0.0
     description: str = ""
+    pair_distance: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.gyro, GyroSpec):
@@ -461,6 +467,8 @@ class SensorSuiteSpec:
                 f"pair_bias = {self.pair_bias!r} must be a number or [azimuth, elevation] (m/s²)"
             )
         require_finite("pair_bias", arr)
+        if self.pair_distance is not None:
+            require_positive("pair_distance", self.pair_distance)
         object.__setattr__(
             self, "pair_bias", float(arr) if arr.ndim == 0 else (float(arr[0]), float(arr[1]))
         )
@@ -471,6 +479,7 @@ class SensorSuiteSpec:
             gyro=self.gyro.white_noise_only(),
             accelerometer=self.accelerometer.white_noise_only(),
             description=f"{self.description} (white noise only)".strip(),
+            pair_distance=self.pair_distance,
         )
 
     @classmethod
@@ -496,9 +505,10 @@ class SensorSuiteSpec:
             )
         accel_table = dict(_table(mapping, "accelerometer", where))
         pairs = _table(mapping, "pairs", where)
-        pair_bias = 0.0
+        pair_bias, pair_distance = 0.0, None
         if pairs:
             pair_bias = _pairs_into_accelerometer(pairs, accel_table, f"{where}[pairs]")
+            pair_distance = _positive(f"{where}[pairs] distance_m", pairs["distance_m"])
         description = mapping.get("description", "")
         if not isinstance(description, str):
             raise SpecError(f"{where}description = {description!r} is not a string")
@@ -508,7 +518,9 @@ class SensorSuiteSpec:
         gyro = GyroSpec.from_datasheet(_table(mapping, "gyro", where), f"{where}[gyro]")
         accelerometer = AccelerometerSpec.from_datasheet(accel_table, f"{where}[accelerometer]")
         try:
-            return cls(gyro, accelerometer, resolution * DEG, pair_bias, description)
+            return cls(
+                gyro, accelerometer, resolution * DEG, pair_bias, description, pair_distance
+            )
         except SpecError as err:
             raise SpecError(f"{where}{err}") from None
 
