@@ -1,6 +1,6 @@
 """Rate controllers: the stage that turns a rate command and the filter's estimate into torque.
 
-Any object with the :class:`Controller` methods plugs into the loop. The
+Any object with the :class:`gimbal_sim.stages.Controller` methods plugs into the loop. The
 shipped one, :class:`RateController`, is a per-axis PI/PID on the estimated
 rate with output saturation, anti-windup, a filtered derivative and
 sec(elevation) compensation of the azimuth loop.
@@ -9,7 +9,7 @@ sec(elevation) compensation of the azimuth loop.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -19,6 +19,8 @@ from gimbal_sim.signals import Estimate, Measurement
 from gimbal_sim.validation import (
     SpecError,
     as_float,
+    per_axis,
+    require_batch,
     require_choice,
     require_positive,
     require_reset_indices,
@@ -28,16 +30,6 @@ from gimbal_sim.validation import (
 
 class NonFiniteInputError(ValueError):
     """A controller input (command, estimate or encoder) holds NaN or ±inf."""
-
-
-def _pair(key: str, value: Any) -> tuple[float, float]:
-    """A per-axis value (azimuth, elevation) from a scalar or a pair."""
-    if isinstance(value, str | bytes):
-        raise SpecError(f"{key} = {value!r} is not a number or a pair of numbers")
-    items = list(value) if isinstance(value, Sequence | np.ndarray) else [value, value]
-    if len(items) != 2:
-        raise SpecError(f"{key} = {value!r} has {len(items)} entries; allowed: 1 or 2")
-    return as_float(key, items[0]), as_float(key, items[1])
 
 
 ANTI_WINDUP = ("back_calculation", "conditional", "none")
@@ -97,7 +89,7 @@ class RateControllerSpec:
 
     def __post_init__(self) -> None:
         for key in ("kp", "ki", "kd", "derivative_time_constant", "output_limit"):
-            value = _pair(key, getattr(self, key))
+            value = per_axis(key, getattr(self, key))
             if any(v < 0 for v in value):
                 raise SpecError(f"{key} = {getattr(self, key)!r} is negative; allowed: ≥ 0")
             object.__setattr__(self, key, value)
@@ -113,7 +105,9 @@ class RateControllerSpec:
             )
         object.__setattr__(self, "secant_elevation_limit", limit)
         if self.tracking_gain is not None:
-            object.__setattr__(self, "tracking_gain", _pair("tracking_gain", self.tracking_gain))
+            object.__setattr__(
+                self, "tracking_gain", per_axis("tracking_gain", self.tracking_gain)
+            )
             require_positive("tracking_gain", self.tracking_gain)
         elif self.anti_windup == "back_calculation" and any(
             p == 0 < i for p, i in zip(self.kp, self.ki, strict=True)
@@ -186,8 +180,7 @@ class RateController:
 
     def reset(self, batch: int, dt: float, indices: np.ndarray | None = None) -> None:
         """Start ``batch`` controllers at period ``dt`` (s), or restart only ``indices``."""
-        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
-            raise SpecError(f"batch = {batch!r} is not a positive integer")
+        batch = require_batch(batch)
         dt = as_float("dt", dt)
         require_positive("dt", dt)
         selection = require_reset_indices(indices, batch)

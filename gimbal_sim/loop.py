@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gimbal_sim.plant import GimbalPlant, SimulationDiverged, stabilizing_joint_rates
+from gimbal_sim.kinematics import stabilizing_joint_rates
+from gimbal_sim.plant import GimbalPlant, SimulationDiverged
 from gimbal_sim.signals import Estimate, Measurement, PlantTruth
 from gimbal_sim.stages import Controller, Filter, Profile, Sensors
 from gimbal_sim.validation import SpecError, require_choice, require_positive
@@ -129,7 +130,7 @@ class ClosedLoop:
         its servos start without a transient. ``joint_angle`` (shape (n, 2),
         rad) sets the initial gimbal angles of the n reset gimbals (zero by
         default); ``joint_rate`` (rad/s) their rates, by default those that
-        cancel the carrier's rotation (:func:`~gimbal_sim.plant.stabilizing_joint_rates`),
+        cancel the carrier's rotation (:func:`~gimbal_sim.kinematics.stabilizing_joint_rates`),
         so that a run starts stabilized instead of with a lurch. Pass zeros to
         start locked to the carrier.
         """

@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gimbal_sim.kinematics import carrier_angular_velocity
 from gimbal_sim.loop import Record
-from gimbal_sim.plant import carrier_angular_velocity
 from gimbal_sim.signals import AXES, GYRO_COMPONENT
 
 ISOLATION_MIN_SHARE = 0.05

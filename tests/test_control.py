@@ -12,13 +12,13 @@ from scipy import signal
 
 from gimbal_sim.control import (
     CONTROLLER_TYPES,
-    Controller,
     NonFiniteInputError,
     RateController,
     RateControllerSpec,
     make_controller,
 )
 from gimbal_sim.signals import Estimate, Measurement
+from gimbal_sim.stages import Controller
 from gimbal_sim.validation import SpecError
 
 DT = 1e-3
