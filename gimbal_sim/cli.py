@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -25,7 +26,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _headless_backend() -> None:
+    """Draw figures off-screen when nothing says where to show them (no display, no MPLBACKEND)."""
+    if not (os.environ.get("MPLBACKEND") or os.environ.get("DISPLAY")):
+        import matplotlib
+
+        matplotlib.use("Agg")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _headless_backend()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

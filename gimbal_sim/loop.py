@@ -14,11 +14,10 @@ realisation unchanged.
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from gimbal_sim.kinematics import stabilizing_joint_rates
 from gimbal_sim.plant import GimbalPlant, SimulationDiverged
@@ -204,18 +203,27 @@ class ClosedLoop:
         duration: float,
         batch: int,
         rng: np.random.Generator,
-        progress: Callable[[float], None] | None = None,
+        progress: bool = False,
     ) -> Record:
-        """Reset, run for ``duration`` seconds and return the recorded signals."""
+        """Reset, run for ``duration`` seconds and return the recorded signals.
+
+        ``progress`` shows a tqdm bar on stderr (only when stderr is a terminal).
+        """
         require_positive("duration", duration)
         self.reset(batch, rng)
         ticks = round(duration / self.dt)
         record = Record(ticks)
-        every = max(1, ticks // 50)
-        for k in range(ticks):
-            record.store(k, self.step())
-            if progress is not None and (k + 1) % every == 0:
-                progress((k + 1) / ticks)
+        with tqdm(
+            total=ticks,
+            disable=not progress or None,
+            unit="tick",
+            unit_scale=self.dt,
+            desc="simulating",
+            leave=False,
+        ) as bar:
+            for k in range(ticks):
+                record.store(k, self.step())
+                bar.update()
         return record
 
 
@@ -226,6 +234,8 @@ _RECORDED = {
     "motor_torque": lambda t: t.truth.motor_torque,
     "true_rate": lambda t: t.truth.imu_rate,
     "measured_rate": lambda t: t.measurement.gyro,
+    "accel_pairs": lambda t: t.measurement.accel_pairs,
+    "encoder": lambda t: t.measurement.encoder,
     "estimated_rate": lambda t: t.estimate.rate,
     "joint_angle": lambda t: t.truth.joint_angle,
     "los_angles": lambda t: t.truth.los_angles,
@@ -236,13 +246,16 @@ _RECORDED = {
 
 
 class Record:
-    """Signals of a run, time-first: each array is shaped (T, B, ...).
+    """Signals of a run, batch-first as everywhere: each array is shaped (B, T, ...).
 
     ``arrays`` holds ``time`` (s), ``command`` (rad/s), ``torque_command`` and
     ``motor_torque`` (N·m), ``true_rate`` and ``measured_rate`` (IMU frame,
-    rad/s), ``estimated_rate`` (per axis, rad/s), ``joint_angle`` and
+    rad/s), ``accel_pairs`` (m/s², [axis, member]) and ``encoder`` (rad) as
+    measured, ``estimated_rate`` (per axis, rad/s), ``joint_angle`` and
     ``los_angles`` (rad), ``payload_rotation``, ``carrier_position`` and
-    ``carrier_velocity`` (m, rad and rates).
+    ``carrier_velocity`` (m, rad and rates). :attr:`measurement` gives the
+    measured part as a record a filter can replay
+    (:func:`gimbal_sim.filters.run_filter`).
     """
 
     def __init__(self, ticks: int) -> None:
@@ -254,18 +267,20 @@ class Record:
         for name, get in _RECORDED.items():
             value = get(tick)
             if name not in self.arrays:
-                self.arrays[name] = np.empty((self.ticks, *value.shape))
-            self.arrays[name][k] = value
+                self.arrays[name] = np.empty((value.shape[0], self.ticks, *value.shape[1:]))
+            self.arrays[name][:, k] = value
+
+    @property
+    def measurement(self) -> Measurement:
+        """What the sensors reported, as a record (arrays (B, T, ...))."""
+        a = self.arrays
+        return Measurement(
+            time=a["time"],
+            gyro=a["measured_rate"],
+            accel_pairs=a["accel_pairs"],
+            encoder=a["encoder"],
+        )
 
     def save(self, path: str) -> None:
         """Write the arrays to an ``.npz`` file."""
         np.savez_compressed(path, **self.arrays)
-
-
-def print_progress(fraction: float) -> None:
-    """A one-line progress bar on stderr."""
-    bar = "#" * int(30 * fraction)
-    sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:5.1f} %")
-    if fraction >= 1.0:
-        sys.stderr.write("\n")
-    sys.stderr.flush()

@@ -41,20 +41,26 @@ ISOLATION_MIN_RATE = 1e-6
 
 
 def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
-    """Rate error, its integral and the carrier rate per axis after ``settle`` s, (T, B, 2)."""
+    """Rate error, its integral and the carrier rate per axis after ``settle`` s, (B, T, 2)."""
     a = record.arrays
-    keep = a["time"][:, 0] >= settle
+    keep = a["time"][0] >= settle
     if keep.sum() < 2:
         raise ValueError(f"settle = {settle} s leaves fewer than two samples of the run")
-    time = a["time"][keep]
-    error = a["true_rate"][keep][..., GYRO_COMPONENT] - a["command"][keep]
-    steps = np.diff(time, axis=0)[..., None]
+    time = a["time"][:, keep]
+    error = a["true_rate"][:, keep][..., GYRO_COMPONENT] - a["command"][:, keep]
+    steps = np.diff(time, axis=1)[..., None]
     angle = np.concatenate(
-        [np.zeros_like(error[:1]), np.cumsum(0.5 * (error[1:] + error[:-1]) * steps, axis=0)]
+        [
+            np.zeros_like(error[:, :1]),
+            np.cumsum(0.5 * (error[:, 1:] + error[:, :-1]) * steps, axis=1),
+        ],
+        axis=1,
     )
-    omega = carrier_angular_velocity(a["carrier_position"][keep], a["carrier_velocity"][keep])
-    axes = a["payload_rotation"][keep][..., :, GYRO_COMPONENT]  # (T, B, 3, 2)
-    carrier = np.einsum("tbi,tbia->tba", omega, axes)
+    omega = carrier_angular_velocity(
+        a["carrier_position"][:, keep], a["carrier_velocity"][:, keep]
+    )
+    axes = a["payload_rotation"][:, keep][..., :, GYRO_COMPONENT]  # (B, T, 3, 2)
+    carrier = np.einsum("bti,btia->bta", omega, axes)
     return {
         "time": time,
         "rate_error": error,
@@ -67,10 +73,10 @@ def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
 def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, float | None]]:
     """The metrics in the module docstring, per axis, averaged over the batch."""
     s = axis_signals(record, settle)
-    rate_rms = np.sqrt(np.mean(s["rate_error"] ** 2, axis=0))  # (B, 2)
-    angle_var = np.var(s["angle_error"], axis=0)
-    carrier_rms = np.sqrt(np.mean(s["carrier_rate"] ** 2, axis=0))
-    speed_rms = np.sqrt(np.mean(s["carrier_speed"] ** 2, axis=0))  # (B,)
+    rate_rms = np.sqrt(np.mean(s["rate_error"] ** 2, axis=1))  # (B, 2)
+    angle_var = np.var(s["angle_error"], axis=1)
+    carrier_rms = np.sqrt(np.mean(s["carrier_rate"] ** 2, axis=1))
+    speed_rms = np.sqrt(np.mean(s["carrier_speed"] ** 2, axis=1))  # (B,)
     with np.errstate(divide="ignore", invalid="ignore"):
         isolation = 20 * np.log10(rate_rms / carrier_rms)
     undisturbed = (carrier_rms < ISOLATION_MIN_SHARE * speed_rms[:, None]) | (

@@ -1,12 +1,13 @@
-"""Figures of a closed-loop run (matplotlib, headless)."""
+"""Figures of a closed-loop run (matplotlib).
+
+The module leaves matplotlib's backend alone (a notebook keeps its own); the
+command line picks a headless one when there is no display.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -20,26 +21,26 @@ def plot_run(record: Record, path: str | Path, title: str = "", gimbal: int = 0)
     sensed and estimated rate, pointing error, and motor torque, per axis."""
     a = record.arrays
     s = axis_signals(record, settle=0.0)
-    t = a["time"][:, gimbal]
+    t = a["time"][gimbal]
     deg = np.rad2deg(1.0)
     fig, rows = plt.subplots(4, 2, figsize=(12, 10), sharex=True, constrained_layout=True)
     for i, axis in enumerate(AXES):
         top, mid, err, low = rows[:, i]
-        top.plot(t, deg * s["carrier_rate"][:, gimbal, i], color="0.6", lw=1, label="carrier")
-        top.plot(t, deg * s["rate_error"][:, gimbal, i], color="C3", lw=1, label="line of sight")
+        top.plot(t, deg * s["carrier_rate"][gimbal, :, i], color="0.6", lw=1, label="carrier")
+        top.plot(t, deg * s["rate_error"][gimbal, :, i], color="C3", lw=1, label="line of sight")
         top.set_ylabel("inertial rate (deg/s)")
         top.set_title(f"{axis}")
         top.legend(loc="upper right", fontsize=8)
         gyro = GYRO_COMPONENT[i]
-        mid.plot(t, deg * a["measured_rate"][:, gimbal, gyro], color="0.7", lw=0.6, label="gyro")
-        mid.plot(t, deg * a["estimated_rate"][:, gimbal, i], color="C0", lw=1, label="estimate")
-        mid.plot(t, deg * a["true_rate"][:, gimbal, gyro], color="k", lw=0.8, label="true")
-        mid.plot(t, deg * a["command"][:, gimbal, i], color="C2", lw=0.8, ls="--", label="command")
+        mid.plot(t, deg * a["measured_rate"][gimbal, :, gyro], color="0.7", lw=0.6, label="gyro")
+        mid.plot(t, deg * a["estimated_rate"][gimbal, :, i], color="C0", lw=1, label="estimate")
+        mid.plot(t, deg * a["true_rate"][gimbal, :, gyro], color="k", lw=0.8, label="true")
+        mid.plot(t, deg * a["command"][gimbal, :, i], color="C2", lw=0.8, ls="--", label="command")
         mid.set_ylabel("rate (deg/s)")
         mid.legend(loc="upper right", fontsize=8, ncol=2)
-        err.plot(t, 3600 * deg * s["angle_error"][:, gimbal, i], color="C4", lw=1)
+        err.plot(t, 3600 * deg * s["angle_error"][gimbal, :, i], color="C4", lw=1)
         err.set_ylabel("pointing error (arcsec)")
-        low.plot(t, a["motor_torque"][:, gimbal, i], color="C1", lw=1)
+        low.plot(t, a["motor_torque"][gimbal, :, i], color="C1", lw=1)
         low.set_ylabel("motor torque (N·m)")
         low.set_xlabel("time (s)")
     if title:

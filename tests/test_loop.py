@@ -42,10 +42,10 @@ def test_sway_isolation_matches_linear_single_axis_model():
     loop = build()
     record = loop.run(3.0, 1, np.random.default_rng(0))
     a = record.arrays
-    keep = a["time"][:, 0] >= 1.0  # two whole periods after the transient
-    t = a["time"][keep, 0]
-    los = phasor(a["true_rate"][keep, 0, 1], t, 1.0)  # inertial rate about the elevation axis
-    base = phasor(a["carrier_velocity"][keep, 0, 4], t, 1.0)  # carrier pitch rate
+    keep = a["time"][0] >= 1.0  # two whole periods after the transient
+    t = a["time"][0, keep]
+    los = phasor(a["true_rate"][0, keep, 1], t, 1.0)  # inertial rate about the elevation axis
+    base = phasor(a["carrier_velocity"][0, keep, 4], t, 1.0)  # carrier pitch rate
     simulated = 20 * np.log10(abs(los) / abs(base))
 
     # The payload (inertia J, rotor included) on a hinge whose rotor (inertia a),

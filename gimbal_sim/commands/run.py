@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_sim.loop import print_progress
 from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.plots import plot_run
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
@@ -74,7 +73,7 @@ def main(args: argparse.Namespace) -> int:
         duration,
         args.batch,
         np.random.default_rng(args.seed),
-        progress=None if args.quiet else print_progress,
+        progress=not args.quiet,
     )
     metrics = loop_metrics(record, settle=args.settle)
     summary = {
