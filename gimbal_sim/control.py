@@ -15,7 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from gimbal_sim.plugins import StagePlan, plan_of
 from gimbal_sim.signals import Estimate, Measurement
+from gimbal_sim.stages import Controller
+from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
     as_float,
@@ -85,7 +88,7 @@ class RateControllerSpec:
     anti_windup: str = "back_calculation"
     tracking_gain: float | tuple[float, float] | None = None
     secant_compensation: bool = True
-    secant_elevation_limit: float = math.radians(80.0)
+    secant_elevation_limit: float = 80.0 * DEG
 
     def __post_init__(self) -> None:
         for key in ("kp", "ki", "kd", "derivative_time_constant", "output_limit"):
@@ -265,27 +268,31 @@ CONTROLLER_TYPES: dict[str, RateControllerSpec] = {
 _DERIVATIVE_KEYS = ("kd", "derivative_time_constant", "derivative_on")
 
 
-def make_controller(
-    name_or_spec: str | Mapping[str, Any] | RateControllerSpec,
-) -> RateController:
-    """A :class:`RateController` from a name, a TOML table/dict or a spec.
+def controller_stage(value: Any) -> RateControllerSpec | StagePlan:
+    """A shipped controller's spec, or the :class:`~gimbal_sim.plugins.StagePlan` of a user's.
 
     A name is one of :data:`CONTROLLER_TYPES` (``"pi"``, ``"pid"``) with its
     default gains. A mapping has ``type`` (a name) and overrides any
     :class:`RateControllerSpec` field, e.g.
     ``{"type": "pi", "kp": [0.4, 0.8], "ki": 12, "secant_elevation_limit_deg": 75}``;
-    a ``"pi"`` refuses derivative keys.
+    a ``"pi"`` refuses derivative keys. A class, a dotted path
+    (``"my_package.control:MyController"``), a table whose ``type`` is one, or
+    an instance names a user's controller (see :mod:`gimbal_sim.plugins`).
     """
-    if isinstance(name_or_spec, RateControllerSpec):
-        return RateController(name_or_spec)
-    if isinstance(name_or_spec, str):
-        require_choice("controller", name_or_spec, CONTROLLER_TYPES)
-        return RateController(CONTROLLER_TYPES[name_or_spec])
-    if not isinstance(name_or_spec, Mapping):
+    plan = plan_of(value, "controller", Controller)
+    if plan is not None:
+        return plan
+    if isinstance(value, RateControllerSpec):
+        return value
+    if isinstance(value, str):
+        require_choice("controller", value, CONTROLLER_TYPES)
+        return CONTROLLER_TYPES[value]
+    if not isinstance(value, Mapping):
         raise SpecError(
-            f"controller = {name_or_spec!r} is not a name, a table or a RateControllerSpec"
+            f"controller = {value!r} is not a name, a table, a RateControllerSpec, a class "
+            "or a dotted path"
         )
-    items = dict(name_or_spec)
+    items = dict(value)
     name = items.pop("type", None)
     require_choice("controller type", name, CONTROLLER_TYPES)
     if name == "pi":
@@ -303,6 +310,18 @@ def make_controller(
             raise SpecError(
                 f"secant_elevation_limit_deg = {degrees!r} is outside the allowed range (0, 90)"
             )
-        items["secant_elevation_limit"] = math.radians(degrees)
+        items["secant_elevation_limit"] = degrees * DEG
     merged = {**asdict(CONTROLLER_TYPES[name]), **items}
-    return RateController(spec_from_mapping(RateControllerSpec, merged, f"controller {name!r}"))
+    return spec_from_mapping(RateControllerSpec, merged, f"controller {name!r}")
+
+
+def make_controller(value: Any, **context: Any) -> Controller:
+    """A new controller from anything :func:`controller_stage` accepts.
+
+    ``context`` (e.g. ``geometry``, ``inertia``) goes to a user's controller
+    whose constructor names it; the shipped :class:`RateController` takes none.
+    """
+    stage = controller_stage(value)
+    if isinstance(stage, StagePlan):
+        return stage.build(**context)
+    return RateController(stage)

@@ -12,16 +12,16 @@ way. Every table is optional; what is left out takes the default below.
     control_rate = 1000.0              # Hz, a whole fraction of the physics rate
 
     [plant]
-    model = "gimbal.xml"               # a shipped model, or a path
+    model = "gimbal.xml"               # a shipped model, or a path (relative: to this file)
     physics_rate = 1000.0              # Hz; the model's timestep when absent
     [plant.parameters]                 # gimbal_sim.plant.GimbalParameters
     friction = [0.03, 0.02]            # N·m, (azimuth, elevation)
 
-    [sensors]                          # gimbal_sim.sensors: a preset, or inline specs
+    [sensors]                          # a preset, inline specs, or type = "pkg.mod:Cls"
     preset = "mpu6050"
 
     [filter]                           # gimbal_sim.filters.make_filter
-    type = "kalman"
+    type = "kalman"                    # or a dotted path: "my_package.filters:MyFilter"
 
     [controller]                       # gimbal_sim.control.make_controller
     type = "pi"
@@ -37,32 +37,44 @@ way. Every table is optional; what is left out takes the default below.
     channel = "elevation"
     amplitude_deg_per_s = 5.0
     frequency_hz = 1.0
+
+A stage table whose ``type`` is a dotted path builds that class with the
+table's other keys (see :mod:`gimbal_sim.plugins`); a carrier or command given
+as one such table (``[carrier]``, not ``[[carrier]]``) replaces the whole
+profile. :func:`load_scenario` parses every table into its typed spec when the
+file is read, so a bad key, type or value fails then, naming the file; the
+stages themselves are built by :meth:`Scenario.build`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gimbal_sim.control import make_controller
-from gimbal_sim.filters import make_filter
+from gimbal_sim.control import RateControllerSpec, controller_stage, make_controller
+from gimbal_sim.filters import FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
-from gimbal_sim.profiles import make_profile
+from gimbal_sim.plugins import StagePlan, plan_of
+from gimbal_sim.profiles import Profile, component_from_mapping
 from gimbal_sim.resources import model_path, shipped_file
 from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
-from gimbal_sim.validation import SpecError, require_positive, spec_from_mapping
+from gimbal_sim.stages import Profile as ProfileStage
+from gimbal_sim.stages import Sensors
+from gimbal_sim.validation import SpecError, as_float, require_positive, spec_from_mapping
 
 DEFAULT_SCENARIO = "sway"
 
-_TOP_KEYS = {
+TOP_KEYS = (
     "description",
     "duration",
     "control_rate",
@@ -72,26 +84,62 @@ _TOP_KEYS = {
     "controller",
     "carrier",
     "command",
-}
-_PLANT_KEYS = {"model", "physics_rate", "parameters"}
+)
+PLANT_KEYS = ("model", "physics_rate", "parameters")
+
+SensorsStage = SensorSuiteSpec | StagePlan
+ProfileChoice = tuple[Any, ...] | StagePlan
+"""A profile: its component specs (the sum of shipped waveforms), or a user stage."""
 
 
-def sensor_suite_spec(table: Mapping[str, Any] | str) -> SensorSuiteSpec:
-    """The ``[sensors]`` table: a preset name, ``{preset = NAME}``, or an inline preset."""
-    if isinstance(table, str):
-        return load_preset(table)
-    if "preset" in table:
-        if len(table) > 1:
-            others = ", ".join(sorted(set(table) - {"preset"}))
+def sensor_stage(value: Any, context: str = "[sensors]") -> SensorsStage:
+    """``[sensors]``: a preset name, ``{preset = NAME}``, inline specs or a user stage."""
+    plan = plan_of(value, "sensors", Sensors)
+    if plan is not None:
+        return plan
+    if isinstance(value, SensorSuiteSpec):
+        return value
+    if isinstance(value, str):
+        return load_preset(value)
+    if not isinstance(value, Mapping):
+        raise SpecError(
+            f"{context} = {value!r}; allowed: a preset name, a table, a SensorSuiteSpec, "
+            "a class or a dotted path"
+        )
+    if "preset" in value:
+        if len(value) > 1:
+            others = ", ".join(sorted(set(value) - {"preset"}))
             raise SpecError(
-                f"[sensors] gives preset = {table['preset']!r} and also {others}; give a preset "
+                f"{context} gives preset = {value['preset']!r} and also {others}; give a preset "
                 "name alone, or the whole sensor description inline"
             )
-        return load_preset(table["preset"])
-    return SensorSuiteSpec.from_mapping(table, "[sensors]")
+        if not isinstance(value["preset"], str):
+            raise SpecError(f"{context} preset = {value['preset']!r} is not a preset name")
+        return load_preset(value["preset"])
+    return SensorSuiteSpec.from_mapping(value, context)
 
 
-def check_pair_distance(sensors: SensorSuiteSpec, geometry: SensorGeometry) -> None:
+def profile_stage(
+    value: Any, channels: tuple[str, ...], key: str, base_dir: Path | None = None
+) -> ProfileChoice:
+    """A carrier or command: a list of component tables or specs, or a user profile stage."""
+    plan = plan_of(value, key, ProfileStage)
+    if plan is not None:
+        return plan
+    if isinstance(value, Mapping | str) or not isinstance(value, list | tuple):
+        raise SpecError(
+            f"{key} = {value!r}; allowed: an array of tables ([[{key}]]), a profile class, a "
+            f"dotted path, or one table whose type is a dotted path ([{key}])"
+        )
+    specs = tuple(
+        component_from_mapping(c, f"{key} {i}", base_dir) if isinstance(c, Mapping) else c
+        for i, c in enumerate(value)
+    )
+    Profile(specs, channels)  # checks every component's channels now
+    return specs
+
+
+def check_pair_distance(sensors: SensorsStage, geometry: SensorGeometry) -> None:
     """Refuse a sensor preset whose ``[pairs] distance_m`` is not the plant's pair distance.
 
     The plant (model and ``[plant.parameters] pair_distance``) owns d; a
@@ -99,7 +147,7 @@ def check_pair_distance(sensors: SensorSuiteSpec, geometry: SensorGeometry) -> N
     two must agree, or the angular-acceleration noise would be silently
     rescaled by (d_plant/d_preset)².
     """
-    if sensors.pair_distance is None:
+    if not isinstance(sensors, SensorSuiteSpec) or sensors.pair_distance is None:
         return
     plant_d = np.asarray(geometry.pair_distance, dtype=float)
     if not np.allclose(plant_d, sensors.pair_distance, rtol=1e-9, atol=0.0):
@@ -111,122 +159,255 @@ def check_pair_distance(sensors: SensorSuiteSpec, geometry: SensorGeometry) -> N
         )
 
 
+def _stage_name(stage: Any, default: str) -> str:
+    if isinstance(stage, StagePlan):
+        return stage.name
+    if isinstance(stage, SensorSuiteSpec):
+        return stage.description or default
+    return default
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """A closed-loop set-up; see the module docstring for the TOML form.
+    """A closed-loop set-up, every stage already parsed into its typed spec.
 
-    The stage tables are kept as mappings and turned into stages by
-    :meth:`build`; :func:`load_scenario` builds once to validate them, so a bad
-    key fails when the file is read.
+    Build one with :func:`load_scenario` (a TOML file, or a shipped name) or
+    :func:`scenario_from_mapping`; :meth:`with_stages` swaps stages
+    (``filter=MyFilter()``, ``controller="pid"``, ...) through the same
+    parsers; :meth:`build` makes the :class:`~gimbal_sim.loop.ClosedLoop`.
     """
 
     name: str
     description: str = ""
     duration: float = 5.0
     control_rate: float = 1000.0
-    model: str | None = None
+    model: Path | None = None
     physics_rate: float | None = None
     parameters: GimbalParameters = field(default_factory=GimbalParameters)
-    sensors: Mapping[str, Any] | str = "ideal"
-    filter: Mapping[str, Any] | str = "passthrough"
-    controller: Mapping[str, Any] | str = "pi"
-    carrier: tuple[Mapping[str, Any], ...] = ()
-    command: tuple[Mapping[str, Any], ...] = ()
+    sensors: SensorsStage = field(default_factory=SensorSuiteSpec)
+    filter: FilterSpec | StagePlan = field(default_factory=lambda: filter_stage("passthrough"))
+    controller: RateControllerSpec | StagePlan = field(
+        default_factory=lambda: controller_stage("pi")
+    )
+    carrier: ProfileChoice = ()
+    command: ProfileChoice = ()
+    source: Path | None = None
+    """The TOML file read, if any (its folder anchors relative paths)."""
 
     def __post_init__(self) -> None:
-        require_positive("duration", self.duration)
-        require_positive("control_rate", self.control_rate)
+        require_positive("duration", as_float("duration", self.duration))
+        require_positive("control_rate", as_float("control_rate", self.control_rate))
         if self.physics_rate is not None:
-            require_positive("physics_rate", self.physics_rate)
+            require_positive("physics_rate", as_float("physics_rate", self.physics_rate))
 
     def with_stages(self, **stages: Any) -> Scenario:
-        """A copy with some stage tables replaced (``sensors=``, ``filter=``, ...)."""
-        return replace(self, **{k: v for k, v in stages.items() if v is not None})
+        """A copy with some stages replaced; None leaves a stage as it is.
+
+        Keys: ``sensors``, ``filter``, ``controller``, ``carrier``, ``command``;
+        values as in a TOML file, or instances, classes and dotted paths.
+        """
+        parsers = {
+            "sensors": sensor_stage,
+            "filter": filter_stage,
+            "controller": controller_stage,
+            "carrier": lambda v: profile_stage(v, CARRIER_CHANNELS, "carrier", self._base_dir),
+            "command": lambda v: profile_stage(v, AXES, "command", self._base_dir),
+        }
+        unknown = sorted(set(stages) - set(parsers))
+        if unknown:
+            raise SpecError(
+                f"with_stages: unknown stage(s) {', '.join(unknown)}; allowed: "
+                + ", ".join(parsers)
+            )
+        return replace(self, **{k: parsers[k](v) for k, v in stages.items() if v is not None})
+
+    @property
+    def _base_dir(self) -> Path | None:
+        return None if self.source is None else self.source.parent
+
+    def stage_names(self) -> dict[str, str]:
+        """The name of each stage, for titles, logs and result files."""
+        filt = self.filter
+        return {
+            "sensors": _stage_name(self.sensors, "inline"),
+            "filter": filt.name if isinstance(filt, StagePlan) else filter_name(filt),
+            "controller": _stage_name(self.controller, "pi/pid"),
+        }
 
     def summary(self) -> str:
         """One line naming the stages, for titles and logs."""
-
-        def name(table: Mapping[str, Any] | str, key: str) -> str:
-            return table if isinstance(table, str) else str(table.get(key, "inline"))
-
+        names = self.stage_names()
         return (
-            f"{self.name}: sensors {name(self.sensors, 'preset')}, "
-            f"filter {name(self.filter, 'type')}, controller {name(self.controller, 'type')}"
+            f"{self.name}: sensors {names['sensors']}, filter {names['filter']}, "
+            f"controller {names['controller']}"
         )
 
     def build(self, on_divergence: str = "raise") -> ClosedLoop:
-        """The closed loop this scenario describes."""
-        model = self.model
-        if model is not None and not Path(model).is_file():
-            model = str(model_path(model))
-        plant = GimbalPlant(model, self.parameters, self.physics_rate)
-        sensors = sensor_suite_spec(self.sensors)
-        check_pair_distance(sensors, plant.geometry)
+        """The closed loop this scenario describes (new stages each call)."""
+        plant = GimbalPlant(self.model, self.parameters, self.physics_rate)
+        check_pair_distance(self.sensors, plant.geometry)
+        physics_rate = 1.0 / plant.timestep
+        if isinstance(self.sensors, StagePlan):
+            sensors = self.sensors.build(physics_rate=physics_rate)
+            gyro = accelerometer = None
+        else:
+            sensors = SensorSuite(self.sensors, physics_rate)
+            gyro, accelerometer = self.sensors.gyro, self.sensors.accelerometer
+        # what the filter and controller know of the hardware: the design values
+        # of the scenario's model, not anything measured from the simulation
+        geometry = plant.geometry
         return ClosedLoop(
             plant,
-            SensorSuite(sensors, 1.0 / plant.timestep),
-            make_filter(self.filter, gyro=sensors.gyro, accelerometer=sensors.accelerometer),
-            make_controller(self.controller),
-            make_profile(list(self.carrier), CARRIER_CHANNELS),
-            make_profile(list(self.command), AXES) if self.command else None,
+            sensors,
+            make_filter(self.filter, gyro=gyro, accelerometer=accelerometer, geometry=geometry),
+            make_controller(self.controller, geometry=geometry, inertia=plant.effective_inertia),
+            _profile(self.carrier, CARRIER_CHANNELS),
+            _profile(self.command, AXES) if self.command else None,
             LoopSpec(control_rate=self.control_rate, on_divergence=on_divergence),
         )
 
 
-def scenario_from_mapping(data: Mapping[str, Any], name: str) -> Scenario:
-    """A :class:`Scenario` from a parsed TOML document, refusing unknown keys."""
-    unknown = sorted(set(data) - _TOP_KEYS)
+def _profile(choice: ProfileChoice, channels: tuple[str, ...]) -> ProfileStage:
+    return choice.build() if isinstance(choice, StagePlan) else Profile(choice, channels)
+
+
+def _model_file(value: Any, base_dir: Path | None, context: str) -> Path | None:
+    if value is None:
+        return None
+    if not isinstance(value, str | os.PathLike):
+        raise SpecError(f"{context} [plant] model = {value!r} is not a file name")
+    path = Path(value)
+    if not path.is_absolute() and base_dir is not None and (base_dir / path).is_file():
+        return base_dir / path
+    if path.is_file():
+        return path
+    if path.parent == Path("."):
+        try:
+            return model_path(str(value))
+        except SpecError:
+            pass
+    where = f" (relative to {base_dir})" if base_dir is not None else ""
+    raise SpecError(
+        f"{context} [plant] model = {str(value)!r}: no such file{where}, and no shipped "
+        f"model of that name; shipped: {model_path().name}"
+    )
+
+
+def _table(data: Mapping[str, Any], key: str, context: str) -> Mapping[str, Any]:
+    value = data.get(key, {})
+    if not isinstance(value, Mapping):
+        raise SpecError(f"{context} {key} = {value!r} is not a table ([{key}])")
+    return value
+
+
+def scenario_from_mapping(
+    data: Mapping[str, Any], name: str, source: Path | None = None
+) -> Scenario:
+    """A :class:`Scenario` from a parsed TOML document, every table parsed and checked.
+
+    ``source`` is the file it came from: errors name it, and relative paths
+    (model, CSV replays) are taken from its folder.
+    """
+    context = f"scenario {source or name}:"
+    base_dir = None if source is None else source.parent
+    unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
         raise SpecError(
-            f"scenario {name}: unknown key(s) {', '.join(unknown)}; "
-            f"allowed: {', '.join(sorted(_TOP_KEYS))}"
+            f"{context} unknown key(s) {', '.join(unknown)}; allowed: {', '.join(TOP_KEYS)}"
         )
-    plant = dict(data.get("plant", {}))
-    bad = sorted(set(plant) - _PLANT_KEYS)
+    plant = _table(data, "plant", context)
+    bad = sorted(set(plant) - set(PLANT_KEYS))
     if bad:
         raise SpecError(
-            f"scenario {name}: unknown key(s) {', '.join(bad)} in [plant]; "
-            f"allowed: {', '.join(sorted(_PLANT_KEYS))}"
+            f"{context} unknown key(s) {', '.join(bad)} in [plant]; "
+            f"allowed: {', '.join(PLANT_KEYS)}"
         )
-    parameters = spec_from_mapping(
-        GimbalParameters,
-        {
-            k: tuple(v) if isinstance(v, list) else v
-            for k, v in plant.get("parameters", {}).items()
-        },
-        f"scenario {name} [plant.parameters]",
+
+    def parse(key: str, parser: Any, *args: Any) -> Any:
+        try:
+            return parser(*args)
+        except SpecError as err:
+            message = str(err)
+            prefix = "" if message.startswith(("[", key)) else f"[{key}] "
+            raise SpecError(f"{context} {prefix}{message}") from None
+
+    parameters = parse(
+        "plant.parameters",
+        lambda: spec_from_mapping(
+            GimbalParameters,
+            {
+                k: tuple(v) if isinstance(v, list) else v
+                for k, v in _table(plant, "parameters", "[plant]").items()
+            },
+        ),
     )
-    for key in ("carrier", "command"):
-        if not isinstance(data.get(key, []), list):
-            raise SpecError(f"scenario {name}: {key} must be an array of tables ([[{key}]])")
-    scenario = Scenario(
-        name=name,
-        description=str(data.get("description", "")),
-        duration=data.get("duration", 5.0),
-        control_rate=data.get("control_rate", 1000.0),
-        model=plant.get("model"),
-        physics_rate=plant.get("physics_rate"),
-        parameters=parameters,
-        sensors=data.get("sensors", "ideal"),
-        filter=data.get("filter", "passthrough"),
-        controller=data.get("controller", "pi"),
-        carrier=tuple(data.get("carrier", ())),
-        command=tuple(data.get("command", ())),
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise SpecError(f"{context} description = {description!r} is not a string")
+    return parse(
+        "scenario",
+        lambda: Scenario(
+            name=name,
+            description=description,
+            duration=data.get("duration", 5.0),
+            control_rate=data.get("control_rate", 1000.0),
+            model=_model_file(plant.get("model"), base_dir, ""),
+            physics_rate=plant.get("physics_rate"),
+            parameters=parameters,
+            sensors=parse("sensors", sensor_stage, data.get("sensors", "ideal")),
+            filter=parse("filter", filter_stage, data.get("filter", "passthrough")),
+            controller=parse("controller", controller_stage, data.get("controller", "pi")),
+            carrier=parse(
+                "carrier",
+                profile_stage,
+                data.get("carrier", []),
+                CARRIER_CHANNELS,
+                "carrier",
+                base_dir,
+            ),
+            command=parse(
+                "command", profile_stage, data.get("command", []), AXES, "command", base_dir
+            ),
+            source=source,
+        ),
     )
-    return scenario
+
+
+def shipped_scenarios() -> list[str]:
+    """Names of the shipped scenarios (``envs/*.toml``)."""
+    root = resources.files("gimbal_sim.envs")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
 def load_scenario(name_or_path: str | os.PathLike[str] = DEFAULT_SCENARIO) -> Scenario:
     """Read a scenario: a TOML file path, or the name of a shipped one (``envs/NAME.toml``)."""
     path = Path(name_or_path)
     if not path.is_file():
+        if path.suffix == ".toml" or path.parent != Path("."):
+            raise SpecError(f"scenario {str(name_or_path)!r}: no such file")
+        if str(name_or_path) not in shipped_scenarios():
+            raise SpecError(
+                f"scenario {str(name_or_path)!r} is neither a file nor a shipped scenario; "
+                f"shipped: {', '.join(shipped_scenarios())}"
+            )
         path = shipped_file("gimbal_sim.envs", f"{name_or_path}.toml", "scenario")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise SpecError(
+            f"scenario {path}: not UTF-8 text ({err.reason} at byte {err.start})"
+        ) from None
     except tomllib.TOMLDecodeError as err:
         raise SpecError(f"scenario {path}: not valid TOML: {err}") from None
-    scenario = scenario_from_mapping(data, path.stem)
-    # Every stage validates its table now, before any simulation; some checks
-    # (a filter's rank tests, a sensor's rates) need the time step, so reset too.
-    scenario.build().reset(1, np.random.default_rng(0))
-    return scenario
+    return scenario_from_mapping(data, path.stem, path)
+
+
+def describe_stage(stage: Any) -> Any:
+    """A JSON-ready description of a parsed stage (its spec's fields, or a plan's type)."""
+    if isinstance(stage, StagePlan):
+        return {"type": stage.name, **{k: repr(v) for k, v in stage.kwargs.items()}}
+    if dataclasses.is_dataclass(stage):
+        return {"class": type(stage).__name__, **dataclasses.asdict(stage)}
+    if isinstance(stage, tuple):
+        return [describe_stage(s) for s in stage]
+    return stage

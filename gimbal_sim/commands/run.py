@@ -12,7 +12,7 @@ import numpy as np
 
 from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.plots import plot_run
-from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
+from gimbal_sim.scenario import DEFAULT_SCENARIO, describe_stage, load_scenario
 from gimbal_sim.validation import SpecError, require_nonnegative, require_positive
 
 
@@ -84,9 +84,8 @@ def main(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "settle_s": args.settle,
         "stages": {
-            "sensors": scenario.sensors,
-            "filter": scenario.filter,
-            "controller": scenario.controller,
+            key: describe_stage(getattr(scenario, key))
+            for key in ("sensors", "filter", "controller", "carrier", "command")
         },
         "metrics": metrics,
     }

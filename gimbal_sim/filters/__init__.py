@@ -1,8 +1,9 @@
 """The filter stage: estimators of the axis rates (and more) from the sensor measurements.
 
-Every filter follows :class:`Filter`: ``reset(batch, dt, geometry, indices=None)``,
-``step(measurement) -> Estimate`` once per tick, and ``run(record)`` for a
-whole record (see :mod:`gimbal_sim.filters.base`). Build one by name or spec
+Every filter follows :class:`gimbal_sim.stages.Filter`: ``reset(batch, dt,
+indices=None)`` and ``step(measurement) -> Estimate`` once per tick;
+:func:`run_filter` replays a whole record through any filter (see
+:mod:`gimbal_sim.filters.base`). Build one by name, spec, class or dotted path
 with :func:`make_filter`:
 
 ==================  =================================  ==============================
@@ -24,11 +25,19 @@ from gimbal_sim.filters.base import (
     FilterBase,
     NonFiniteMeasurementError,
     measurement_at,
+    run_filter,
     stack_estimates,
     stack_measurements,
 )
 from gimbal_sim.filters.complementary import ComplementaryFilter, ComplementarySpec
-from gimbal_sim.filters.factory import FILTERS, FilterSpec, filter_name, filter_spec, make_filter
+from gimbal_sim.filters.factory import (
+    FILTERS,
+    FilterSpec,
+    filter_name,
+    filter_spec,
+    filter_stage,
+    make_filter,
+)
 from gimbal_sim.filters.filterpy_adapter import FilterPyAdapter, predict_update
 from gimbal_sim.filters.kalman import (
     MEASUREMENTS,
@@ -74,12 +83,14 @@ __all__ = [
     "PassThroughSpec",
     "filter_name",
     "filter_spec",
+    "filter_stage",
     "fusion_model",
     "make_filter",
     "measurement_at",
     "noise_levels",
     "predict_update",
     "riccati_step",
+    "run_filter",
     "stack_estimates",
     "stack_measurements",
     "steady_state_gain",

@@ -1,4 +1,6 @@
-"""Filters by name or spec: ``make_filter("kalman")``, ``make_filter({"type": "lowpass"})``.
+"""Filters by name, spec, class or dotted path: ``make_filter("kalman")``,
+``make_filter({"type": "lowpass"})``, ``make_filter(MyFilter)``,
+``make_filter("my_package.filters:MyFilter")``.
 
 A spec mapping (a TOML table or a dict) names the filter in ``type`` and sets
 any of that filter's spec fields; unknown keys are refused::
@@ -17,12 +19,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from gimbal_sim.filters.base import Filter
 from gimbal_sim.filters.complementary import ComplementaryFilter, ComplementarySpec
 from gimbal_sim.filters.kalman import FusionKalmanFilter, FusionKalmanSpec
 from gimbal_sim.filters.lowpass import LowPassFilter, LowPassSpec
 from gimbal_sim.filters.passthrough import PassThrough, PassThroughSpec
 from gimbal_sim.filters.prediction import ForwardLinearPredictor, ForwardLinearPredictorSpec
+from gimbal_sim.plugins import StagePlan, plan_of
+from gimbal_sim.signals import SensorGeometry
+from gimbal_sim.stages import Filter
 from gimbal_sim.validation import SpecError, spec_from_mapping
 
 FilterSpec = (
@@ -82,15 +86,33 @@ def filter_name(spec: FilterSpec) -> str:
     raise SpecError(f"{spec!r} is not a filter spec")
 
 
+def filter_stage(value: Any, context: str = "") -> FilterSpec | StagePlan:
+    """A shipped filter's spec, or the :class:`~gimbal_sim.plugins.StagePlan` of a user's.
+
+    ``value`` is a shipped name, a table with ``type`` (a shipped name or a
+    dotted path), a shipped spec, a filter class, a dotted path or a filter
+    instance (see :mod:`gimbal_sim.plugins`).
+    """
+    plan = plan_of(value, "filter", Filter)
+    return plan if plan is not None else filter_spec(value, context)
+
+
 def make_filter(
-    value: str | Mapping[str, Any] | FilterSpec,
+    value: Any,
     *,
     gyro: Any = None,
     accelerometer: Any = None,
+    geometry: SensorGeometry | None = None,
 ) -> Filter:
-    """A new filter from a name, a spec mapping or a spec (see :func:`filter_spec`)."""
-    spec = filter_spec(value)
-    filter_class = FILTERS[filter_name(spec)][1]
-    if filter_class is FusionKalmanFilter:
-        return FusionKalmanFilter(spec, gyro=gyro, accelerometer=accelerometer)
-    return filter_class(spec)
+    """A new filter from anything :func:`filter_stage` accepts.
+
+    ``gyro`` and ``accelerometer`` (sensor specs) and ``geometry`` (the pair
+    distances the filter assumes; the nominal model's when None) go to the
+    filters whose constructor takes them: ``kalman`` derives its noise from
+    the sensor specs, ``kalman`` and ``complementary`` use the geometry, and
+    a user's filter gets whichever of them its constructor names.
+    """
+    stage = filter_stage(value)
+    if not isinstance(stage, StagePlan):
+        stage = StagePlan(FILTERS[filter_name(stage)][1], {"spec": stage}, filter_name(stage))
+    return stage.build(gyro=gyro, accelerometer=accelerometer, geometry=geometry)
