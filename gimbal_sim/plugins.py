@@ -26,11 +26,35 @@ from __future__ import annotations
 
 import importlib
 import inspect
-from collections.abc import Callable, Mapping
+import sys
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
+from gimbal_sim.stages import protocol_methods
 from gimbal_sim.validation import SpecError
+
+
+@contextmanager
+def importable_from(folder: Path | None) -> Iterator[None]:
+    """Let dotted paths name modules in ``folder`` (a scenario's own folder) while open.
+
+    A scenario TOML may name ``my_stages:MyFilter`` with ``my_stages.py``
+    beside it, whatever the working directory; the classes are resolved
+    while the file is read, so the folder need not stay on the path.
+    """
+    if folder is None:
+        yield
+        return
+    entry = str(Path(folder).resolve())
+    sys.path.insert(0, entry)
+    try:
+        yield
+    finally:
+        if entry in sys.path:
+            sys.path.remove(entry)
 
 
 def is_dotted_path(text: Any) -> bool:
@@ -119,11 +143,7 @@ def plan_of(value: Any, kind: str, protocol: type) -> StagePlan | None:
 
 
 def _check_class(cls: type, kind: str, protocol: type, name: str) -> None:
-    missing = [
-        m
-        for m in sorted(getattr(protocol, "__protocol_attrs__", ()))
-        if not callable(getattr(cls, m, None))
-    ]
+    missing = [m for m in protocol_methods(protocol) if not callable(getattr(cls, m, None))]
     if missing:
         raise SpecError(
             f"{kind} {name!r} lacks {', '.join(missing)}; a {kind} stage needs the methods "

@@ -63,7 +63,7 @@ from gimbal_sim.control import RateControllerSpec, controller_stage, make_contro
 from gimbal_sim.filters import FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
-from gimbal_sim.plugins import StagePlan, plan_of
+from gimbal_sim.plugins import StagePlan, importable_from, plan_of
 from gimbal_sim.profiles import Profile, component_from_mapping
 from gimbal_sim.resources import model_path, shipped_file
 from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
@@ -344,33 +344,34 @@ def scenario_from_mapping(
     description = data.get("description", "")
     if not isinstance(description, str):
         raise SpecError(f"{context} description = {description!r} is not a string")
-    return parse(
-        "scenario",
-        lambda: Scenario(
-            name=name,
-            description=description,
-            duration=data.get("duration", 5.0),
-            control_rate=data.get("control_rate", 1000.0),
-            model=_model_file(plant.get("model"), base_dir, ""),
-            physics_rate=plant.get("physics_rate"),
-            parameters=parameters,
-            sensors=parse("sensors", sensor_stage, data.get("sensors", "ideal")),
-            filter=parse("filter", filter_stage, data.get("filter", "passthrough")),
-            controller=parse("controller", controller_stage, data.get("controller", "pi")),
-            carrier=parse(
-                "carrier",
-                profile_stage,
-                data.get("carrier", []),
-                CARRIER_CHANNELS,
-                "carrier",
-                base_dir,
+    with importable_from(base_dir):
+        return parse(
+            "scenario",
+            lambda: Scenario(
+                name=name,
+                description=description,
+                duration=data.get("duration", 5.0),
+                control_rate=data.get("control_rate", 1000.0),
+                model=_model_file(plant.get("model"), base_dir, ""),
+                physics_rate=plant.get("physics_rate"),
+                parameters=parameters,
+                sensors=parse("sensors", sensor_stage, data.get("sensors", "ideal")),
+                filter=parse("filter", filter_stage, data.get("filter", "passthrough")),
+                controller=parse("controller", controller_stage, data.get("controller", "pi")),
+                carrier=parse(
+                    "carrier",
+                    profile_stage,
+                    data.get("carrier", []),
+                    CARRIER_CHANNELS,
+                    "carrier",
+                    base_dir,
+                ),
+                command=parse(
+                    "command", profile_stage, data.get("command", []), AXES, "command", base_dir
+                ),
+                source=source,
             ),
-            command=parse(
-                "command", profile_stage, data.get("command", []), AXES, "command", base_dir
-            ),
-            source=source,
-        ),
-    )
+        )
 
 
 def shipped_scenarios() -> list[str]:

@@ -46,6 +46,13 @@ Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
 """Position, velocity and acceleration of a profile's channels."""
 
 
+def protocol_methods(protocol: type) -> tuple[str, ...]:
+    """The methods a stage protocol demands (``("reset", "step")`` for :class:`Filter`)."""
+    return tuple(
+        name for name, value in vars(protocol).items() if callable(value) and name[0] != "_"
+    )
+
+
 @runtime_checkable
 class Profile(Protocol):
     """A prescribed motion: the carrier's six channels, or the two axes' rate command.

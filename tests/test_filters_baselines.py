@@ -28,6 +28,7 @@ from gimbal_sim.filters import (
     stack_estimates,
 )
 from gimbal_sim.signals import STANDARD_GRAVITY, Measurement, SensorGeometry
+from gimbal_sim.testing import check_filter
 from gimbal_sim.validation import SpecError
 
 DEG = math.pi / 180.0
@@ -239,7 +240,8 @@ def test_passthrough_gives_axis_rates_and_holds_on_nan():
 
 @pytest.mark.parametrize("name", ALL)
 def test_batch_equals_single_runs(name):
-    """B = 256 with partial resets and a NaN equals 256 runs of B = 1 fed the same."""
+    """B = 256 with partial resets and a NaN equals 256 runs of B = 1 fed the same
+    (the published check, :func:`gimbal_sim.testing.check_filter`)."""
     batch, ticks = 256, 40 if name != "kalman" else 300
     if name == "filterpy":
         batch = 16  # one filterpy object per element: slow, and the same code path
@@ -247,39 +249,15 @@ def test_batch_equals_single_runs(name):
     record = random_record(rng, batch, ticks)
     record.gyro[5, 10, 1] = np.nan
     resets = {15: np.array([3, batch - 1]), 25: np.array([0])}
-    filt = build(name)
-    filt.reset(batch, DT)
-    outputs = []
-    for k in range(ticks):
-        if k in resets:
-            filt.reset(batch, DT, indices=resets[k])
-        outputs.append(filt.step(measurement_at(record, k)))
-    together = stack_estimates(outputs)
-    singles = []
-    for b in range(batch):
-        one = build(name)
-        one.reset(1, DT)
-        row = Measurement(
-            *(getattr(record, f)[b : b + 1] for f in ("time", "gyro", "accel_pairs", "encoder"))
-        )
-        steps = []
-        for k in range(ticks):
-            if k in resets and b in resets[k]:
-                one.reset(1, DT)
-            steps.append(one.step(measurement_at(row, k)))
-        singles.append(stack_estimates(steps))
-    for field in ("rate", "angle", "gyro_drift", "angular_acceleration", "accel_drift"):
-        got = getattr(together, field)
-        if got is None:
-            assert all(getattr(s, field) is None for s in singles)
-            continue
-        expected = np.concatenate([getattr(s, field) for s in singles])
-        # equal up to the summation order of batched matrix products
-        scale = np.nanmax(np.abs(expected))
-        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * scale)
-    np.testing.assert_array_equal(together.rejected, np.concatenate([s.rejected for s in singles]))
+    together = check_filter(lambda: build(name), record=record, resets=resets, dt=DT)
     assert together.rejected[5, 10] and together.rejected.sum() == 1
     if name == "kalman":  # both the scheduled and the frozen gain were used
+        filt = build(name)
+        filt.reset(batch, DT)
+        for k in range(ticks):
+            if k in resets:
+                filt.reset(batch, DT, indices=resets[k])
+            filt.step(measurement_at(record, k))
         assert 25 < filt.schedule.frozen_age <= filt.ages.min()
 
 
