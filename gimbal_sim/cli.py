@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 from gimbal_sim.validation import SpecError
 
-COMMANDS = ("run", "allan", "bench")
+COMMANDS = ("run", "allan", "bench", "schema")
 """Subcommand modules in ``gimbal_sim.commands``; each has ``register(subparsers)``."""
 
 
