@@ -23,7 +23,15 @@ from gimbal_sim.kinematics import stabilizing_joint_rates
 from gimbal_sim.plant import GimbalPlant, SimulationDiverged
 from gimbal_sim.signals import Estimate, Measurement, PlantTruth
 from gimbal_sim.stages import Controller, Filter, Profile, Sensors
-from gimbal_sim.validation import SpecError, require_choice, require_positive
+from gimbal_sim.validation import (
+    SpecError,
+    require_batch,
+    require_choice,
+    require_finite_array,
+    require_positive,
+    require_reset_indices,
+    require_shape,
+)
 
 
 @dataclass(frozen=True)
@@ -133,14 +141,24 @@ class ClosedLoop:
         so that a run starts stabilized instead of with a lurch. Pass zeros to
         start locked to the carrier.
         """
+        # every argument is checked before any stage changes: a refused reset leaves
+        # the loop exactly as it was
         if not isinstance(rng, np.random.Generator):
             raise SpecError(f"rng = {rng!r}; a numpy.random.Generator is required")
+        batch = require_batch(batch)
+        if indices is not None and batch != self._batch:
+            raise SpecError(
+                f"a partial reset keeps the batch; got batch = {batch} for a loop of "
+                f"{self._batch} gimbal(s); reset all first"
+            )
+        selected = require_reset_indices(indices, batch)
+        idx = np.arange(batch) if selected is None else selected
+        for key, value in (("joint_angle", joint_angle), ("joint_rate", joint_rate)):
+            if value is not None:
+                require_finite_array(key, require_shape(key, value, (idx.size, 2)))
         if indices is None:
             self._batch = batch
             self._torque = np.zeros((batch, 2))
-            idx = np.arange(batch)
-        else:
-            idx = np.asarray(indices, dtype=int).reshape(-1)
         carrier_rng, command_rng, sensor_rng = rng.spawn(3)
         self.carrier.reset(batch, carrier_rng, indices)
         if self.command is not None:

@@ -7,7 +7,12 @@ import numpy as np
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
 from gimbal_sim.sensors.spec import SensorSuiteSpec
 from gimbal_sim.signals import Measurement, PlantTruth
-from gimbal_sim.validation import SpecError, require_positive, require_reset_indices
+from gimbal_sim.validation import (
+    SpecError,
+    require_batch,
+    require_positive,
+    require_reset_indices,
+)
 
 PAIR_MEMBERS = 4
 """Accelerometers per gimbal: (azimuth, elevation) × (plus, minus)."""
@@ -61,8 +66,9 @@ class SensorSuite:
 
         The gyro draws from ``rng`` first, then the accelerometers.
         """
+        batch = require_batch(batch)
         if indices is None:
-            self.batch = int(batch)
+            self.batch = batch
             self.gyro.reset(batch, self.physics_rate, rng)
             self.accelerometers.reset(PAIR_MEMBERS * batch, self.physics_rate, rng)
             return
