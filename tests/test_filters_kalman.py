@@ -13,11 +13,13 @@ import scipy.linalg
 from filterpy.kalman import KalmanFilter
 
 from gimbal_sim.filters import (
+    SHARED_SCHEDULES,
     FilterPyAdapter,
     ForwardLinearPredictor,
     FusionKalmanFilter,
     FusionKalmanSpec,
     NonFiniteMeasurementError,
+    ScheduleCache,
     fusion_model,
     riccati_step,
 )
@@ -166,6 +168,28 @@ def test_matches_filterpy_kalman_filter(tolerance, ticks, state_tol):
     if state_tol is not None:
         assert schedule.frozen_age is not None and schedule.frozen_age < ticks - 1000
         assert worst_state <= state_tol
+
+
+def test_schedules_are_shared_through_an_explicit_cache():
+    spec = FusionKalmanSpec(**FAST)
+    own = ScheduleCache(size=1)
+    shared, also_shared, apart = (
+        FusionKalmanFilter(spec),
+        FusionKalmanFilter(spec),
+        FusionKalmanFilter(spec, schedules=own),
+    )
+    for f in (shared, also_shared, apart):
+        f.reset(1, DT)
+    assert shared.schedules is SHARED_SCHEDULES and shared.schedule is also_shared.schedule
+    assert apart.schedule is not shared.schedule
+    np.testing.assert_array_equal(apart.schedule.gain(0), shared.schedule.gain(0))
+    assert own.get(apart.model, spec.gain_tolerance) is apart.schedule
+    FusionKalmanFilter(FusionKalmanSpec(**dict(FAST, gyro_noise=2 * DEG)), schedules=own).reset(
+        1, DT
+    )
+    assert own.get(apart.model, spec.gain_tolerance) is not apart.schedule  # size 1: evicted
+    with pytest.raises(SpecError, match="size = 0"):
+        ScheduleCache(size=0)
 
 
 def test_elevation_model_is_controllable_and_observable():

@@ -1,9 +1,9 @@
 """The filter stage: estimators of the axis rates (and more) from the sensor measurements.
 
-Every filter follows :class:`Filter`: ``reset(batch, dt, geometry, indices=None)``,
-``step(measurement) -> Estimate`` once per tick, and ``run(record)`` for a
-whole record (see :mod:`gimbal_sim.filters.base`). Build one by name or spec
-with :func:`make_filter`:
+Every filter follows :class:`Filter`: ``reset(batch, dt, indices=None)`` and
+``step(measurement) -> Estimate`` once per tick; :func:`run_filter` runs any
+filter over a whole record (see :mod:`gimbal_sim.filters.base`). Build one by
+name or spec with :func:`make_filter`:
 
 ==================  =================================  ==============================
 name                filter                             spec
@@ -24,6 +24,7 @@ from gimbal_sim.filters.base import (
     FilterBase,
     NonFiniteMeasurementError,
     measurement_at,
+    run_filter,
     stack_estimates,
     stack_measurements,
 )
@@ -32,6 +33,7 @@ from gimbal_sim.filters.factory import FILTERS, FilterSpec, filter_name, filter_
 from gimbal_sim.filters.filterpy_adapter import FilterPyAdapter, predict_update
 from gimbal_sim.filters.kalman import (
     MEASUREMENTS,
+    SHARED_SCHEDULES,
     STATES,
     FusionKalmanFilter,
     FusionKalmanSpec,
@@ -39,6 +41,7 @@ from gimbal_sim.filters.kalman import (
     FusionModel,
     GainSchedule,
     NoiseLevels,
+    ScheduleCache,
     fusion_model,
     noise_levels,
     riccati_step,
@@ -52,6 +55,7 @@ __all__ = [
     "FILTERS",
     "MEASUREMENTS",
     "ON_NONFINITE",
+    "SHARED_SCHEDULES",
     "STATES",
     "ComplementaryFilter",
     "ComplementarySpec",
@@ -72,6 +76,7 @@ __all__ = [
     "NonFiniteMeasurementError",
     "PassThrough",
     "PassThroughSpec",
+    "ScheduleCache",
     "filter_name",
     "filter_spec",
     "fusion_model",
@@ -80,6 +85,7 @@ __all__ = [
     "noise_levels",
     "predict_update",
     "riccati_step",
+    "run_filter",
     "stack_estimates",
     "stack_measurements",
     "steady_state_gain",
