@@ -7,6 +7,8 @@ import json
 import pytest
 
 from gimbal_sim.cli import main
+from gimbal_sim.commands.bench import DT, FREEZE_TICKS, bench_kalman_spec
+from gimbal_sim.filters import FusionKalmanFilter
 
 
 def test_bench_writes_results_and_ratios(tmp_path, capsys):
@@ -48,3 +50,11 @@ def test_bench_writes_results_and_ratios(tmp_path, capsys):
 def test_bench_refuses_unknown_filter(tmp_path, capsys):
     assert main(["bench", "--out", str(tmp_path), "--filters", "kalmann"]) == 2
     assert "allowed" in capsys.readouterr().err
+
+
+def test_bench_freeze_ticks_reach_the_frozen_gain():
+    """The bench reaches its "frozen" regime by stepping FREEZE_TICKS ticks; check they suffice."""
+    filt = FusionKalmanFilter(bench_kalman_spec())
+    filt.reset(1, DT)
+    filt.schedule.ensure(FREEZE_TICKS - 1)
+    assert filt.schedule.frozen_age is not None and filt.schedule.frozen_age <= FREEZE_TICKS

@@ -4,28 +4,43 @@ It also times a whole closed-loop tick of the shipped default scenario and
 each of its stages (plant, sensors, filter, controller, carrier motion) at the
 same batch sizes (``--no-loop`` skips them).
 
-Every filter steps through the same pre-generated random measurements (a
-cycle of 64 ticks, so that generating data is not timed). The fusion Kalman
-filter is timed in its transient (every batch element of a different age, as
-in a vector env with autoreset, the gains looked up in the already built
-schedule, as in every episode after the first of a process) and after its
-gain froze; "kalman: z only" is the part of its step
-that reads z from the Measurement (the gyro and
-``pair_angle_and_acceleration``), and "gain schedule" the one-off cost per
-age of building the schedule (paid once per model and process, lazily, as the
-oldest batch element ages). As a reference, ``filterpy.kalman.KalmanFilter``
-on the same model (the same A, C, Q, R, one object per gimbal) is timed doing
-``predict(); update(z)`` with z prepared beforehand; so is the same model split
-into one filterpy object per axis (as the paper writes the filter); and
-:class:`~gimbal_sim.filters.FilterPyAdapter` (the same objects behind the
-Filter protocol) doing whole steps.
+Every stage is timed through its public interface only: filters are built
+by :func:`~gimbal_sim.filters.make_filter` (or their constructors) and driven
+by ``reset`` and ``step``, the closed loop by its ``step`` and each stage's
+own ``step`` or ``evaluate``. Every filter steps through the same
+pre-generated random measurements (a cycle of 64 ticks, so that generating
+data is not timed).
+
+The fusion Kalman filter is timed in its transient (every batch element of a
+different age, as in a vector env with autoreset) and after its gain froze.
+Its gain schedule is built lazily as the oldest element ages and shared by
+the filters of one model (:data:`~gimbal_sim.filters.SHARED_SCHEDULES`): an
+untimed transient block first builds it for the ages the timed blocks reach,
+as in every episode after the first of a process, and the frozen regime is
+reached by stepping :data:`FREEZE_TICKS` ticks untimed. "kalman: z only" is
+the part of its step that reads z from the Measurement
+(:meth:`~gimbal_sim.filters.FusionLayout.measurement_vector`: the gyro and
+``pair_angle_and_acceleration``). "kalman: reset" is a new filter's first
+full reset on a :class:`~gimbal_sim.filters.ScheduleCache` of its own, as for
+a model new to the process (its µs/tick is per reset): deriving and checking
+the model, the DARE and the first 64 ages of the schedule. The rest of the
+schedule is built during the first episode's steps (about 20 µs per age until
+the freeze), which the public interface cannot time apart from the steps.
+
+As a reference, ``filterpy.kalman.KalmanFilter`` on the same model
+(:func:`~gimbal_sim.filters.fusion_model`: the same A, C, Q, R, one object
+per gimbal) is timed doing ``predict(); update(z)`` with z prepared
+beforehand; so is the same model split into one filterpy object per axis (as
+the paper writes the filter); and :class:`~gimbal_sim.filters.FilterPyAdapter`
+(the same objects behind the Filter protocol) doing whole steps.
 
 The Kalman model uses the paper's simulation noise (gyro 1 °/s, α_acc √5 °/s²
 per sample at 1 kHz, d = 5 cm), given explicitly, so the benchmark needs no
 sensor preset. A result is the median of ``--repeat`` timed blocks of
 ``--ticks`` ticks (filterpy: ``--filterpy-gimbal-ticks`` calls per block), on
 whatever else the machine is running: read the ratios, not the digits.
-Writes ``bench.json`` into ``--out`` and prints a table.
+Writes ``bench.json`` (timings in µs, and filterpy's time over the fusion
+filter's) into ``--out`` and prints a table.
 """
 
 from __future__ import annotations
@@ -48,19 +63,25 @@ from gimbal_sim.filters import (
     FilterPyAdapter,
     FusionKalmanFilter,
     FusionKalmanSpec,
-    GainSchedule,
+    FusionLayout,
+    FusionModel,
+    ScheduleCache,
+    fusion_model,
     make_filter,
 )
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
-from gimbal_sim.signals import STANDARD_GRAVITY, Measurement, SensorGeometry
+from gimbal_sim.signals import NOMINAL_GEOMETRY, Measurement
+from gimbal_sim.units import DEG, STANDARD_GRAVITY
 from gimbal_sim.validation import SpecError
 
-DEG = math.pi / 180.0
 DT = 1e-3
 PAIR_DISTANCE = 0.05
+"""The paper's d (m), that of :data:`~gimbal_sim.signals.NOMINAL_GEOMETRY` too."""
 CYCLE = 64
-TARGET_RATIO_BATCH_1 = 3.0
-TARGET_US_PER_GIMBAL_BATCH_256 = 0.5
+FREEZE_TICKS = 20000
+"""Ticks after a full reset by which the bench model's gain has frozen (it does at age 12 288)."""
+RESETS = 10
+"""First resets per timed block."""
 
 
 def bench_kalman_spec() -> FusionKalmanSpec:
@@ -154,7 +175,7 @@ def entry(name: str, batch: int, regime: str, seconds: float, ticks: int) -> dic
     }
 
 
-def stagger(filt, batch: int, geometry, data) -> None:
+def stagger(filt, batch: int, data) -> None:
     """Reset, then restart element b at tick b: afterwards all ages differ (untimed)."""
     filt.reset(batch, DT)
     for b in range(1, batch):
@@ -162,26 +183,25 @@ def stagger(filt, batch: int, geometry, data) -> None:
         filt.reset(batch, DT, indices=np.array([b]))
 
 
-def bench_filter(name: str, batch: int, data, geometry, spec, args) -> list[dict]:
-    """Entries of one filter at one batch size (two for the Kalman filter)."""
-    filt = FusionKalmanFilter(spec) if name == "kalman" else make_filter(name)
+def bench_filter(name: str, batch: int, data, spec, layout: FusionLayout, args) -> list[dict]:
+    """Entries of one filter at one batch size (three for the Kalman filter)."""
+    filt = make_filter(spec if name == "kalman" else name)
     filt.reset(batch, DT)
     out = []
     regime = "steady"
     if name == "kalman":
         # transient: a fresh, staggered start per block (every element of another age,
-        # as in a vector env with autoreset); the gain schedule already built, as for
-        # every episode after the first in a process (its build is timed apart)
+        # as in a vector env with autoreset); the first, untimed block builds the gain
+        # schedule for the ages the others reach, as for every episode after the first
         def transient(ticks: int) -> None:
-            stagger(filt, batch, geometry, data)
+            stagger(filt, batch, data)
             stepper(filt, data)(ticks)
 
-        filt.schedule.ensure(args.ticks + batch)
+        transient(args.ticks)
         seconds = timed(transient, args.ticks, args.repeat)
         out.append(entry(name, batch, "transient", seconds, args.ticks))
         filt.reset(batch, DT)
-        filt.schedule.ensure(10**9)  # to the freeze (the bench model has one), untimed
-        stepper(filt, data)(filt.schedule.frozen_age + 1)
+        stepper(filt, data)(FREEZE_TICKS)
         regime = "frozen"
     stepper(filt, data)(CYCLE)
     seconds = timed(stepper(filt, data), args.ticks, args.repeat)
@@ -190,19 +210,19 @@ def bench_filter(name: str, batch: int, data, geometry, spec, args) -> list[dict
         # the share of a step spent reading z (pair_angle_and_acceleration and the gyro)
         def assemble(ticks: int) -> None:
             for k in range(ticks):
-                filt.layout.measurement_vector(data[k % CYCLE])
+                layout.measurement_vector(data[k % CYCLE])
 
         seconds = timed(assemble, args.ticks, args.repeat)
         out.append(entry("kalman: z only", batch, "part of a step", seconds, args.ticks))
     return out
 
 
-def bench_filterpy(batch: int, data, geometry, spec, args) -> list[dict]:
+def bench_filterpy(
+    batch: int, data, spec, model: FusionModel, layout: FusionLayout, args
+) -> list[dict]:
     """filterpy's KalmanFilter on the same model (z prepared), and the adapter's whole steps."""
-    fusion = FusionKalmanFilter(spec)
-    fusion.reset(batch, DT)
-    zs = [fusion.layout.measurement_vector(m) for m in data]
-    objects = [fusion.model.filterpy_filter() for _ in range(batch)]
+    zs = [layout.measurement_vector(m) for m in data]
+    objects = [model.filterpy_filter() for _ in range(batch)]
     ticks = max(1, args.filterpy_gimbal_ticks // batch)
 
     def run(n: int) -> None:
@@ -215,8 +235,8 @@ def bench_filterpy(batch: int, data, geometry, spec, args) -> list[dict]:
     seconds = timed(run, ticks, args.repeat)
     reference = entry("filterpy KF", batch, "predict+update", seconds, ticks)
     # the same model as the paper writes it, one filter per axis: two objects per gimbal
-    per_axis = [axis_filters(fusion.model) for _ in range(batch)]
-    rows = [[i for i, (a, _) in enumerate(fusion.model.measurements) if a == ax] for ax in (0, 1)]
+    per_axis = [axis_filters(model) for _ in range(batch)]
+    rows = [[i for i, (a, _) in enumerate(model.measurements) if a == ax] for ax in (0, 1)]
 
     def run_per_axis(n: int) -> None:
         for k in range(n):
@@ -234,7 +254,7 @@ def bench_filterpy(batch: int, data, geometry, spec, args) -> list[dict]:
     return [reference, split, entry("FilterPyAdapter", batch, "step", seconds, ticks)]
 
 
-def axis_filters(model) -> list:
+def axis_filters(model: FusionModel) -> list:
     """Two filterpy KalmanFilters, one per axis block of the block-diagonal ``model``."""
     from filterpy.kalman import KalmanFilter
 
@@ -250,31 +270,32 @@ def axis_filters(model) -> list:
     return out
 
 
-def bench_schedule(geometry, spec) -> dict:
-    """Cost per age of building the gain schedule (once per model and process)."""
-    fusion = FusionKalmanFilter(spec)
-    fusion.reset(1, DT)
-    m = fusion.model
-    ages = 4096
+def bench_first_reset(spec, args) -> dict:
+    """A new filter's first full reset on a cache of its own: the up-front cost of a model."""
 
-    def build(n: int) -> None:
-        GainSchedule(m.A, m.C, m.Q, m.R, m.P0, spec.gain_tolerance).ensure(n - 1)
+    def first_resets(n: int) -> None:
+        for _ in range(n):
+            FusionKalmanFilter(spec, schedules=ScheduleCache()).reset(1, DT)
 
-    return entry("gain schedule", 1, "build per age", timed(build, ages, 1), ages)
+    seconds = timed(first_resets, RESETS, args.repeat)
+    return entry("kalman: reset", 1, "new model", seconds, RESETS)
 
 
 def bench_loop(batch: int, args: argparse.Namespace) -> list[dict]:
     """The closed loop of the shipped default scenario: a whole tick, then each stage.
 
-    The Kalman filter's gain schedule is built beforehand for the ages timed,
-    so the tick shows its steady cost (schedule lookups, before the freeze).
+    The filter is first stepped untimed for as many ticks as the timed rows
+    step it, then the loop is reset: a lazily built table (the Kalman gain
+    schedule, kept across full resets) is then ready, so the rows show the
+    steady cost of an episode after the first.
     """
     loop = load_scenario(DEFAULT_SCENARIO).build()
-    loop.reset(batch, np.random.default_rng(args.seed))
     ticks = min(args.ticks, max(20, 20000 // batch))
-    schedule = getattr(loop.filter, "schedule", None)
-    if schedule is not None:
-        schedule.ensure((args.repeat + 1) * ticks + 10)
+    loop.reset(batch, np.random.default_rng(args.seed))
+    warm = loop.step().measurement
+    for _ in range(2 * args.repeat * ticks + 1):  # "loop tick" and "  filter" both step it
+        loop.filter.step(warm)
+    loop.reset(batch, np.random.default_rng(args.seed))
     tick = loop.step()
     still = np.zeros((batch, 2))
     stages = {
@@ -308,17 +329,19 @@ def main(args: argparse.Namespace) -> int:
         if name not in FILTERS:
             raise SpecError(f"--filters: {name!r} is not known; allowed: {', '.join(FILTERS)}")
     rng = np.random.default_rng(args.seed)
-    geometry = SensorGeometry(np.array([PAIR_DISTANCE, PAIR_DISTANCE]))
     spec = bench_kalman_spec()
+    # the model and z layout of FusionKalmanFilter(spec), for the filterpy reference
+    model = fusion_model(spec, DT, NOMINAL_GEOMETRY)
+    layout = FusionLayout(model, NOMINAL_GEOMETRY)
     rows: list[dict] = []
     for batch in args.batch:
         data = measurements(batch, rng)
         for name in args.filters:
-            rows += bench_filter(name, batch, data, geometry, spec, args)
-        rows += bench_filterpy(batch, data, geometry, spec, args)
+            rows += bench_filter(name, batch, data, spec, layout, args)
+        rows += bench_filterpy(batch, data, spec, model, layout, args)
         if args.loop:
             rows += bench_loop(batch, args)
-    rows.append(bench_schedule(geometry, spec))
+    rows.append(bench_first_reset(spec, args))
     summary = {
         "command": "gimbal-sim " + " ".join(sys.argv[1:]),
         "date": _dt.datetime.now().isoformat(timespec="seconds"),
@@ -327,7 +350,10 @@ def main(args: argparse.Namespace) -> int:
         "machine": platform.machine(),
         "processor": platform.processor(),
         "dt_s": DT,
-        "kalman_model": "8 states, 5 measurements; paper simulation noise (bench_kalman_spec)",
+        "kalman_model": (
+            f"{len(model.states)} states, {len(model.measurements)} measurements; "
+            "paper simulation noise (bench_kalman_spec)"
+        ),
         "results": rows,
         "ratios": ratios(rows),
     }
@@ -339,7 +365,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def ratios(rows: list[dict]) -> dict:
-    """filterpy's µs per gimbal-tick over the fusion filter's, per batch and regime; targets."""
+    """filterpy's µs per gimbal-tick over the fusion filter's, per batch and regime."""
     out: dict = {}
     references = (("filterpy KF", "filterpy"), ("filterpy KF ×2", "filterpy_per_axis"))
     for batch in sorted({r["batch"] for r in rows}):
@@ -349,19 +375,6 @@ def ratios(rows: list[dict]) -> dict:
                 if r["filter"] == "kalman" and r["batch"] == batch and ref:
                     ratio = ref[0]["us_per_gimbal_tick"] / r["us_per_gimbal_tick"]
                     out[f"{label}_over_kalman_{r['regime']}_batch_{batch}"] = ratio
-    for regime in ("transient", "frozen"):
-        key = f"filterpy_over_kalman_{regime}_batch_1"
-        if key in out:
-            out[f"target_batch_1_ratio_ge_3_{regime}"] = out[key] >= TARGET_RATIO_BATCH_1
-        big = [
-            r
-            for r in rows
-            if r["filter"] == "kalman" and r["batch"] == 256 and r["regime"] == regime
-        ]
-        if big:
-            out[f"target_batch_256_lt_0.5us_{regime}"] = (
-                big[0]["us_per_gimbal_tick"] < TARGET_US_PER_GIMBAL_BATCH_256
-            )
     return out
 
 
@@ -376,7 +389,5 @@ def table(rows: list[dict], summary_ratios: dict) -> str:
         )
     lines.append("")
     for key, value in summary_ratios.items():
-        lines.append(
-            f"{key:45s} {value:.2f}" if not isinstance(value, bool) else f"{key:45s} {value}"
-        )
+        lines.append(f"{key:45s} {value:.2f}")
     return "\n".join(lines)
