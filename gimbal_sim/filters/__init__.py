@@ -41,6 +41,7 @@ from gimbal_sim.filters.factory import (
 from gimbal_sim.filters.filterpy_adapter import FilterPyAdapter, predict_update
 from gimbal_sim.filters.kalman import (
     MEASUREMENTS,
+    SHARED_SCHEDULES,
     STATES,
     FusionKalmanFilter,
     FusionKalmanSpec,
@@ -48,6 +49,7 @@ from gimbal_sim.filters.kalman import (
     FusionModel,
     GainSchedule,
     NoiseLevels,
+    ScheduleCache,
     fusion_model,
     noise_levels,
     riccati_step,
@@ -61,6 +63,7 @@ __all__ = [
     "FILTERS",
     "MEASUREMENTS",
     "ON_NONFINITE",
+    "SHARED_SCHEDULES",
     "STATES",
     "ComplementaryFilter",
     "ComplementarySpec",
@@ -81,6 +84,7 @@ __all__ = [
     "NonFiniteMeasurementError",
     "PassThrough",
     "PassThroughSpec",
+    "ScheduleCache",
     "filter_name",
     "filter_spec",
     "filter_stage",
