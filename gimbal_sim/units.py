@@ -65,6 +65,8 @@ UNITS: dict[str, Unit] = {
     "m_per_s2": Unit(1.0, "m/s²", "m/s²"),
     "s": Unit(1.0, "s", "s"),
     "hz": Unit(1.0, "Hz", "Hz"),
+    # length
+    "mm": Unit(1e-3, "mm", "m"),
     # time
     "ms": Unit(1e-3, "ms", "s"),
     "h": Unit(HOUR, "h", "s"),

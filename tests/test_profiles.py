@@ -7,15 +7,19 @@ log-log integral of the PSD table done here by numerical quadrature.
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import itertools
 import math
+import pkgutil
 
 import numpy as np
 import pytest
 from scipy import integrate, signal
 from scipy.interpolate import CubicSpline
 
-from gimbal_sim.profiles import SineSpec, make_profile
+from gimbal_sim import profiles, stages
+from gimbal_sim.profiles import COMPONENT_TYPES, COMPONENTS, ComponentSpec, SineSpec, make_profile
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, STANDARD_GRAVITY
 from gimbal_sim.validation import SpecError
 
@@ -487,6 +491,37 @@ def test_partial_reset_changes_only_the_reset_elements():
         profile.reset(5, np.random.default_rng(0), indices=np.array([5]))
     with pytest.raises(SpecError, match="batch = 6"):
         profile.reset(6, np.random.default_rng(0), indices=np.array([0]))
+
+
+def test_partial_reset_of_one_gimbal_gives_the_single_gimbal_realisation():
+    """Per-gimbal random streams: restarting gimbal i of B alone with a generator gives
+    it, bit for bit, the realisation a one-gimbal profile gets from the same generator."""
+    components = [
+        *VIBRATION,
+        {"type": "sine", "channel": "z", "amplitude": 0.1, "frequency_hz": 3},
+    ]
+    t = np.linspace(0.0, 2.0, 50)
+    single = _profile(components, seed=11)
+    assert isinstance(single, stages.Profile)
+    expected = single.evaluate(t[None])
+    batch = 4
+    profile = _profile(components, batch=batch, seed=3)
+    for i in range(batch):
+        profile.reset(batch, np.random.default_rng(11), indices=np.array([i]))
+        for got, want in zip(profile.evaluate(np.tile(t, (batch, 1))), expected, strict=True):
+            np.testing.assert_array_equal(got[i], want[0])
+
+
+def test_every_component_spec_is_registered():
+    """A spec class missing from the registry would be unreachable from a TOML table."""
+    defined = {
+        cls
+        for info in pkgutil.iter_modules(profiles.__path__, "gimbal_sim.profiles.")
+        for cls in vars(importlib.import_module(info.name)).values()
+        if isinstance(cls, type) and issubclass(cls, ComponentSpec) and not inspect.isabstract(cls)
+    }
+    assert defined == set(COMPONENTS)
+    assert COMPONENT_TYPES == {cls.type: cls for cls in COMPONENTS}
 
 
 # ---------------------------------------------------------------------- CSV replay
