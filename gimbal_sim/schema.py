@@ -17,7 +17,7 @@ from typing import Any
 from gimbal_sim.control import CONTROLLER_TYPES, RateControllerSpec
 from gimbal_sim.filters import FILTERS
 from gimbal_sim.plant import GimbalParameters
-from gimbal_sim.profiles import COMPONENT_TYPES
+from gimbal_sim.profiles import CHANNEL_KINDS, COMPONENT_TYPES
 from gimbal_sim.sensors import DATASHEET_KEYS, AccelerometerSpec, GyroSpec, available_presets
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
 
@@ -77,6 +77,8 @@ def spec_properties(cls: type) -> dict[str, Any]:
     """``properties`` of a table that sets the fields of the spec dataclass ``cls``."""
     out = {}
     for f in dataclasses.fields(cls):
+        if not f.init:  # derived (a replay's columns), not a key of the table
+            continue
         prop = json_type(str(f.type))
         doc = f.metadata.get("doc") if f.metadata else None
         out[f.name] = {**prop, **({"description": doc} if doc else {})}
@@ -118,23 +120,34 @@ def _named_stage(kind: str, names: list[str], tables: dict[str, dict[str, Any]])
 
 
 def _components(channels: tuple[str, ...]) -> dict[str, Any]:
-    """One ``[[carrier]]``/``[[command]]`` entry: any shipped component on these channels."""
+    """One ``[[carrier]]``/``[[command]]`` entry: any shipped component on these channels.
+
+    A value key may name its unit (``amplitude_deg``, ``psd_g2_per_hz``): every
+    spelling a component allows on any of these channels' kinds is listed.
+    """
+    kinds = sorted({CHANNEL_KINDS[c] for c in channels})
+    one_or_more = {
+        "anyOf": [
+            {"type": "string", "enum": list(channels)},
+            {"type": "array", "items": {"enum": list(channels)}},
+        ]
+    }
     entries = []
     for name, cls in COMPONENT_TYPES.items():
-        props = {"type": {"const": name}}
-        if any(f.name == "channels" for f in dataclasses.fields(cls)):
-            one_or_more = {
-                "anyOf": [
-                    {"type": "string", "enum": list(channels)},
-                    {"type": "array", "items": {"enum": list(channels)}},
-                ]
-            }
+        props: dict[str, Any] = {"type": {"const": name}}
+        fields = spec_properties(cls)
+        if any(f.name == "channels" and f.init for f in dataclasses.fields(cls)):
             props["channel"] = props["channels"] = one_or_more
-        for key, value in spec_properties(cls).items():
-            if key != "channels":
+        for key, value in fields.items():
+            if key == "channels":
+                continue
+            by_kind = getattr(cls, "unit_keys", {}).get(key)
+            if by_kind is None:
                 props[key] = value
-        # value keys may carry a unit suffix (amplitude_deg, psd_g2_per_hz): left open
-        entries.append({"type": "object", "properties": props, "required": ["type"]})
+                continue
+            for unit in sorted({u for kind in kinds for u in by_kind.get(kind, ())}):
+                props[key + (f"_{unit}" if unit else "")] = value
+        entries.append(_table(props, ("type",)))
     return {"anyOf": entries}
 
 

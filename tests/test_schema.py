@@ -42,6 +42,8 @@ def test_shipped_scenarios_validate(path):
         "[sensors]\npreset = 'nope'\n",
         "[plant]\nmass = 3\n",
         "[[carrier]]\ntype = 'sine'\nchannel = 'heave'\n",
+        "[[carrier]]\ntype = 'sine'\nchannel = 'pitch'\namplitude_dg = 2\n",
+        "[[carrier]]\ntype = 'random_vibration'\nchannel = 'z'\npsd = [1, 2]\n",
     ],
 )
 def test_schema_refuses_what_the_loader_refuses(text):
