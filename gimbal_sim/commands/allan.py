@@ -48,14 +48,15 @@ from gimbal_sim.allan import (
     plot_allan,
 )
 from gimbal_sim.sensors import DATASHEET_OUTPUT_KEYS, load_preset, simulate_static, to_datasheet
-from gimbal_sim.sensors.spec import DEG, HOUR, MILLI_G, STANDARD_GRAVITY
+from gimbal_sim.units import factor, parse_unit
 from gimbal_sim.validation import SpecError, require_positive
 
 UNITS = {
-    "gyro": {"rad/s": 1.0, "deg/s": DEG, "dps": DEG, "deg/h": DEG / HOUR},
-    "accelerometer": {"m/s^2": 1.0, "m/s2": 1.0, "g": STANDARD_GRAVITY, "mg": MILLI_G},
+    "gyro": ("rad_per_s", "deg_per_s", "dps", "deg_per_h"),
+    "accelerometer": ("m_per_s2", "g", "mg"),
 }
-"""Units a log may be in, per sensor kind, and their size in SI."""
+"""Units (names of :data:`gimbal_sim.units.UNITS`) a log may be in, per sensor kind; the
+first is the default. :func:`gimbal_sim.units.parse_unit` also takes the slash spellings."""
 
 AXES = ("x", "y", "z")
 
@@ -83,7 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (with --preset)")
     parser.add_argument("--column", help="column of the log: CSV header name or index, ...")
     units = "; ".join(f"{kind}: {', '.join(table)}" for kind, table in UNITS.items())
-    parser.add_argument("--units", help=f"unit of the log ({units})")
+    parser.add_argument("--units", help=f"unit of the log ({units}; or deg/s, m/s^2, ...)")
     parser.add_argument("--taus", choices=TAU_SPACINGS, default="octave")
     parser.add_argument("--terms", default="QNBKR", help="terms to fit, e.g. NBK")
     parser.add_argument(
@@ -172,12 +173,9 @@ def _load_log(args: argparse.Namespace):
     if args.fs is None:
         raise SpecError("--fs (the log's sample rate, Hz) is required with --input")
     require_positive("--fs", args.fs)
-    table = UNITS[args.sensor]
-    unit = args.units or next(iter(table))
-    if unit not in table:
-        raise SpecError(
-            f"--units {unit!r} is not a {args.sensor} unit; allowed: {', '.join(table)}"
-        )
+    allowed = UNITS[args.sensor]
+    unit = args.units or allowed[0]
+    size = factor(parse_unit(unit, allowed, key=f"--units (a {args.sensor} unit)"))
     path = args.input
     if not path.is_file():
         raise SpecError(f"--input {str(path)!r} does not exist")
@@ -199,7 +197,7 @@ def _load_log(args: argparse.Namespace):
             f"(data rows, 0-based: {shown}); clean or cut the log, nothing is dropped silently"
         )
     source = {"input": str(path), "column": column, "units": unit, "sample_rate_hz": args.fs}
-    return values * table[unit], args.fs, source
+    return values * size, args.fs, source
 
 
 def _npy_column(data: np.ndarray, column: str | None, where: str):

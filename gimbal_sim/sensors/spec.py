@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim.resources import shipped_file
-from gimbal_sim.signals import STANDARD_GRAVITY
+from gimbal_sim.units import DEG, UNITS, factor
 from gimbal_sim.validation import (
     SpecError,
     as_float,
@@ -44,10 +44,6 @@ from gimbal_sim.validation import (
     spec_from_mapping,
 )
 
-DEG = math.pi / 180.0
-HOUR = 3600.0
-MICRO_G = 1e-6 * STANDARD_GRAVITY
-MILLI_G = 1e-3 * STANDARD_GRAVITY
 SQRT2 = math.sqrt(2.0)
 
 ALLAN_TERMS = ("Q", "N", "B", "K", "R")
@@ -276,54 +272,62 @@ class AccelerometerSpec(_InertialSensorSpec):
     _ramp_name = "acceleration_ramp"
 
 
-# Datasheet keys: key -> (SI field, factor to SI). Special keys are handled in
-# _convert_datasheet: sensitivity_* (reciprocal) and white_noise_variance_* (needs a rate).
+# Datasheet keys: key -> (SI field, factor to SI), the factor that of the unit
+# the key ends in (gimbal_sim.units). Special keys are handled in _convert_datasheet:
+# sensitivity_* (reciprocal) and white_noise_variance_* (needs a rate).
 _COMMON_KEYS = {
-    "bias_instability_band_s": ("bias_instability_band", 1.0),
-    "scale_factor_error_percent": ("scale_factor_error", 1e-2),
-    "scale_factor_error_ppm": ("scale_factor_error", 1e-6),
-    "misalignment_deg": ("misalignment", DEG),
-    "bandwidth_hz": ("bandwidth", 1.0),
-    "output_rate_hz": ("output_rate", 1.0),
-    "delay_s": ("delay", 1.0),
-    "delay_ms": ("delay", 1e-3),
+    "bias_instability_band_s": ("bias_instability_band", factor("s")),
+    "scale_factor_error_percent": ("scale_factor_error", factor("percent")),
+    "scale_factor_error_ppm": ("scale_factor_error", factor("ppm")),
+    "misalignment_deg": ("misalignment", factor("deg")),
+    "bandwidth_hz": ("bandwidth", factor("hz")),
+    "output_rate_hz": ("output_rate", factor("hz")),
+    "delay_s": ("delay", factor("s")),
+    "delay_ms": ("delay", factor("ms")),
 }
 
+# A noise density n (one-sided PSD amplitude) is the random walk N = n/√2 (module docstring).
 DATASHEET_KEYS: dict[type, dict[str, tuple[str, float]]] = {
     GyroSpec: {
-        "quantization_deg": ("quantization", DEG),
-        "arw_deg_per_sqrt_h": ("angle_random_walk", DEG / 60.0),
-        "noise_density_dps_per_sqrt_hz": ("angle_random_walk", DEG / SQRT2),
-        "bias_instability_deg_per_h": ("bias_instability", DEG / HOUR),
-        "bias_instability_dps": ("bias_instability", DEG),
-        "rrw_deg_per_h_per_sqrt_h": ("rate_random_walk", DEG / HOUR / 60.0),
-        "rate_ramp_deg_per_h2": ("rate_ramp", DEG / HOUR**2),
-        "bias_dps": ("bias", DEG),
-        "bias_deg_per_h": ("bias", DEG / HOUR),
-        "turn_on_bias_dps": ("turn_on_bias", DEG),
-        "turn_on_bias_deg_per_h": ("turn_on_bias", DEG / HOUR),
-        "g_sensitivity_dps_per_g": ("g_sensitivity", DEG / STANDARD_GRAVITY),
-        "range_dps": ("range", DEG),
-        "lsb_dps": ("lsb", DEG),
+        "quantization_deg": ("quantization", factor("deg")),
+        "arw_deg_per_sqrt_h": ("angle_random_walk", factor("deg_per_sqrt_h")),
+        "noise_density_dps_per_sqrt_hz": (
+            "angle_random_walk",
+            factor("dps_per_sqrt_hz") / SQRT2,
+        ),
+        "bias_instability_deg_per_h": ("bias_instability", factor("deg_per_h")),
+        "bias_instability_dps": ("bias_instability", factor("dps")),
+        "rrw_deg_per_h_per_sqrt_h": ("rate_random_walk", factor("deg_per_h_per_sqrt_h")),
+        "rate_ramp_deg_per_h2": ("rate_ramp", factor("deg_per_h2")),
+        "bias_dps": ("bias", factor("dps")),
+        "bias_deg_per_h": ("bias", factor("deg_per_h")),
+        "turn_on_bias_dps": ("turn_on_bias", factor("dps")),
+        "turn_on_bias_deg_per_h": ("turn_on_bias", factor("deg_per_h")),
+        "g_sensitivity_dps_per_g": ("g_sensitivity", factor("dps_per_g")),
+        "range_dps": ("range", factor("dps")),
+        "lsb_dps": ("lsb", factor("dps")),
         **_COMMON_KEYS,
     },
     AccelerometerSpec: {
-        "quantization_m_per_s": ("quantization", 1.0),
-        "vrw_m_per_s_per_sqrt_h": ("velocity_random_walk", 1.0 / 60.0),
-        "noise_density_ug_per_sqrt_hz": ("velocity_random_walk", MICRO_G / SQRT2),
-        "bias_instability_ug": ("bias_instability", MICRO_G),
-        "bias_instability_m_per_s2": ("bias_instability", 1.0),
+        "quantization_m_per_s": ("quantization", factor("m_per_s")),
+        "vrw_m_per_s_per_sqrt_h": ("velocity_random_walk", factor("m_per_s_per_sqrt_h")),
+        "noise_density_ug_per_sqrt_hz": (
+            "velocity_random_walk",
+            factor("ug_per_sqrt_hz") / SQRT2,
+        ),
+        "bias_instability_ug": ("bias_instability", factor("ug")),
+        "bias_instability_m_per_s2": ("bias_instability", factor("m_per_s2")),
         "acceleration_random_walk_m_per_s_per_h_per_sqrt_h": (
             "acceleration_random_walk",
-            1.0 / HOUR / 60.0,
+            factor("m_per_s_per_h_per_sqrt_h"),
         ),
-        "acceleration_ramp_m_per_s_per_h2": ("acceleration_ramp", 1.0 / HOUR**2),
-        "bias_mg": ("bias", MILLI_G),
-        "bias_m_per_s2": ("bias", 1.0),
-        "turn_on_bias_mg": ("turn_on_bias", MILLI_G),
-        "range_g": ("range", STANDARD_GRAVITY),
-        "lsb_mg": ("lsb", MILLI_G),
-        "lsb_m_per_s2": ("lsb", 1.0),
+        "acceleration_ramp_m_per_s_per_h2": ("acceleration_ramp", factor("m_per_s_per_h2")),
+        "bias_mg": ("bias", factor("mg")),
+        "bias_m_per_s2": ("bias", factor("m_per_s2")),
+        "turn_on_bias_mg": ("turn_on_bias", factor("mg")),
+        "range_g": ("range", factor("g")),
+        "lsb_mg": ("lsb", factor("mg")),
+        "lsb_m_per_s2": ("lsb", factor("m_per_s2")),
         **_COMMON_KEYS,
     },
 }
@@ -331,13 +335,13 @@ DATASHEET_KEYS: dict[type, dict[str, tuple[str, float]]] = {
 
 # Reciprocal keys (an LSB given as a sensitivity) and the unit of the reciprocal.
 _SENSITIVITY_KEYS = {
-    GyroSpec: ("sensitivity_lsb_per_dps", DEG),
-    AccelerometerSpec: ("sensitivity_lsb_per_g", STANDARD_GRAVITY),
+    GyroSpec: ("sensitivity_lsb_per_dps", factor("dps")),
+    AccelerometerSpec: ("sensitivity_lsb_per_g", factor("g")),
 }
 # White noise given as a variance per sample at a stated rate: key -> SI unit of the std.
 _VARIANCE_KEYS = {
-    GyroSpec: ("white_noise_variance_dps2", DEG),
-    AccelerometerSpec: ("white_noise_variance_m2_per_s4", 1.0),
+    GyroSpec: ("white_noise_variance_dps2", factor("dps")),
+    AccelerometerSpec: ("white_noise_variance_m2_per_s4", factor("m_per_s2")),
 }
 _VARIANCE_RATE_KEY = "white_noise_sample_rate_hz"
 
@@ -364,6 +368,20 @@ NOISE_DENSITY_KEY = {
     AccelerometerSpec: "noise_density_ug_per_sqrt_hz",
 }
 """The datasheet key of the noise density (N·√2) of each sensor class."""
+
+
+def key_unit(key: str) -> str:
+    """The unit name (of :data:`gimbal_sim.units.UNITS`) a datasheet key ends in.
+
+    The longest ``_``-separated tail of ``key`` that is a unit name:
+    ``"arw_deg_per_sqrt_h"`` → ``"deg_per_sqrt_h"``.
+    """
+    parts = key.split("_")
+    for start in range(len(parts)):
+        tail = "_".join(parts[start:])
+        if tail in UNITS:
+            return tail
+    raise SpecError(f"key {key!r} ends in no known unit; allowed: {', '.join(sorted(UNITS))}")
 
 
 def _scaled(key: str, value: Any, factor: float) -> Any:

@@ -1,0 +1,241 @@
+"""The weighted five-term fit of an Allan deviation, slope readings and a channel's analysis."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import nnls
+
+from gimbal_sim.allan.deviation import allan_deviation, confidence_interval, mixed_dof
+from gimbal_sim.allan.intervals import (
+    COEFFICIENT_CONFIDENCE,
+    AllanIntervals,
+    _require_confidence,
+    coefficient_intervals,
+)
+from gimbal_sim.allan.model import (
+    TERM_SLOPES,
+    AllanCoefficients,
+    _fitted_points,
+    _term_mask,
+    _term_shapes,
+)
+from gimbal_sim.sensors.noise import FLICKER_FLOOR
+from gimbal_sim.validation import SpecError, require_finite_array
+
+
+def fit_allan(
+    taus: np.ndarray,
+    adev: np.ndarray,
+    *,
+    fs: float | None = None,
+    n_samples: int | None = None,
+    terms: str = "QNBKR",
+    tau_range: tuple[float, float] | None = None,
+    iterations: int = 20,
+) -> AllanCoefficients:
+    """Weighted non-negative least-squares fit of the five-term model to an Allan deviation.
+
+    The unknowns are the squared coefficients, in which σ²(τ) is linear:
+    minimise Σ wᵢ (σ̂ᵢ² − Σⱼ Aᵢⱼ cⱼ)² subject to cⱼ ≥ 0, with Aᵢⱼ the
+    term shapes (3/τ², 1/τ, 2 ln 2/π, τ/3, τ²/2) and weights wᵢ = edfᵢ/(2 σ²ᵢ)²,
+    the inverse variance of σ̂² for a chi-squared estimate with edfᵢ degrees of
+    freedom. σᵢ is the model (not the noisy measurement, which would favour low
+    points), so the fit is iterated: the first pass uses σ̂ᵢ and equal edf;
+    later ones the previous model and its :func:`mixed_dof`.
+
+    Parameters
+    ----------
+    taus, adev : ndarray, shape (k,)
+        As returned by :func:`allan_deviation` (one channel).
+    fs, n_samples : float and int, optional
+        Sample rate and record length; without them every point has the same
+        edf (a relative least-squares fit).
+    terms : str
+        The terms to fit, e.g. ``"NBK"``; the others are held at 0.
+    tau_range : (float, float), optional
+        Only points with tau_min ≤ τ ≤ tau_max are fitted.
+    iterations : int
+        Maximum reweighting passes (stops earlier once the coefficients settle).
+    """
+    taus = np.asarray(taus, dtype=float)
+    adev = np.asarray(adev, dtype=float)
+    if taus.ndim != 1 or adev.shape != taus.shape:
+        raise SpecError(f"taus {taus.shape} and adev {adev.shape} must be 1-D of equal length")
+    require_finite_array("adev", adev)
+    mask = _term_mask(terms)
+    use = _fitted_points(taus, tau_range)
+    if use.sum() < mask.sum():
+        raise SpecError(
+            f"{int(use.sum())} Allan points in tau_range = {tau_range!r} cannot fit "
+            f"{int(mask.sum())} terms ({terms})"
+        )
+    if (fs is None) != (n_samples is None):
+        raise SpecError("give fs and n_samples together (or neither)")
+    t, measured = taus[use], adev[use] ** 2
+    if np.all(measured == 0):
+        return AllanCoefficients()
+    shapes = _term_shapes(t)[:, mask]
+    scale = np.linalg.norm(shapes, axis=0)
+    model = measured
+    edf = np.ones(t.size)
+    squares = np.zeros(mask.sum())
+    for _ in range(iterations):
+        sigma = model * np.sqrt(2.0 / edf)
+        solution, _ = nnls(shapes / scale / sigma[:, None], measured / sigma)
+        new = solution / scale
+        settled = np.allclose(new, squares, rtol=1e-9, atol=0)
+        squares = new
+        full = np.zeros(5)
+        full[mask] = squares
+        coefficients = AllanCoefficients(*np.sqrt(full))
+        model = shapes @ squares
+        if settled or not np.all(model > 0):
+            break
+        if fs is not None:
+            edf = mixed_dof(t, fs, n_samples, coefficients)
+    return coefficients
+
+
+def slope_readings(
+    taus: np.ndarray, adev: np.ndarray, tolerance: float = 0.15
+) -> AllanCoefficients:
+    """The classic readings off the curve, for comparison with :func:`fit_allan`.
+
+    At the point whose local log-log slope is nearest each term's slope (when
+    within ``tolerance``): Q = σ·τ/√3 (−1), N = σ·√τ (−½ line read at τ = 1 s),
+    K = σ·√(3/τ) (+½ line read at τ = 3 s), R = σ·√2/τ (+1); B = min σ / 0.664
+    when the minimum is inside the curve. NaN where no such point exists.
+    These readings are biased where terms overlap; the fit is not.
+    """
+    taus = np.asarray(taus, dtype=float)
+    adev = np.asarray(adev, dtype=float)
+    if taus.size < 3:
+        return AllanCoefficients(*([math.nan] * 5))
+    slope = np.gradient(np.log(adev), np.log(taus))
+    readings = []
+    for target, read in zip(
+        TERM_SLOPES,
+        (
+            lambda s, t: s * t / math.sqrt(3),
+            lambda s, t: s * math.sqrt(t),
+            None,
+            lambda s, t: s * math.sqrt(3 / t),
+            lambda s, t: s * math.sqrt(2) / t,
+        ),
+        strict=True,
+    ):
+        if read is None:
+            low = int(np.argmin(adev))
+            inside = 0 < low < taus.size - 1
+            readings.append(adev[low] / math.sqrt(FLICKER_FLOOR) if inside else math.nan)
+            continue
+        best = int(np.argmin(np.abs(slope - target)))
+        near = abs(slope[best] - target) <= tolerance
+        readings.append(read(adev[best], taus[best]) if near else math.nan)
+    return AllanCoefficients(*readings)
+
+
+@dataclass(frozen=True)
+class AllanAnalysis:
+    """One channel's Allan analysis: the curve, its confidence band and the fit.
+
+    Attributes
+    ----------
+    fs : float
+        Sample rate of the record, Hz.
+    n_samples : int
+    taus, adev : ndarray
+        Allan deviation (SI units of the rate).
+    edf, low, high : ndarray
+        Equivalent degrees of freedom (from the fitted mix of terms) and the
+        ±1σ confidence interval of each point.
+    fit : AllanCoefficients
+        :func:`fit_allan` result.
+    readings : AllanCoefficients
+        :func:`slope_readings` result (over the fitted τ range).
+    tau_range : (float, float)
+        τ range used by the fit.
+    intervals : AllanIntervals
+        :func:`coefficient_intervals` of the fit.
+    """
+
+    fs: float
+    n_samples: int
+    taus: np.ndarray
+    adev: np.ndarray
+    edf: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    fit: AllanCoefficients
+    readings: AllanCoefficients
+    tau_range: tuple[float, float]
+    intervals: AllanIntervals
+
+
+def analyse(
+    samples: np.ndarray,
+    fs: float,
+    *,
+    taus=None,
+    terms: str = "QNBKR",
+    tau_range: tuple[float, float] | None = None,
+    confidence: float = COEFFICIENT_CONFIDENCE,
+) -> list[AllanAnalysis]:
+    """Allan deviation, fit, slope readings, confidence band and coefficient intervals.
+
+    One :class:`AllanAnalysis` per channel of ``samples``; the coefficient
+    intervals are at level ``confidence`` (the band of the points is ±1σ).
+    """
+    _require_confidence(confidence)
+    y = np.asarray(samples, dtype=float)
+    taus_used, adev = allan_deviation(y, fs, taus)
+    adev = adev.reshape(taus_used.size, -1)
+    n = y.shape[0]
+    span = (float(taus_used[0]), float(taus_used[-1]))
+    if tau_range is not None:
+        span = (max(span[0], float(tau_range[0])), min(span[1], float(tau_range[1])))
+    out = []
+    for column in adev.T:
+        fit = fit_allan(taus_used, column, fs=fs, n_samples=n, terms=terms, tau_range=span)
+        edf = mixed_dof(taus_used, fs, n, fit)
+        low, high = confidence_interval(column, edf)
+        inside = (taus_used >= span[0]) & (taus_used <= span[1])
+        readings = slope_readings(taus_used[inside], column[inside])
+        intervals = coefficient_intervals(
+            taus_used,
+            column,
+            fit,
+            fs=fs,
+            n_samples=n,
+            terms=terms,
+            tau_range=span,
+            confidence=confidence,
+        )
+        out.append(
+            AllanAnalysis(fs, n, taus_used, column, edf, low, high, fit, readings, span, intervals)
+        )
+    return out
+
+
+def flicker_band(
+    coefficients: AllanCoefficients, tau_limits: tuple[float, float]
+) -> tuple[float, float]:
+    """The τ band over which to generate the fitted bias instability again.
+
+    From a decade below the crossing of the B floor with the N (or Q) line to a
+    decade above its crossing with the K (or R) line, clipped to ``tau_limits``;
+    the whole of ``tau_limits`` where B dominates nowhere.
+    """
+    q, n, b, k, r = coefficients.as_tuple()
+    lo, hi = tau_limits
+    if b <= 0:
+        return (lo, hi)
+    floor = FLICKER_FLOOR * b**2
+    crossings_low = [n**2 / floor if n > 0 else 0.0, math.sqrt(3 * q**2 / floor) if q else 0.0]
+    crossings_high = [3 * floor / k**2 if k > 0 else math.inf]
+    crossings_high.append(math.sqrt(2 * floor) / r if r > 0 else math.inf)
+    band = (max(lo, max(crossings_low) / 10), min(hi, min(crossings_high) * 10))
+    return band if band[0] < band[1] else (lo, hi)
