@@ -2,11 +2,13 @@
 
 One tick of a sensor (input rate f = the physics rate, output rate f_o = f/D):
 
-1. x = diag(1 + s)·A·u + G·f_sf + b + b₀ + n_N + n_B + n_K + ε_R·R·t, with u the
-   true input (B, 3), A the misalignment, G the g-sensitivity (gyro only), b the
-   constant and b₀ the turn-on bias (drawn at reset), n_N white noise of std
-   N·√f, n_B flicker noise, n_K a random walk with steps K/√f, and a ramp R·t of
-   random sign ε_R per axis;
+1. x = diag(1 + s)·A·u + G·f_sf + b + b₀ + n_N + n_B + n_K + Σ n_GM + Σ s_j + ε_R·R·t,
+   with u the true input (B, 3), A the misalignment, G the g-sensitivity (gyro
+   only), b the constant and b₀ the turn-on bias (drawn at reset), n_N white
+   noise of std N·√f, n_B flicker noise, n_K a random walk with steps K/√f,
+   n_GM the first-order Gauss–Markov terms (exact AR(1) discretization), s_j
+   the sinusoid terms (phase drawn at reset) and a ramp R·t of random sign ε_R
+   per axis;
 2. the part's digital filter: a 2nd-order Butterworth low-pass at
    ``bandwidth`` or, when there is none and D > 1, the mean of the last D ticks
    (the boxcar first stage of a decimator, which keeps the white-noise density);
@@ -28,7 +30,14 @@ import math
 import numpy as np
 from scipy.signal import butter, lfilter, lfilter_zi
 
-from gimbal_sim.sensors.noise import FlickerNoise, NoiseStream, RandomWalk, WhiteNoise
+from gimbal_sim.sensors.noise import (
+    FlickerNoise,
+    GaussMarkov,
+    NoiseStream,
+    RandomWalk,
+    Sinusoid,
+    WhiteNoise,
+)
 from gimbal_sim.sensors.spec import AccelerometerSpec, GyroSpec, _InertialSensorSpec
 from gimbal_sim.validation import SpecError, require_positive, require_reset_indices
 
@@ -105,6 +114,12 @@ class _InertialSensorModel:
                 1.0,
                 f"delay = {spec.delay!r} s must be a whole number of input ticks at {fs!r} Hz",
             )
+        for index, term in enumerate(spec.sinusoids):
+            if term.frequency >= 0.5 * fs:
+                raise SpecError(
+                    f"{name}.sinusoids[{index}].frequency = {term.frequency!r} Hz must be below "
+                    f"the input Nyquist frequency {0.5 * fs!r} Hz"
+                )
         low, _ = spec.bias_instability_band
         if spec.bias_instability > 0 and low < 2.0 / fs:
             raise SpecError(
@@ -146,6 +161,9 @@ class _InertialSensorModel:
             processes.append(FlickerNoise(b, self.spec.bias_instability_band, fs))
         if k > 0:
             processes.append(RandomWalk(k / math.sqrt(fs)))
+        # after the five terms, so a spec without these terms draws what it always drew
+        processes += [GaussMarkov(t.sigma, t.correlation_time, fs) for t in self.spec.gauss_markov]
+        processes += [Sinusoid(t.amplitude, t.frequency, fs) for t in self.spec.sinusoids]
         self._rate_noise = NoiseStream(processes, batch, CHANNELS, rng) if processes else None
         self._angle_noise = NoiseStream([WhiteNoise(q)], batch, CHANNELS, rng) if q > 0 else None
         self._ramp = r

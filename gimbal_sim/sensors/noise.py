@@ -15,6 +15,9 @@ process               sample k                                Allan variance
 :class:`RandomWalk`   ∑_{i≤k} s·w_i                           s²τ/(3T)
 :class:`FlickerNoise` a sum of Gauss–Markov processes         (2 ln 2/π)·B² over
                       spread over the band (see the class)    the band
+:class:`GaussMarkov`  φ·x_{k−1} + σ√(1 − φ²)·w_k,               :func:`gauss_markov_allan_variance`
+                      φ = exp(−T/T_c)
+:class:`Sinusoid`     Ω₀·sin(2πf₀kT + φ), φ drawn at start     :func:`sinusoid_allan_variance`
 ====================  ======================================  ===================
 """
 
@@ -121,6 +124,51 @@ def gauss_markov_avar(taus: np.ndarray, correlation_time: float, fs: float) -> n
     return (4 * _ar1_sum_sq(m, phi) - _ar1_sum_sq(2 * m, phi)) / (2 * m**2)
 
 
+def gauss_markov_allan_variance(
+    taus: np.ndarray, sigma: float, correlation_time: float, fs: float | None = None
+) -> np.ndarray:
+    """Allan variance of a first-order Gauss–Markov rate of std σ and correlation time T.
+
+    Continuous averaging (``fs`` None):
+
+    .. math::
+
+        \\sigma^2(\\tau) = \\sigma^2 \\left(\\frac{T}{\\tau}\\right)^2
+            \\left(\\frac{2\\tau}{T} - 3 + 4e^{-\\tau/T} - e^{-2\\tau/T}\\right);
+
+    with ``fs`` the exact value for the process sampled at ``fs`` and averaged
+    over m = τ·fs samples (:func:`gauss_markov_avar`), which tends to the
+    continuous one for T·fs ≫ 1. Units: σ² in (rate unit)², τ and T in s.
+    """
+    if fs is not None:
+        return sigma**2 * gauss_markov_avar(taus, correlation_time, fs)
+    x = np.asarray(taus, dtype=float) / correlation_time
+    # the bracket loses every digit to cancellation for τ ≪ T: use its series there
+    series = 2 * x**3 / 3 - x**4 / 2 + 7 * x**5 / 30
+    exact = 2 * x - 3 + 4 * np.exp(-x) - np.exp(-2 * x)
+    bracket = np.where(x < 1e-3, series, exact)
+    return sigma**2 * bracket / np.maximum(x, 1e-300) ** 2
+
+
+def sinusoid_allan_variance(
+    taus: np.ndarray, amplitude: float, frequency: float, fs: float | None = None
+) -> np.ndarray:
+    """Allan variance of a sinusoidal rate Ω₀·sin(2πf₀t + φ) of random phase φ.
+
+    Continuous averaging (``fs`` None): Ω₀² sin⁴(πf₀τ)/(πf₀τ)². Sampled at ``fs``
+    and averaged over m = τ·fs samples the mean of m samples carries the
+    factor sin(πf₀m/fs)/(m sin(πf₀/fs)) instead of sin(πf₀τ)/(πf₀τ), so
+    σ²(τ) = Ω₀² sin⁴(πf₀τ)/(m sin(πf₀/fs))², exact for any f₀ below Nyquist.
+    """
+    taus = np.asarray(taus, dtype=float)
+    angle = math.pi * frequency * taus
+    if fs is None:
+        return amplitude**2 * np.sin(angle) ** 4 / angle**2
+    return (
+        amplitude**2 * np.sin(angle) ** 4 / (taus * fs * math.sin(math.pi * frequency / fs)) ** 2
+    )
+
+
 @cache
 def flicker_components(tau_min: float, tau_max: float, fs: float) -> tuple[np.ndarray, ...]:
     """Correlation times (s) and variances (per B²) of the Gauss–Markov flicker model.
@@ -196,6 +244,56 @@ class FlickerNoise:
             finer[:, 1::2] = 0.5 * (knots[:, :-1] + knots[:, 1:])
             knots = finer
             level //= 2
+
+
+class GaussMarkov:
+    """First-order Gauss–Markov noise, std ``sigma`` (per channel) and correlation time T.
+
+    The exact discretization of dx = −x/T dt + √(2σ²/T) dW at sample period
+    Δ = 1/fs: x_k = φ x_{k−1} + σ√(1 − φ²) w_k with φ = exp(−Δ/T), started
+    from the stationary distribution, so every sample has variance σ² and
+    Cov(x_k, x_{k+j}) = σ² φ^|j| for any Δ/T (no Euler error).
+    """
+
+    def __init__(self, sigma, correlation_time: float, fs: float) -> None:
+        self.sigma = np.asarray(sigma, dtype=float)
+        self.phi = math.exp(-1.0 / (float(correlation_time) * float(fs)))
+        self.innovation = self.sigma * math.sqrt(1.0 - self.phi**2)
+
+    def start(self, rows: int, channels: int, rng: np.random.Generator, lead: int = 0) -> State:
+        """A stationary start: the lead samples need no special care."""
+        draws = rng.standard_normal((rows, channels))
+        return {"value": np.broadcast_to(self.sigma, (channels,)) * draws}
+
+    def generate(self, state: State, shape: Shape, rng: np.random.Generator) -> np.ndarray:
+        rows, n, channels = shape
+        steps = self.innovation * _time_major(block_normal(rng, rows, n // BLOCK, BLOCK, channels))
+        zi = self.phi * state["value"][:, None, :]
+        path = lfilter([1.0], [1.0, -self.phi], steps, axis=1, zi=zi)[0]
+        state["value"] = path[:, -1].copy()
+        return path
+
+
+class Sinusoid:
+    """A sinusoid of ``amplitude`` (per channel) and ``frequency`` (Hz) sampled at ``fs``.
+
+    Each row and channel draws its phase uniformly on [0, 2π) at :meth:`start`
+    (so the record is stationary); nothing is drawn afterwards.
+    """
+
+    def __init__(self, amplitude, frequency: float, fs: float) -> None:
+        self.amplitude = np.asarray(amplitude, dtype=float)
+        self.step = 2.0 * math.pi * float(frequency) / float(fs)
+
+    def start(self, rows: int, channels: int, rng: np.random.Generator, lead: int = 0) -> State:
+        return {"phase": 2.0 * math.pi * rng.random((rows, channels))}
+
+    def generate(self, state: State, shape: Shape, rng: np.random.Generator) -> np.ndarray:
+        n = shape[1]
+        phase = state["phase"][:, None, :] + self.step * np.arange(n)[None, :, None]
+        # keep the carried phase small so that long records lose no precision
+        state["phase"] = np.mod(state["phase"] + self.step * n, 2.0 * math.pi)
+        return self.amplitude * np.sin(phase)
 
 
 class NoiseStream:

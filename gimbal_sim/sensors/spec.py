@@ -23,6 +23,7 @@ white rate of per-sample variance σ² at rate f has S₁ = 2σ²/f and σ²(τ)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping
@@ -67,7 +68,7 @@ def _vector_or_scalar(key: str, value: Any, *, nonnegative: bool = False) -> flo
     arr = _float_array(value)
     if arr is None or arr.shape not in ((), (3,)):
         raise SpecError(f"{key} = {value!r} must be a number or a list of 3 numbers (x, y, z)")
-    (require_nonnegative if nonnegative else require_finite)(key, arr)
+    (require_nonnegative if nonnegative else require_finite)(key, value)
     return float(arr) if arr.ndim == 0 else tuple(float(v) for v in arr)
 
 
@@ -99,6 +100,85 @@ def _limit_active(value: float) -> bool:
     return 0.0 < value < math.inf
 
 
+def _per_axis_amplitude(key: str, value: Any) -> float | tuple:
+    """A term's size: ≥ 0, one number for every axis or [x, y, z]."""
+    return _vector_or_scalar(key, value, nonnegative=True)
+
+
+@dataclass(frozen=True)
+class GaussMarkovTerm:
+    """A first-order Gauss–Markov rate noise: autocovariance σ²·exp(−|t|/T).
+
+    Attributes
+    ----------
+    sigma : float or 3 floats
+        Stationary standard deviation σ (rad/s for a gyro, m/s² for an
+        accelerometer), one for every axis or per axis.
+    correlation_time : float
+        T, s (> 0).
+
+    Its Allan variance is σ²(T/τ)²(2τ/T − 3 + 4e^(−τ/T) − e^(−2τ/T)): a bump
+    that peaks near τ ≈ 1.9·T at 0.62·σ (deviation), falling as √(2T/τ)·σ beyond.
+    """
+
+    sigma: float | tuple[float, float, float]
+    correlation_time: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sigma", _per_axis_amplitude("gauss_markov sigma", self.sigma))
+        require_positive("gauss_markov correlation_time", self.correlation_time)
+        object.__setattr__(self, "correlation_time", float(self.correlation_time))
+
+
+@dataclass(frozen=True)
+class SinusoidTerm:
+    """A sinusoidal rate error Ω₀·sin(2πf₀t + φ), φ uniform on [0, 2π) at each reset.
+
+    Attributes
+    ----------
+    amplitude : float or 3 floats
+        Ω₀ (rad/s for a gyro, m/s² for an accelerometer), one for every axis or per axis.
+    frequency : float
+        f₀, Hz (> 0; below the input Nyquist frequency, checked by the model).
+
+    Its Allan variance is Ω₀² sin⁴(πf₀τ)/(πf₀τ)².
+    """
+
+    amplitude: float | tuple[float, float, float]
+    frequency: float
+
+    def __post_init__(self) -> None:
+        amplitude = _per_axis_amplitude("sinusoid amplitude", self.amplitude)
+        object.__setattr__(self, "amplitude", amplitude)
+        require_positive("sinusoid frequency", self.frequency)
+        object.__setattr__(self, "frequency", float(self.frequency))
+
+
+def _term_list(key: str, value: Any, cls: type) -> tuple:
+    """A tuple of ``cls`` terms from terms, mappings of their fields or (size, time) pairs."""
+    if isinstance(value, str | Mapping) or not isinstance(value, list | tuple):
+        raise SpecError(f"{key} = {value!r} must be a list of {cls.__name__} terms")
+    out = []
+    names = [f.name for f in dataclasses.fields(cls)]
+    for index, item in enumerate(value):
+        where = f"{key}[{index}]"
+        try:
+            if isinstance(item, cls):
+                out.append(item)
+            elif isinstance(item, Mapping):
+                out.append(spec_from_mapping(cls, item))
+            elif isinstance(item, list | tuple) and len(item) == 2:
+                out.append(cls(*item))
+            else:
+                raise SpecError(
+                    f"{item!r} must be a {cls.__name__}, a table of {', '.join(names)} "
+                    "or a pair of them"
+                )
+        except SpecError as err:
+            raise SpecError(f"{where}: {err}") from None
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class _InertialSensorSpec:
     """Fields and checks shared by :class:`GyroSpec` and :class:`AccelerometerSpec`."""
@@ -115,6 +195,8 @@ class _InertialSensorSpec:
     bandwidth: float = 0.0
     output_rate: float = 0.0
     delay: float = 0.0
+    gauss_markov: tuple[GaussMarkovTerm, ...] = ()
+    sinusoids: tuple[SinusoidTerm, ...] = ()
 
     _white_name = ""
     _walk_name = ""
@@ -169,6 +251,8 @@ class _InertialSensorSpec:
             set_(self, name, _optional_limit(name, getattr(self, name)))
         if _limit_active(self.range) and _limit_active(self.lsb) and self.lsb >= self.range:
             raise SpecError(f"lsb = {self.lsb!r} must be smaller than range = {self.range!r}")
+        set_(self, "gauss_markov", _term_list("gauss_markov", self.gauss_markov, GaussMarkovTerm))
+        set_(self, "sinusoids", _term_list("sinusoids", self.sinusoids, SinusoidTerm))
 
     @property
     def allan_coefficients(self) -> tuple[float, float, float, float, float]:
@@ -232,6 +316,10 @@ class GyroSpec(_InertialSensorSpec):
         Output data rate (Hz); 0 or inf = the input (physics) rate.
     delay : float
         Fixed output delay (s), a whole number of input ticks.
+    gauss_markov : tuple of GaussMarkovTerm
+        First-order Gauss–Markov rate noises (σ in rad/s, T in s).
+    sinusoids : tuple of SinusoidTerm
+        Sinusoidal rate errors (Ω₀ in rad/s, f₀ in Hz), each of random phase.
     """
 
     angle_random_walk: float = 0.0
@@ -260,7 +348,8 @@ class AccelerometerSpec(_InertialSensorSpec):
     rate: ``quantization`` Q (m/s), ``velocity_random_walk`` N (m/s/√s),
     ``bias_instability`` B (m/s²), ``acceleration_random_walk`` K (m/s²/√s),
     ``acceleration_ramp`` R (m/s³), ``bias`` and ``turn_on_bias`` (m/s²),
-    ``range`` and ``lsb`` (m/s²), and no g-sensitivity.
+    ``range`` and ``lsb`` (m/s²), ``gauss_markov`` σ and ``sinusoids`` Ω₀
+    (m/s²), and no g-sensitivity.
     """
 
     velocity_random_walk: float = 0.0
@@ -345,6 +434,19 @@ _VARIANCE_KEYS = {
 }
 _VARIANCE_RATE_KEY = "white_noise_sample_rate_hz"
 
+# Lists of terms ([[gyro.gauss_markov]] tables): key -> (the term's size field,
+# its time or frequency field and that field's key). The size key is the size field
+# and a unit of TERM_SIZE_UNITS (sigma_deg_per_h, amplitude_dps, ...).
+_TERM_LIST_KEYS = {
+    "gauss_markov": ("sigma", "correlation_time", "correlation_time_s"),
+    "sinusoids": ("amplitude", "frequency", "frequency_hz"),
+}
+TERM_SIZE_UNITS = {
+    GyroSpec: ("deg_per_h", "dps", "rad_per_s"),
+    AccelerometerSpec: ("ug", "mg", "m_per_s2"),
+}
+"""The units a Gauss–Markov σ or a sinusoid amplitude may be given in; the first is written."""
+
 DATASHEET_OUTPUT_KEYS: dict[type, tuple[str, ...]] = {
     GyroSpec: (
         "quantization_deg",
@@ -398,7 +500,7 @@ def _convert_datasheet(cls: type, mapping: Mapping[str, Any], context: str) -> d
     table = DATASHEET_KEYS[cls]
     sens_key, sens_unit = _SENSITIVITY_KEYS[cls]
     var_key, var_unit = _VARIANCE_KEYS[cls]
-    allowed = sorted([*table, sens_key, var_key, _VARIANCE_RATE_KEY])
+    allowed = sorted([*table, sens_key, var_key, _VARIANCE_RATE_KEY, *_TERM_LIST_KEYS])
     out: dict[str, Any] = {}
     origin: dict[str, str] = {}
 
@@ -416,6 +518,8 @@ def _convert_datasheet(cls: type, mapping: Mapping[str, Any], context: str) -> d
             continue
         if key == sens_key:
             put("lsb", sens_unit / _positive(f"{where}{key}", value), key)
+        elif key in _TERM_LIST_KEYS:
+            put(key, _datasheet_terms(cls, key, value, f"{where}{key}"), key)
         elif key in table:
             name, factor = table[key]
             put(name, _scaled(f"{where}{key}", value, factor), key)
@@ -430,6 +534,32 @@ def _convert_datasheet(cls: type, mapping: Mapping[str, Any], context: str) -> d
         require_nonnegative(f"{where}{var_key}", variance)
         rate = _positive(f"{where}{_VARIANCE_RATE_KEY}", mapping[_VARIANCE_RATE_KEY])
         put(cls._white_name, math.sqrt(variance) * var_unit / math.sqrt(rate), var_key)
+    return out
+
+
+def _datasheet_terms(cls: type, key: str, value: Any, where: str) -> list[dict[str, Any]]:
+    """A list of term tables in datasheet units → the SI keyword arguments of each term."""
+    size, time, time_key = _TERM_LIST_KEYS[key]
+    size_keys = {f"{size}_{unit}": unit for unit in TERM_SIZE_UNITS[cls]}
+    allowed = ", ".join([*size_keys, time_key])
+    if not isinstance(value, list):
+        raise SpecError(f"{where} = {value!r} must be a list of tables ({allowed})")
+    out = []
+    for index, entry in enumerate(value):
+        here = f"{where}[{index}]"
+        if not isinstance(entry, Mapping):
+            raise SpecError(f"{here} = {entry!r} must be a table with keys {allowed}")
+        unknown = sorted(set(entry) - {*size_keys, time_key})
+        given = [k for k in size_keys if k in entry]
+        if unknown or len(given) != 1 or time_key not in entry:
+            raise SpecError(
+                f"{here} = {dict(entry)!r}: give exactly one of {', '.join(size_keys)} "
+                f"and {time_key}" + (f" (unknown: {', '.join(unknown)})" if unknown else "")
+            )
+        size_key = f"{here}.{given[0]}"
+        _per_axis_amplitude(size_key, entry[given[0]])
+        scaled = _scaled(size_key, entry[given[0]], factor(size_keys[given[0]]))
+        out.append({size: scaled, time: _positive(f"{here}.{time_key}", entry[time_key])})
     return out
 
 
