@@ -1,0 +1,238 @@
+"""Weighted nonlinear least squares of the extended model on the Allan variance points.
+
+The unknowns are the squared sizes (Q², N², B², K², R², σ²ᵢ, Ω²ⱼ, ≥ 0), the
+Gauss–Markov correlation times Tᵢ, the sinusoid frequencies fⱼ and, when
+asked, the part's bandwidth. The objective is the generalized least-squares
+distance
+
+.. math::
+
+    \\chi^2 = (\\hat\\sigma^2 - \\sigma^2_\\theta)^T \\Sigma^{-1} (\\hat\\sigma^2 - \\sigma^2_\\theta)
+
+with Σ the covariance of the Allan variance points. Σ is the exact five-term
+covariance (:func:`gimbal_sim.allan.allan_covariance`) of the five-term start
+fit, its correlation structure kept and each point's variance rescaled to the
+current model, Σᵢⱼ = Σ⁵ᵢⱼ·(σ²_θ,ᵢ/σ²_5,ᵢ)(σ²_θ,ⱼ/σ²_5,ⱼ): the variance of an
+Allan point scales with the square of its expected value (σ̂² ≈ σ²χ²_ν/ν),
+while the correlation of neighbouring points depends mainly on their τ ratio
+and on the noise type, which the five-term fit already describes. Weights are
+taken from the model, not the data (data weights favour low points), and
+refreshed a few times (iteratively reweighted). Why not GMWM: its wavelet
+variance is the Haar (non-overlapping-scale) Allan variance itself, so it
+would fit the same moments; this fit reuses the exact Allan-point covariance
+the package already has, which GMWM replaces by a bootstrap or asymptotic one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from gimbal_sim.allan.covariance import allan_covariance
+from gimbal_sim.allan.model import AllanCoefficients, _term_shapes
+from gimbal_sim.allan.terms import AllanModel
+
+MODEL_ERROR = 0.10
+"""Relative standard deviation (in variance) of the model error added to every point."""
+
+EVALUATIONS = 60
+"""Most Jacobian evaluations per least-squares pass (the objective is flat near its optimum)."""
+
+REWEIGHTS = 3
+"""Passes of (fit, refresh Σ from the fitted model)."""
+
+BANDWIDTH_LIMITS = (0.02, 0.49)
+"""Fitted bandwidth range, as fractions of the sample rate."""
+
+FREQUENCY_SPAN = 0.1
+"""A sinusoid frequency is fitted within ±this fraction of its spectral seed."""
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """A fit of :class:`AllanModel` to Allan variance points.
+
+    Attributes
+    ----------
+    model : AllanModel
+    chi2 : float
+        The generalized least-squares distance at the optimum.
+    points : int
+        Allan points fitted.
+    parameters : int
+        Free parameters (5 sizes, 2 per GM term and sinusoid, 1 for a bandwidth).
+    names : tuple of str
+        Each parameter's name (``"N2"`` = N², ``"GM1_T"``, ``"S1_f"``, ``"bandwidth"``).
+    values : ndarray
+        Each parameter's value (SI; squared sizes).
+    covariance : ndarray
+        Their covariance, (JᵀΣ⁻¹J)⁻¹ at the optimum (NaN where not identified).
+    """
+
+    model: AllanModel
+    chi2: float
+    points: int
+    parameters: int
+    names: tuple[str, ...]
+    values: np.ndarray
+    covariance: np.ndarray
+
+
+def _unpack(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool], fs: float):
+    """Parameter vector → AllanModel (sizes are x·scale; times, frequencies, bandwidth logs)."""
+    gm, sines, bandwidth = layout
+    values = x * scales
+    five = AllanCoefficients(*np.sqrt(np.maximum(values[:5], 0.0)))
+    at = 5
+    terms = []
+    for _ in range(gm):
+        terms.append((math.sqrt(max(values[at], 0.0)), math.exp(x[at + 1])))
+        at += 2
+    tones = []
+    for _ in range(sines):
+        tones.append((math.sqrt(max(values[at], 0.0)), float(x[at + 1])))
+        at += 2
+    band = math.exp(x[at]) if bandwidth else 0.0
+    return AllanModel(five, tuple(terms), tuple(tones), band, fs)
+
+
+def _values(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool]) -> np.ndarray:
+    """The SI parameter values of ``x`` (squared sizes, T, f, bandwidth)."""
+    gm, sines, bandwidth = layout
+    out = x * scales
+    for i in range(gm):
+        out[6 + 2 * i] = math.exp(x[6 + 2 * i])
+    if bandwidth:
+        out[-1] = math.exp(x[-1])
+    return out
+
+
+def parameter_names(layout: tuple[int, int, bool]) -> tuple[str, ...]:
+    gm, sines, bandwidth = layout
+    names = ["Q2", "N2", "B2", "K2", "R2"]
+    for i in range(gm):
+        names += [f"GM{i + 1}_sigma2", f"GM{i + 1}_T"]
+    for j in range(sines):
+        names += [f"S{j + 1}_amplitude2", f"S{j + 1}_f"]
+    return tuple(names + (["bandwidth"] if bandwidth else []))
+
+
+def fit_model(
+    taus: np.ndarray,
+    adev: np.ndarray,
+    *,
+    fs: float,
+    n_samples: int,
+    start: AllanModel,
+    bandwidth: bool = False,
+    frequency_seeds: Sequence[float] | None = None,
+) -> ModelFit:
+    """Fit :class:`AllanModel` with ``start``'s terms (and a bandwidth if asked) to the points.
+
+    Parameters
+    ----------
+    taus, adev : ndarray, shape (k,)
+        The Allan deviation to fit (one channel), rate unit.
+    fs, n_samples : float and int
+        Sample rate (Hz) and record length.
+    start : AllanModel
+        Starting values; its numbers of GM terms and sinusoids are fitted.
+    bandwidth : bool
+        Also fit the part's low-pass bandwidth (started at ``start.bandwidth``,
+        or 0.3·fs).
+    frequency_seeds : sequence of float, optional
+        The spectral peak each sinusoid's frequency stays near (default: the
+        start's frequencies).
+    """
+    taus = np.asarray(taus, dtype=float)
+    measured = np.asarray(adev, dtype=float) ** 2
+    layout = (len(start.gauss_markov), len(start.sinusoids), bool(bandwidth))
+    seeds = list(frequency_seeds or [f for _, f in start.sinusoids])
+    # each size is scaled by the largest value that keeps its term alone below the curve
+    shapes = _term_shapes(taus)
+    ceiling = float(measured.max())
+    x0, scales, low, high = [], [], [], []
+    for j in range(5):
+        scale = float(np.min(measured / shapes[:, j]))
+        scales.append(scale)
+        x0.append(start.five.as_tuple()[j] ** 2 / scale)
+        low.append(0.0)
+        high.append(np.inf)
+    longest = float(taus[-1])
+    for sigma, time in start.gauss_markov:
+        scales += [ceiling, 1.0]
+        x0 += [sigma**2 / ceiling, math.log(min(max(time, 2.0 / fs), longest))]
+        low += [0.0, math.log(1.0 / fs)]
+        high += [np.inf, math.log(longest)]
+    for (amplitude, frequency), seed in zip(start.sinusoids, seeds, strict=True):
+        scales += [ceiling, 1.0]
+        top = min(seed * (1 + FREQUENCY_SPAN), 0.499 * fs)
+        x0 += [amplitude**2 / ceiling, min(max(frequency, seed * (1 - FREQUENCY_SPAN)), top)]
+        low += [0.0, seed * (1 - FREQUENCY_SPAN)]
+        high += [np.inf, top]
+    if bandwidth:
+        scales.append(1.0)
+        bounds = [math.log(fs * f) for f in BANDWIDTH_LIMITS]
+        guess = start.bandwidth if start.bandwidth > 0 else 0.3 * fs
+        x0.append(min(max(math.log(guess), bounds[0]), bounds[1]))
+        low.append(bounds[0])
+        high.append(bounds[1])
+    scales = np.array(scales)
+    x = np.clip(np.array(x0, dtype=float), low, high)
+    five_start = start.five if any(start.five.as_tuple()) else AllanCoefficients(N=1.0)
+    reference = five_start.term_variances(taus).sum(axis=1)
+    base = allan_covariance(taus, fs, n_samples, five_start)
+    for _ in range(REWEIGHTS):
+        model = _unpack(x, scales, layout, fs).avar(taus)
+        level = model / reference
+        floor = np.diag((MODEL_ERROR * model) ** 2)
+        factor = np.linalg.cholesky(base * np.outer(level, level) + floor)
+
+        def residual(p: np.ndarray, factor: np.ndarray = factor) -> np.ndarray:
+            model = _unpack(p, scales, layout, fs).avar(taus)
+            return np.linalg.solve(factor, measured - model)
+
+        result = least_squares(
+            residual,
+            x,
+            bounds=(low, high),
+            x_scale="jac",
+            method="trf",
+            max_nfev=EVALUATIONS,
+            xtol=1e-6,
+            ftol=1e-6,
+        )
+        x = result.x
+    values = _values(x, scales, layout)
+    covariance = _parameter_covariance(result.jac, x, scales, layout)
+    return ModelFit(
+        _unpack(x, scales, layout, fs),
+        float(2.0 * result.cost),
+        int(taus.size),
+        len(x),
+        parameter_names(layout),
+        values,
+        covariance,
+    )
+
+
+def _parameter_covariance(jac, x, scales, layout) -> np.ndarray:
+    """(JᵀJ)⁻¹ of the whitened residuals, carried from x to the SI values."""
+    # d value / d x: the scale for sizes and frequencies, value itself for log parameters
+    values = _values(x, scales, layout)
+    gm, _, bandwidth = layout
+    chain = scales.copy()
+    for i in range(gm):
+        chain[6 + 2 * i] = values[6 + 2 * i]
+    if bandwidth:
+        chain[-1] = values[-1]
+    information = jac.T @ jac
+    try:
+        inverse = np.linalg.pinv(information)
+    except np.linalg.LinAlgError:
+        return np.full((x.size, x.size), math.nan)
+    return inverse * np.outer(chain, chain)
