@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import nnls
@@ -22,8 +23,11 @@ from gimbal_sim.allan.model import (
     _term_mask,
     _term_shapes,
 )
+from gimbal_sim.allan.nonlinear import ModelFit, fit_model
+from gimbal_sim.allan.select import select_model
+from gimbal_sim.allan.terms import AllanModel
 from gimbal_sim.sensors.noise import FLICKER_FLOOR
-from gimbal_sim.validation import SpecError, require_finite_array
+from gimbal_sim.validation import SpecError, require_finite_array, require_range
 
 
 def fit_allan(
@@ -35,8 +39,26 @@ def fit_allan(
     terms: str = "QNBKR",
     tau_range: tuple[float, float] | None = None,
     iterations: int = 20,
-) -> AllanCoefficients:
-    """Weighted non-negative least-squares fit of the five-term model to an Allan deviation.
+    gauss_markov: int = 0,
+    sinusoids: Sequence[float] = (),
+    bandwidth: bool = False,
+) -> AllanCoefficients | ModelFit:
+    """Fit the five-term model, or the extended one, to an Allan deviation.
+
+    Five terms (``terms`` letters, no extension asked): weighted non-negative
+    least squares, returning :class:`AllanCoefficients` (below). With
+    ``terms="auto"``, or ``gauss_markov`` > 0, ``sinusoids`` or
+    ``bandwidth``: the weighted nonlinear fit of :mod:`gimbal_sim.allan.nonlinear`
+    started from the five-term fit, all five terms free, returning a
+    :class:`~gimbal_sim.allan.nonlinear.ModelFit`. ``"auto"`` selects the
+    number of GM terms, sinusoids (from the candidate frequencies
+    ``sinusoids``, e.g. :func:`~gimbal_sim.allan.select.tone_seeds`) and
+    whether to fit the bandwidth (:func:`~gimbal_sim.allan.select.select_model`);
+    otherwise exactly ``gauss_markov`` GM terms (correlation times started
+    spread over the τ range) and one sinusoid per frequency in ``sinusoids``
+    are fitted. Both need ``fs`` and ``n_samples``.
+
+    The five-term fit:
 
     The unknowns are the squared coefficients, in which σ²(τ) is linear:
     minimise Σ wᵢ (σ̂ᵢ² − Σⱼ Aᵢⱼ cⱼ)² subject to cⱼ ≥ 0, with Aᵢⱼ the
@@ -59,12 +81,18 @@ def fit_allan(
         Only points with tau_min ≤ τ ≤ tau_max are fitted.
     iterations : int
         Maximum reweighting passes (stops earlier once the coefficients settle).
+    gauss_markov, sinusoids, bandwidth
+        The extension (above).
     """
     taus = np.asarray(taus, dtype=float)
     adev = np.asarray(adev, dtype=float)
     if taus.ndim != 1 or adev.shape != taus.shape:
         raise SpecError(f"taus {taus.shape} and adev {adev.shape} must be 1-D of equal length")
     require_finite_array("adev", adev)
+    if terms == "auto" or gauss_markov or len(sinusoids) or bandwidth:
+        return _fit_extended(
+            taus, adev, fs, n_samples, terms, tau_range, gauss_markov, sinusoids, bandwidth
+        )
     mask = _term_mask(terms)
     use = _fitted_points(taus, tau_range)
     if use.sum() < mask.sum():
@@ -97,6 +125,38 @@ def fit_allan(
         if fs is not None:
             edf = mixed_dof(t, fs, n_samples, coefficients)
     return coefficients
+
+
+def _fit_extended(taus, adev, fs, n_samples, terms, tau_range, gauss_markov, sinusoids, bandwidth):
+    """The extended fit of :func:`fit_allan`."""
+    if fs is None or n_samples is None:
+        raise SpecError(f"terms = {terms!r} with extra terms needs fs and n_samples")
+    if terms not in ("auto", "QNBKR"):
+        raise SpecError(
+            f"terms = {terms!r}: with Gauss–Markov terms, sinusoids or a bandwidth all five "
+            "terms are fitted; give terms='QNBKR' or 'auto'"
+        )
+    if int(gauss_markov) != gauss_markov or gauss_markov < 0:
+        raise SpecError(f"gauss_markov = {gauss_markov!r} must be a whole number ≥ 0")
+    for f in sinusoids:
+        require_range("sinusoid frequency", f, 0.0, 0.5 * fs, low_open=True)
+    use = _fitted_points(taus, tau_range)
+    t, a = taus[use], adev[use]
+    five = fit_allan(t, a, fs=fs, n_samples=n_samples)
+    start = AllanModel(five, fs=fs)
+    if terms == "auto":
+        fit, steps = select_model(
+            t, a, fs=fs, n_samples=n_samples, start=start, tones=list(sinusoids)
+        )
+        return replace(fit, selection=tuple(steps))
+    level = math.sqrt(float(np.max(a**2))) * 0.3
+    times = np.geomspace(2.0 / fs, t[-1] / 4, int(gauss_markov) + 2)[1:-1]
+    start = replace(
+        start,
+        gauss_markov=tuple((level, float(time)) for time in times),
+        sinusoids=tuple((level, float(f)) for f in sinusoids),
+    )
+    return fit_model(t, a, fs=fs, n_samples=n_samples, start=start, bandwidth=bandwidth)
 
 
 def slope_readings(

@@ -7,7 +7,7 @@ distance
 
 .. math::
 
-    \\chi^2 = (\\hat\\sigma^2 - \\sigma^2_\\theta)^T \\Sigma^{-1} (\\hat\\sigma^2 - \\sigma^2_\\theta)
+    \\chi^2 = r^T \\Sigma^{-1} r, \\qquad r = \\hat\\sigma^2 - \\sigma^2_\\theta
 
 with Σ the covariance of the Allan variance points. Σ is the exact five-term
 covariance (:func:`gimbal_sim.allan.allan_covariance`) of the five-term start
@@ -17,7 +17,11 @@ Allan point scales with the square of its expected value (σ̂² ≈ σ²χ²_ν
 while the correlation of neighbouring points depends mainly on their τ ratio
 and on the noise type, which the five-term fit already describes. Weights are
 taken from the model, not the data (data weights favour low points), and
-refreshed a few times (iteratively reweighted). Why not GMWM: its wavelet
+refreshed a few times (iteratively reweighted). A model-error floor
+(:data:`MODEL_ERROR`, relative, in variance) is added to every point's
+variance: on a real part the model is an idealization, and without the floor
+the short-τ points (relative errors of 0.2 % on a 10⁶-sample record) would
+let a 1 % shape mismatch there pull the long-τ end by far more than 15 %. Why not GMWM: its wavelet
 variance is the Haar (non-overlapping-scale) Allan variance itself, so it
 would fit the same moments; this fit reuses the exact Allan-point covariance
 the package already has, which GMWM replaces by a bootstrap or asymptotic one.
@@ -31,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import norm
 
 from gimbal_sim.allan.covariance import allan_covariance
 from gimbal_sim.allan.model import AllanCoefficients, _term_shapes
@@ -71,6 +76,8 @@ class ModelFit:
         Each parameter's value (SI; squared sizes).
     covariance : ndarray
         Their covariance, (JᵀΣ⁻¹J)⁻¹ at the optimum (NaN where not identified).
+    selection : tuple
+        The :class:`~gimbal_sim.allan.select.SelectionStep` taken (``terms="auto"``).
     """
 
     model: AllanModel
@@ -80,6 +87,26 @@ class ModelFit:
     names: tuple[str, ...]
     values: np.ndarray
     covariance: np.ndarray
+    selection: tuple = ()
+
+    def intervals(self, confidence: float) -> dict[str, tuple[float, float]]:
+        """Wald interval of each parameter (SI) at level ``confidence``.
+
+        Squared sizes: c ± z·√v clipped at 0 (their square roots are reported
+        by the caller); correlation times, frequencies and the bandwidth were
+        fitted as logarithms (or near-linear), so value·exp(±z·√v/value).
+        """
+        z = float(norm.ppf(0.5 + confidence / 2.0))
+        out = {}
+        for name, value, v in zip(self.names, self.values, np.diag(self.covariance), strict=True):
+            spread = z * math.sqrt(v) if v >= 0 and math.isfinite(v) else math.inf
+            if name.endswith("2"):
+                out[name] = (max(value - spread, 0.0), value + spread)
+            elif value > 0 and math.isfinite(spread):
+                out[name] = (value * math.exp(-spread / value), value * math.exp(spread / value))
+            else:
+                out[name] = (0.0, math.inf)
+        return out
 
 
 def _unpack(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool], fs: float):
@@ -102,7 +129,7 @@ def _unpack(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool], fs
 
 def _values(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool]) -> np.ndarray:
     """The SI parameter values of ``x`` (squared sizes, T, f, bandwidth)."""
-    gm, sines, bandwidth = layout
+    gm, _, bandwidth = layout
     out = x * scales
     for i in range(gm):
         out[6 + 2 * i] = math.exp(x[6 + 2 * i])

@@ -8,9 +8,10 @@ correlation time started at several values over the τ range), the next
 spectral peak as a sinusoid (:func:`tone_seeds`), the bandwidth, and keep
 the one whose χ² drop Δχ² is least likely under "the term is absent"
 (smallest p-value of χ² with its added parameters: 2 for a GM term or a
-sinusoid, 1 for the bandwidth), if that p-value is below ``significance``. Under the Allan-point covariance χ² is the −2 log
-likelihood of the Gaussian approximation of the points, so a term the record
-cannot distinguish from the rest (Δχ² within its own noise) is never added.
+sinusoid, 1 for the bandwidth), if that p-value is below ``significance``.
+Under the Allan-point covariance χ² is the −2 log likelihood of the Gaussian
+approximation of the points, so a term the record cannot distinguish from
+the rest (Δχ² within its own noise) is never added.
 """
 
 from __future__ import annotations
