@@ -90,3 +90,46 @@ def plot_allan(
     if path is not None:
         fig.savefig(path)
     return fig
+
+
+def plot_calibration(calibration, *, title: str = "", path: str | Path | None = None):
+    """The measured deviation with its ±1σ band, both fits and each selected term's curve.
+
+    ``calibration`` is a :class:`~gimbal_sim.allan.calibration.Calibration`;
+    the selected model's total is solid, the plain five-term fit dashed and
+    every term of the selected model dotted, labelled (GM terms with their T,
+    sinusoids with their f₀). Returns the Figure; written to ``path`` if given.
+    """
+    from matplotlib.figure import Figure  # as in plot_allan: no pyplot, no backend
+
+    a = calibration.analysis
+    cls = SENSORS[calibration.sensor]
+    unit, size = units.label(PLOT_UNITS[cls]), units.factor(PLOT_UNITS[cls])
+    fig = Figure(figsize=(7.5, 5.5), dpi=120)
+    ax = fig.subplots()
+    taus = np.geomspace(a.taus[0], a.taus[-1], 300)
+    ax.fill_between(a.taus, a.low / size, a.high / size, color="C0", alpha=0.2, lw=0)
+    ax.loglog(a.taus, a.adev / size, "o", color="C0", ms=3, label="measured (±1σ band)")
+    ax.loglog(taus, a.fit.adev(taus) / size, "--", color="C1", lw=1, label="five-term fit")
+    if calibration.selected is not None:
+        model = calibration.selected.model
+        ax.loglog(taus, model.adev(taus) / size, "-", color="C2", lw=1.5, label="selected fit")
+        parts = np.sqrt(model.term_variances(taus)) / size
+        names = model.term_names()
+        details = [""] * 5 + [f", T = {t:.3g} s" for _, t in model.gauss_markov]
+        details += [f", f₀ = {f:.3g} Hz" for _, f in model.sinusoids]
+        floor = float(np.min(a.low)) / size / 3
+        for j, (name, detail) in enumerate(zip(names, details, strict=True)):
+            if np.max(parts[:, j]) <= floor:
+                continue
+            ax.loglog(taus, parts[:, j], ":", color=f"C{3 + j % 7}", lw=1, label=name + detail)
+    ax.set_ylim(float(np.min(a.low)) / size / 2, float(np.max(a.high)) / size * 2)
+    ax.set_xlabel("averaging time τ (s)")
+    ax.set_ylabel(f"Allan deviation ({unit})")
+    ax.set_title(title or f"{calibration.sensor} Allan deviation")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path)
+    return fig

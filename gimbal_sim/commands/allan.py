@@ -44,9 +44,10 @@ from gimbal_sim.allan import (
     AllanAnalysis,
     AllanIntervals,
     analyse,
-    flicker_band,
     plot_allan,
 )
+from gimbal_sim.allan.calibration import OUTLIER_ACTIONS, calibrate
+from gimbal_sim.allan.plot import plot_calibration
 from gimbal_sim.sensors import DATASHEET_OUTPUT_KEYS, load_preset, simulate_static, to_datasheet
 from gimbal_sim.units import factor, parse_unit
 from gimbal_sim.validation import SpecError, require_positive
@@ -86,7 +87,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     units = "; ".join(f"{kind}: {', '.join(table)}" for kind, table in UNITS.items())
     parser.add_argument("--units", help=f"unit of the log ({units}; or deg/s, m/s^2, ...)")
     parser.add_argument("--taus", choices=TAU_SPACINGS, default="octave")
-    parser.add_argument("--terms", default="QNBKR", help="terms to fit, e.g. NBK")
+    parser.add_argument(
+        "--terms",
+        help="terms to fit: 'auto' (the five plus the Gauss–Markov terms, sinusoids and "
+        "bandwidth the record supports; default with --input), 'five' (QNBKR, default with "
+        "--preset) or letters, e.g. NBK",
+    )
+    parser.add_argument(
+        "--outliers",
+        choices=OUTLIER_ACTIONS,
+        default="keep",
+        help="with --input: samples beyond 10 robust scales are always reported; 'remove' "
+        "replaces them by interpolation before the analysis (default %(default)s)",
+    )
     parser.add_argument(
         "--fit-tau-min",
         type=float,
@@ -112,19 +125,14 @@ def run(args: argparse.Namespace) -> int:
         samples, fs, source, injected, tau_min = _simulate(args)
         names = AXES
     else:
-        samples, fs, source = _load_log(args)
-        injected, tau_min = None, None
-        names = (source["column"],)
-    tau_min = args.fit_tau_min if args.fit_tau_min is not None else tau_min
-    tau_range = None
-    if tau_min is not None or args.fit_tau_max is not None:
-        tau_range = (tau_min or 0.0, args.fit_tau_max or math.inf)
+        return _calibrate(args)
+    terms = "QNBKR" if args.terms in (None, "five") else args.terms
     analyses = analyse(
         samples,
         fs,
         taus=args.taus,
-        terms=args.terms,
-        tau_range=tau_range,
+        terms=terms,
+        tau_range=_tau_range(args, tau_min),
         confidence=args.confidence,
     )
     by_name = dict(zip(names, analyses, strict=True))
@@ -135,11 +143,68 @@ def run(args: argparse.Namespace) -> int:
     title = f"{args.sensor} Allan deviation: {source.get('preset') or source['input']}"
     plot_allan(by_name, sensor=args.sensor, title=title, path=args.out / "allan.png")
     written = [args.out / "allan.json", args.out / "allan.png"]
-    if args.input is not None:
-        preset = args.out / "sensor.toml"
-        preset.write_text(_preset_toml(args.sensor, source, analyses[0]))
-        written.append(preset)
     print(_table(args.sensor, source, injected, by_name))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _tau_range(args: argparse.Namespace, tau_min: float | None):
+    tau_min = args.fit_tau_min if args.fit_tau_min is not None else tau_min
+    if tau_min is None and args.fit_tau_max is None:
+        return None
+    return (tau_min or 0.0, args.fit_tau_max or math.inf)
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    """A log: outliers, the five-term and the selected fit, allan.json/png and sensor.toml."""
+    samples, fs, source = _load_log(args)
+    terms = args.terms or "auto"
+    calibration = calibrate(
+        samples,
+        fs,
+        sensor=args.sensor,
+        terms=terms,
+        taus=args.taus,
+        tau_range=_tau_range(args, None),
+        confidence=args.confidence,
+        outliers=args.outliers,
+    )
+    by_name = {source["column"]: calibration.analysis}
+    args.out.mkdir(parents=True, exist_ok=True)
+    report = _report(args.sensor, source, None, by_name)
+    report["outliers"] = {
+        "action": args.outliers,
+        **calibration.outliers.report(fs),
+    }
+    report["checked_tau_max_s"] = float(calibration.analysis.taus[calibration.checked][-1])
+    report["model_over_measured"] = {"five": calibration.worst("five")}
+    if calibration.selected is not None:
+        fit = calibration.selected
+        report["model_over_measured"]["selected"] = calibration.worst("selected")
+        report["selected"] = {
+            "terms": fit.model.term_names(),
+            "bandwidth_fitted": fit.model.bandwidth > 0,
+            "chi2": fit.chi2,
+            "points": fit.points,
+            "parameters": fit.parameters,
+            "selection": [step.as_dict() for step in fit.selection],
+            **calibration.model_datasheet(),
+        }
+    text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
+    (args.out / "allan.json").write_text(text + "\n")
+    title = f"{args.sensor} Allan deviation: {source['input']} [{source['column']}]"
+    plot_calibration(calibration, title=title, path=args.out / "allan.png")
+    (args.out / "sensor.toml").write_text(calibration.preset_toml(source))
+    print(_table(args.sensor, source, None, by_name))
+    for which, worst in report["model_over_measured"].items():
+        print(
+            f"{which} fit: model/measured {worst['lowest']:.3f} to {worst['highest']:.3f} "
+            f"at octave τ ≤ {report['checked_tau_max_s']:.4g} s"
+        )
+    if calibration.selected is not None:
+        print("selected terms: " + ", ".join(report["selected"]["terms"]))
+    print(f"outliers: {calibration.outliers.indices.size} ({args.outliers})")
+    written = [args.out / name for name in ("allan.json", "allan.png", "sensor.toml")]
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
@@ -339,29 +404,3 @@ def _json_safe(value):
 def _ratio(recovered: float, injected: float) -> float | None:
     """recovered/injected, or None where nothing was injected."""
     return recovered / injected if injected else None
-
-
-def _preset_toml(sensor: str, source: dict, analysis: AllanAnalysis) -> str:
-    values = analysis.fit.datasheet(sensor)
-    cls = SENSORS[sensor]
-    lines = [
-        f"# Sensor preset calibrated by gimbal-sim allan from {source['input']}",
-        f"# (column {source['column']!r}, {source['units']}, {source['sample_rate_hz']} Hz, "
-        f"{analysis.n_samples} samples; fit over τ = {analysis.tau_range[0]:.4g} to "
-        f"{analysis.tau_range[1]:.4g} s).",
-        "# Only the five Allan terms are known from a static log; add the others by hand.",
-        f'description = "calibrated from {Path(source["input"]).name}, column {source["column"]}"',
-        "",
-        f"[{sensor}]",
-    ]
-    intervals = analysis.intervals
-    lows, highs = intervals.low.datasheet(sensor), intervals.high.datasheet(sensor)
-    level = f"{100 * intervals.confidence:.4g} %"
-    for key, kind in zip(DATASHEET_OUTPUT_KEYS[cls], intervals.kinds, strict=True):
-        text = _interval_text(kind, lows[key], highs[key])
-        lines.append(f"{key} = {values[key]:.6g}  # {level}: {text}")
-    if analysis.fit.B > 0:
-        low, high = flicker_band(analysis.fit, (2.0 / analysis.fs, float(analysis.taus[-1])))
-        lines.append(f"bias_instability_band_s = [{low:.6g}, {high:.6g}]")
-    lines.append(f"output_rate_hz = {source['sample_rate_hz']:.6g}")
-    return "\n".join(lines) + "\n"
