@@ -14,6 +14,8 @@ realisation unchanged.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +34,25 @@ from gimbal_sim.validation import (
     require_reset_indices,
     require_shape,
 )
+
+
+def _streams(
+    rng: np.random.Generator | Sequence[np.random.Generator], count: int
+) -> list[np.random.Generator] | None:
+    """None for one Generator; the per-gimbal Generators, checked, otherwise."""
+    if isinstance(rng, np.random.Generator):
+        return None
+    if isinstance(rng, str | bytes) or not isinstance(rng, Sequence):
+        raise SpecError(
+            f"rng = {rng!r}; a numpy.random.Generator, or one per reset gimbal, is required"
+        )
+    streams = list(rng)
+    if len(streams) != count or not all(isinstance(g, np.random.Generator) for g in streams):
+        raise SpecError(
+            f"rng holds {len(streams)} item(s); one numpy.random.Generator per reset gimbal "
+            f"({count}) is required"
+        )
+    return streams
 
 
 @dataclass(frozen=True)
@@ -57,16 +78,34 @@ class LoopSpec:
         Control ticks per second (Hz); must divide the physics rate.
     on_divergence : {"raise", "flag"}
         ``"raise"`` stops with :class:`~gimbal_sim.plant.SimulationDiverged`
-        naming the gimbal; ``"flag"`` leaves it to the caller, who reads
+        naming the gimbal; ``"flag"`` freezes that gimbal (see
+        :meth:`ClosedLoop.step`) and leaves it to the caller, who reads
         :attr:`ClosedLoop.diverged` (the environment terminates that episode).
+    on_rejected : {"warn", "raise", "ignore"}
+        What :meth:`ClosedLoop.run` does when the filter rejects measurements
+        (non-finite samples it only predicted over): ``"warn"`` (a
+        :class:`RejectedMeasurementsWarning` at the end of the run, with the
+        count per gimbal), ``"raise"`` (:class:`RejectedMeasurementsError` at
+        the first), or ``"ignore"``. Every rejection is recorded either way
+        (``Record.arrays["rejected"]``) and counted in the metrics.
     """
 
     control_rate: float = 1000.0
     on_divergence: str = "raise"
+    on_rejected: str = "warn"
 
     def __post_init__(self) -> None:
         require_positive("control_rate", self.control_rate)
         require_choice("on_divergence", self.on_divergence, ("raise", "flag"))
+        require_choice("on_rejected", self.on_rejected, ("warn", "raise", "ignore"))
+
+
+class RejectedMeasurementsWarning(RuntimeWarning):
+    """The filter rejected (predicted over) non-finite measurements during a run."""
+
+
+class RejectedMeasurementsError(RuntimeError):
+    """The filter rejected a measurement and the loop's policy is ``on_rejected="raise"``."""
 
 
 class ClosedLoop:
@@ -126,7 +165,7 @@ class ClosedLoop:
     def reset(
         self,
         batch: int,
-        rng: np.random.Generator,
+        rng: np.random.Generator | Sequence[np.random.Generator],
         indices: np.ndarray | None = None,
         joint_angle: np.ndarray | None = None,
         joint_rate: np.ndarray | None = None,
@@ -140,11 +179,15 @@ class ClosedLoop:
         cancel the carrier's rotation (:func:`~gimbal_sim.kinematics.stabilizing_joint_rates`),
         so that a run starts stabilized instead of with a lurch. Pass zeros to
         start locked to the carrier.
+
+        ``rng`` is one Generator, split into one stream per random stage
+        (``Generator.spawn``), or one Generator per reset gimbal: then gimbal i
+        draws only from its own, so it runs exactly as a batch-1 loop reset
+        with that Generator would, whatever the batch (what a vector
+        environment needs to equal one environment per gimbal).
         """
         # every argument is checked before any stage changes: a refused reset leaves
         # the loop exactly as it was
-        if not isinstance(rng, np.random.Generator):
-            raise SpecError(f"rng = {rng!r}; a numpy.random.Generator is required")
         batch = require_batch(batch)
         if indices is not None and batch != self._batch:
             raise SpecError(
@@ -156,13 +199,26 @@ class ClosedLoop:
         for key, value in (("joint_angle", joint_angle), ("joint_rate", joint_rate)):
             if value is not None:
                 require_finite_array(key, require_shape(key, value, (idx.size, 2)))
+        streams = _streams(rng, idx.size)
         if indices is None:
             self._batch = batch
             self._torque = np.zeros((batch, 2))
-        carrier_rng, command_rng, sensor_rng = rng.spawn(3)
-        self.carrier.reset(batch, carrier_rng, indices)
-        if self.command is not None:
-            self.command.reset(batch, command_rng, indices)
+        # the three random stages, each with its own stream (a missing command's unused)
+        random_stages = (self.carrier, self.command, self.sensors)
+        if streams is None:
+            for stage, stream in zip(random_stages, rng.spawn(3), strict=True):
+                if stage is not None:
+                    stage.reset(batch, stream, indices)
+        else:
+            if indices is None:
+                # shape the stages for the batch; every gimbal then redraws from its own
+                for stage in random_stages:
+                    if stage is not None:
+                        stage.reset(batch, np.random.default_rng(0))
+            for i, gimbal_rng in zip(idx, streams, strict=True):
+                for stage, stream in zip(random_stages, gimbal_rng.spawn(3), strict=True):
+                    if stage is not None:
+                        stage.reset(batch, stream, np.array([i]))
         position, velocity, _ = self.carrier.evaluate(np.zeros(batch))
         angle = np.zeros((idx.size, 2)) if joint_angle is None else joint_angle
         if joint_rate is None:
@@ -175,12 +231,13 @@ class ClosedLoop:
             joint_angle=angle,
             joint_rate=joint_rate,
         )
-        self.sensors.reset(batch, sensor_rng, indices)
         self.filter.reset(batch, self.dt, indices)
         self.controller.reset(batch, self.dt, indices)
         self._torque[idx] = 0.0
 
-    def step(self, torque: np.ndarray | None = None) -> Tick:
+    def step(
+        self, torque: np.ndarray | None = None, rate_offset: np.ndarray | None = None
+    ) -> Tick:
         """Advance one control tick.
 
         Parameters
@@ -189,19 +246,21 @@ class ClosedLoop:
             Torque commands (N·m) to apply during this tick in place of the
             controller's (torque mode, for an agent). The controller still
             runs, so its output is in the returned tick.
+        rate_offset : ndarray, shape (B, 2), optional
+            Rate (rad/s) added to the command profile's this tick, before the
+            controller sees it (an outer loop's or an agent's correction).
+
+        With ``on_divergence="flag"`` a diverged gimbal is frozen: its truth,
+        measurement and estimate are NaN from then on, its controller gets
+        zeros and its torque is zero, and the others run on unaffected.
         """
-        if torque is not None:
-            applied = np.asarray(torque, dtype=float)
-            if applied.shape != (self._batch, 2):
-                raise SpecError(f"torque has shape {applied.shape}; expected ({self._batch}, 2)")
-            if not np.isfinite(applied).all():
-                raise SpecError(f"torque = {applied.tolist()} is not finite")
-        else:
-            applied = self._torque
+        applied = self._torque if torque is None else self._checked("torque", torque)
+        offset = None if rate_offset is None else self._checked("rate_offset", rate_offset)
         for _ in range(self.substeps):
             truth = self.plant.step(applied, self.carrier.evaluate(self.plant.time))
-            if self.spec.on_divergence == "raise" and self.plant.diverged.any():
-                which = np.flatnonzero(self.plant.diverged).tolist()
+            diverged = self.plant.diverged
+            if self.spec.on_divergence == "raise" and diverged.any():
+                which = np.flatnonzero(diverged).tolist()
                 raise SimulationDiverged(
                     f"gimbal(s) {which} diverged at t = {truth.time[which]} s; the model or "
                     "the commands are unstable at this time step"
@@ -213,8 +272,48 @@ class ClosedLoop:
             if self.command is None
             else self.command.evaluate(truth.time)[0]
         )
-        self._torque = self.controller.step(command, estimate, measurement)
+        if offset is not None:
+            command = command + offset
+        if diverged.any():
+            self._torque = self._frozen_controller_step(diverged, command, estimate, measurement)
+        else:
+            self._torque = self.controller.step(command, estimate, measurement)
         return Tick(truth, measurement, estimate, command, self._torque)
+
+    def _checked(self, key: str, value: np.ndarray) -> np.ndarray:
+        try:
+            arr = None if isinstance(value, str) else np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.shape != (self._batch, 2):
+            raise SpecError(
+                f"{key} = {value!r}; an array of shape ({self._batch}, 2) (N·m or rad/s per "
+                "gimbal and axis) is required"
+            )
+        if not np.isfinite(arr).all():
+            raise SpecError(f"{key} = {arr.tolist()} is not finite")
+        return arr
+
+    def _frozen_controller_step(
+        self,
+        diverged: np.ndarray,
+        command: np.ndarray,
+        estimate: Estimate,
+        measurement: Measurement,
+    ) -> np.ndarray:
+        """The controller's step with the diverged gimbals' inputs zeroed and outputs zero."""
+        keep = ~diverged[:, None]
+        torque = self.controller.step(
+            np.where(keep, command, 0.0),
+            Estimate(rate=np.where(keep, estimate.rate, 0.0)),
+            Measurement(
+                time=measurement.time,
+                gyro=np.where(keep, measurement.gyro, 0.0),
+                accel_pairs=np.where(keep[:, :, None], measurement.accel_pairs, 0.0),
+                encoder=np.where(keep, measurement.encoder, 0.0),
+            ),
+        )
+        return np.where(keep, torque, 0.0)
 
     def run(
         self,
@@ -228,8 +327,12 @@ class ClosedLoop:
         ``progress`` shows a tqdm bar on stderr (only when stderr is a terminal).
         """
         require_positive("duration", duration)
-        self.reset(batch, rng)
         ticks = round(duration / self.dt)
+        if ticks < 1:
+            raise SpecError(
+                f"duration = {duration!r} s is shorter than one control tick ({self.dt:g} s)"
+            )
+        self.reset(batch, rng)
         record = Record(ticks)
         with tqdm(
             total=ticks,
@@ -240,8 +343,25 @@ class ClosedLoop:
             leave=False,
         ) as bar:
             for k in range(ticks):
-                record.store(k, self.step())
+                tick = self.step()
+                record.store(k, tick)
+                if self.spec.on_rejected == "raise" and tick.estimate.rejected is not None:
+                    if tick.estimate.rejected.any():
+                        which = np.flatnonzero(tick.estimate.rejected).tolist()
+                        raise RejectedMeasurementsError(
+                            f"the filter rejected a non-finite measurement of gimbal(s) {which} "
+                            f"at t = {tick.truth.time[which]} s (on_rejected = 'raise')"
+                        )
                 bar.update()
+        counts = record.arrays["rejected"].sum(axis=1)
+        if self.spec.on_rejected == "warn" and counts.any():
+            warnings.warn(
+                f"the filter rejected {int(counts.sum())} non-finite measurement(s) of "
+                f"{ticks} tick(s) (per gimbal: {counts.tolist()}); its estimate only "
+                "predicted over them",
+                RejectedMeasurementsWarning,
+                stacklevel=2,
+            )
         return record
 
 
@@ -255,6 +375,11 @@ _RECORDED = {
     "accel_pairs": lambda t: t.measurement.accel_pairs,
     "encoder": lambda t: t.measurement.encoder,
     "estimated_rate": lambda t: t.estimate.rate,
+    "rejected": lambda t: (
+        np.zeros(t.estimate.rate.shape[0], dtype=bool)
+        if t.estimate.rejected is None
+        else t.estimate.rejected
+    ),
     "joint_angle": lambda t: t.truth.joint_angle,
     "los_angles": lambda t: t.truth.los_angles,
     "payload_rotation": lambda t: t.truth.payload_rotation,
@@ -269,7 +394,8 @@ class Record:
     ``arrays`` holds ``time`` (s), ``command`` (rad/s), ``torque_command`` and
     ``motor_torque`` (N·m), ``true_rate`` and ``measured_rate`` (IMU frame,
     rad/s), ``accel_pairs`` (m/s², [axis, member]) and ``encoder`` (rad) as
-    measured, ``estimated_rate`` (per axis, rad/s), ``joint_angle`` and
+    measured, ``estimated_rate`` (per axis, rad/s), ``rejected`` (bool: the
+    filter refused that tick's measurement and only predicted), ``joint_angle`` and
     ``los_angles`` (rad), ``payload_rotation``, ``carrier_position`` and
     ``carrier_velocity`` (m, rad and rates). :attr:`measurement` gives the
     measured part as a record a filter can replay
@@ -283,9 +409,11 @@ class Record:
     def store(self, k: int, tick: Tick) -> None:
         """Keep tick number ``k``; the arrays are allocated at the first tick."""
         for name, get in _RECORDED.items():
-            value = get(tick)
+            value = np.asarray(get(tick))
             if name not in self.arrays:
-                self.arrays[name] = np.empty((value.shape[0], self.ticks, *value.shape[1:]))
+                self.arrays[name] = np.empty(
+                    (value.shape[0], self.ticks, *value.shape[1:]), dtype=value.dtype
+                )
             self.arrays[name][:, k] = value
 
     @property

@@ -12,6 +12,9 @@ r the rate command:
                            projected on the payload axis â, i.e. the rate the
                            line of sight would have if it were rigidly fixed
                            to the carrier
+``rejected_measurements``  how many ticks' measurements the filter refused
+                           (non-finite) and only predicted over, over the
+                           whole run and batch, and their fraction
 ``isolation_db``           20·log10(los_rate_rms / carrier_rate_rms); more
                            negative is better. Absent (null) for an axis the
                            carrier hardly turns about: carrier_rate_rms below
@@ -98,4 +101,8 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         "angle_error_variance_deg2": per_axis(angle_var, deg**2),
         "carrier_rate_rms_deg_per_s": per_axis(carrier_rms, deg),
         "isolation_db": per_axis(isolation, drop=still),
+        "rejected_measurements": {
+            "count": int(record.arrays["rejected"].sum()),
+            "fraction": float(record.arrays["rejected"].mean()),
+        },
     }

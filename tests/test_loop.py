@@ -9,9 +9,16 @@ import scipy.signal
 from gimbal_sim.control import RateControllerSpec, make_controller
 from gimbal_sim.filters import make_filter
 from gimbal_sim.filters.passthrough import PassThrough
-from gimbal_sim.loop import ClosedLoop, LoopSpec
+from gimbal_sim.loop import (
+    ClosedLoop,
+    LoopSpec,
+    RejectedMeasurementsError,
+    RejectedMeasurementsWarning,
+)
+from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.plant import GimbalParameters, GimbalPlant, SimulationDiverged
 from gimbal_sim.profiles import make_profile
+from gimbal_sim.scenario import load_scenario
 from gimbal_sim.sensors import SensorSuite, load_preset
 from gimbal_sim.signals import CARRIER_CHANNELS
 from gimbal_sim.validation import SpecError
@@ -151,3 +158,76 @@ def test_every_filter_runs_in_the_closed_loop(name):
     assert np.all(np.abs(tick.torque_command) <= 1.0)  # the controller's output limit
     has_drift = tick.estimate.gyro_drift is not None
     assert has_drift == (name == "kalman")  # only the fusion filter estimates the drift
+
+
+def test_flagged_divergence_freezes_one_gimbal_and_the_others_run_on():
+    """A gimbal started at an absurd rate diverges; with on_divergence="flag" the other
+    gimbals of the batch run exactly as they do when nothing diverges."""
+    start = np.zeros((3, 2))
+    wild = start.copy()
+    wild[1] = 1e9  # rad/s: MuJoCo flags an unstable acceleration at once
+    runs = []
+    for joint_rate in (start, wild):
+        loop = load_scenario("sway").build(on_divergence="flag")
+        loop.reset(3, np.random.default_rng(4), joint_rate=joint_rate)
+        runs.append([loop.step() for _ in range(200)])
+    assert loop.diverged.tolist() == [False, True, False]
+    calm, broken = runs
+    for a, b in zip(calm, broken, strict=True):
+        np.testing.assert_array_equal(a.truth.imu_rate[[0, 2]], b.truth.imu_rate[[0, 2]])
+        np.testing.assert_array_equal(a.torque_command[[0, 2]], b.torque_command[[0, 2]])
+    assert np.isnan(broken[-1].truth.imu_rate[1]).all()
+    assert (broken[-1].torque_command[1] == 0).all()
+
+
+class DropSamples:
+    """A sensor stage that wraps the real one and loses the gyro on a share of ticks."""
+
+    def __init__(self, inner, share, seed):
+        self.inner, self.share, self.seed = inner, share, seed
+
+    def reset(self, batch, rng, indices=None):
+        self.inner.reset(batch, rng, indices)
+        self.drop = np.random.default_rng(self.seed)
+
+    def step(self, truth):
+        m = self.inner.step(truth)
+        lost = self.drop.random(m.gyro.shape[0]) < self.share
+        m.gyro[lost] = np.nan
+        return m
+
+
+def test_rejected_measurements_are_recorded_counted_and_warned():
+    loop = load_scenario("sway").build()
+    loop.sensors = DropSamples(loop.sensors, 0.2, seed=1)
+    with pytest.warns(RejectedMeasurementsWarning, match="rejected"):
+        record = loop.run(0.6, 2, np.random.default_rng(0))
+    rejected = record.arrays["rejected"]
+    assert rejected.shape == (2, 600) and 0.15 < rejected.mean() < 0.25
+    assert loop_metrics(record, settle=0.1)["rejected_measurements"]["count"] == rejected.sum()
+    strict = load_scenario("sway").build()
+    strict.spec = LoopSpec(on_rejected="raise")
+    strict.sensors = DropSamples(strict.sensors, 0.2, seed=1)
+    with pytest.raises(RejectedMeasurementsError, match="gimbal"):
+        strict.run(0.6, 2, np.random.default_rng(0))
+
+
+def test_a_refused_step_changes_nothing():
+    """Refused torque and rate offsets leave the loop as an untouched twin."""
+    loops = [load_scenario("sway").build() for _ in range(2)]
+    for loop in loops:
+        loop.reset(2, np.random.default_rng(7))
+    for bad in ("abc", np.zeros((2, 3)), np.full((2, 2), np.nan), [[1, 2], [3, None]]):
+        with pytest.raises(SpecError, match="torque"):
+            loops[0].step(torque=bad)
+        with pytest.raises(SpecError, match="rate_offset"):
+            loops[0].step(rate_offset=bad)
+    for _ in range(50):
+        a, b = (loop.step() for loop in loops)
+        np.testing.assert_array_equal(a.truth.imu_rate, b.truth.imu_rate)
+        np.testing.assert_array_equal(a.torque_command, b.torque_command)
+
+
+def test_run_shorter_than_a_tick_is_refused():
+    with pytest.raises(SpecError, match="shorter than one control tick"):
+        load_scenario("sway").build().run(1e-5, 1, np.random.default_rng(0))
