@@ -14,9 +14,9 @@ fails:
   fields None or (B, 2), ``rejected`` None or (B,) bool) and are finite for
   finite input;
 - **batch B equals B runs of batch 1**: B gimbals stepped together, with
-  partial resets of some of them on the way, give what B separate batch-1
-  stages give when fed the same inputs and reset at the same ticks (to
-  1e-12, allowing for the summation order of batched products);
+  partial resets of some of them on the way, give bit for bit what B
+  separate batch-1 stages give when fed the same inputs and reset at the
+  same ticks (what a vector environment needs to equal single ones);
 - a full reset starts over: the same inputs after a reset give the same outputs;
 - (filters) a non-finite measurement in one gimbal is refused with an
   exception, or absorbed without poisoning that gimbal's later estimates.
@@ -80,20 +80,16 @@ def _row(record: Measurement, b: int) -> Measurement:
 
 
 def _compare(name: str, got: np.ndarray, expected: np.ndarray, what: str) -> None:
+    """Bit-for-bit equality (NaN where NaN), naming the first index that differs."""
     if got.shape != expected.shape:
         raise ContractViolation(f"{what}: {name} has shape {got.shape}, expected {expected.shape}")
-    finite = np.isfinite(expected)
-    scale = np.nanmax(np.abs(expected)) if finite.any() else 1.0
-    same_nan = np.array_equal(np.isnan(got), np.isnan(expected))
-    close = np.allclose(got[finite], expected[finite], rtol=1e-12, atol=1e-12 * scale)
-    if not (same_nan and close):
-        bad = np.argwhere(
-            ~np.isclose(got, expected, rtol=1e-12, atol=1e-12 * scale, equal_nan=True)
-        )
-        where = tuple(int(i) for i in bad[0]) if bad.size else "?"
+    if not np.array_equal(got, expected, equal_nan=True):
+        same = (got == expected) | (np.isnan(got) & np.isnan(expected))
+        where = tuple(int(i) for i in np.argwhere(~same)[0])
         raise ContractViolation(
-            f"{what}: {name} differs at index {where} (batch, tick, ...): "
-            f"{got[where] if bad.size else got!r} against {expected[where] if bad.size else ''}"
+            f"{what}: {name} differs at index {where} (batch, tick, ...): {got[where]!r} "
+            f"against {expected[where]!r}; a gimbal's output must not depend on the batch "
+            "(beware BLAS products over the batch: their kernel depends on its size)"
         )
 
 

@@ -68,11 +68,27 @@ class FusionLayout:
 
     def estimate(self, x: np.ndarray, rejected: np.ndarray | None = None) -> Estimate:
         """The Estimate of states x (B, n)."""
-        out = x @ self._select + self._blank
+        out = rowwise(x, self._select) + self._blank
         return Estimate(
             rejected=rejected,
             **{name: out[:, 2 * f : 2 * f + 2] for f, name in enumerate(self.fields)},
         )
+
+
+def rowwise(x: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """x @ matrix for a batch of rows x (B, n), each row's result independent of B.
+
+    A BLAS product (and einsum) picks its kernel by the shapes and strides, so
+    one gimbal's row can differ in the last bit between B = 1 and B = 256. A
+    product summed over the contiguous last axis runs the same loop for every
+    row, which is what lets a vector environment equal single ones.
+    """
+    return (x[:, None, :] * matrix.T).sum(axis=-1)
+
+
+def apply_gains(gains: np.ndarray, innovation: np.ndarray) -> np.ndarray:
+    """K·ν per row: gains (B, n, m), innovation (B, m) → (B, n), as :func:`rowwise`."""
+    return (gains * innovation[:, None, :]).sum(axis=-1)
 
 
 class FusionKalmanFilter(FilterBase):
@@ -118,12 +134,14 @@ class FusionKalmanFilter(FilterBase):
     with z assembled from the gyro (IMU z for azimuth, y for elevation) and
     :func:`~gimbal_sim.signals.pair_angle_and_acceleration`, and K_age from the
     shared :class:`GainSchedule`. Once every element's age is past the freeze
-    the update is x ← (I − K_∞C)A·x + K_∞·z, two matrix products for the whole
-    batch. A rejected element gets x ← A·x. The estimate gives every state the
-    model has; a state one axis lacks is NaN in that column, and a field no
-    axis has is None. The model is built at the full reset (``dt`` and the
-    pair distances enter Q and R), then checked (see :func:`fusion_model`);
-    the schedule is shared by every filter of the same model and cache.
+    K_∞ is used without a look-up. Every path evaluates the same row-by-row
+    products (:func:`rowwise`, :func:`apply_gains`), so a gimbal's
+    estimate is bit for bit the same in a batch of 1 or of 256, whatever its
+    neighbours' ages. A rejected element gets a zero innovation, x ← A·x.
+    The estimate gives every state the model has; a state one axis lacks is
+    NaN in that column, and a field no axis has is None. The model is built at
+    the full reset (``dt`` and the pair distances enter Q and R), then checked
+    (see :func:`fusion_model`); the schedule is shared by every filter of the same model and cache.
     """
 
     def __init__(
@@ -165,47 +183,40 @@ class FusionKalmanFilter(FilterBase):
         self._x = np.zeros((batch, model.A.shape[0]))
         self._age = np.zeros(batch, dtype=np.int64)
         self._frozen = False
-        self._fused: tuple[np.ndarray, np.ndarray] | None = None
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:
         rows = slice(None) if indices is None else indices
         self._x[rows] = self.model.x0
         self._age[rows] = 0
-        self._frozen = False
-        if self.schedule.frozen_age == 0:
-            self._freeze()
+        self._frozen = self.schedule.frozen_age == 0
 
     def step(self, measurement: Measurement) -> Estimate:
         self._check(measurement)
         z = self.layout.measurement_vector(measurement)
         rejected = self._screen(z)
+        x = rowwise(self._x, self._at)
+        innovation = z - rowwise(x, self._ct)
+        if rejected.any():
+            innovation[rejected] = 0.0  # predict only
+        batch = len(x)
+        schedule = self.schedule
         if self._frozen:
-            # x ← (I − K∞C)A·x + K∞·z, one product each for the whole batch
-            transition, gain = self._fused
-            x = self._x @ transition + z @ gain
-            if rejected.any():
-                x[rejected] = self._x[rejected] @ self._at
-            self._age += 1
+            gains = np.broadcast_to(schedule.frozen_gain, (batch, *schedule.frozen_gain.shape))
         else:
-            x = self._x @ self._at
-            innovation = z - x @ self._ct
-            if rejected.any():
-                innovation[rejected] = 0.0
-            schedule = self.schedule
             youngest, oldest = int(self._age.min()), int(self._age.max())
             schedule.ensure(oldest)
             if youngest == oldest:  # e.g. a batch reset together: one gain for all
-                x += innovation @ schedule.gain(oldest).T
+                gain = schedule.gain(oldest)
+                gains = np.broadcast_to(gain, (batch, *gain.shape))
             else:
-                x += np.matmul(schedule.gains(self._age), innovation[:, :, None])[:, :, 0]
-            self._age += 1
+                gains = schedule.gains(self._age)
+                if schedule.frozen_age is not None:  # K∞ itself, as a frozen filter uses
+                    gains[self._age >= schedule.frozen_age] = schedule.frozen_gain
             if schedule.frozen_age is not None and youngest + 1 >= schedule.frozen_age:
-                self._freeze()
+                self._frozen = True
+        # one formula on every path, so that a gimbal's estimate does not depend
+        # on the batch it is in nor on its neighbours' ages
+        x += apply_gains(gains, innovation)
+        self._age += 1
         self._x = x
         return self.layout.estimate(x, rejected)
-
-    def _freeze(self) -> None:
-        gain = self.schedule.frozen_gain
-        model = self.model
-        self._fused = (((np.eye(len(gain)) - gain @ model.C) @ model.A).T.copy(), gain.T.copy())
-        self._frozen = True
