@@ -323,6 +323,11 @@ class GimbalPlant:
         return len(self._data)
 
     @property
+    def data(self) -> tuple[mujoco.MjData, ...]:
+        """The B ``MjData`` (for rendering and inspection; step through :meth:`step`)."""
+        return tuple(self._data)
+
+    @property
     def timestep(self) -> float:
         """Physics step (s)."""
         return float(self.model.opt.timestep)

@@ -38,6 +38,9 @@ way. Every table is optional; what is left out takes the default below.
     amplitude_deg_per_s = 5.0
     frequency_hz = 1.0
 
+    [env]                              # gimbal_sim.task_spec.TaskSpec: the gym task
+    action_mode = "rate"
+
 A stage table whose ``type`` is a dotted path builds that class with the
 table's other keys (see :mod:`gimbal_sim.plugins`); a carrier or command given
 as one such table (``[carrier]``, not ``[[carrier]]``) replaces the whole
@@ -70,6 +73,7 @@ from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.stages import Profile as ProfileStage
 from gimbal_sim.stages import Sensors
+from gimbal_sim.task_spec import TaskSpec
 from gimbal_sim.validation import SpecError, as_float, require_positive, spec_from_mapping
 
 DEFAULT_SCENARIO = "sway"
@@ -84,6 +88,7 @@ TOP_KEYS = (
     "controller",
     "carrier",
     "command",
+    "env",
 )
 PLANT_KEYS = ("model", "physics_rate", "parameters")
 
@@ -191,6 +196,8 @@ class Scenario:
     )
     carrier: ProfileChoice = ()
     command: ProfileChoice = ()
+    task: TaskSpec = field(default_factory=TaskSpec)
+    """What an environment over this scenario rewards (the ``[env]`` table)."""
     source: Path | None = None
     """The TOML file read, if any (its folder anchors relative paths)."""
 
@@ -369,6 +376,7 @@ def scenario_from_mapping(
                 command=parse(
                     "command", profile_stage, data.get("command", []), AXES, "command", base_dir
                 ),
+                task=parse("env", TaskSpec.from_mapping, data.get("env", {})),
                 source=source,
             ),
         )

@@ -20,6 +20,7 @@ from gimbal_sim.plant import GimbalParameters
 from gimbal_sim.profiles import CHANNEL_KINDS, COMPONENT_TYPES
 from gimbal_sim.sensors import DATASHEET_KEYS, AccelerometerSpec, GyroSpec, available_presets
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
+from gimbal_sim.task_spec import ACTION_MODES, TaskSpec
 
 DOTTED_PATH = r"^[A-Za-z_][\w.]*[:.][A-Za-z_][\w.]*$"
 """A ``package.module:Name`` stage type (see :mod:`gimbal_sim.plugins`)."""
@@ -210,6 +211,15 @@ def scenario_schema() -> dict[str, Any]:
         ),
         "carrier": _profile(CARRIER_CHANNELS, "carrier profile"),
         "command": _profile(AXES, "command profile"),
+        "env": _table(
+            {
+                **spec_properties(TaskSpec),
+                "action_mode": {"enum": list(ACTION_MODES)},
+                "max_rate_deg_per_s": {"type": "number"},
+                "rate_scale_deg_per_s": {"type": "number"},
+                "angle_scale_deg": {"type": "number"},
+            }
+        ),
     }
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",

@@ -34,9 +34,18 @@
     <flag contact="disable"/>
   </option>
 
+  <!-- Rendering only (no effect on the physics): a soft headlight and a sky
+       gradient so the dark payload reads against the background; the
+       line-of-sight ray and the IMU are sites of group 3, which the
+       environment's renderer turns on. -->
   <visual>
     <global offwidth="1280" offheight="960"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
   </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.1 0.12 0.16"
+             width="256" height="256"/>
+  </asset>
 
   <default>
     <default class="visual">

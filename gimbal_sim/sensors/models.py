@@ -182,6 +182,12 @@ class _InertialSensorModel:
         self._delay_line = np.zeros((batch, self._delay_ticks, CHANNELS))
         self._draw_rows(np.arange(batch), rng)
 
+    @property
+    def true_bias(self) -> np.ndarray:
+        """The bias each sensor really has (B, 3), SI: the spec's constant plus the turn-on
+        draw of its last reset (truth, for ``info``; never an observation)."""
+        return self._bias + self.turn_on_bias
+
     def _design_filter(self, fs: float) -> tuple[np.ndarray, np.ndarray] | None:
         if 0 < self.spec.bandwidth < math.inf:
             return butter(FILTER_ORDER, self.spec.bandwidth, fs=fs)

@@ -1,0 +1,216 @@
+"""``GimbalEnv``: one stabilized gimbal on a moving carrier, as a Gymnasium environment."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
+from gimbal_sim.env.rendering import has_display
+from gimbal_sim.env.setup import make_task
+from gimbal_sim.env.task import INFO_KEYS, GimbalTask
+from gimbal_sim.validation import SpecError
+
+
+class GimbalEnv(gym.Env):
+    """A two-axis, two-frame stabilized gimbal with MEMS sensors, a filter and a rate loop.
+
+    ## Description
+
+    A camera payload on an elevation (pitch) frame inside an azimuth (yaw)
+    frame, on a carrier that sways, vibrates or manoeuvres as the scenario
+    says (``envs/*.toml``). A simulated MEMS gyro and two pairs of linear
+    accelerometers, with Allan-calibrated noise and drift, feed a filter (the
+    information-fusion Kalman filter of Guo & Hong, Sensors 2019, unless the
+    scenario says otherwise) and a PI rate controller that drives the motors.
+    The task is to keep the line of sight still in inertial space (or on the
+    scenario's rate reference) against the carrier's motion, bearing friction,
+    cable stiffness, mass imbalance and sensor noise. MuJoCo integrates the
+    physics at 1 kHz; one ``step`` is one control tick (1 ms by default).
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``, (azimuth, elevation). Values outside
+    [−1, 1] are clipped (and counted in ``info``); NaN or ±inf is refused
+    with a :class:`~gimbal_sim.validation.SpecError` and changes nothing.
+
+    | mode | action ±1 means | the controller |
+    |------|-----------------|----------------|
+    | ``"rate"`` (default) | ± ``max_rate`` (rad/s) added to the | closes the loop; action 0 |
+    |                      | scenario's rate command             | runs the scenario as is   |
+    | ``"torque"``         | ± the motor's torque limit (N·m)    | replaced by the agent (the|
+    |                      |                                     | filter still runs)        |
+
+    A rate action acts through the controller from the next tick (one sample
+    of computational delay, as a sampled servo); a torque acts at once.
+
+    ## Observation Space
+
+    ``Box(-high, high, (15,), float32)``, SI units, only what a real
+    controller could see (the bounds come from the sensors' ranges; see
+    :mod:`gimbal_sim.env.observation`):
+
+    | idx | observation | unit |
+    |-----|-------------|------|
+    | 0–1 | filter's rate estimate, azimuth and elevation | rad/s |
+    | 2–3 | raw gyro rate, azimuth (IMU z) and elevation (IMU y) | rad/s |
+    | 4 | accelerometer-pair angle, elevation | rad |
+    | 5–6 | accelerometer-pair angular acceleration, azimuth and elevation | rad/s² |
+    | 7–8 | encoder angles, azimuth and elevation | rad |
+    | 9–10 | rate command, azimuth and elevation | rad/s |
+    | 11–12 | filter's gyro-drift estimate (0 where the filter has none) | rad/s |
+    | 13–14 | previous action | 1 |
+
+    Ground truth is never observed; it is in ``info``.
+
+    ## Rewards
+
+    Per tick, minus the weighted squares of the line-of-sight rate error
+    against the reference, the pointing error (its integral since the reset)
+    and the motor effort, each over its scale (see
+    :class:`~gimbal_sim.task_spec.TaskSpec`): a well-stabilized tick is
+    worth nearly 0, an error of one scale costs 1 per axis. A diverged
+    gimbal's last reward is 0.
+
+    ## Starting State
+
+    The carrier starts on its profile at t = 0 and the gimbal at zero angles
+    with the joint rates that cancel the carrier's rotation (a stabilized
+    start); the sensors' turn-on biases, noise and the carrier's random
+    phases are drawn from ``np_random``. ``reset`` runs the first control
+    tick (the sensors' first sample) with zero action, and observes it.
+
+    ## Episode End
+
+    Terminated when the elevation comes within 1° of its mechanical stop
+    (``info["at_stop"]``) or the physics diverges (``info["diverged"]``).
+    Truncated at the registered ``max_episode_steps`` (the scenario's
+    ``duration`` × ``control_rate``).
+
+    ## Info
+
+    ``time`` (s), ``los_rate`` (true inertial rate about each axis, rad/s),
+    ``reference`` (rad/s), ``los_rate_error`` (rad/s), ``pointing_error``
+    (rad), ``carrier_position`` and ``carrier_velocity`` (6 each, m and
+    rad), ``motor_torque`` (delivered, N·m), ``gyro_bias`` (the gyro's true
+    bias, rad/s, 3), ``diverged``, ``at_stop``, ``action_clipped`` and
+    ``clipped_steps``: the same keys after ``reset`` and every ``step``.
+
+    ## Arguments
+
+    ``gymnasium.make("gimbal_sim/Sway-v0", **kwargs)``, or
+    ``gymnasium.make("gimbal_sim/Gimbal-v0", scenario="my.toml")``:
+
+    | argument | default | meaning |
+    |----------|---------|---------|
+    | ``scenario`` | the id's | a shipped scenario name or a TOML path |
+    | ``sensors`` | scenario's | a preset, table, spec or stage (:mod:`gimbal_sim.plugins`) |
+    | ``filter`` | scenario's | a name, table, class, dotted path or instance |
+    | ``controller`` | scenario's | the same, for the rate controller |
+    | ``carrier`` | scenario's | the disturbance: component tables or a profile stage |
+    | ``command`` | scenario's | the rate reference, likewise |
+    | ``control_rate`` | scenario's | Hz, a whole fraction of the physics rate |
+    | ``action_mode``, ``max_rate`` | ``[env]`` | see Action Space |
+    | ``rate_weight``, ``angle_weight``, | ``[env]`` | see Rewards and |
+    | ``effort_weight``, ``rate_scale``, | | :class:`~gimbal_sim.task_spec.TaskSpec` |
+    | ``angle_scale`` | | |
+    | ``render_mode`` | None | ``"rgb_array"``, or ``"human"`` where a display exists |
+
+    ## Version History
+
+    * v0: first release.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 1000,
+    }
+    """Per instance, ``render_fps`` is the control rate (a frame per step), and "human"
+    is offered only where a display exists."""
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        scenario, task = make_task(**kwargs)
+        self._task = GimbalTask(scenario, task, 1)
+        self.scenario = scenario
+        high = self._task.high
+        self.observation_space = observation_space(high)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.observation_names = OBSERVATION_NAMES
+        modes = ["rgb_array", "human"] if has_display() else ["rgb_array"]
+        self.metadata = {"render_modes": modes, "render_fps": round(1.0 / self._task.dt)}
+        if render_mode is not None and render_mode not in modes:
+            raise SpecError(
+                f"render_mode = {render_mode!r} is not available here; allowed: "
+                f'{", ".join(map(repr, modes))} ("human" needs a display)'
+            )
+        self.render_mode = render_mode
+        self._renderer = None
+        self._viewer = None
+
+    @property
+    def loop(self):
+        """The underlying :class:`~gimbal_sim.loop.ClosedLoop` (batch 1)."""
+        return self._task.loop
+
+    @property
+    def dt(self) -> float:
+        """Control period (s): simulated time per step."""
+        return self._task.dt
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._task.reset([self.np_random])
+        tick = self._task.tick(np.zeros((1, 2)), np.ones(1, dtype=bool))
+        obs, _, _, info = self._task.outcome(tick, np.zeros(1, dtype=bool))
+        self._render_frame()
+        return obs[0], _single(info)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        clipped_action, clipped = self._task.check_action(action)
+        tick = self._task.tick(clipped_action, np.zeros(1, dtype=bool))
+        obs, reward, terminated, info = self._task.outcome(tick, clipped)
+        self._render_frame()
+        return obs[0], float(reward[0]), bool(terminated[0]), False, _single(info)
+
+    # -- rendering ----------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            from gimbal_sim.env.rendering import render_rgb
+
+            if self._renderer is None:
+                from gimbal_sim.env.rendering import make_renderer
+
+                self._renderer = make_renderer(self.loop.plant.model)
+            return render_rgb(self._renderer, self.loop.plant, 0)
+        if self.render_mode == "human":
+            self._render_frame()
+        return None
+
+    def _render_frame(self) -> None:
+        if self.render_mode != "human":
+            return
+        from gimbal_sim.env.rendering import sync_viewer
+
+        self._viewer = sync_viewer(self._viewer, self.loop.plant, 0)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
+def _single(info: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Row 0 of batched info arrays: scalars as Python values, vectors as arrays."""
+    out: dict[str, Any] = {}
+    for key in INFO_KEYS:
+        value = info[key][0]
+        out[key] = value.item() if np.ndim(value) == 0 else value.copy()
+    return out

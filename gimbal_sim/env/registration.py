@@ -1,0 +1,65 @@
+"""Every shipped scenario (``envs/*.toml``) as a Gymnasium id, ``gimbal_sim/<Name>-v0``.
+
+``envs/sway.toml`` becomes ``gimbal_sim/Sway-v0``, ``envs/paper-static.toml``
+``gimbal_sim/PaperStatic-v0``; each with the scenario's episode length
+(``duration`` × ``control_rate`` steps) and a ``vector_entry_point``, so that
+``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``
+gives the native :class:`~gimbal_sim.env.GimbalVectorEnv`. ``gimbal_sim/Gimbal-v0``
+takes any scenario: ``gymnasium.make("gimbal_sim/Gimbal-v0", scenario="my.toml")``.
+
+This module reads the files only for their length and description: importing
+it stays cheap, and the environments are built only by ``make``.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from importlib import resources
+
+from gymnasium.envs.registration import register, registry
+
+NAMESPACE = "gimbal_sim"
+ENTRY_POINT = "gimbal_sim.env.gimbal_env:GimbalEnv"
+VECTOR_ENTRY_POINT = "gimbal_sim.env.vector_env:GimbalVectorEnv"
+GENERIC = "Gimbal"
+
+
+def env_name(stem: str) -> str:
+    """``paper-static`` → ``PaperStatic`` (CamelCase of a scenario file's name)."""
+    return "".join(part.capitalize() for part in re.split(r"[-_\s]+", stem) if part)
+
+
+def shipped_envs() -> dict[str, dict]:
+    """Environment id → {scenario, description, max_episode_steps} of every shipped scenario."""
+    out = {}
+    root = resources.files("gimbal_sim.envs")
+    for path in sorted(root.iterdir(), key=lambda p: p.name):
+        if not path.name.endswith(".toml"):
+            continue
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        stem = path.name[: -len(".toml")]
+        steps = round(float(data.get("duration", 5.0)) * float(data.get("control_rate", 1000.0)))
+        out[f"{NAMESPACE}/{env_name(stem)}-v0"] = {
+            "scenario": stem,
+            "description": str(data.get("description", "")),
+            "max_episode_steps": steps,
+        }
+    return out
+
+
+def register_envs() -> None:
+    """Register the shipped scenarios and the generic id (once per process)."""
+    envs = shipped_envs()
+    generic = f"{NAMESPACE}/{GENERIC}-v0"
+    envs[generic] = {**envs[f"{NAMESPACE}/Sway-v0"], "description": "any scenario"}
+    for env_id, entry in envs.items():
+        if env_id in registry:
+            continue
+        register(
+            id=env_id,
+            entry_point=ENTRY_POINT,
+            vector_entry_point=VECTOR_ENTRY_POINT,
+            max_episode_steps=entry["max_episode_steps"],
+            kwargs={"scenario": entry["scenario"]},
+        )

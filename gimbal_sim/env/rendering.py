@@ -1,0 +1,61 @@
+"""Pictures of a gimbal: off-screen frames through ``mujoco.Renderer``, or the passive viewer.
+
+Off-screen rendering needs an OpenGL back end; ``import gimbal_sim`` sets
+``MUJOCO_GL=egl`` when neither ``MUJOCO_GL`` nor a display is set (set
+``MUJOCO_GL=osmesa`` yourself where EGL is missing). The shipped model's
+``overview`` camera shows the carrier, both frames and the line of sight (a
+red ray, a site of group 3, which the scene option here turns on).
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+
+CAMERA = "overview"
+"""The MJCF camera frames are taken from."""
+
+WIDTH, HEIGHT = 480, 360
+"""Frame size (pixels) of :func:`make_renderer` by default."""
+
+
+def has_display() -> bool:
+    """Whether an on-screen window can open (the passive viewer needs one)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def scene_option() -> mujoco.MjvOption:
+    """Default visual options plus the sites of group 3 (line of sight, IMU)."""
+    option = mujoco.MjvOption()
+    option.sitegroup[3] = 1
+    return option
+
+
+def make_renderer(model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGHT):
+    """An off-screen renderer, or a RuntimeError saying which GL back end failed and why."""
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as err:  # mujoco raises several kinds when no GL context loads
+        raise RuntimeError(
+            f"off-screen rendering needs an OpenGL back end; MUJOCO_GL = "
+            f"{os.environ.get('MUJOCO_GL')!r} failed ({type(err).__name__}: {err}); try "
+            "MUJOCO_GL=egl or MUJOCO_GL=osmesa"
+        ) from err
+
+
+def render_rgb(renderer, plant, index: int, camera: str = CAMERA) -> np.ndarray:
+    """An RGB frame (H, W, 3) uint8 of gimbal ``index`` of ``plant``."""
+    renderer.update_scene(plant.data[index], camera=camera, scene_option=scene_option())
+    return renderer.render()
+
+
+def sync_viewer(viewer, plant, index: int):
+    """Show gimbal ``index`` in MuJoCo's passive viewer (opened on first use); returns it."""
+    if viewer is None:
+        import mujoco.viewer
+
+        viewer = mujoco.viewer.launch_passive(plant.model, plant.data[index])
+    viewer.sync()
+    return viewer

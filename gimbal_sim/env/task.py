@@ -1,0 +1,166 @@
+"""The batch-first core both environments share: B gimbals, their observations, rewards
+and truths, one control tick per call.
+
+:class:`~gimbal_sim.env.GimbalEnv` is this at B = 1, :class:`~gimbal_sim.env.GimbalVectorEnv`
+at B = N; one implementation serves both, and every quantity is computed row by
+row, so gimbal i of a batch is bit for bit the gimbal of a single environment
+with the same random stream.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from gimbal_sim.env.observation import observation_bounds, observe
+from gimbal_sim.loop import ClosedLoop, Tick
+from gimbal_sim.scenario import Scenario
+from gimbal_sim.signals import GYRO_COMPONENT
+from gimbal_sim.task_spec import TaskSpec
+from gimbal_sim.validation import SpecError
+
+STOP_MARGIN = np.deg2rad(1.0)
+"""rad: an episode ends when the elevation comes this close to its mechanical stop."""
+
+INFO_KEYS = (
+    "time",
+    "los_rate",
+    "reference",
+    "los_rate_error",
+    "pointing_error",
+    "carrier_position",
+    "carrier_velocity",
+    "motor_torque",
+    "gyro_bias",
+    "diverged",
+    "at_stop",
+    "action_clipped",
+    "clipped_steps",
+)
+"""The truth an environment reports in ``info`` (never in the observation)."""
+
+
+class GimbalTask:
+    """B gimbals of one scenario as a reinforcement-learning task (batch-first).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    task : TaskSpec
+    batch : int
+    """
+
+    def __init__(self, scenario: Scenario, task: TaskSpec, batch: int) -> None:
+        self.scenario, self.task, self.batch = scenario, task, batch
+        self.loop: ClosedLoop = scenario.build(on_divergence="flag")
+        plant = self.loop.plant
+        self.geometry = plant.geometry
+        model = plant.model
+        elevation = model.joint("elevation")
+        self.elevation_stop = (
+            float(np.min(np.abs(elevation.range))) if elevation.limited[0] else np.pi / 2
+        )
+        limits = model.actuator_ctrlrange[[model.actuator(n).id for n in _MOTORS]]
+        self.torque_limit = np.abs(limits).min(axis=1)
+        sensors = scenario.sensors
+        gyro_range = getattr(getattr(sensors, "gyro", None), "range", 0.0)
+        accel_range = getattr(getattr(sensors, "accelerometer", None), "range", 0.0)
+        self.high = observation_bounds(gyro_range, accel_range, self.geometry, self.elevation_stop)
+        self.pointing_error = np.zeros((batch, 2))
+        self.previous_action = np.zeros((batch, 2))
+        self.clipped_steps = np.zeros(batch, dtype=np.int64)
+        self.dt = self.loop.dt
+
+    def reset(
+        self, rngs: Sequence[np.random.Generator], indices: np.ndarray | None = None
+    ) -> None:
+        """Restart all gimbals (``indices`` None) or some, each from its own Generator."""
+        self.loop.reset(self.batch, list(rngs), indices)
+        rows = slice(None) if indices is None else indices
+        self.pointing_error[rows] = 0.0
+        self.previous_action[rows] = 0.0
+        self.clipped_steps[rows] = 0
+
+    def check_action(
+        self, action: Any, ignore: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The action (B, 2) clipped to [−1, 1], and which rows were clipped; refuses NaN.
+
+        Rows in ``ignore`` (gimbals being reset, which act with zero) are not checked.
+        """
+        try:
+            arr = np.array(action, dtype=float).reshape(self.batch, 2)
+        except (TypeError, ValueError):
+            raise SpecError(
+                f"action = {action!r}; {self.batch}×2 finite numbers in [-1, 1] are required"
+            ) from None
+        if ignore is not None:
+            arr[ignore] = 0.0
+        if not np.isfinite(arr).all():
+            raise SpecError(f"action = {arr.tolist()} is not finite; allowed: [-1, 1]")
+        clipped = np.clip(arr, -1.0, 1.0)
+        return clipped, (clipped != arr).any(axis=1)
+
+    def tick(self, action: np.ndarray, fresh: np.ndarray) -> Tick:
+        """One control tick with ``action`` (B, 2) in [−1, 1]; ``fresh`` rows act with zero
+        (their reset tick)."""
+        action = np.where(fresh[:, None], 0.0, action)
+        if self.task.action_mode == "torque":
+            tick = self.loop.step(torque=action * self.torque_limit)
+        else:
+            tick = self.loop.step(rate_offset=action * self.task.max_rate)
+        self.previous_action = action
+        return tick
+
+    def outcome(
+        self, tick: Tick, clipped: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Observation (B, 15) float32, reward (B,), terminated (B,) and info arrays (B, ...)
+        of the tick just run."""
+        task = self.task
+        truth = tick.truth
+        los = truth.imu_rate[:, GYRO_COMPONENT]
+        applied = self.previous_action
+        offset = 0.0 if task.action_mode == "torque" else applied * task.max_rate
+        reference = tick.command - offset
+        error = los - reference
+        self.pointing_error = self.pointing_error + error * self.dt
+        effort = truth.motor_torque / self.torque_limit
+        reward = -(
+            task.rate_weight * ((error / task.rate_scale) ** 2).sum(axis=1)
+            + task.angle_weight * ((self.pointing_error / task.angle_scale) ** 2).sum(axis=1)
+            + task.effort_weight * (effort**2).sum(axis=1)
+        )
+        diverged = self.loop.diverged.copy()
+        reward = np.where(diverged, 0.0, reward)
+        at_stop = np.abs(truth.joint_angle[:, 1]) >= self.elevation_stop - STOP_MARGIN
+        self.clipped_steps += clipped
+        info = {
+            "time": truth.time.copy(),
+            "los_rate": los,
+            "reference": reference,
+            "los_rate_error": error,
+            "pointing_error": self.pointing_error.copy(),
+            "carrier_position": truth.carrier_position,
+            "carrier_velocity": truth.carrier_velocity,
+            "motor_torque": truth.motor_torque,
+            "gyro_bias": self._gyro_bias(),
+            "diverged": diverged,
+            "at_stop": at_stop & ~diverged,
+            "action_clipped": clipped.copy(),
+            "clipped_steps": self.clipped_steps.copy(),
+        }
+        obs = observe(tick, self.previous_action, self.geometry, self.high)
+        return obs, reward, diverged | at_stop, info
+
+    def _gyro_bias(self) -> np.ndarray:
+        """The gyro's true bias (B, 3) (rad/s): its constant plus its turn-on draw."""
+        gyro = getattr(self.loop.sensors, "gyro", None)
+        if gyro is None or not hasattr(gyro, "true_bias"):
+            return np.full((self.batch, 3), np.nan)
+        return gyro.true_bias.copy()
+
+
+_MOTORS = ("azimuth_motor", "elevation_motor")
