@@ -19,7 +19,7 @@ import numpy as np
 
 from gimbal_sim import units
 from gimbal_sim.allan.fit import AllanAnalysis, analyse, fit_allan, flicker_band
-from gimbal_sim.allan.model import SENSORS
+from gimbal_sim.allan.model import SENSORS, AllanCoefficients
 from gimbal_sim.allan.nonlinear import ModelFit
 from gimbal_sim.allan.outliers import OUTLIER_THRESHOLD, Outliers, find_outliers, replace_outliers
 from gimbal_sim.allan.select import tone_seeds
@@ -33,6 +33,10 @@ from gimbal_sim.sensors.spec import (
 from gimbal_sim.validation import require_choice
 
 OUTLIER_ACTIONS = ("keep", "remove")
+
+NEGLIGIBLE = 1e-4
+"""A five-term coefficient whose variance stays below this share of the model's everywhere
+is written as 0 (its process would cost simulation time and change nothing)."""
 
 CHECKED_FRACTION = 10
 """A preset must reproduce the record at octave τ up to record length / this."""
@@ -131,6 +135,10 @@ class Calibration:
         cls = SENSORS[self.sensor]
         model = self.selected.model if self.selected is not None else None
         five = model.five if model is not None else a.fit
+        share = five.term_variances(a.taus) / (model or five).avar(a.taus)[:, None]
+        five = AllanCoefficients(
+            *(c if share[:, j].max() >= NEGLIGIBLE else 0.0 for j, c in enumerate(five.as_tuple()))
+        )
         what = "selected terms" if model is not None else "five-term fit"
         lines = [
             f"# Sensor preset calibrated by gimbal-sim allan from {source['input']}",
