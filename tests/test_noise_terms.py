@@ -1,4 +1,4 @@
-"""Gauss–Markov and sinusoid terms: spec validation, exact generation, closed-form Allan variance."""
+"""Gauss–Markov and sinusoid terms: validation, exact generation, closed-form Allan variance."""
 
 from __future__ import annotations
 
@@ -8,8 +8,13 @@ import allantools
 import numpy as np
 import pytest
 
-from gimbal_sim.sensors import AccelerometerSpec, GyroModel, GyroSpec, SensorSuiteSpec
-from gimbal_sim.sensors import simulate_static
+from gimbal_sim.sensors import (
+    AccelerometerSpec,
+    GyroModel,
+    GyroSpec,
+    SensorSuiteSpec,
+    simulate_static,
+)
 from gimbal_sim.sensors.noise import gauss_markov_allan_variance, sinusoid_allan_variance
 from gimbal_sim.validation import SpecError
 
