@@ -1,6 +1,6 @@
 """Rate controllers: the stage that turns a rate command and the filter's estimate into torque.
 
-Any object with the :class:`Controller` methods plugs into the loop. The
+Any object with the :class:`gimbal_sim.stages.Controller` methods plugs into the loop. The
 shipped one, :class:`RateController`, is a per-axis PI/PID on the estimated
 rate with output saturation, anti-windup, a filtered derivative and
 sec(elevation) compensation of the azimuth loop.
@@ -9,16 +9,21 @@ sec(elevation) compensation of the azimuth loop.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
+from gimbal_sim.plugins import StagePlan, plan_of
 from gimbal_sim.signals import Estimate, Measurement
+from gimbal_sim.stages import Controller
+from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
     as_float,
+    per_axis,
+    require_batch,
     require_choice,
     require_positive,
     require_reset_indices,
@@ -28,16 +33,6 @@ from gimbal_sim.validation import (
 
 class NonFiniteInputError(ValueError):
     """A controller input (command, estimate or encoder) holds NaN or ±inf."""
-
-
-def _pair(key: str, value: Any) -> tuple[float, float]:
-    """A per-axis value (azimuth, elevation) from a scalar or a pair."""
-    if isinstance(value, str | bytes):
-        raise SpecError(f"{key} = {value!r} is not a number or a pair of numbers")
-    items = list(value) if isinstance(value, Sequence | np.ndarray) else [value, value]
-    if len(items) != 2:
-        raise SpecError(f"{key} = {value!r} has {len(items)} entries; allowed: 1 or 2")
-    return as_float(key, items[0]), as_float(key, items[1])
 
 
 ANTI_WINDUP = ("back_calculation", "conditional", "none")
@@ -93,11 +88,11 @@ class RateControllerSpec:
     anti_windup: str = "back_calculation"
     tracking_gain: float | tuple[float, float] | None = None
     secant_compensation: bool = True
-    secant_elevation_limit: float = math.radians(80.0)
+    secant_elevation_limit: float = 80.0 * DEG
 
     def __post_init__(self) -> None:
         for key in ("kp", "ki", "kd", "derivative_time_constant", "output_limit"):
-            value = _pair(key, getattr(self, key))
+            value = per_axis(key, getattr(self, key))
             if any(v < 0 for v in value):
                 raise SpecError(f"{key} = {getattr(self, key)!r} is negative; allowed: ≥ 0")
             object.__setattr__(self, key, value)
@@ -113,7 +108,9 @@ class RateControllerSpec:
             )
         object.__setattr__(self, "secant_elevation_limit", limit)
         if self.tracking_gain is not None:
-            object.__setattr__(self, "tracking_gain", _pair("tracking_gain", self.tracking_gain))
+            object.__setattr__(
+                self, "tracking_gain", per_axis("tracking_gain", self.tracking_gain)
+            )
             require_positive("tracking_gain", self.tracking_gain)
         elif self.anti_windup == "back_calculation" and any(
             p == 0 < i for p, i in zip(self.kp, self.ki, strict=True)
@@ -186,8 +183,7 @@ class RateController:
 
     def reset(self, batch: int, dt: float, indices: np.ndarray | None = None) -> None:
         """Start ``batch`` controllers at period ``dt`` (s), or restart only ``indices``."""
-        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
-            raise SpecError(f"batch = {batch!r} is not a positive integer")
+        batch = require_batch(batch)
         dt = as_float("dt", dt)
         require_positive("dt", dt)
         selection = require_reset_indices(indices, batch)
@@ -272,27 +268,31 @@ CONTROLLER_TYPES: dict[str, RateControllerSpec] = {
 _DERIVATIVE_KEYS = ("kd", "derivative_time_constant", "derivative_on")
 
 
-def make_controller(
-    name_or_spec: str | Mapping[str, Any] | RateControllerSpec,
-) -> RateController:
-    """A :class:`RateController` from a name, a TOML table/dict or a spec.
+def controller_stage(value: Any) -> RateControllerSpec | StagePlan:
+    """A shipped controller's spec, or the :class:`~gimbal_sim.plugins.StagePlan` of a user's.
 
     A name is one of :data:`CONTROLLER_TYPES` (``"pi"``, ``"pid"``) with its
     default gains. A mapping has ``type`` (a name) and overrides any
     :class:`RateControllerSpec` field, e.g.
     ``{"type": "pi", "kp": [0.4, 0.8], "ki": 12, "secant_elevation_limit_deg": 75}``;
-    a ``"pi"`` refuses derivative keys.
+    a ``"pi"`` refuses derivative keys. A class, a dotted path
+    (``"my_package.control:MyController"``), a table whose ``type`` is one, or
+    an instance names a user's controller (see :mod:`gimbal_sim.plugins`).
     """
-    if isinstance(name_or_spec, RateControllerSpec):
-        return RateController(name_or_spec)
-    if isinstance(name_or_spec, str):
-        require_choice("controller", name_or_spec, CONTROLLER_TYPES)
-        return RateController(CONTROLLER_TYPES[name_or_spec])
-    if not isinstance(name_or_spec, Mapping):
+    plan = plan_of(value, "controller", Controller)
+    if plan is not None:
+        return plan
+    if isinstance(value, RateControllerSpec):
+        return value
+    if isinstance(value, str):
+        require_choice("controller", value, CONTROLLER_TYPES)
+        return CONTROLLER_TYPES[value]
+    if not isinstance(value, Mapping):
         raise SpecError(
-            f"controller = {name_or_spec!r} is not a name, a table or a RateControllerSpec"
+            f"controller = {value!r} is not a name, a table, a RateControllerSpec, a class "
+            "or a dotted path"
         )
-    items = dict(name_or_spec)
+    items = dict(value)
     name = items.pop("type", None)
     require_choice("controller type", name, CONTROLLER_TYPES)
     if name == "pi":
@@ -310,6 +310,18 @@ def make_controller(
             raise SpecError(
                 f"secant_elevation_limit_deg = {degrees!r} is outside the allowed range (0, 90)"
             )
-        items["secant_elevation_limit"] = math.radians(degrees)
+        items["secant_elevation_limit"] = degrees * DEG
     merged = {**asdict(CONTROLLER_TYPES[name]), **items}
-    return RateController(spec_from_mapping(RateControllerSpec, merged, f"controller {name!r}"))
+    return spec_from_mapping(RateControllerSpec, merged, f"controller {name!r}")
+
+
+def make_controller(value: Any, **context: Any) -> Controller:
+    """A new controller from anything :func:`controller_stage` accepts.
+
+    ``context`` (e.g. ``geometry``, ``inertia``) goes to a user's controller
+    whose constructor names it; the shipped :class:`RateController` takes none.
+    """
+    stage = controller_stage(value)
+    if isinstance(stage, StagePlan):
+        return stage.build(**context)
+    return RateController(stage)

@@ -1,8 +1,9 @@
 """The filter stage: estimators of the axis rates (and more) from the sensor measurements.
 
-Every filter follows :class:`Filter`: ``reset(batch, dt, geometry, indices=None)``,
-``step(measurement) -> Estimate`` once per tick, and ``run(record)`` for a
-whole record (see :mod:`gimbal_sim.filters.base`). Build one by name or spec
+Every filter follows :class:`gimbal_sim.stages.Filter`: ``reset(batch, dt,
+indices=None)`` and ``step(measurement) -> Estimate`` once per tick;
+:func:`run_filter` replays a whole record through any filter (see
+:mod:`gimbal_sim.filters.base`). Build one by name, spec, class or dotted path
 with :func:`make_filter`:
 
 ==================  =================================  ==============================
@@ -24,14 +25,23 @@ from gimbal_sim.filters.base import (
     FilterBase,
     NonFiniteMeasurementError,
     measurement_at,
+    run_filter,
     stack_estimates,
     stack_measurements,
 )
 from gimbal_sim.filters.complementary import ComplementaryFilter, ComplementarySpec
-from gimbal_sim.filters.factory import FILTERS, FilterSpec, filter_name, filter_spec, make_filter
+from gimbal_sim.filters.factory import (
+    FILTERS,
+    FilterSpec,
+    filter_name,
+    filter_spec,
+    filter_stage,
+    make_filter,
+)
 from gimbal_sim.filters.filterpy_adapter import FilterPyAdapter, predict_update
 from gimbal_sim.filters.kalman import (
     MEASUREMENTS,
+    SHARED_SCHEDULES,
     STATES,
     FusionKalmanFilter,
     FusionKalmanSpec,
@@ -39,6 +49,7 @@ from gimbal_sim.filters.kalman import (
     FusionModel,
     GainSchedule,
     NoiseLevels,
+    ScheduleCache,
     fusion_model,
     noise_levels,
     riccati_step,
@@ -52,6 +63,7 @@ __all__ = [
     "FILTERS",
     "MEASUREMENTS",
     "ON_NONFINITE",
+    "SHARED_SCHEDULES",
     "STATES",
     "ComplementaryFilter",
     "ComplementarySpec",
@@ -72,14 +84,17 @@ __all__ = [
     "NonFiniteMeasurementError",
     "PassThrough",
     "PassThroughSpec",
+    "ScheduleCache",
     "filter_name",
     "filter_spec",
+    "filter_stage",
     "fusion_model",
     "make_filter",
     "measurement_at",
     "noise_levels",
     "predict_update",
     "riccati_step",
+    "run_filter",
     "stack_estimates",
     "stack_measurements",
     "steady_state_gain",
