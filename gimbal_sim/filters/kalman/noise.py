@@ -32,6 +32,27 @@ gravity:
   2·(bias_a² + turn_on_bias_a²)/(2d)², each member independent (``bias`` taken
   as the size of an unknown constant; ``turn_on_bias`` if the spec has it).
 
+Gauss–Markov and sinusoid terms (``gauss_markov``, ``sinusoids`` of the
+sensor spec) are folded into these levels rather than added as states, so the
+model keeps the paper's five states per axis and its rank checks:
+
+* a GM term (σ, T) with T·f ≥ 1 is slow at the sample rate: it adds
+  2σ²/T to the drift random walk (q_ω, or q_α for the accelerometer), the
+  intensity of its driving noise; for τ ≪ T its Allan variance is that
+  random walk's, (2σ²/T)·τ/3, and the filter's drift estimate, which follows
+  the drift over a window set by its gain, sees it as one. The random walk
+  overstates the GM at τ ≫ T (the GM's variance stays σ²), which errs on the
+  cautious side.
+* a GM term with T·f < 1 decorrelates between samples: it adds its variance σ²
+  to the per-sample white variance.
+* a sinusoid of amplitude Ω₀ adds its mean power Ω₀²/2 to the white variance:
+  right on average; its correlation makes the filter suboptimal, not
+  overconfident.
+
+Augmenting the drift state with each GM's dynamics would be exact for the GM
+terms, but it changes the state vector every filter, controller and metric
+reads, and does nothing for a tone; the fold keeps the model the paper's.
+
 A vector-valued gyro term (x, y, z) gives each axis its own component (IMU z
 for azimuth, y for elevation); an accelerometer term is read along the
 member's sensitive axis x. A part's internal low-pass (``bandwidth``) is not
@@ -85,18 +106,35 @@ def _rate(spec: Any, dt: float) -> float:
     return rate if 0.0 < rate < math.inf else 1.0 / dt
 
 
+def _folded_terms(spec: Any, index: int, fs: float) -> tuple[float, float]:
+    """(white variance, drift random-walk intensity) the GM and sinusoid terms add (module doc)."""
+    white, walk = 0.0, 0.0
+    for term in getattr(spec, "gauss_markov", ()):
+        variance = _component(term.sigma, index, "gauss_markov sigma") ** 2
+        if term.correlation_time * fs >= 1.0:
+            walk += 2.0 * variance / term.correlation_time
+        else:
+            white += variance
+    for term in getattr(spec, "sinusoids", ()):
+        white += _component(term.amplitude, index, "sinusoid amplitude") ** 2 / 2.0
+    return white, walk
+
+
 def _white_variance(spec: Any, white: str, index: int, kind: str, dt: float) -> float:
-    """Per-sample variance N²f + 2Q²f² + LSB²/12 of the white part of one sensor channel."""
+    """Per-sample variance N²f + 2Q²f² + LSB²/12 (+ folded terms) of one sensor channel."""
     fs = _rate(spec, dt)
     n = _component(_attribute(spec, white, kind), index, white)
     q = _component(_attribute(spec, "quantization", kind), index, "quantization")
     lsb = float(_attribute(spec, "lsb", kind, required=False) or 0.0)
     lsb = lsb if math.isfinite(lsb) else 0.0
-    return n * n * fs + 2.0 * q * q * fs * fs + lsb * lsb / 12.0
+    folded = _folded_terms(spec, index, fs)[0]
+    return n * n * fs + 2.0 * q * q * fs * fs + lsb * lsb / 12.0 + folded
 
 
-def _drift_walk(spec: Any, walk: str, index: int, kind: str, tau_spec: float | None) -> float:
-    """q = K² + 3·(2 ln 2/π)·B²/τ_B, the drift random-walk intensity of one channel."""
+def _drift_walk(
+    spec: Any, walk: str, index: int, kind: str, tau_spec: float | None, dt: float
+) -> float:
+    """q = K² + 3·(2 ln 2/π)·B²/τ_B (+ slow GM terms), the drift random-walk intensity."""
     k = _component(_attribute(spec, walk, kind), index, walk)
     b = _component(_attribute(spec, "bias_instability", kind), index, "bias_instability")
     tau = tau_spec
@@ -104,7 +142,8 @@ def _drift_walk(spec: Any, walk: str, index: int, kind: str, tau_spec: float | N
         band = getattr(spec, "bias_instability_band", None)
         tau = float(band[1]) if band is not None and float(band[1]) > 0 else None
     tau = DEFAULT_BIAS_CORRELATION_TIME if tau is None else tau
-    return k * k + 3.0 * FLICKER_FLOOR * b * b / tau
+    folded = _folded_terms(spec, index, _rate(spec, dt))[1]
+    return k * k + 3.0 * FLICKER_FLOOR * b * b / tau + folded
 
 
 def _bias_spread(spec: Any, index: int, kind: str) -> float:
@@ -194,7 +233,7 @@ def noise_levels(
         tau = spec.bias_correlation_time
         out["gyro_drift"] = np.sqrt(
             [
-                _drift_walk(sensor, "rate_random_walk", GYRO_COMPONENT[a], "gyro", tau)
+                _drift_walk(sensor, "rate_random_walk", GYRO_COMPONENT[a], "gyro", tau, dt)
                 for a in range(2)
             ]
         )
@@ -203,7 +242,7 @@ def noise_levels(
     else:
         sensor = need(accelerometer, "accel_drift_noise", "accelerometer")
         q = _drift_walk(
-            sensor, "acceleration_random_walk", 0, "accelerometer", spec.bias_correlation_time
+            sensor, "acceleration_random_walk", 0, "accelerometer", spec.bias_correlation_time, dt
         )
         out["accel_drift"] = np.sqrt(2.0 * q) / (2.0 * d)
     if spec.initial_gyro_drift_std is not None:
