@@ -135,7 +135,9 @@ class Calibration:
         cls = SENSORS[self.sensor]
         model = self.selected.model if self.selected is not None else None
         five = model.five if model is not None else a.fit
-        share = five.term_variances(a.taus) / (model or five).avar(a.taus)[:, None]
+        parts = five.term_variances(a.taus)
+        total = model.avar(a.taus) if model is not None else parts.sum(axis=1)
+        share = parts / total[:, None]
         five = AllanCoefficients(
             *(c if share[:, j].max() >= NEGLIGIBLE else 0.0 for j, c in enumerate(five.as_tuple()))
         )
