@@ -63,7 +63,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim.control import RateControllerSpec, controller_stage, make_controller
-from gimbal_sim.filters import FilterSpec, filter_name, filter_stage, make_filter
+from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
@@ -144,6 +144,40 @@ def profile_stage(
     return specs
 
 
+def controller_choice(
+    value: Any,
+) -> tuple[RateControllerSpec | StagePlan, dict[str, RateControllerSpec | StagePlan]]:
+    """``[controller]``, with its optional ``[controller.per_filter.NAME]`` tables.
+
+    A lag-adding filter (a 20 Hz low-pass inside a 25 Hz loop) needs gentler
+    gains than the rest; ``per_filter`` gives them, each table overriding the
+    base table's keys when the scenario runs that filter::
+
+        [controller]
+        type = "pi"
+        kp = [1.74, 0.454]
+        [controller.per_filter.lowpass]
+        kp = [0.558, 0.145]
+    """
+    if not isinstance(value, Mapping) or "per_filter" not in value:
+        return controller_stage(value), {}
+    base = dict(value)
+    tables = base.pop("per_filter")
+    if not isinstance(tables, Mapping) or not all(isinstance(t, Mapping) for t in tables.values()):
+        raise SpecError(
+            f"per_filter = {tables!r}; a table of filter name → table of controller keys "
+            "([controller.per_filter.lowpass]) is required"
+        )
+    unknown = sorted(set(tables) - set(FILTERS))
+    if unknown:
+        raise SpecError(
+            f"per_filter names unknown filter(s) {', '.join(unknown)}; allowed: "
+            + ", ".join(FILTERS)
+        )
+    per_filter = {name: controller_stage({**base, **table}) for name, table in tables.items()}
+    return controller_stage(base), per_filter
+
+
 def check_pair_distance(sensors: SensorsStage, geometry: SensorGeometry) -> None:
     """Refuse a sensor preset whose ``[pairs] distance_m`` is not the plant's pair distance.
 
@@ -194,6 +228,10 @@ class Scenario:
     controller: RateControllerSpec | StagePlan = field(
         default_factory=lambda: controller_stage("pi")
     )
+    controller_per_filter: Mapping[str, RateControllerSpec | StagePlan] = field(
+        default_factory=dict
+    )
+    """Controllers to use instead of ``controller`` with particular filters (by name)."""
     carrier: ProfileChoice = ()
     command: ProfileChoice = ()
     task: TaskSpec = field(default_factory=TaskSpec)
@@ -216,7 +254,7 @@ class Scenario:
         parsers = {
             "sensors": sensor_stage,
             "filter": filter_stage,
-            "controller": controller_stage,
+            "controller": controller_choice,
             "carrier": lambda v: profile_stage(v, CARRIER_CHANNELS, "carrier", self._base_dir),
             "command": lambda v: profile_stage(v, AXES, "command", self._base_dir),
         }
@@ -238,7 +276,7 @@ class Scenario:
         return {
             "sensors": _stage_name(self.sensors, "inline"),
             "filter": filt.name if isinstance(filt, StagePlan) else filter_name(filt),
-            "controller": _stage_name(self.controller, "pi/pid"),
+            "controller": _stage_name(self.active_controller, "pi/pid"),
         }
 
     def summary(self) -> str:
@@ -248,6 +286,13 @@ class Scenario:
             f"{self.name}: sensors {names['sensors']}, filter {names['filter']}, "
             f"controller {names['controller']}"
         )
+
+    @property
+    def active_controller(self) -> RateControllerSpec | StagePlan:
+        """The controller this scenario runs: the one given for its filter, if any."""
+        filt = self.filter
+        name = filt.name if isinstance(filt, StagePlan) else filter_name(filt)
+        return self.controller_per_filter.get(name, self.controller)
 
     def build(self, on_divergence: str = "raise") -> ClosedLoop:
         """The closed loop this scenario describes (new stages each call)."""
@@ -267,7 +312,9 @@ class Scenario:
             plant,
             sensors,
             make_filter(self.filter, gyro=gyro, accelerometer=accelerometer, geometry=geometry),
-            make_controller(self.controller, geometry=geometry, inertia=plant.effective_inertia),
+            make_controller(
+                self.active_controller, geometry=geometry, inertia=plant.effective_inertia
+            ),
             _profile(self.carrier, CARRIER_CHANNELS),
             _profile(self.command, AXES) if self.command else None,
             LoopSpec(control_rate=self.control_rate, on_divergence=on_divergence),
@@ -364,7 +411,13 @@ def scenario_from_mapping(
                 parameters=parameters,
                 sensors=parse("sensors", sensor_stage, data.get("sensors", "ideal")),
                 filter=parse("filter", filter_stage, data.get("filter", "passthrough")),
-                controller=parse("controller", controller_stage, data.get("controller", "pi")),
+                **dict(
+                    zip(
+                        ("controller", "controller_per_filter"),
+                        parse("controller", controller_choice, data.get("controller", "pi")),
+                        strict=True,
+                    )
+                ),
                 carrier=parse(
                     "carrier",
                     profile_stage,
