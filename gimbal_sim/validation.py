@@ -20,9 +20,44 @@ class SpecError(ValueError):
     """A configuration value is missing, malformed or out of its allowed range."""
 
 
+def as_numbers(key: str, value: Any) -> np.ndarray:
+    """``value`` (a number or a nested list of numbers) as a float array.
+
+    The one numeric coercion behind every ``require_*`` check: booleans,
+    strings and anything else that is not a real number are refused with a
+    :class:`SpecError` naming ``key``, where ``np.asarray(value, dtype=float)``
+    would quietly read ``True`` as 1 and ``"20"`` as 20.
+    """
+    if _holds_non_number(value):
+        raise SpecError(f"{key} = {value!r} is not a number; a finite real number is required")
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError):  # a ragged nesting
+        raise SpecError(
+            f"{key} = {value!r} is not a number or a regular array of numbers"
+        ) from None
+    if arr.dtype.kind in "iuf":
+        return arr.astype(float)
+    if arr.dtype.kind == "O":
+        flat = [as_float(key, v) for v in arr.reshape(-1)]
+        return np.array(flat, dtype=float).reshape(arr.shape)
+    raise SpecError(f"{key} = {value!r} is not a number; a finite real number is required")
+
+
+def _holds_non_number(value: Any) -> bool:
+    """True if ``value`` is, or a nested list holds, a bool or a string.
+
+    Checked element by element because numpy would fold ``[1, True]`` into an
+    int array, hiding the boolean.
+    """
+    if isinstance(value, list | tuple):
+        return any(_holds_non_number(v) for v in value)
+    return isinstance(value, bool | np.bool_ | str | bytes)
+
+
 def require_finite(key: str, value: Any) -> None:
     """Raise unless every element of ``value`` is a finite real number."""
-    arr = np.asarray(value, dtype=float)
+    arr = as_numbers(key, value)
     if not np.all(np.isfinite(arr)):
         raise SpecError(f"{key} = {value!r} is not finite; a finite real number is required")
 
@@ -30,14 +65,14 @@ def require_finite(key: str, value: Any) -> None:
 def require_nonnegative(key: str, value: Any) -> None:
     """Raise unless every element of ``value`` is finite and ≥ 0."""
     require_finite(key, value)
-    if np.any(np.asarray(value, dtype=float) < 0):
+    if np.any(as_numbers(key, value) < 0):
         raise SpecError(f"{key} = {value!r} is negative; allowed: ≥ 0")
 
 
 def require_positive(key: str, value: Any) -> None:
     """Raise unless every element of ``value`` is finite and > 0."""
     require_finite(key, value)
-    if np.any(np.asarray(value, dtype=float) <= 0):
+    if np.any(as_numbers(key, value) <= 0):
         raise SpecError(f"{key} = {value!r} is not positive; allowed: > 0")
 
 
@@ -46,11 +81,27 @@ def require_range(
 ) -> None:
     """Raise unless ``low ≤ value ≤ high`` (``low < value`` with ``low_open``)."""
     require_finite(key, value)
-    arr = np.asarray(value, dtype=float)
+    arr = as_numbers(key, value)
     too_low = np.any(arr <= low) if low_open else np.any(arr < low)
     if too_low or np.any(arr > high):
         bracket = "(" if low_open else "["
         raise SpecError(f"{key} = {value!r} is outside the allowed range {bracket}{low}, {high}]")
+
+
+def require_int(key: str, value: Any, low: int, high: int) -> int:
+    """``value`` as an int, or a :class:`SpecError` unless it is a whole number in [low, high].
+
+    Floats (``2.0``), booleans and strings are refused: a count is typed as
+    an integer. The upper bound is what keeps a typo such as ``tones = 10**12``
+    from reaching an allocation.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise SpecError(
+            f"{key} = {value!r} is not a whole number; allowed: an integer in [{low}, {high}]"
+        )
+    if not low <= value <= high:
+        raise SpecError(f"{key} = {value!r} is outside the allowed range [{low}, {high}]")
+    return int(value)
 
 
 def require_choice(key: str, value: Any, choices: Iterable[Any]) -> None:
@@ -64,7 +115,7 @@ def require_choice(key: str, value: Any, choices: Iterable[Any]) -> None:
 
 def require_shape(key: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     """Return ``value`` as a float array, raising unless it has ``shape`` (None = any size)."""
-    arr = np.asarray(value, dtype=float)
+    arr = as_numbers(key, value)
     if arr.ndim != len(shape) or any(
         want is not None and got != want for got, want in zip(arr.shape, shape, strict=True)
     ):

@@ -9,7 +9,7 @@ from scipy import signal
 
 from gimbal_sim.filters.base import FilterBase, check_on_nonfinite
 from gimbal_sim.signals import Estimate, Measurement
-from gimbal_sim.validation import SpecError, require_choice, require_positive, require_range
+from gimbal_sim.validation import SpecError, require_choice, require_int, require_positive
 
 INITIAL_STATES = ("zero", "first_sample")
 
@@ -41,9 +41,7 @@ class LowPassSpec:
     on_nonfinite: str = "skip"
 
     def __post_init__(self) -> None:
-        if isinstance(self.order, bool) or not isinstance(self.order, int):
-            raise SpecError(f"order = {self.order!r}; a whole number in [1, 10] is required")
-        require_range("order", self.order, 1, 10)
+        require_int("order", self.order, 1, 10)
         require_positive("cutoff_hz", self.cutoff_hz)
         require_choice("initial_state", self.initial_state, INITIAL_STATES)
         check_on_nonfinite(self.on_nonfinite)

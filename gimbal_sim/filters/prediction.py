@@ -12,6 +12,7 @@ from gimbal_sim.signals import Estimate, Measurement
 from gimbal_sim.validation import (
     SpecError,
     require_choice,
+    require_int,
     require_nonnegative,
     require_positive,
     require_range,
@@ -63,9 +64,7 @@ class ForwardLinearPredictorSpec:
     on_nonfinite: str = "skip"
 
     def __post_init__(self) -> None:
-        if isinstance(self.order, bool) or not isinstance(self.order, int):
-            raise SpecError(f"order = {self.order!r}; a whole number in [1, 4096] is required")
-        require_range("order", self.order, 1, 4096)
+        require_int("order", self.order, 1, 4096)
         require_choice("variant", self.variant, VARIANTS)
         require_nonnegative("regularization", self.regularization)
         require_positive("input_bound", self.input_bound)

@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import bisect
 import math
+import sys
 from typing import Protocol
 
 import numpy as np
 import scipy.linalg
 
-from gimbal_sim.validation import SpecError
+from gimbal_sim.validation import require_int
 
 _CHUNK = (64, 4096)
 """Gain-schedule ages computed per extension: as many as are built, within these bounds."""
@@ -244,9 +245,7 @@ class ScheduleCache:
     """
 
     def __init__(self, size: int = DEFAULT_CACHE_SIZE) -> None:
-        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-            raise SpecError(f"size = {size!r}; a whole number ≥ 1 is required")
-        self.size = size
+        self.size = require_int("size", size, 1, sys.maxsize)
         self._schedules: dict[bytes, GainSchedule] = {}
 
     def get(self, model: LinearModel, tolerance: float) -> GainSchedule:
