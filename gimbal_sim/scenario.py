@@ -61,6 +61,7 @@ import numpy as np
 
 from gimbal_sim.control import RateControllerSpec, controller_stage, make_controller
 from gimbal_sim.filters import FilterSpec, filter_name, filter_stage, make_filter
+from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
 from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
@@ -70,7 +71,7 @@ from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.stages import Profile as ProfileStage
 from gimbal_sim.stages import Sensors
-from gimbal_sim.validation import SpecError, as_float, require_positive, spec_from_mapping
+from gimbal_sim.validation import SpecError, as_float, require_range, spec_from_mapping
 
 DEFAULT_SCENARIO = "sway"
 
@@ -195,10 +196,14 @@ class Scenario:
     """The TOML file read, if any (its folder anchors relative paths)."""
 
     def __post_init__(self) -> None:
-        require_positive("duration", as_float("duration", self.duration))
-        require_positive("control_rate", as_float("control_rate", self.control_rate))
+        duration = as_float("duration", self.duration)
+        require_range("duration", duration, 0.0, MAX_DURATION, low_open=True)
+        control_rate = as_float("control_rate", self.control_rate)
+        require_range("control_rate", control_rate, 0.0, MAX_RATE_HZ, low_open=True)
         if self.physics_rate is not None:
-            require_positive("physics_rate", as_float("physics_rate", self.physics_rate))
+            rate = as_float("[plant] physics_rate", self.physics_rate)
+            require_range("[plant] physics_rate", rate, 0.0, MAX_RATE_HZ, low_open=True)
+        run_ticks(duration, 1.0 / control_rate, 1)
 
     def with_stages(self, **stages: Any) -> Scenario:
         """A copy with some stages replaced; None leaves a stage as it is.
@@ -271,11 +276,11 @@ def _profile(choice: ProfileChoice, channels: tuple[str, ...]) -> ProfileStage:
     return choice.build() if isinstance(choice, StagePlan) else Profile(choice, channels)
 
 
-def _model_file(value: Any, base_dir: Path | None, context: str) -> Path | None:
+def _model_file(value: Any, base_dir: Path | None) -> Path | None:
     if value is None:
         return None
     if not isinstance(value, str | os.PathLike):
-        raise SpecError(f"{context} [plant] model = {value!r} is not a file name")
+        raise SpecError(f"[plant] model = {value!r} is not a file name")
     path = Path(value)
     if not path.is_absolute() and base_dir is not None and (base_dir / path).is_file():
         return base_dir / path
@@ -288,7 +293,7 @@ def _model_file(value: Any, base_dir: Path | None, context: str) -> Path | None:
             pass
     where = f" (relative to {base_dir})" if base_dir is not None else ""
     raise SpecError(
-        f"{context} [plant] model = {str(value)!r}: no such file{where}, and no shipped "
+        f"[plant] model = {str(value)!r}: no such file{where}, and no shipped "
         f"model of that name; shipped: {model_path().name}"
     )
 
@@ -323,13 +328,16 @@ def scenario_from_mapping(
             f"allowed: {', '.join(PLANT_KEYS)}"
         )
 
-    def parse(key: str, parser: Any, *args: Any) -> Any:
+    def parse(table: str, parser: Any, *args: Any) -> Any:
+        # one prefix per message: the file, then the table unless the message names it
         try:
             return parser(*args)
         except SpecError as err:
             message = str(err)
-            prefix = "" if message.startswith(("[", key)) else f"[{key}] "
-            raise SpecError(f"{context} {prefix}{message}") from None
+            if message.startswith(context):
+                raise
+            named = not table or message.startswith(("[", table))
+            raise SpecError(f"{context} {'' if named else f'[{table}] '}{message}") from None
 
     parameters = parse(
         "plant.parameters",
@@ -345,33 +353,36 @@ def scenario_from_mapping(
     if not isinstance(description, str):
         raise SpecError(f"{context} description = {description!r} is not a string")
     with importable_from(base_dir):
-        return parse(
-            "scenario",
-            lambda: Scenario(
-                name=name,
-                description=description,
-                duration=data.get("duration", 5.0),
-                control_rate=data.get("control_rate", 1000.0),
-                model=_model_file(plant.get("model"), base_dir, ""),
-                physics_rate=plant.get("physics_rate"),
-                parameters=parameters,
-                sensors=parse("sensors", sensor_stage, data.get("sensors", "ideal")),
-                filter=parse("filter", filter_stage, data.get("filter", "passthrough")),
-                controller=parse("controller", controller_stage, data.get("controller", "pi")),
-                carrier=parse(
-                    "carrier",
-                    profile_stage,
-                    data.get("carrier", []),
-                    CARRIER_CHANNELS,
-                    "carrier",
-                    base_dir,
-                ),
-                command=parse(
-                    "command", profile_stage, data.get("command", []), AXES, "command", base_dir
-                ),
-                source=source,
+        stages = {
+            "sensors": parse("sensors", sensor_stage, data.get("sensors", "ideal")),
+            "filter": parse("filter", filter_stage, data.get("filter", "passthrough")),
+            "controller": parse("controller", controller_stage, data.get("controller", "pi")),
+            "carrier": parse(
+                "carrier",
+                profile_stage,
+                data.get("carrier", []),
+                CARRIER_CHANNELS,
+                "carrier",
+                base_dir,
             ),
-        )
+            "command": parse(
+                "command", profile_stage, data.get("command", []), AXES, "command", base_dir
+            ),
+        }
+    return parse(
+        "",
+        lambda: Scenario(
+            name=name,
+            description=description,
+            duration=data.get("duration", 5.0),
+            control_rate=data.get("control_rate", 1000.0),
+            model=_model_file(plant.get("model"), base_dir),
+            physics_rate=plant.get("physics_rate"),
+            parameters=parameters,
+            source=source,
+            **stages,
+        ),
+    )
 
 
 def shipped_scenarios() -> list[str]:

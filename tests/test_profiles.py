@@ -614,7 +614,7 @@ def test_csv_replay_missing_file_and_channel_outside_profile(tmp_path):
         ),
         (
             {"type": "sine", "channel": "x", "amplitude": 1, "frequency_hz": -1},
-            r"frequency_hz = -1.0 is negative",
+            r"frequency_hz = -1.0 is not positive",
         ),
         (
             {"type": "sine", "channel": "x", "amplitude": -1, "frequency_hz": 1},

@@ -18,7 +18,9 @@ from typing import Any, ClassVar, Self
 import numpy as np
 
 from gimbal_sim import units
+from gimbal_sim.limits import AMPLITUDE_LIMITS, MAX_RATE
 from gimbal_sim.stages import Triple
+from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
     as_float,
@@ -156,6 +158,28 @@ class ChannelComponentSpec(ComponentSpec):
         object.__setattr__(self, key, value)
         return value
 
+    def _check_motion(self, key: str, peak: float, peak_rate: float = 0.0) -> None:
+        """Refuse a motion beyond the physical limits of :mod:`gimbal_sim.limits`.
+
+        ``peak`` bounds |position| (the commanded rate, on a rate channel) and
+        ``peak_rate`` |velocity|; on an angle channel the latter is the
+        carrier's angular rate, held to the same :data:`~gimbal_sim.limits.MAX_RATE`
+        as a command. ``key`` names the field the bound follows from.
+        """
+        limit, unit = AMPLITUDE_LIMITS[self.kind]
+        if peak > limit:
+            raise SpecError(
+                f"{key} = {getattr(self, key)!r} gives a peak {self.kind} of {peak:.4g} {unit} "
+                f"on {list(self.channels)}; allowed: ≤ {limit:.4g} {unit} "
+                "(gimbal_sim.limits)"
+            )
+        if self.kind == "angle" and peak_rate > MAX_RATE:
+            raise SpecError(
+                f"{key} = {getattr(self, key)!r} gives a peak carrier rate of "
+                f"{peak_rate / DEG:.4g} °/s on {list(self.channels)}; allowed: ≤ "
+                f"{MAX_RATE / DEG:.4g} °/s (gimbal_sim.limits.MAX_RATE)"
+            )
+
     def _set_floats(self, key: str) -> tuple[float, ...]:
         value = _float_tuple(key, getattr(self, key))
         object.__setattr__(self, key, value)
@@ -185,11 +209,19 @@ class ChannelComponentSpec(ComponentSpec):
         try:
             return spec_from_mapping(cls, converted, context)
         except SpecError as err:
-            in_units = {k: v for k, v in given.items() if k not in converted}
-            if not in_units:
+            # name the key the user typed when the failing check names its SI field
+            message = str(err)
+            typed = {
+                field: key
+                for key in given
+                if key not in converted
+                for field in cls.unit_keys
+                if key.startswith(field + "_") and f" {field} = " in f" {message}"
+            }
+            if not typed:
                 raise
-            note = ", ".join(f"{k} = {v!r}" for k, v in in_units.items())
-            raise SpecError(f"{err} (converted to SI from {note})") from None
+            note = ", ".join(f"{key} = {given[key]!r}" for key in typed.values())
+            raise SpecError(f"{message} (converted to SI from {note})") from None
 
 
 def _convert_units(items: dict[str, Any], unit_keys: FieldUnits, kind: str) -> dict[str, Any]:

@@ -34,7 +34,7 @@ class ConstantSpec(ChannelComponentSpec):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self._set_float("offset")
+        self._check_motion("offset", abs(self._set_float("offset")))
 
     def build(self) -> Component:
         return _Constant(self.offset)
@@ -58,7 +58,7 @@ class SineSpec(ChannelComponentSpec):
     amplitude : float
         A ≥ 0, in the channel's SI unit.
     frequency_hz : float
-        f ≥ 0 (Hz).
+        f > 0 (Hz).
     phase : float
         φ (rad).
     """
@@ -71,8 +71,11 @@ class SineSpec(ChannelComponentSpec):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require_nonnegative("amplitude", self._set_float("amplitude"))
-        require_nonnegative("frequency_hz", self._set_float("frequency_hz"))
+        amplitude = self._set_float("amplitude")
+        require_nonnegative("amplitude", amplitude)
+        # f = 0 would be a constant sin φ: that is what `constant` is for
+        require_positive("frequency_hz", self._set_float("frequency_hz"))
+        self._check_motion("amplitude", amplitude, amplitude * 2 * math.pi * self.frequency_hz)
         self._set_float("phase")
 
     def build(self) -> Component:
@@ -95,7 +98,7 @@ class MultiSineSpec(ChannelComponentSpec):
         frequencies = self._set_floats("frequencies_hz")
         phases = self._set_floats("phases")
         require_nonnegative("amplitudes", amplitudes)
-        require_nonnegative("frequencies_hz", frequencies)
+        require_positive("frequencies_hz", frequencies)
         if not amplitudes or len(frequencies) != len(amplitudes):
             raise SpecError(
                 f"amplitudes has {len(amplitudes)} and frequencies_hz {len(frequencies)} "
@@ -106,6 +109,8 @@ class MultiSineSpec(ChannelComponentSpec):
                 f"phases has {len(phases)} entries; allowed: none (all 0) or "
                 f"{len(amplitudes)}, one per amplitude"
             )
+        peak_rate = sum(a * 2 * math.pi * f for a, f in zip(amplitudes, frequencies, strict=True))
+        self._check_motion("amplitudes", sum(amplitudes), peak_rate)
 
     def build(self) -> Component:
         phases = self.phases or (0.0,) * len(self.amplitudes)
@@ -189,6 +194,9 @@ class SquareSpec(ChannelComponentSpec):
                 f"{list(self.channels)} would need an impulsive velocity; "
                 "allowed: rise_time > 0, or rise_time = 0 on rate channels"
             )
+        # an ideal edge (rate channels only) has no rate of its own to bound
+        edge_rate = self.amplitude * math.pi / rise_time if rise_time > 0 else 0.0
+        self._check_motion("amplitude", self.amplitude, edge_rate)
         self._set_float("phase")
 
     def build(self) -> Component:
@@ -262,9 +270,11 @@ class BumpsSpec(ChannelComponentSpec):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require_nonnegative("amplitude", self._set_float("amplitude"))
+        amplitude = self._set_float("amplitude")
+        require_nonnegative("amplitude", amplitude)
         duration = self._set_float("duration")
         require_positive("duration", duration)
+        self._check_motion("amplitude", amplitude, amplitude * math.pi / duration)
         require_nonnegative("start", self._set_float("start"))
         if (self.period is None) == (self.times is None):
             raise SpecError(
@@ -372,6 +382,8 @@ class ChirpSpec(ChannelComponentSpec):
                 allowed = "> 0 for a logarithmic sweep" if value == 0 else "≥ 0"
                 raise SpecError(f"{key} = {value!r} is not allowed; allowed: {allowed}")
         require_positive("duration", self._set_float("duration"))
+        top = max(self.start_frequency_hz, self.end_frequency_hz)
+        self._check_motion("amplitude", self.amplitude, self.amplitude * 2 * math.pi * top)
         self._set_float("phase")
 
     def build(self) -> Component:

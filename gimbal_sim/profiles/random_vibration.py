@@ -17,7 +17,7 @@ from gimbal_sim.profiles.base import (
 )
 from gimbal_sim.profiles.sinusoids import sine_sum, sine_weights
 from gimbal_sim.stages import Triple
-from gimbal_sim.validation import SpecError, require_choice
+from gimbal_sim.validation import SpecError, require_choice, require_int
 
 PSD_UNITS: KindUnits = {
     # A bare `psd` is refused at the edge: a g²/Hz table typed under it would
@@ -27,6 +27,10 @@ PSD_UNITS: KindUnits = {
     "rate": ("rad2_per_s2_per_hz", "deg2_per_s2_per_hz"),
 }
 """Keys of a PSD table: g²/Hz of acceleration, or (rad/s)²/Hz or (deg/s)²/Hz of a rate."""
+
+MAX_TONES = 10_000
+"""Most sinusoids one component may have: each costs a sine and a cosine per tick and
+batch element, and 10⁴ already resolves a 1–1000 Hz band to 0.07 % per tone."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -59,6 +63,9 @@ class RandomVibrationSpec(ChannelComponentSpec):
     - ``"rayleigh"``: cₖ = √(2Pₖ)·Rₖ, Rₖ Rayleigh with E[Rₖ²] = 1, which makes
       q a Gaussian process (the table is then its expected spectrum).
 
+    Its rms position (and, on angle channels, its rms angular rate) must lie
+    within the bounds of :mod:`gimbal_sim.limits`.
+
     Cost: each evaluation computes a sine and a cosine per tone, channel and
     batch element.
 
@@ -70,7 +77,7 @@ class RandomVibrationSpec(ChannelComponentSpec):
         Table values, > 0, in SI ((m/s²)²/Hz or (rad/s)²/Hz); TOML takes
         them in the units of :data:`PSD_UNITS` (``psd_g2_per_hz``, ...).
     tones : int
-        Number of sinusoids, ≥ 1.
+        Number of sinusoids, 1 … :data:`MAX_TONES`.
     amplitude_distribution : str
         ``"fixed"`` or ``"rayleigh"``.
     """
@@ -100,13 +107,15 @@ class RandomVibrationSpec(ChannelComponentSpec):
                 f"psd = {psd!r} has a value ≤ 0; allowed: > 0 (log-log interpolation; "
                 "the PSD is zero outside the table anyway)"
             )
-        if isinstance(self.tones, bool) or not isinstance(self.tones, int | np.integer):
-            raise SpecError(f"tones = {self.tones!r} is not an integer")
-        if self.tones < 1:
-            raise SpecError(f"tones = {self.tones!r} is outside the allowed range [1, ∞)")
+        object.__setattr__(self, "tones", require_int("tones", self.tones, 1, MAX_TONES))
         require_choice(
             "amplitude_distribution", self.amplitude_distribution, ("fixed", "rayleigh")
         )
+        # the physical bound holds for the rms (a random peak has no hard bound)
+        tones = _RandomVibration(self)
+        rms = math.sqrt(np.sum(tones.base_amplitude**2) / 2)
+        rms_rate = math.sqrt(np.sum((tones.base_amplitude * tones.omega) ** 2) / 2)
+        self._check_motion("psd", rms, rms_rate)
 
     def build(self) -> Component:
         return _RandomVibration(self)
@@ -139,9 +148,9 @@ class _RandomVibration(Component):
         table_f, table_s = np.array(spec.frequency_hz), np.array(spec.psd)
         edges = np.geomspace(table_f[0], table_f[-1], spec.tones + 1)
         power = np.diff(_psd_integral(edges, table_f, table_s))
-        self._omega = 2 * np.pi * np.sqrt(edges[:-1] * edges[1:])
+        self.omega = 2 * np.pi * np.sqrt(edges[:-1] * edges[1:])
         order = PSD_DERIVATIVE_ORDER[spec.kind]
-        self._base_amplitude = np.sqrt(2 * power) / self._omega**order
+        self.base_amplitude = np.sqrt(2 * power) / self.omega**order
         self._rayleigh = spec.amplitude_distribution == "rayleigh"
         self._shape = (len(spec.channels), spec.tones)
         self._weights = np.empty((0, 2 * spec.tones, 3 * len(spec.channels)))
@@ -151,14 +160,14 @@ class _RandomVibration(Component):
         # partial reset of one element draws what a batch of one does.
         count = batch if indices is None else indices.size
         phase = rng.uniform(0.0, 2 * np.pi, size=(count, *self._shape))
-        amplitude = np.broadcast_to(self._base_amplitude, phase.shape)
+        amplitude = np.broadcast_to(self.base_amplitude, phase.shape)
         if self._rayleigh:
             amplitude = amplitude * rng.rayleigh(scale=math.sqrt(0.5), size=phase.shape)
-        weights = sine_weights(amplitude, self._omega, phase)
+        weights = sine_weights(amplitude, self.omega, phase)
         if indices is None:
             self._weights = weights
         else:
             self._weights[indices] = weights
 
     def evaluate(self, t: np.ndarray) -> Triple:
-        return sine_sum(t, self._weights, self._omega)
+        return sine_sum(t, self._weights, self.omega)
