@@ -56,7 +56,9 @@ and measured rate 3 each, accelerometer pairs 4, payload rotation 9, carrier pos
 and velocity 6 each (see :class:`gimbal_sim.loop.Record`)."""
 
 
-def run_ticks(duration: float, dt: float, batch: int, settle: float = 0.0) -> int:
+def run_ticks(
+    duration: float, dt: float, batch: int, settle: float = 0.0, prefix: str = ""
+) -> int:
     """The control ticks of a run, refusing one too short to measure or too large to hold.
 
     Parameters
@@ -69,6 +71,8 @@ def run_ticks(duration: float, dt: float, batch: int, settle: float = 0.0) -> in
         Gimbals simulated side by side.
     settle : float
         Time (s) the metrics leave out; at least two samples must follow it.
+    prefix : str
+        Put in front of the names in messages: ``"--"`` names the command-line flags.
 
     Returns
     -------
@@ -86,21 +90,21 @@ def run_ticks(duration: float, dt: float, batch: int, settle: float = 0.0) -> in
     ticks = round(duration / dt)
     if ticks < 1:
         raise SpecError(
-            f"duration = {duration!r} s is shorter than one control tick ({dt:g} s); "
+            f"{prefix}duration = {duration!r} s is shorter than one control tick ({dt:g} s); "
             f"allowed: ≥ {dt:g} s"
         )
     # the record's time of tick k is at least k·dt: this many ticks lie at or after settle
     kept = ticks - math.ceil(settle / dt - 1e-9)
     if settle > 0 and kept < 2:
         raise SpecError(
-            f"settle = {settle!r} s leaves {max(kept, 0)} sample(s) of a {duration!r} s run "
-            f"({ticks} ticks of {dt:g} s); at least 2 are required after it"
+            f"{prefix}settle = {settle!r} s leaves {max(kept, 0)} sample(s) of a "
+            f"{duration!r} s run ({ticks} ticks of {dt:g} s); at least 2 are required after it"
         )
     needed = ticks * batch * RECORD_FLOATS_PER_TICK * 8
     if needed > MAX_RECORD_BYTES:
         raise SpecError(
-            f"duration = {duration!r} s with batch = {batch} records {ticks} ticks of "
-            f"{batch} gimbal(s), {needed / 2**30:.3g} GiB; the limit is "
+            f"{prefix}duration = {duration!r} s with {prefix}batch = {batch} records "
+            f"{ticks} ticks of {batch} gimbal(s), {needed / 2**30:.3g} GiB; the limit is "
             f"{MAX_RECORD_BYTES / 2**30:g} GiB: shorten the run or the batch"
         )
     return ticks

@@ -15,6 +15,7 @@ sample of computational delay, as in a sampled-data servo.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from gimbal_sim.limits import MAX_RATE_HZ
 from gimbal_sim.resources import model_path
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
 from gimbal_sim.validation import (
@@ -32,6 +34,7 @@ from gimbal_sim.validation import (
     require_finite_array,
     require_nonnegative,
     require_positive,
+    require_range,
     require_reset_indices,
     require_shape,
 )
@@ -160,6 +163,64 @@ def _resolve(model: mujoco.MjModel, path: Path) -> _Layout:
     )
 
 
+_CHECKED_ARRAYS = (
+    ("body", "body_mass"),
+    ("body", "body_inertia"),
+    ("body", "body_ipos"),
+    ("body", "body_pos"),
+    ("dof", "dof_damping"),
+    ("dof", "dof_frictionloss"),
+    ("dof", "dof_armature"),
+    ("joint", "jnt_stiffness"),
+    ("joint", "jnt_range"),
+    ("site", "site_pos"),
+    ("actuator", "actuator_gainprm"),
+    ("actuator", "actuator_biasprm"),
+    ("actuator", "actuator_dynprm"),
+    ("actuator", "actuator_ctrlrange"),
+    ("actuator", "actuator_forcerange"),
+)
+"""Compiled-model arrays the plant relies on, each of which must be finite."""
+
+_OBJECTS = {
+    "body": mujoco.mjtObj.mjOBJ_BODY,
+    "dof": mujoco.mjtObj.mjOBJ_JOINT,  # a hinge or slide has one dof, named by its joint
+    "joint": mujoco.mjtObj.mjOBJ_JOINT,
+    "site": mujoco.mjtObj.mjOBJ_SITE,
+    "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
+}
+
+
+def check_model(model: mujoco.MjModel, path: Path, *, timestep: bool = True) -> None:
+    """Refuse a compiled model whose values the simulation relies on are not finite.
+
+    MuJoCo compiles ``mass="nan"`` or ``timestep="nan"`` with only a printed
+    warning; the failure would surface much later, far from its cause. The
+    message names the file, the element and the attribute. ``timestep=False``
+    skips the time step (the scenario's physics rate replaces it).
+    """
+    if timestep and not (math.isfinite(model.opt.timestep) and model.opt.timestep > 0):
+        raise SpecError(
+            f"model {path}: <option timestep> = {model.opt.timestep!r}; allowed: a finite "
+            "time step > 0 (s), or give [plant] physics_rate"
+        )
+    if not np.isfinite(model.opt.gravity).all():
+        raise SpecError(
+            f"model {path}: <option gravity> = {model.opt.gravity.tolist()} is not finite"
+        )
+    for kind, name in _CHECKED_ARRAYS:
+        values = getattr(model, name)
+        bad = ~np.isfinite(values).all(axis=tuple(range(1, values.ndim)))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            ident = int(model.dof_jntid[i]) if kind == "dof" else i
+            element = mujoco.mj_id2name(model, _OBJECTS[kind], ident) or f"#{ident}"
+            raise SpecError(
+                f"model {path}: {kind} {element!r} has {name} = {values[i].tolist()}; "
+                "finite values are required"
+            )
+
+
 def load_model(path: str | os.PathLike[str] | None = None) -> tuple[mujoco.MjModel, Path]:
     """Compile an MJCF file (the shipped ``gimbal.xml`` by default)."""
     resolved = model_path() if path is None else Path(path)
@@ -224,8 +285,9 @@ class GimbalPlant:
         physics_rate: float | None = None,
     ) -> None:
         self.model, self.model_file = load_model(model)
+        check_model(self.model, self.model_file, timestep=physics_rate is None)
         if physics_rate is not None:
-            require_positive("physics_rate", physics_rate)
+            require_range("physics_rate", physics_rate, 0.0, MAX_RATE_HZ, low_open=True)
             self.model.opt.timestep = 1.0 / physics_rate
         self._layout = _resolve(self.model, self.model_file)
         self._columns = self._sensor_columns()
@@ -373,12 +435,9 @@ class GimbalPlant:
         joint_angle, joint_rate : ndarray, shape (len(indices), 2), optional
             Initial gimbal joint angles (rad) and rates (rad/s).
         """
+        # every argument is checked before anything changes
         batch = require_batch(batch)
         if indices is None:
-            if len(self._data) != batch:
-                self._data = [mujoco.MjData(self.model) for _ in range(batch)]
-                self.diverged = np.zeros(batch, dtype=bool)
-                self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), int)
             idx = np.arange(batch)
         else:
             if len(self._data) != batch:
@@ -398,6 +457,11 @@ class GimbalPlant:
             arr = np.zeros((n, width)) if value is None else require_shape(key, value, (n, width))
             require_finite_array(key, arr)
             states[key] = arr
+        self.check_joint_angle(states["joint_angle"])
+        if indices is None and len(self._data) != batch:
+            self._data = [mujoco.MjData(self.model) for _ in range(batch)]
+            self.diverged = np.zeros(batch, dtype=bool)
+            self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), int)
         lay = self._layout
         for row, i in enumerate(idx):
             d = self._data[i]
@@ -408,6 +472,30 @@ class GimbalPlant:
             d.qvel[lay.gimbal_dof] = states["joint_rate"][row]
             self._warnings[i] = d.warning.number
             self.diverged[i] = False
+
+    def check_joint_angle(self, joint_angle: np.ndarray) -> None:
+        """Refuse start angles outside the model's joint range.
+
+        Parameters
+        ----------
+        joint_angle : ndarray, shape (n, 2)
+            Gimbal joint angles (rad), azimuth and elevation. An angle past a
+            limited joint's stop (``range`` in the MJCF, e.g. ±70° of
+            elevation) would start the gimbal inside its end stop.
+        """
+        joints = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
+        for axis, joint in enumerate(joints):
+            if not self.model.jnt_limited[joint]:
+                continue
+            angle = np.asarray(joint_angle)[:, axis]
+            low, high = self.model.jnt_range[joint]
+            outside = (angle < low) | (angle > high)
+            if outside.any():
+                value = float(angle[np.flatnonzero(outside)[0]])
+                raise SpecError(
+                    f"joint_angle = {value!r} rad on {AXES[axis]} is outside the joint range "
+                    f"[{low:.4g}, {high:.4g}] rad of model {self.model_file.name}"
+                )
 
     def carrier_control(
         self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray
@@ -451,15 +539,28 @@ class GimbalPlant:
             raise SpecError(f"motor_command has shape {cmd.shape}; expected ({self.batch}, 2)")
         require_finite_array("motor_command", cmd)
         lay, m = self._layout, self.model
-        ctrl = np.empty((self.batch, m.nu))
-        ctrl[:, lay.carrier_actuator] = self.carrier_control(*carrier_reference)
-        ctrl[:, lay.motor_actuator] = cmd
-        if not (np.abs(ctrl) < _MAX_CONTROL).all():
-            # MuJoCo would zero such a control with only a warning
+        # MuJoCo would zero a control beyond its bound with only a warning
+        if not (np.abs(cmd) < _MAX_CONTROL).all():
             raise SpecError(
-                f"carrier reference gives a servo control {np.abs(ctrl).max():.3g}, beyond "
-                f"{_MAX_CONTROL:g}: the prescribed carrier motion is not finite or absurd"
+                f"motor_command = {np.abs(cmd).max():.3g} N·m is beyond MuJoCo's control "
+                f"bound {_MAX_CONTROL:g}; a torque command must be finite and below it"
             )
+        servo = self.carrier_control(*carrier_reference)
+        if not (np.abs(servo) < _MAX_CONTROL).all():
+            row, column = np.argwhere(~(np.abs(servo) < _MAX_CONTROL))[0]
+            channel = CARRIER_CHANNELS[column]
+            position, velocity, acceleration = (
+                np.asarray(r)[row, column] for r in carrier_reference
+            )
+            raise SpecError(
+                f"the carrier reference of gimbal {row} on {channel} (position {position:.3g}, "
+                f"velocity {velocity:.3g}, acceleration {acceleration:.3g}, SI) needs a servo "
+                f"control {servo[row, column]:.3g}, beyond MuJoCo's bound {_MAX_CONTROL:g}: "
+                "the carrier profile is non-finite or far outside gimbal_sim.limits"
+            )
+        ctrl = np.empty((self.batch, m.nu))
+        ctrl[:, lay.carrier_actuator] = servo
+        ctrl[:, lay.motor_actuator] = cmd
         rows = np.empty((self.batch, m.nsensordata))
         qacc = np.empty((self.batch, m.nv))
         time = np.empty(self.batch)

@@ -10,10 +10,16 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_sim.limits import MAX_DURATION, run_ticks
+from gimbal_sim.loop import Record
 from gimbal_sim.metrics import loop_metrics
+from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.plots import plot_run
-from gimbal_sim.scenario import DEFAULT_SCENARIO, describe_stage, load_scenario
-from gimbal_sim.validation import SpecError, require_nonnegative, require_positive
+from gimbal_sim.scenario import DEFAULT_SCENARIO, Scenario, describe_stage, load_scenario
+from gimbal_sim.validation import SpecError, require_int, require_range
+
+MAX_BATCH = 100_000
+"""Most gimbals one run simulates side by side (each is its own MjData)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -53,9 +59,11 @@ def new_output_dir(prefix: str) -> Path:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.batch < 1:
-        raise SpecError(f"--batch = {args.batch}; a whole number ≥ 1 is required")
-    require_nonnegative("--settle", args.settle)
+    # everything that can be checked is checked before any folder is made
+    batch = require_int("--batch", args.batch, 1, MAX_BATCH)
+    seed = require_int("--seed", args.seed, 0, 2**63 - 1)
+    require_range("--settle", args.settle, 0.0, MAX_DURATION)
+    out = check_output_dir(args.out) if args.out is not None else new_output_dir("run")
     scenario = load_scenario(args.scenario)
     if args.disturbance is not None:
         scenario = scenario.with_stages(carrier=load_scenario(args.disturbance).carrier)
@@ -63,26 +71,39 @@ def main(args: argparse.Namespace) -> int:
         sensors=args.sensors, filter=args.filter, controller=args.controller
     )
     duration = scenario.duration if args.duration is None else args.duration
-    require_positive("--duration", duration)
+    require_range("--duration", duration, 0.0, MAX_DURATION, low_open=True)
     if args.settle >= duration:
         raise SpecError(f"--settle = {args.settle} s is not shorter than the run ({duration} s)")
     loop = scenario.build()
-    out = args.out or new_output_dir("run")
-    out.mkdir(parents=True, exist_ok=True)
-    record = loop.run(
-        duration,
-        args.batch,
-        np.random.default_rng(args.seed),
-        progress=not args.quiet,
-    )
-    metrics = loop_metrics(record, settle=args.settle)
+    run_ticks(duration, loop.dt, batch, settle=args.settle, prefix="--")
+    with atomic_output_dir(out) as work:
+        record = loop.run(duration, batch, np.random.default_rng(seed), progress=not args.quiet)
+        write_results(
+            work, scenario, record, duration=duration, batch=batch, seed=seed, settle=args.settle
+        )
+    print(f"wrote {out}/metrics.json, record.npz, timeplot.png", file=sys.stderr)
+    return 0
+
+
+def write_results(
+    out: Path,
+    scenario: Scenario,
+    record: Record,
+    *,
+    duration: float,
+    batch: int,
+    seed: int,
+    settle: float,
+) -> None:
+    """Write metrics.json, record.npz and timeplot.png into ``out`` and print the metrics."""
+    metrics = loop_metrics(record, settle=settle)
     summary = {
         "scenario": scenario.name,
         "description": scenario.description,
         "duration_s": duration,
-        "batch": args.batch,
-        "seed": args.seed,
-        "settle_s": args.settle,
+        "batch": batch,
+        "seed": seed,
+        "settle_s": settle,
         "stages": {
             key: describe_stage(getattr(scenario, key))
             for key in ("sensors", "filter", "controller", "carrier", "command")
@@ -97,5 +118,3 @@ def main(args: argparse.Namespace) -> int:
             f"{axis} {'—' if v is None else f'{v:.4g}'}" for axis, v in metrics[key].items()
         )
         print(f"{key:28s} {values}")
-    print(f"wrote {out}/metrics.json, record.npz, timeplot.png", file=sys.stderr)
-    return 0

@@ -92,12 +92,16 @@ class CsvReplaySpec(ComponentSpec):
     def __post_init__(self) -> None:
         path = Path(self.path)
         try:
-            with path.open(newline="") as handle:
+            with path.open(newline="", encoding="utf-8") as handle:
                 reader = csv.reader(handle)
                 header = next(reader, None)
                 rows = [(reader.line_num, row) for row in reader]
         except OSError as err:
             raise SpecError(f"path = {str(path)!r} cannot be read: {err.strerror}") from None
+        except UnicodeDecodeError as err:
+            raise SpecError(
+                f"path = {str(path)!r} is not UTF-8 text ({err.reason} at byte {err.start})"
+            ) from None
         if not header:
             raise SpecError(f"{path}: the file is empty; a header row is required")
         columns = [_csv_column(path, name) for name in header]
