@@ -36,6 +36,8 @@ def as_numbers(key: str, value: Any) -> np.ndarray:
         raise SpecError(
             f"{key} = {value!r} is not a number or a regular array of numbers"
         ) from None
+    if arr.size == 0:
+        raise SpecError(f"{key} = {value!r} is empty; a finite real number is required")
     if arr.dtype.kind in "iuf":
         return arr.astype(float)
     if arr.dtype.kind == "O":
@@ -149,6 +151,16 @@ def spec_from_mapping(cls: type[T], mapping: Mapping[str, Any], context: str = "
             f"{where}unknown key(s) {', '.join(unknown)} for {cls.__name__}; "
             f"allowed: {', '.join(sorted(names))}"
         )
+    missing = [
+        f.name
+        for f in dataclasses.fields(cls)  # type: ignore[arg-type]
+        if f.init
+        and f.name not in mapping
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise SpecError(f"{where}missing key(s) {', '.join(missing)} for {cls.__name__}")
     try:
         return cls(**mapping)
     except SpecError as err:

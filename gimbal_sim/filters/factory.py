@@ -67,7 +67,7 @@ def filter_spec(value: str | Mapping[str, Any] | FilterSpec, context: str = "") 
             allowed = ", ".join(map(repr, FILTERS))
             raise SpecError(f"{where}a filter table needs a 'type' key; allowed: {allowed}")
         name = fields.pop("type")
-        if name not in FILTERS:
+        if not isinstance(name, str) or name not in FILTERS:
             raise _unknown(name, context)
         return spec_from_mapping(FILTERS[name][0], fields, context or f"filter {name!r}")
     for spec_class, _ in FILTERS.values():

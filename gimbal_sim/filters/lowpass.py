@@ -8,10 +8,14 @@ import numpy as np
 from scipy import signal
 
 from gimbal_sim.filters.base import FilterBase, check_on_nonfinite
+from gimbal_sim.limits import MAX_RATE_HZ
 from gimbal_sim.signals import Estimate, Measurement
-from gimbal_sim.validation import SpecError, require_choice, require_int, require_positive
+from gimbal_sim.validation import SpecError, as_float, require_choice, require_int, require_range
 
 INITIAL_STATES = ("zero", "first_sample")
+
+MIN_CUTOFF_HZ = 0.01
+"""Lowest cutoff (Hz) the design accepts."""
 
 
 @dataclass(frozen=True)
@@ -25,7 +29,7 @@ class LowPassSpec:
     order : int
         Butterworth order, 1 … 10.
     cutoff_hz : float
-        −3 dB frequency (Hz); below the Nyquist frequency 1/(2·dt).
+        −3 dB frequency (Hz), ≥ :data:`MIN_CUTOFF_HZ`; below the Nyquist frequency 1/(2·dt).
     initial_state : {"zero", "first_sample"}
         The filter state at reset: zero (as ``scipy.signal.sosfilt`` without
         ``zi``), or the steady state of a constant input equal to the first
@@ -42,7 +46,10 @@ class LowPassSpec:
 
     def __post_init__(self) -> None:
         require_int("order", self.order, 1, 10)
-        require_positive("cutoff_hz", self.cutoff_hz)
+        # below 0.01 Hz the design is numerically singular at the fastest sample rates
+        cutoff = as_float("cutoff_hz", self.cutoff_hz)
+        require_range("cutoff_hz", cutoff, MIN_CUTOFF_HZ, MAX_RATE_HZ / 2)
+        object.__setattr__(self, "cutoff_hz", cutoff)
         require_choice("initial_state", self.initial_state, INITIAL_STATES)
         check_on_nonfinite(self.on_nonfinite)
 
