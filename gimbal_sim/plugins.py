@@ -96,6 +96,8 @@ class StagePlan:
     factory: Callable[..., Any]
     kwargs: Mapping[str, Any] = field(default_factory=dict)
     name: str = ""
+    protocol: type | None = None
+    """The stage protocol the built object must satisfy (checked by :meth:`build`)."""
 
     def build(self, **context: Any) -> Any:
         try:
@@ -109,9 +111,16 @@ class StagePlan:
             if (takes_all or k in parameters) and k not in self.kwargs
         }
         try:
-            return self.factory(**self.kwargs, **wanted)
+            stage = self.factory(**self.kwargs, **wanted)
         except TypeError as err:
             raise SpecError(f"{self.name}: {err}") from None
+        # a factory (not a class) may return anything: refuse what is no stage
+        if self.protocol is not None and not isinstance(stage, self.protocol):
+            raise SpecError(
+                f"{self.name} built {type(stage).__name__!r}, which lacks the methods of "
+                f"gimbal_sim.stages.{self.protocol.__name__}"
+            )
+        return stage
 
 
 def plan_of(value: Any, kind: str, protocol: type) -> StagePlan | None:
@@ -125,7 +134,7 @@ def plan_of(value: Any, kind: str, protocol: type) -> StagePlan | None:
         return value
     if isinstance(value, type):
         _check_class(value, kind, protocol, value.__qualname__)
-        return StagePlan(value, {}, value.__qualname__)
+        return StagePlan(value, {}, value.__qualname__, protocol)
     if is_dotted_path(value):
         return plan_of({"type": value}, kind, protocol)
     if isinstance(value, Mapping) and is_dotted_path(value.get("type")):
@@ -136,7 +145,7 @@ def plan_of(value: Any, kind: str, protocol: type) -> StagePlan | None:
             _check_class(target, kind, protocol, path)
         elif not callable(target):
             raise SpecError(f"{kind} type = {path!r} is neither a class nor a callable")
-        return StagePlan(target, items, path)
+        return StagePlan(target, items, path, protocol)
     if not isinstance(value, str | Mapping) and isinstance(value, protocol):
         return StagePlan(lambda: value, {}, type(value).__qualname__)
     return None

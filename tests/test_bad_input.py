@@ -383,6 +383,13 @@ def test_a_huge_torque_is_blamed_on_the_torque_not_the_carrier():
     assert "carrier" not in str(caught.value)
 
 
+def test_a_datasheet_sensor_value_is_reported_under_the_key_typed(tmp_path):
+    path = tmp_path / "arw.toml"
+    path.write_text("[sensors.gyro]\narw_deg_per_sqrt_h = -0.2\n")
+    with pytest.raises(SpecError, match=r"arw_deg_per_sqrt_h = -0\.2"):
+        load_scenario(path)
+
+
 def test_zz_report_how_many_malformed_inputs_each_surface_tried(capsys):
     counts = {surface: len(inputs) for surface, inputs in sorted(TRIED.items())}
     with capsys.disabled():

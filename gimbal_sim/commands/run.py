@@ -73,7 +73,9 @@ def main(args: argparse.Namespace) -> int:
     duration = scenario.duration if args.duration is None else args.duration
     require_range("--duration", duration, 0.0, MAX_DURATION, low_open=True)
     if args.settle >= duration:
-        raise SpecError(f"--settle = {args.settle} s is not shorter than the run ({duration} s)")
+        raise SpecError(
+            f"--settle = {args.settle} s is not shorter than the run, --duration = {duration} s"
+        )
     loop = scenario.build()
     run_ticks(duration, loop.dt, batch, settle=args.settle, prefix="--")
     with atomic_output_dir(out) as work:

@@ -272,7 +272,20 @@ class _InertialSensorSpec:
     @classmethod
     def from_datasheet(cls, mapping: Mapping[str, Any], context: str = ""):
         """Build the spec from datasheet-unit keys (see :data:`DATASHEET_KEYS`)."""
-        return spec_from_mapping(cls, _convert_datasheet(cls, mapping, context), context)
+        try:
+            return spec_from_mapping(cls, _convert_datasheet(cls, mapping, context), context)
+        except SpecError as err:
+            # a check of an SI field names the datasheet key the user typed as well
+            typed = [
+                key
+                for key, (name, _) in DATASHEET_KEYS[cls].items()
+                if key in mapping and f" {name} = " in f" {err}"
+            ]
+            if not typed:
+                raise
+            raise SpecError(
+                f"{err} (converted to SI from {typed[0]} = {mapping[typed[0]]!r})"
+            ) from None
 
 
 @dataclass(frozen=True)
