@@ -198,9 +198,14 @@ class RateController:
                 state[selection] = 0.0
             return
         if self.spec.anti_windup == "back_calculation" and np.any(self._kt * dt > 1):
+            source = (
+                f"tracking_gain = {list(self.spec.tracking_gain)}"
+                if self.spec.tracking_gain is not None
+                else f"ki/kp (ki = {list(self.spec.ki)}, kp = {list(self.spec.kp)})"
+            )
             raise SpecError(
-                f"tracking gain {self._kt.tolist()} 1/s with dt = {dt} s gives kt·dt > 1, "
-                "an oscillating back-calculation; allowed: tracking_gain ≤ 1/dt"
+                f"tracking gain {self._kt.tolist()} 1/s from {source} with dt = {dt} s gives "
+                "kt·dt > 1, an oscillating back-calculation; allowed: tracking_gain ≤ 1/dt"
             )
         self._batch, self._dt = int(batch), dt
         self._integral = np.zeros((batch, 2))

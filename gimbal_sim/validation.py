@@ -189,9 +189,13 @@ def per_axis(key: str, value: Any, *, minimum: float | None = None) -> tuple[flo
     With ``minimum``, each entry must be ≥ it. The one parser of "scalar or
     pair" that every spec uses.
     """
-    if isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes):
-        items = list(np.asarray(value, dtype=object).reshape(-1)) if np.ndim(value) else [value]
-        if len(items) != 2 or np.ndim(value) != 1:
+
+    def is_list(v: Any) -> bool:
+        return isinstance(v, Sequence | np.ndarray) and not isinstance(v, str | bytes)
+
+    if is_list(value) and not (isinstance(value, np.ndarray) and value.ndim == 0):
+        items = list(value)
+        if len(items) != 2 or any(is_list(v) for v in items):
             raise SpecError(
                 f"{key} = {value!r} has {len(items)} entries; allowed: a number or a pair "
                 "(azimuth, elevation)"

@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 from gimbal_sim.control import make_controller
 from gimbal_sim.filters.passthrough import PassThrough
+from gimbal_sim.limits import RECORD_FLOATS_PER_TICK, run_ticks
 from gimbal_sim.loop import ClosedLoop
 from gimbal_sim.plant import GimbalPlant, load_model
 from gimbal_sim.profiles import CsvReplaySpec, make_profile
@@ -146,7 +147,10 @@ def test_malformed_scenario_tables_fail_naming_the_key_and_file(tmp_path, path, 
         # (a unit-suffixed key's SI field when it is missing: amplitude for amplitude_deg)
         assert named in message or named.split("_")[0] in message, (named, message)
         return
-    _accepted_runs(scenario)
+    try:  # some checks need the control period, known when the loop is built
+        _accepted_runs(scenario)
+    except SpecError as err:
+        assert named in str(err), (named, str(err))
 
 
 MODEL_TEXT = model_path().read_text()
@@ -388,6 +392,16 @@ def test_a_datasheet_sensor_value_is_reported_under_the_key_typed(tmp_path):
     path.write_text("[sensors.gyro]\narw_deg_per_sqrt_h = -0.2\n")
     with pytest.raises(SpecError, match=r"arw_deg_per_sqrt_h = -0\.2"):
         load_scenario(path)
+
+
+def test_the_memory_estimate_is_what_a_record_takes():
+    record = _loop().run(0.003, 2, np.random.default_rng(0))
+    taken = sum(a.nbytes for a in record.arrays.values())
+    assert taken == 3 * 2 * RECORD_FLOATS_PER_TICK * 8
+    with pytest.raises(SpecError, match=r"duration = 3600.0 s with batch = 1000 .* GiB"):
+        run_ticks(3600.0, 1e-3, 1000)
+    with pytest.raises(SpecError, match="shorter than one control tick"):
+        run_ticks(1e-5, 1e-3, 1)
 
 
 def test_zz_report_how_many_malformed_inputs_each_surface_tried(capsys):
