@@ -49,11 +49,12 @@ AMPLITUDE_LIMITS = {
 MAX_RECORD_BYTES = 2 * 2**30
 """Most memory (bytes) the record of one run may take."""
 
-RECORD_FLOATS_PER_TICK = 46
-"""Floats the loop records per gimbal and control tick: time 1, command, torque command,
-motor torque, encoder, estimated rate, joint angle and line-of-sight angles 2 each, true
-and measured rate 3 each, accelerometer pairs 4, payload rotation 9, carrier position
-and velocity 6 each (see :class:`gimbal_sim.loop.Record`)."""
+RECORD_BYTES_PER_TICK = 46 * 8 + 1
+"""Bytes the loop records per gimbal and control tick: 46 floats (time 1, command,
+torque command, motor torque, encoder, estimated rate, joint angle and line-of-sight
+angles 2 each, true and measured rate 3 each, accelerometer pairs 4, payload rotation 9,
+carrier position and velocity 6 each) and the filter's rejected flag, one byte (see
+:class:`gimbal_sim.loop.Record`)."""
 
 
 def run_ticks(
@@ -100,7 +101,7 @@ def run_ticks(
             f"{prefix}settle = {settle!r} s leaves {max(kept, 0)} sample(s) of a "
             f"{duration!r} s run ({ticks} ticks of {dt:g} s); at least 2 are required after it"
         )
-    needed = ticks * batch * RECORD_FLOATS_PER_TICK * 8
+    needed = ticks * batch * RECORD_BYTES_PER_TICK
     if needed > MAX_RECORD_BYTES:
         raise SpecError(
             f"{prefix}duration = {duration!r} s with {prefix}batch = {batch} records "

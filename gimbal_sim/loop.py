@@ -22,9 +22,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gimbal_sim.kinematics import stabilizing_joint_rates
+from gimbal_sim.limits import run_ticks
 from gimbal_sim.plant import GimbalPlant, SimulationDiverged
 from gimbal_sim.signals import Estimate, Measurement, PlantTruth
-from gimbal_sim.stages import Controller, Filter, Profile, Sensors
+from gimbal_sim.stages import Controller, Filter, Profile, Sensors, protocol_methods
 from gimbal_sim.validation import (
     SpecError,
     require_batch,
@@ -136,6 +137,21 @@ class ClosedLoop:
         spec: LoopSpec | None = None,
     ) -> None:
         self.spec = spec or LoopSpec()
+        for name, stage, protocol in (
+            ("sensors", sensors, Sensors),
+            ("filter", filter, Filter),
+            ("controller", controller, Controller),
+            ("carrier", carrier, Profile),
+            ("command", command, Profile),
+        ):
+            if stage is None and name == "command":
+                continue
+            if not isinstance(stage, protocol):
+                raise SpecError(
+                    f"{name} = {stage!r} is not a {name} stage; it needs the methods "
+                    f"{', '.join(protocol_methods(protocol))} "
+                    f"(gimbal_sim.stages.{protocol.__name__})"
+                )
         self.plant, self.sensors, self.filter = plant, sensors, filter
         self.controller, self.carrier, self.command = controller, carrier, command
         ratio = (1.0 / plant.timestep) / self.spec.control_rate
@@ -199,6 +215,8 @@ class ClosedLoop:
         for key, value in (("joint_angle", joint_angle), ("joint_rate", joint_rate)):
             if value is not None:
                 require_finite_array(key, require_shape(key, value, (idx.size, 2)))
+        if joint_angle is not None:
+            self.plant.check_joint_angle(require_shape("joint_angle", joint_angle, (idx.size, 2)))
         streams = _streams(rng, idx.size)
         if indices is None:
             self._batch = batch
@@ -326,12 +344,7 @@ class ClosedLoop:
 
         ``progress`` shows a tqdm bar on stderr (only when stderr is a terminal).
         """
-        require_positive("duration", duration)
-        ticks = round(duration / self.dt)
-        if ticks < 1:
-            raise SpecError(
-                f"duration = {duration!r} s is shorter than one control tick ({self.dt:g} s)"
-            )
+        ticks = run_ticks(duration, self.dt, require_batch(batch))
         self.reset(batch, rng)
         record = Record(ticks)
         with tqdm(

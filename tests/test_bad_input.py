@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from gimbal_sim.control import make_controller
 from gimbal_sim.filters.passthrough import PassThrough
-from gimbal_sim.limits import RECORD_FLOATS_PER_TICK, run_ticks
+from gimbal_sim.limits import RECORD_BYTES_PER_TICK, run_ticks
 from gimbal_sim.loop import ClosedLoop
 from gimbal_sim.plant import GimbalPlant, load_model
 from gimbal_sim.profiles import CsvReplaySpec, make_profile
@@ -269,11 +269,6 @@ def test_refused_reset_changes_nothing(twins, arguments):
     np.testing.assert_array_equal(_record(refused, 50), _record(twin, 50))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="loop.py (the lead's): ClosedLoop.reset checks the plant's joint range only after "
-    "the carrier and the batch have changed; it must call plant.check_joint_angle first",
-)
 def test_refused_start_angle_changes_nothing(twins):
     refused, twin = twins
     for loop in twins:
@@ -292,11 +287,6 @@ def test_start_angles_beyond_the_model_stops_are_refused():
         plant.reset(1, joint_angle=np.array([[0.0, 1e6]]))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="loop.py (the lead's): ClosedLoop.step converts torque with np.asarray(dtype=float), "
-    "which raises a raw ValueError for text; it must use validation.require_shape",
-)
 def test_step_with_text_torque_is_a_spec_error(twins):
     refused, _ = twins
     refused.reset(1, np.random.default_rng(7))
@@ -304,11 +294,6 @@ def test_step_with_text_torque_is_a_spec_error(twins):
         refused.step("abc")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="loop.py (the lead's): ClosedLoop.__init__ does not check its stages against "
-    "gimbal_sim.stages protocols",
-)
 def test_a_stage_missing_its_protocol_fails_at_construction():
     plant = GimbalPlant()
     with pytest.raises(SpecError, match="filter"):
@@ -397,7 +382,7 @@ def test_a_datasheet_sensor_value_is_reported_under_the_key_typed(tmp_path):
 def test_the_memory_estimate_is_what_a_record_takes():
     record = _loop().run(0.003, 2, np.random.default_rng(0))
     taken = sum(a.nbytes for a in record.arrays.values())
-    assert taken == 3 * 2 * RECORD_FLOATS_PER_TICK * 8
+    assert taken == 3 * 2 * RECORD_BYTES_PER_TICK
     with pytest.raises(SpecError, match=r"duration = 3600.0 s with batch = 1000 .* GiB"):
         run_ticks(3600.0, 1e-3, 1000)
     with pytest.raises(SpecError, match="shorter than one control tick"):
