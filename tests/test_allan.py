@@ -406,9 +406,9 @@ def test_cli_calibrates_a_preset_from_a_log(tmp_path):
         "--terms",
         "QNBK",
         "--out",
-        str(tmp_path),
+        str(tmp_path / "out"),
     )
-    calibrated = SensorSuiteSpec.from_toml(tmp_path / "sensor.toml")
+    calibrated = SensorSuiteSpec.from_toml(tmp_path / "out" / "sensor.toml")
     assert calibrated.gyro.angle_random_walk == pytest.approx(0.3 * DEG / 60, rel=0.05)
     assert calibrated.gyro.output_rate == fs
 

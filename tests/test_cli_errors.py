@@ -139,3 +139,47 @@ def test_zz_report_how_many_bad_command_lines_were_tried(capsys):
     with capsys.disabled():
         print(f"\nmalformed command lines tried: {len(TRIED)} distinct")
     assert len(TRIED) > 20
+
+
+def _allan_inputs(tmp: Path) -> dict[str, tuple[Path, list[str], str]]:
+    """Malformed Allan logs: file, extra flags, and what the one-line error must name."""
+    import numpy as np
+
+    noise = np.random.default_rng(0).standard_normal(4000)
+    cases = {}
+    for name, array, kwargs in (
+        ("text.npy", np.array(["a", "b"]), {}),
+        ("complex.npy", noise + 1j, {}),
+        ("bool.npy", noise > 0, {}),
+        ("object.npy", np.array([{"a": 1}], dtype=object), {"allow_pickle": True}),
+        ("zeros.npy", np.zeros(4000), {}),
+    ):
+        np.save(tmp / name, array, **kwargs)
+    cases["text"] = (tmp / "text.npy", [], "<U1")
+    cases["complex"] = (tmp / "complex.npy", [], "complex128")
+    cases["bool"] = (tmp / "bool.npy", [], "bool")
+    cases["pickled"] = (tmp / "object.npy", [], "not a plain numeric")
+    cases["constant"] = (tmp / "zeros.npy", [], "constant")
+    np.savez(tmp / "pickled.npz", x=np.array([{"a": 1}], dtype=object))
+    cases["pickled npz"] = (tmp / "pickled.npz", [], "not a plain numeric")
+    (tmp / "ragged.csv").write_text("t,g\n0,1\n1,2,3\n2,3\n")
+    cases["ragged"] = (tmp / "ragged.csv", ["--column", "g"], "Line #3")
+    np.save(tmp / "noise.npy", noise)
+    cases["tau max 0"] = (tmp / "noise.npy", ["--fit-tau-max", "0"], "--fit-tau-max")
+    cases["tau min nan"] = (tmp / "noise.npy", ["--fit-tau-min", "nan"], "--fit-tau-min")
+    cases["tau reversed"] = (
+        tmp / "noise.npy",
+        ["--fit-tau-min", "2", "--fit-tau-max", "1"],
+        "not below --fit-tau-max",
+    )
+    return cases
+
+
+def test_malformed_allan_logs_end_in_one_line_and_exit_2(tmp_path, capsys):
+    for case, (path, extra, named) in _allan_inputs(tmp_path).items():
+        out = tmp_path / f"out-{case.replace(' ', '-')}"
+        code = main(["allan", "--input", str(path), "--fs", "100", "--out", str(out), *extra])
+        err = capsys.readouterr().err.strip()
+        assert code == 2, (case, err)
+        assert len(err.splitlines()) == 1 and named in err, (case, err)
+        assert not out.exists(), case

@@ -48,6 +48,7 @@ from gimbal_sim.allan import (
 )
 from gimbal_sim.allan.calibration import OUTLIER_ACTIONS, calibrate
 from gimbal_sim.allan.plot import plot_calibration
+from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.sensors import DATASHEET_OUTPUT_KEYS, load_preset, simulate_static, to_datasheet
 from gimbal_sim.units import factor, parse_unit
 from gimbal_sim.validation import SpecError, require_positive
@@ -121,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
     """Analyse, then write allan.json and allan.png (and sensor.toml for a log)."""
     if not 0 < args.confidence < 1:
         raise SpecError(f"--confidence {args.confidence!r} is outside the allowed range (0, 1)")
+    check_output_dir(args.out)
     if args.preset is not None:
         samples, fs, source, injected, tau_min = _simulate(args)
         names = AXES
@@ -136,12 +138,12 @@ def run(args: argparse.Namespace) -> int:
         confidence=args.confidence,
     )
     by_name = dict(zip(names, analyses, strict=True))
-    args.out.mkdir(parents=True, exist_ok=True)
     report = _report(args.sensor, source, injected, by_name)
     text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
-    (args.out / "allan.json").write_text(text + "\n")
     title = f"{args.sensor} Allan deviation: {source.get('preset') or source['input']}"
-    plot_allan(by_name, sensor=args.sensor, title=title, path=args.out / "allan.png")
+    with atomic_output_dir(args.out) as work:
+        (work / "allan.json").write_text(text + "\n")
+        plot_allan(by_name, sensor=args.sensor, title=title, path=work / "allan.png")
     written = [args.out / "allan.json", args.out / "allan.png"]
     print(_table(args.sensor, source, injected, by_name))
     print("wrote " + ", ".join(str(p) for p in written))
@@ -149,10 +151,22 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _tau_range(args: argparse.Namespace, tau_min: float | None):
+    for flag, value in (("--fit-tau-min", args.fit_tau_min), ("--fit-tau-max", args.fit_tau_max)):
+        if value is not None:
+            require_positive(flag, value)
+    if (
+        args.fit_tau_min is not None
+        and args.fit_tau_max is not None
+        and args.fit_tau_min >= args.fit_tau_max
+    ):
+        raise SpecError(
+            f"--fit-tau-min {args.fit_tau_min} s is not below --fit-tau-max {args.fit_tau_max} s"
+        )
     tau_min = args.fit_tau_min if args.fit_tau_min is not None else tau_min
     if tau_min is None and args.fit_tau_max is None:
         return None
-    return (tau_min or 0.0, args.fit_tau_max or math.inf)
+    high = math.inf if args.fit_tau_max is None else args.fit_tau_max
+    return (0.0 if tau_min is None else tau_min, high)
 
 
 def _calibrate(args: argparse.Namespace) -> int:
@@ -170,7 +184,6 @@ def _calibrate(args: argparse.Namespace) -> int:
         outliers=args.outliers,
     )
     by_name = {source["column"]: calibration.analysis}
-    args.out.mkdir(parents=True, exist_ok=True)
     report = _report(args.sensor, source, None, by_name)
     report["outliers"] = {
         "action": args.outliers,
@@ -191,10 +204,11 @@ def _calibrate(args: argparse.Namespace) -> int:
             **calibration.model_datasheet(),
         }
     text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
-    (args.out / "allan.json").write_text(text + "\n")
     title = f"{args.sensor} Allan deviation: {source['input']} [{source['column']}]"
-    plot_calibration(calibration, title=title, path=args.out / "allan.png")
-    (args.out / "sensor.toml").write_text(calibration.preset_toml(source))
+    with atomic_output_dir(args.out) as work:
+        (work / "allan.json").write_text(text + "\n")
+        plot_calibration(calibration, title=title, path=work / "allan.png")
+        (work / "sensor.toml").write_text(calibration.preset_toml(source))
     print(_table(args.sensor, source, None, by_name))
     for which, worst in report["model_over_measured"].items():
         print(
@@ -245,15 +259,31 @@ def _load_log(args: argparse.Namespace):
     if not path.is_file():
         raise SpecError(f"--input {str(path)!r} does not exist")
     suffix = path.suffix.lower()
-    if suffix == ".npy":
-        values, column = _npy_column(np.load(path), args.column, str(path))
-    elif suffix == ".npz":
-        with np.load(path) as archive:
-            values, column = _npz_column(archive, args.column, str(path))
+    if suffix in (".npy", ".npz"):
+        try:
+            # never unpickle a user's file: a pickle can run code
+            loaded = np.load(path, allow_pickle=False)
+            if suffix == ".npz":
+                with loaded:
+                    values, column = _npz_column(loaded, args.column, str(path))
+            else:
+                values, column = _npy_column(loaded, args.column, str(path))
+        except SpecError:
+            raise
+        except ValueError as err:
+            raise SpecError(
+                f"--input {str(path)!r} is not a plain numeric {suffix} file ({err})"
+            ) from None
     elif suffix in (".csv", ".txt"):
         values, column = _csv_column(path, args.column)
     else:
         raise SpecError(f"--input {str(path)!r}: unknown file type; use .csv, .npy or .npz")
+    finite = values[np.isfinite(values)]
+    if finite.size and finite.min() == finite.max():
+        raise SpecError(
+            f"{path} column {column!r} is constant ({float(finite[0])!r} throughout): it holds no "
+            "noise to analyse; is it the right column, and was the sensor logging?"
+        )
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
         shown = ", ".join(str(i) for i in bad[:10]) + (", ..." if bad.size > 10 else "")
@@ -266,6 +296,10 @@ def _load_log(args: argparse.Namespace):
 
 
 def _npy_column(data: np.ndarray, column: str | None, where: str):
+    if data.dtype.kind not in "iuf":
+        raise SpecError(
+            f"{where} holds {data.dtype} values; real numbers (integer or float) are required"
+        )
     if data.ndim == 1 and column in (None, "0"):
         return data.astype(float), "0"
     if data.ndim == 2:
@@ -306,10 +340,16 @@ def _csv_column(path: Path, column: str | None):
         listed = ", ".join(names)
         raise SpecError(f"--column {column!r} does not exist in {path}; header: {listed}")
     try:
-        values = np.genfromtxt(path, delimiter=delimiter, skip_header=1, usecols=(index,))
+        # every row must have the header's width: a ragged row is an error, not a skip
+        table = np.genfromtxt(path, delimiter=delimiter, skip_header=1, invalid_raise=True)
     except ValueError as err:
-        raise SpecError(f"{path}: cannot read column {column!r}: {err}") from None
-    return np.atleast_1d(values).astype(float), names[index]
+        raise SpecError(f"{path}: not a rectangular table of numbers: {err}") from None
+    table = np.atleast_2d(table)
+    if table.shape[1] != len(names):
+        raise SpecError(
+            f"{path}: rows have {table.shape[1]} values, the header names {len(names)} columns"
+        )
+    return table[:, index].astype(float), names[index]
 
 
 def _report(sensor: str, source: dict, injected: dict | None, by_name: dict[str, AllanAnalysis]):

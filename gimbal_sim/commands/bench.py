@@ -69,6 +69,7 @@ from gimbal_sim.filters import (
     fusion_model,
     make_filter,
 )
+from gimbal_sim.outputs import atomic_output_dir
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
 from gimbal_sim.signals import NOMINAL_GEOMETRY, Measurement
 from gimbal_sim.units import DEG, STANDARD_GRAVITY
@@ -357,8 +358,8 @@ def main(args: argparse.Namespace) -> int:
         "results": rows,
         "ratios": ratios(rows),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bench.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with atomic_output_dir(args.out) as work:
+        (work / "bench.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(table(rows, summary["ratios"]))
     print(f"wrote {args.out}/bench.json", file=sys.stderr)
     return 0
