@@ -420,10 +420,10 @@ def test_cli_reports_nan_rows_and_missing_columns(tmp_path):
     rows[58] = "0.57,"
     log.write_text("\n".join(rows) + "\n")
     with pytest.raises(SpecError, match=r"2 non-finite row\(s\) of 300 .*10, 57"):
-        run_cli("--input", str(log), "--fs", "100", "--column", "gx", "--out", str(tmp_path))
+        run_cli("--input", str(log), "--fs", "100", "--column", "gx", "--out", str(tmp_path / "o"))
     with pytest.raises(SpecError, match=r"'gy' does not exist.*t, gx"):
-        run_cli("--input", str(log), "--fs", "100", "--column", "gy", "--out", str(tmp_path))
+        run_cli("--input", str(log), "--fs", "100", "--column", "gy", "--out", str(tmp_path / "o"))
     with pytest.raises(SpecError, match=r"unknown sensor preset 'nope'; available: .*mpu6050"):
-        run_cli("--preset", "nope", "--out", str(tmp_path))
+        run_cli("--preset", "nope", "--out", str(tmp_path / "o"))
     with pytest.raises(SpecError, match=r"--confidence 1.0 is outside"):
-        run_cli("--preset", "paper-sim", "--confidence", "1", "--out", str(tmp_path))
+        run_cli("--preset", "paper-sim", "--confidence", "1", "--out", str(tmp_path / "o"))
