@@ -269,7 +269,10 @@ class Scenario:
                 f"with_stages: unknown stage(s) {', '.join(unknown)}; allowed: "
                 + ", ".join(parsers)
             )
-        return replace(self, **{k: parsers[k](v) for k, v in stages.items() if v is not None})
+        parsed = {k: parsers[k](v) for k, v in stages.items() if v is not None}
+        if "controller" in parsed:
+            parsed["controller"], parsed["controller_per_filter"] = parsed["controller"]
+        return replace(self, **parsed)
 
     @property
     def _base_dir(self) -> Path | None:

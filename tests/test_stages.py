@@ -145,7 +145,7 @@ def test_dotted_path_in_a_scenario_file_beside_its_module(tmp_path, monkeypatch)
 
 
 def test_the_plant_owns_the_pair_distance():
-    scenario = load_scenario("static")  # paper-sim preset: [pairs] distance_m = 0.05
+    scenario = load_scenario("paper-static")  # paper-sim preset: [pairs] distance_m = 0.05
     moved = scenario_from_mapping(
         {"sensors": {"preset": "paper-sim"}, "plant": {"parameters": {"pair_distance": 0.06}}},
         "moved",

@@ -1,0 +1,26 @@
+"""``gimbal-sim envs``: the registered Gymnasium environments, one line each."""
+
+from __future__ import annotations
+
+import argparse
+
+from gimbal_sim.env.registration import shipped_envs
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "envs",
+        help="list the Gymnasium environment ids",
+        description="List the environment ids that `import gimbal_sim` registers (one per "
+        "scenario in envs/), with their episode length and description.",
+    )
+    p.set_defaults(handler=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    envs = shipped_envs()
+    width = max(len(k) for k in envs)
+    for env_id, entry in envs.items():
+        print(f"{env_id:<{width}}  {entry['max_episode_steps']:>6} steps  {entry['description']}")
+    print(f"{'gimbal_sim/Gimbal-v0':<{width}}  {'':>6}        any scenario: scenario=NAME_OR_TOML")
+    return 0
