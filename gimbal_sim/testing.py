@@ -264,3 +264,94 @@ def check_controller(
         "a second run after a full reset",
     )
     return together
+
+
+def _differs(a: Any, b: Any) -> str | None:
+    """Why ``a`` and ``b`` are not the same value (type, dtype, shape or bits), or None."""
+    a_arr, b_arr = np.asarray(a), np.asarray(b)
+    if a_arr.dtype != b_arr.dtype or a_arr.shape != b_arr.shape:
+        return f"{a_arr.dtype}{a_arr.shape} against {b_arr.dtype}{b_arr.shape}"
+    if a_arr.dtype == object:
+        return (
+            None
+            if all(_differs(x, y) is None for x, y in zip(a_arr, b_arr, strict=True))
+            else "values"
+        )
+    if not np.array_equal(a_arr, b_arr, equal_nan=a_arr.dtype.kind in "fc"):
+        same = a_arr == b_arr
+        if a_arr.dtype.kind in "fc":
+            same |= np.isnan(a_arr) & np.isnan(b_arr)
+        index = tuple(int(i) for i in np.argwhere(~same)[0]) if same.ndim else ()
+        return f"at index {index}: {a_arr[index]!r} against {b_arr[index]!r}"
+    return None
+
+
+def check_vector_env(
+    vector_env: Any,
+    make_single_env: Callable[[], Any],
+    seed: int = 0,
+    steps: int = 200,
+    actions: Callable[[int], np.ndarray] | None = None,
+) -> None:
+    """Compare a vector environment with ``SyncVectorEnv`` of single ones, step by step.
+
+    Both are reset with ``seed`` (environment i seeded ``seed + i``, as
+    Gymnasium does) and stepped with the same actions for ``steps`` steps,
+    across autoresets (next-step mode). Observations, rewards, terminations,
+    truncations and every info key with its ``_key`` mask must be equal bit
+    for bit, with the same dtypes. Raises :class:`ContractViolation` naming
+    the first step, field and index that differ.
+
+    Parameters
+    ----------
+    vector_env : gymnasium.vector.VectorEnv
+        The environment under test (e.g. ``gymnasium.make_vec(id, N,
+        vectorization_mode="vector_entry_point")``).
+    make_single_env : callable
+        Makes one single environment (e.g. ``lambda: gymnasium.make(id)``).
+    actions : callable step → ndarray (N, ...), optional
+        The actions of each step; by default uniform draws from a generator
+        seeded with ``seed``, reaching 20 % beyond a Box's bounds.
+    """
+    import gymnasium
+
+    n = vector_env.num_envs
+    sync = gymnasium.vector.SyncVectorEnv([make_single_env for _ in range(n)])
+    if actions is None:
+        space = vector_env.action_space
+        rng = np.random.default_rng(seed)
+
+        def actions(step: int) -> np.ndarray:
+            span = (space.high - space.low) * 0.6
+            centre = (space.high + space.low) / 2
+            return (centre + span * rng.uniform(-1, 1, space.shape)).astype(space.dtype)
+
+    def compare(step: int, what: str, got: Any, expected: Any) -> None:
+        why = _differs(got, expected)
+        if why is not None:
+            raise ContractViolation(f"step {step}: {what} differs from SyncVectorEnv {why}")
+
+    def compare_infos(step: int, got: dict, expected: dict) -> None:
+        if set(got) != set(expected):
+            raise ContractViolation(
+                f"step {step}: info keys {sorted(set(got) ^ set(expected))} are in one only"
+            )
+        for key in sorted(expected):
+            compare(step, f"info[{key!r}]", got[key], expected[key])
+
+    try:
+        obs, info = vector_env.reset(seed=seed)
+        ref_obs, ref_info = sync.reset(seed=seed)
+        compare(0, "reset observation", obs, ref_obs)
+        compare_infos(0, info, ref_info)
+        for step in range(1, steps + 1):
+            action = actions(step)
+            got = vector_env.step(action)
+            expected = sync.step(action)
+            for what, a, b in zip(
+                ("observation", "reward", "terminated", "truncated"), got, expected, strict=False
+            ):
+                compare(step, what, a, b)
+            compare_infos(step, got[4], expected[4])
+    finally:
+        sync.close()

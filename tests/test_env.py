@@ -1,0 +1,183 @@
+"""The Gymnasium environments: Gymnasium's checker on every registered scenario in both
+action modes, determinism, truth kept out of the observation, the native vector
+environment against SyncVectorEnv, and bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import gimbal_sim
+from gimbal_sim.env.registration import shipped_envs
+from gimbal_sim.env.task import INFO_KEYS
+from gimbal_sim.testing import ContractViolation, check_vector_env
+from gimbal_sim.validation import SpecError
+
+IDS = sorted(shipped_envs())
+
+
+@pytest.mark.parametrize("mode", ["rate", "torque"])
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_checker_passes_without_warnings(env_id, mode):
+    env = gymnasium.make(env_id, action_mode=mode)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    env.close()
+
+
+def test_the_quick_start_runs():
+    env = gymnasium.make("gimbal_sim/Sway-v0")
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert obs.shape == (15,) and obs.dtype == np.float32
+    assert isinstance(reward, float) and reward <= 0.0
+    assert terminated is False and truncated is False
+    assert set(info) == set(INFO_KEYS)
+    assert env.spec.max_episode_steps == 5000  # sway.toml: 5 s at 1 kHz
+
+
+def rollout(env, seed: int, steps: int = 200) -> list:
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    actions = np.random.default_rng(99).uniform(-1, 1, (steps, 2)).astype(np.float32)
+    for action in actions:
+        obs, reward, *_ = env.step(action)
+        out += [obs, np.float64(reward)]
+    return out
+
+
+def test_same_seed_same_trajectory_bit_for_bit():
+    first = rollout(gymnasium.make("gimbal_sim/Sway-v0"), seed=3)
+    again = rollout(gymnasium.make("gimbal_sim/Sway-v0"), seed=3)
+    other = rollout(gymnasium.make("gimbal_sim/Sway-v0"), seed=4)
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+    assert not all(np.array_equal(a, b) for a, b in zip(first, other, strict=True))
+
+
+def test_the_observation_does_not_see_the_truth():
+    """Truth that no sensor measures (the carrier's pose, the payload's attitude and line
+    of sight) is altered in one of two identical runs: the observations stay bit for
+    bit the same, while info reports the change."""
+    envs = [gymnasium.make("gimbal_sim/Sway-v0").unwrapped for _ in range(2)]
+    plant = envs[1].loop.plant
+    step = plant.step
+
+    def shifted(*args, **kwargs):
+        truth = step(*args, **kwargs)
+        truth.carrier_position[:] += 0.3
+        truth.payload_rotation[:] = np.eye(3)
+        truth.los_angles[:] = 1.0
+        return truth
+
+    plant.step = shifted
+    observed = [env.reset(seed=1) for env in envs]
+    np.testing.assert_array_equal(observed[0][0], observed[1][0])
+    for _ in range(100):
+        a, b = (env.step(np.array([0.1, -0.2], dtype=np.float32)) for env in envs)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert not np.array_equal(a[4]["carrier_position"], b[4]["carrier_position"])
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "actions", "steps"),
+    [
+        # truncations every 40 steps: autoresets of all gimbals
+        ("gimbal_sim/Sway-v0", {"max_episode_steps": 40}, None, 130),
+        # torques driving some gimbals to the elevation stop: terminations and
+        # autoresets while the others run on
+        (
+            "gimbal_sim/TorqueStabilize-v0",
+            {"max_episode_steps": 400},
+            lambda k: np.array([[0, 0.3], [0.2, -1], [1, 1]], dtype=np.float32),
+            450,
+        ),
+    ],
+)
+def test_vector_env_equals_sync_vector_env(env_id, kwargs, actions, steps):
+    vector = gymnasium.make_vec(
+        env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs
+    )
+    assert vector.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+    terminated = []
+    step = vector.step
+
+    def counting(action):
+        out = step(action)
+        terminated.append(out[2].copy())
+        return out
+
+    vector.step = counting
+    check_vector_env(
+        vector, lambda: gymnasium.make(env_id, **kwargs), seed=5, steps=steps, actions=actions
+    )
+    if env_id.endswith("TorqueStabilize-v0"):
+        hits = np.array(terminated)
+        assert hits[:, 1:].any() and not hits[:, 0].all()  # some terminated, not all at once
+
+
+def test_check_vector_env_names_the_first_difference():
+    kwargs = {"max_episode_steps": 20}
+    vector = gymnasium.make_vec(
+        "gimbal_sim/Sway-v0", num_envs=2, vectorization_mode="vector_entry_point", **kwargs
+    )
+    wrong = lambda: gymnasium.make("gimbal_sim/Sway-v0", max_rate=0.1, **kwargs)  # noqa: E731
+    with pytest.raises(ContractViolation, match=r"step \d+: .* differs from SyncVectorEnv"):
+        check_vector_env(vector, wrong, seed=0, steps=10)
+
+
+def test_a_non_finite_action_is_refused_and_changes_nothing():
+    envs = [gymnasium.make("gimbal_sim/Sway-v0") for _ in range(2)]
+    for env in envs:
+        env.reset(seed=2)
+    for bad in ([np.nan, 0.0], [0.0, np.inf], "up", [1.0, 2.0, 3.0]):
+        with pytest.raises(SpecError, match="action"):
+            envs[0].step(np.asarray(bad) if not isinstance(bad, str) else bad)
+    for _ in range(30):
+        a, b = (env.step(np.array([0.3, 0.1], dtype=np.float32)) for env in envs)
+        np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_out_of_range_actions_are_clipped_and_counted():
+    env = gymnasium.make("gimbal_sim/Sway-v0")
+    env.reset(seed=0)
+    *_, info = env.step(np.array([3.0, -0.5], dtype=np.float32))
+    assert info["action_clipped"] is True and info["clipped_steps"] == 1
+    obs, *_, info = env.step(np.array([0.5, -0.5], dtype=np.float32))
+    assert info["action_clipped"] is False and info["clipped_steps"] == 1
+    np.testing.assert_array_equal(obs[13:], [0.5, -0.5])  # the previous action, observed
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"scenario": "nope"}, "nope"),
+        ({"filter": "wiener"}, "wiener"),
+        ({"action_mode": "speed"}, "speed"),
+        ({"max_rate": -1.0}, "max_rate"),
+        ({"rate_weight": "high"}, "rate_weight"),
+        ({"gains": 3}, "unknown argument.*gains"),
+        ({"render_mode": "human"}, "render_mode"),
+    ],
+)
+def test_bad_arguments_fail_before_anything_runs(kwargs, message):
+    if kwargs.get("render_mode") == "human" and gimbal_sim.env.rendering.has_display():
+        pytest.skip("a display exists here, so 'human' is available")
+    with pytest.raises(SpecError, match=message):
+        gymnasium.make("gimbal_sim/Gimbal-v0", **kwargs)
+
+
+def test_a_users_scenario_file_through_the_generic_id(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('[sensors]\npreset = "ideal"\n[env]\naction_mode = "torque"\n')
+    env = gymnasium.make("gimbal_sim/Gimbal-v0", scenario=str(path))
+    env.reset(seed=0)
+    assert env.unwrapped._task.task.action_mode == "torque"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[env]\nmax_rate_deg_per_s = 'fast'\n")
+    with pytest.raises(SpecError, match=r"bad.toml.*max_rate_deg_per_s"):
+        gymnasium.make("gimbal_sim/Gimbal-v0", scenario=str(bad))
