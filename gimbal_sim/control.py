@@ -25,8 +25,10 @@ from gimbal_sim.validation import (
     per_axis,
     require_batch,
     require_choice,
+    require_finite_array,
     require_positive,
     require_reset_indices,
+    require_shape,
     spec_from_mapping,
 )
 
@@ -213,6 +215,44 @@ class RateController:
         self._previous = np.zeros((batch, 2))
         self._decay = self._tau / (self._tau + dt)
         self._derivative_gain = self._kd / (self._tau + dt)
+
+    def set_gains(
+        self,
+        kp: np.ndarray | None = None,
+        ki: np.ndarray | None = None,
+        kd: np.ndarray | None = None,
+    ) -> None:
+        """Give every gimbal gains of its own, each (B, 2) (or (2,) for all); after a reset.
+
+        What a tuner needs to evaluate a population of candidate gains in one
+        batched run. The spec's gains stay as they are (a full reset keeps the
+        per-gimbal gains; build a new controller to return to the spec's). The
+        back-calculation gain follows ki/kp unless the spec fixes it.
+        """
+        if self._batch is None:
+            raise SpecError("set_gains before reset: the gains are per gimbal of a batch")
+        shape = (self._batch, 2)
+        given = {}
+        for key, value in (("kp", kp), ("ki", ki), ("kd", kd)):
+            if value is None:
+                continue
+            arr = np.broadcast_to(require_shape(key, value, (None,) * np.ndim(value)), shape)
+            require_finite_array(key, arr)
+            if (arr < 0).any():
+                raise SpecError(f"{key} holds negative gains; allowed: ≥ 0")
+            given[key] = arr.copy()
+        self._kp = given.get("kp", self._kp)
+        self._ki = given.get("ki", self._ki)
+        self._kd = given.get("kd", self._kd)
+        if self.spec.tracking_gain is None:
+            kp, ki = np.broadcast_arrays(self._kp, self._ki)
+            self._kt = np.divide(ki, kp, out=np.zeros(kp.shape), where=kp > 0)
+            if self.spec.anti_windup == "back_calculation" and np.any(self._kt * self._dt > 1):
+                raise SpecError(
+                    f"ki/kp reaches {self._kt.max():.4g} 1/s with dt = {self._dt} s: kt·dt > 1, "
+                    "an oscillating back-calculation; allowed: ki/kp ≤ 1/dt"
+                )
+        self._derivative_gain = self._kd / (self._tau + self._dt)
 
     def _check(self, key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
         arr = np.asarray(value, dtype=float)

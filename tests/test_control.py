@@ -309,3 +309,34 @@ def test_bad_steps_and_resets_are_refused():
     stiff = make_controller({"type": "pi", "tracking_gain": 2000.0})
     with pytest.raises(SpecError, match=r"kt·dt > 1"):
         stiff.reset(1, DT)
+
+
+def test_per_gimbal_gains_equal_controllers_built_with_those_gains():
+    """A population of gains in one batch: gimbal i with set_gains(kp[i], ki[i]) runs as a
+    single controller whose spec has those gains."""
+    kp = np.array([[1.0, 0.3], [2.0, 0.5], [0.5, 0.1]])
+    ki = np.array([[20.0, 5.0], [40.0, 9.0], [8.0, 2.0]])
+    rng = np.random.default_rng(3)
+    command = 0.05 * rng.standard_normal((200, 3, 2))
+    rate = 0.05 * rng.standard_normal((200, 3, 2))
+    batched = RateController(RateControllerSpec())
+    batched.reset(3, DT)
+    batched.set_gains(kp=kp, ki=ki)
+    singles = [
+        RateController(RateControllerSpec(kp=tuple(p), ki=tuple(i)))
+        for p, i in zip(kp, ki, strict=True)
+    ]
+    for single in singles:
+        single.reset(1, DT)
+    for k in range(200):
+        encoder = np.zeros((3, 2))
+        m = Measurement(np.zeros(3), np.zeros((3, 3)), np.zeros((3, 2, 2)), encoder)
+        together = batched.step(command[k], Estimate(rate=rate[k]), m)
+        for b, single in enumerate(singles):
+            mb = Measurement(
+                np.zeros(1), np.zeros((1, 3)), np.zeros((1, 2, 2)), encoder[b : b + 1]
+            )
+            alone = single.step(command[k, b : b + 1], Estimate(rate=rate[k, b : b + 1]), mb)
+            np.testing.assert_array_equal(together[b : b + 1], alone)
+    with pytest.raises(SpecError, match="kp holds negative"):
+        batched.set_gains(kp=-kp)
