@@ -15,6 +15,7 @@ sample of computational delay, as in a sampled-data servo.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from dataclasses import dataclass, field
@@ -246,6 +247,32 @@ _MAX_CONTROL = 1e10
 """MuJoCo's bound on a control value (mjMAXVAL); beyond it a control is zeroed."""
 
 
+@dataclass(frozen=True)
+class PlantVariation:
+    """One gimbal's departure from the nominal model (see :meth:`GimbalPlant.vary`).
+
+    Attributes
+    ----------
+    inertia, friction, damping, cable_stiffness : float
+        Factors (> 0) on the masses and inertias of the two frames and the
+        payload, on the Coulomb friction, the viscous damping and the cable
+        stiffness of both axes.
+    imbalance : (3,) m
+        Added to the payload's centre-of-mass offset (payload frame).
+    """
+
+    inertia: float = 1.0
+    friction: float = 1.0
+    damping: float = 1.0
+    cable_stiffness: float = 1.0
+    imbalance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for key in ("inertia", "friction", "damping", "cable_stiffness"):
+            require_positive(key, getattr(self, key))
+        require_finite("imbalance", require_shape("imbalance", self.imbalance, (3,)))
+
+
 class SimulationDiverged(RuntimeError):
     """A gimbal's state became non-finite or MuJoCo flagged an unstable acceleration."""
 
@@ -293,8 +320,19 @@ class GimbalPlant:
         self._columns = self._sensor_columns()
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
         self._apply(parameters or GimbalParameters())
+        self._gimbal_joints = np.array(
+            [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
+        )
+        self._gimbal_bodies = np.array(
+            [
+                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, b)
+                for b in ("outer_frame", "inner_frame", "payload")
+            ]
+        )
+        self._payload = int(self._gimbal_bodies[-1])
         self._feedforward_setup()
         self._data: list[mujoco.MjData] = []
+        self._models: list[mujoco.MjModel] = []
         self.diverged = np.zeros(0, dtype=bool)
         self._warnings = np.zeros((0, 0), dtype=int)
 
@@ -384,6 +422,36 @@ class GimbalPlant:
         """Number of gimbals B."""
         return len(self._data)
 
+    def vary(self, index: int, variation: PlantVariation) -> None:
+        """Give gimbal ``index`` physical parameters of its own (domain randomization).
+
+        The gimbal then steps on a copy of the model with the variation applied
+        to the nominal values; the nominal variation returns it to the shared
+        model. Call it before that gimbal's reset (the reset starts it at rest
+        on its own model). The carrier servos' feed-forward stays the nominal
+        model's (the 200 kg carrier dominates it).
+        """
+        if not 0 <= index < len(self._data):
+            raise SpecError(f"index = {index!r} is outside the batch [0, {len(self._data)})")
+        if variation == PlantVariation():
+            self._models[index] = self.model
+            return
+        model = copy.copy(self.model)
+        lay = self._layout
+        model.dof_frictionloss[lay.gimbal_dof] *= variation.friction
+        model.dof_damping[lay.gimbal_dof] *= variation.damping
+        model.jnt_stiffness[self._gimbal_joints] *= variation.cable_stiffness
+        bodies = self._gimbal_bodies
+        model.body_mass[bodies] *= variation.inertia
+        model.body_inertia[bodies] *= variation.inertia
+        model.body_ipos[self._payload] += np.asarray(variation.imbalance, dtype=float)
+        self._models[index] = model
+
+    @property
+    def models(self) -> tuple[mujoco.MjModel, ...]:
+        """The model each gimbal steps on (the shared one unless :meth:`vary` changed it)."""
+        return tuple(self._models)
+
     @property
     def data(self) -> tuple[mujoco.MjData, ...]:
         """The B ``MjData`` (for rendering and inspection; step through :meth:`step`)."""
@@ -465,12 +533,13 @@ class GimbalPlant:
         self.check_joint_angle(states["joint_angle"])
         if indices is None and len(self._data) != batch:
             self._data = [mujoco.MjData(self.model) for _ in range(batch)]
+            self._models = [self.model] * batch
             self.diverged = np.zeros(batch, dtype=bool)
             self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), int)
         lay = self._layout
         for row, i in enumerate(idx):
             d = self._data[i]
-            mujoco.mj_resetData(self.model, d)
+            mujoco.mj_resetData(self._models[i], d)
             d.qpos[lay.carrier_qpos] = states["carrier_position"][row]
             d.qvel[lay.carrier_dof] = states["carrier_velocity"][row]
             d.qpos[lay.gimbal_qpos] = states["joint_angle"][row]
@@ -570,10 +639,10 @@ class GimbalPlant:
         qacc = np.empty((self.batch, m.nv))
         time = np.empty(self.batch)
         warnings = np.empty_like(self._warnings)
-        for i, d in enumerate(self._data):
+        for i, (model, d) in enumerate(zip(self._models, self._data, strict=True)):
             d.ctrl = ctrl[i]
             time[i] = d.time
-            mujoco.mj_step(m, d)
+            mujoco.mj_step(model, d)
             rows[i] = d.sensordata
             qacc[i] = d.qacc
             warnings[i] = d.warning.number

@@ -20,7 +20,7 @@ from gimbal_sim.plant import GimbalParameters
 from gimbal_sim.profiles import CHANNEL_KINDS, COMPONENT_TYPES
 from gimbal_sim.sensors import DATASHEET_KEYS, AccelerometerSpec, GyroSpec, available_presets
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
-from gimbal_sim.task_spec import ACTION_MODES, TaskSpec
+from gimbal_sim.task_spec import ACTION_MODES, FACTORS, TaskSpec
 
 DOTTED_PATH = r"^[A-Za-z_][\w.]*[:.][A-Za-z_][\w.]*$"
 """A ``package.module:Name`` stage type (see :mod:`gimbal_sim.plugins`)."""
@@ -218,6 +218,21 @@ def scenario_schema() -> dict[str, Any]:
                 "max_rate_deg_per_s": {"type": "number"},
                 "rate_scale_deg_per_s": {"type": "number"},
                 "angle_scale_deg": {"type": "number"},
+                "randomize": _table(
+                    {
+                        **{
+                            key: {
+                                "type": "array",
+                                "items": {"type": "number"},
+                                "minItems": 2,
+                                "maxItems": 2,
+                            }
+                            for key in FACTORS
+                        },
+                        "imbalance": {"type": "number"},
+                        "imbalance_m": {"type": "number"},
+                    }
+                ),
             }
         ),
     }

@@ -12,12 +12,16 @@ A scenario's ``[env]`` table (or the environment's constructor) sets it:
     effort_weight = 0.01
     rate_scale_deg_per_s = 1.0     # the error that costs 1 per axis and tick
     angle_scale_deg = 0.1
+    [env.randomize]                # domain randomization, per gimbal and reset
+    inertia = [0.9, 1.1]           # factors on the nominal model
+    friction = [0.5, 1.5]
+    imbalance_m = 0.0005           # ± m, per payload axis
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from gimbal_sim.units import DEG
@@ -31,6 +35,68 @@ from gimbal_sim.validation import (
 )
 
 ACTION_MODES = ("rate", "torque")
+
+FACTORS = ("inertia", "friction", "damping", "cable_stiffness")
+"""The plant parameters a randomization scales (see :class:`gimbal_sim.plant.PlantVariation`)."""
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Domain randomization: each gimbal's plant drawn anew at every reset.
+
+    Attributes
+    ----------
+    inertia, friction, damping, cable_stiffness : (low, high) or None
+        Ranges (> 0) of the factors on the nominal values, drawn uniformly.
+    imbalance : float
+        Half-width (m) of a uniform offset of the payload's centre of mass,
+        per payload axis.
+
+    TOML (``[env.randomize]``): the same keys, ``imbalance_m`` for the offset.
+    """
+
+    inertia: tuple[float, float] | None = None
+    friction: tuple[float, float] | None = None
+    damping: tuple[float, float] | None = None
+    cable_stiffness: tuple[float, float] | None = None
+    imbalance: float = 0.0
+
+    def __post_init__(self) -> None:
+        for key in FACTORS:
+            value = getattr(self, key)
+            if value is None:
+                continue
+            if isinstance(value, str) or len(value) != 2:
+                raise SpecError(f"{key} = {value!r}; a range [low, high] of factors is required")
+            low, high = (as_float(key, v) for v in value)
+            if not 0 < low <= high:
+                raise SpecError(f"{key} = {list(value)}; allowed: 0 < low ≤ high")
+            object.__setattr__(self, key, (low, high))
+        object.__setattr__(self, "imbalance", as_float("imbalance", self.imbalance))
+        require_nonnegative("imbalance", self.imbalance)
+
+    @property
+    def active(self) -> bool:
+        return self.imbalance > 0 or any(getattr(self, k) is not None for k in FACTORS)
+
+    def draw(self, rng: Any) -> dict[str, Any]:
+        """One gimbal's variation: the keyword arguments of ``PlantVariation``, drawn from
+        ``rng`` in a fixed order (the factors as listed, then the offset)."""
+        out: dict[str, Any] = {}
+        for key in FACTORS:
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = float(rng.uniform(*value))
+        if self.imbalance > 0:
+            out["imbalance"] = tuple(rng.uniform(-self.imbalance, self.imbalance, 3).tolist())
+        return out
+
+    @classmethod
+    def from_mapping(cls, table: Mapping[str, Any], context: str) -> Randomization:
+        items = dict(table)
+        if "imbalance_m" in items:
+            items["imbalance"] = items.pop("imbalance_m")
+        return spec_from_mapping(cls, items, context)
 
 
 @dataclass(frozen=True)
@@ -67,6 +133,8 @@ class TaskSpec:
         s_ω (rad/s), > 0; TOML ``rate_scale_deg_per_s``.
     angle_scale : float
         s_θ (rad), > 0; TOML ``angle_scale_deg``.
+    randomize : Randomization
+        Physical parameters drawn per gimbal at every reset (none by default).
     """
 
     action_mode: str = "rate"
@@ -76,9 +144,16 @@ class TaskSpec:
     effort_weight: float = 0.01
     rate_scale: float = 1.0 * DEG
     angle_scale: float = 0.1 * DEG
+    randomize: Randomization = field(default_factory=Randomization)
 
     def __post_init__(self) -> None:
         require_choice("action_mode", self.action_mode, ACTION_MODES)
+        if isinstance(self.randomize, Mapping):
+            object.__setattr__(
+                self, "randomize", Randomization.from_mapping(self.randomize, "randomize")
+            )
+        if not isinstance(self.randomize, Randomization):
+            raise SpecError(f"randomize = {self.randomize!r} is not a table of ranges")
         for name in ("max_rate", "rate_scale", "angle_scale"):
             object.__setattr__(self, name, as_float(name, getattr(self, name)))
             require_positive(name, getattr(self, name))
@@ -92,15 +167,15 @@ class TaskSpec:
         if not isinstance(table, Mapping):
             raise SpecError(f"{context} = {table!r} is not a table")
         items = dict(table)
-        for key, field in (
+        for key, name in (
             ("max_rate_deg_per_s", "max_rate"),
             ("rate_scale_deg_per_s", "rate_scale"),
             ("angle_scale_deg", "angle_scale"),
         ):
             if key in items:
-                if field in items:
-                    raise SpecError(f"{context}: give {field} or {key}, not both")
-                items[field] = as_float(f"{context} {key}", items.pop(key)) * DEG
+                if name in items:
+                    raise SpecError(f"{context}: give {name} or {key}, not both")
+                items[name] = as_float(f"{context} {key}", items.pop(key)) * DEG
         return spec_from_mapping(cls, items, context)
 
     def with_overrides(self, **changes: Any) -> TaskSpec:

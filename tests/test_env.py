@@ -181,3 +181,30 @@ def test_a_users_scenario_file_through_the_generic_id(tmp_path):
     bad.write_text("[env]\nmax_rate_deg_per_s = 'fast'\n")
     with pytest.raises(SpecError, match=r"bad.toml.*max_rate_deg_per_s"):
         gymnasium.make("gimbal_sim/Gimbal-v0", scenario=str(bad))
+
+
+def test_domain_randomization_draws_each_gimbal_at_every_reset():
+    randomize = {"inertia": [0.8, 1.2], "friction": [0.5, 1.5], "imbalance_m": 1e-3}
+    env = gymnasium.make("gimbal_sim/Sway-v0", randomize=randomize).unwrapped
+    plant = env.loop.plant
+    nominal = plant.model
+    draws = []
+    for seed in (0, 1, 0):
+        env.reset(seed=seed)
+        model = plant.models[0]
+        ratio = model.body_mass[1:] / nominal.body_mass[1:]  # outer, inner frame, payload...
+        friction = model.dof_frictionloss[-2:] / nominal.dof_frictionloss[-2:]
+        draws.append((ratio[ratio != 1.0], friction))
+        assert np.all((friction >= 0.5) & (friction <= 1.5))
+    (a_mass, a_fric), (_, b_fric), (_, c_fric) = draws
+    assert not np.array_equal(a_fric, b_fric)  # a new draw per seed
+    np.testing.assert_array_equal(a_fric, c_fric)  # the same seed, the same plant
+    assert a_mass.size == 3 and np.allclose(a_mass, a_mass[0]) and 0.8 <= a_mass[0] <= 1.2
+
+
+def test_randomized_vector_env_equals_sync_vector_env():
+    kwargs = {"max_episode_steps": 30, "randomize": {"inertia": [0.8, 1.2], "damping": [0.5, 2]}}
+    vector = gymnasium.make_vec(
+        "gimbal_sim/Sway-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs
+    )
+    check_vector_env(vector, lambda: gymnasium.make("gimbal_sim/Sway-v0", **kwargs), 7, 70)

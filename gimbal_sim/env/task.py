@@ -16,6 +16,7 @@ import numpy as np
 
 from gimbal_sim.env.observation import observation_bounds, observe
 from gimbal_sim.loop import ClosedLoop, Tick
+from gimbal_sim.plant import PlantVariation
 from gimbal_sim.scenario import Scenario
 from gimbal_sim.signals import GYRO_COMPONENT
 from gimbal_sim.task_spec import TaskSpec
@@ -77,7 +78,16 @@ class GimbalTask:
         self, rngs: Sequence[np.random.Generator], indices: np.ndarray | None = None
     ) -> None:
         """Restart all gimbals (``indices`` None) or some, each from its own Generator."""
-        self.loop.reset(self.batch, list(rngs), indices)
+        rngs = list(rngs)
+        rows_reset = np.arange(self.batch) if indices is None else np.asarray(indices)
+        if self.task.randomize.active:
+            # drawn from each gimbal's own generator before its reset, so that a
+            # gimbal of a batch varies exactly as a single one would
+            if indices is None:
+                self.loop.plant.reset(self.batch)
+            for i, rng in zip(rows_reset, rngs, strict=True):
+                self.loop.plant.vary(int(i), PlantVariation(**self.task.randomize.draw(rng)))
+        self.loop.reset(self.batch, rngs, indices)
         rows = slice(None) if indices is None else indices
         self.pointing_error[rows] = 0.0
         self.previous_action[rows] = 0.0
