@@ -37,9 +37,13 @@
   <!-- Rendering only (no effect on the physics): a soft headlight and a sky
        gradient so the dark payload reads against the background; the
        line-of-sight ray and the IMU are sites of group 3, which the
-       environment's renderer turns on. -->
+       environment's renderer turns on. A 1024² shadow map instead of the
+       default 4096² looks the same at video sizes and renders a frame 3.5×
+       faster where OpenGL is software (Mesa llvmpipe on a headless machine:
+       30 instead of 110 ms at 480 × 360). -->
   <visual>
     <global offwidth="1280" offheight="960"/>
+    <quality shadowsize="1024"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
   </visual>
   <asset>
@@ -101,7 +105,12 @@
 
   <worldbody>
     <light name="key" pos="0.6 -0.6 1.2" dir="-0.5 0.5 -1"/>
-    <camera name="overview" pos="0.75 -0.75 0.55" xyaxes="0.707 0.707 0 -0.3 0.3 0.9"/>
+    <!-- Rendering only: from the right of the line of sight, a little ahead
+         of the payload and above, aimed at (0.17, 0, 0.11) between the
+         payload and the middle of its line-of-sight ray, at the default 45°
+         fovy: the whole deck, both frames, the lens and the full 0.6 m ray fit
+         a 4:3 frame, and the payload is as large as that allows. -->
+    <camera name="overview" pos="0.3 -0.85 0.52" xyaxes="0.989 0.151 0 -0.0651 0.425 0.903"/>
 
     <body name="carrier">
       <!-- 200 kg carrier (a vehicle deck section); its inertia dwarfs the

@@ -10,10 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_sim.env.gimbal_env import GimbalEnv
 from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.plots import plot_run
 from gimbal_sim.scenario import DEFAULT_SCENARIO, describe_stage, load_scenario
 from gimbal_sim.validation import SpecError, require_nonnegative, require_positive
+from gimbal_sim.video import check_video_path
+from gimbal_sim.video import record as record_video
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,6 +41,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics")
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/run-... folder)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--video",
+        type=Path,
+        metavar="FILE",
+        help="also record the scenario as a video (FILE.mp4 or FILE.gif; in --out unless "
+        "absolute): one gimbal, reset with --seed, for the same duration; it draws its noise "
+        "as gimbal_sim.env.GimbalEnv does (needs gimbal-sim[video])",
+    )
     p.set_defaults(handler=main)
 
 
@@ -66,6 +77,8 @@ def main(args: argparse.Namespace) -> int:
     require_positive("--duration", duration)
     if args.settle >= duration:
         raise SpecError(f"--settle = {args.settle} s is not shorter than the run ({duration} s)")
+    if args.video is not None:
+        check_video_path(args.video)  # before the run, not after it
     loop = scenario.build()
     out = args.out or new_output_dir("run")
     out.mkdir(parents=True, exist_ok=True)
@@ -92,6 +105,16 @@ def main(args: argparse.Namespace) -> int:
     (out / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     record.save(out / "record.npz")
     plot_run(record, out / "timeplot.png", title=scenario.summary())
+    if args.video is not None:
+        with GimbalEnv(scenario=scenario, render_mode="rgb_array") as env:
+            video = record_video(
+                env,
+                seconds=duration,
+                path=out / args.video,
+                seed=args.seed,
+                progress=not args.quiet,
+            )
+        print(f"wrote {video}", file=sys.stderr)
     for key in ("los_rate_rms_deg_per_s", "angle_error_variance_deg2", "isolation_db"):
         values = ", ".join(
             f"{axis} {'—' if v is None else f'{v:.4g}'}" for axis, v in metrics[key].items()
