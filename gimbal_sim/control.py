@@ -16,8 +16,9 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim.plugins import StagePlan, plan_of
-from gimbal_sim.signals import Estimate, Measurement
+from gimbal_sim.signals import AXES, Estimate, Measurement
 from gimbal_sim.stages import Controller
+from gimbal_sim.tunable import Tunable, check_values
 from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
@@ -253,6 +254,61 @@ class RateController:
                     "an oscillating back-calculation; allowed: ki/kp ≤ 1/dt"
                 )
         self._derivative_gain = self._kd / (self._tau + self._dt)
+
+    # -- tuning (gimbal_sim.tunable) ---------------------------------------------------
+    TUNING_SPAN = 10.0
+    """A gain is searched within a factor of this either side of its spec value."""
+
+    def tunable_parameters(self) -> dict[str, Tunable]:
+        """kp, ki (and kd where the spec has one) of each axis, on log scales.
+
+        Names are ``kp_azimuth``, ``ki_elevation``, ...; bounds a factor of
+        :attr:`TUNING_SPAN` either side of the spec's value (a zero gain is
+        not tuned).
+        """
+        out = {}
+        units = {"kp": "N·m·s/rad", "ki": "N·m/rad", "kd": "N·m·s²/rad"}
+        for gain in ("kp", "ki", "kd"):
+            for axis, name in enumerate(AXES):
+                value = float(getattr(self.spec, gain)[axis])
+                if value > 0:
+                    out[f"{gain}_{name}"] = Tunable(
+                        value,
+                        value / self.TUNING_SPAN,
+                        value * self.TUNING_SPAN,
+                        True,
+                        units[gain],
+                    )
+        return out
+
+    def set_parameters(self, values: Mapping[str, np.ndarray]) -> None:
+        """Per-gimbal values (each (B,)) of :meth:`tunable_parameters`, after a reset."""
+        if self._batch is None:
+            raise SpecError("set_parameters before reset: the values are per gimbal")
+        arrays = check_values(values, self.tunable_parameters(), self._batch)
+        gains = {}
+        for gain in ("kp", "ki", "kd"):
+            current = np.broadcast_to(getattr(self, f"_{gain}"), (self._batch, 2)).copy()
+            for axis, name in enumerate(AXES):
+                if f"{gain}_{name}" in arrays:
+                    current[:, axis] = arrays[f"{gain}_{name}"]
+            gains[gain] = current
+        self.set_gains(**gains)
+
+    def tuned_table(self, values: Mapping[str, float]) -> dict[str, Any]:
+        """The ``[controller]`` table of this spec with ``values`` put in."""
+        check_values(values, self.tunable_parameters(), 1)
+        table: dict[str, Any] = {
+            "type": "pid" if any(self.spec.kd) else "pi",
+            "kp": list(self.spec.kp),
+            "ki": list(self.spec.ki),
+        }
+        if any(self.spec.kd):
+            table["kd"] = list(self.spec.kd)
+        for name, value in values.items():
+            gain, axis = name.split("_", 1)
+            table[gain][AXES.index(axis)] = float(value)
+        return table
 
     def _check(self, key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
         arr = np.asarray(value, dtype=float)

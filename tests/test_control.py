@@ -340,3 +340,27 @@ def test_per_gimbal_gains_equal_controllers_built_with_those_gains():
             np.testing.assert_array_equal(together[b : b + 1], alone)
     with pytest.raises(SpecError, match="kp holds negative"):
         batched.set_gains(kp=-kp)
+
+
+def test_tunable_parameters_round_trip_through_set_parameters_and_the_toml_table():
+    controller = make_controller("pid")
+    space = controller.tunable_parameters()
+    assert set(space) == {f"{g}_{a}" for g in ("kp", "ki", "kd") for a in ("azimuth", "elevation")}
+    t = space["kp_elevation"]
+    assert t.low == pytest.approx(t.value / 10) and t.high == pytest.approx(t.value * 10)
+    assert t.from_unit(t.to_unit(0.3)) == pytest.approx(0.3)
+    controller.reset(2, DT)
+    controller.set_parameters({"kp_elevation": [0.2, 0.9]})
+    table = controller.tuned_table({"kp_elevation": 0.9})
+    rebuilt = make_controller(table)
+    rebuilt.reset(1, DT)
+    m = Measurement(np.zeros(2), np.zeros((2, 3)), np.zeros((2, 2, 2)), np.zeros((2, 2)))
+    one = Measurement(np.zeros(1), np.zeros((1, 3)), np.zeros((1, 2, 2)), np.zeros((1, 2)))
+    command = np.array([[0.01, 0.02], [0.01, 0.02]])
+    both = controller.step(command, Estimate(rate=np.zeros((2, 2))), m)
+    alone = rebuilt.step(command[1:], Estimate(rate=np.zeros((1, 2))), one)
+    np.testing.assert_array_equal(both[1:], alone)
+    with pytest.raises(SpecError, match="outside its bounds"):
+        controller.set_parameters({"kp_elevation": [100.0, 0.5]})
+    with pytest.raises(SpecError, match="unknown parameter"):
+        controller.set_parameters({"gain": [1.0, 1.0]})
