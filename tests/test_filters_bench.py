@@ -29,6 +29,7 @@ def test_bench_writes_results_and_ratios(tmp_path, capsys):
             "1",
             "--filterpy-gimbal-ticks",
             "6",
+            "--no-env",
         ]
     )
     assert code == 0
@@ -58,3 +59,33 @@ def test_bench_freeze_ticks_reach_the_frozen_gain():
     filt.reset(1, DT)
     filt.schedule.ensure(FREEZE_TICKS - 1)
     assert filt.schedule.frozen_age is not None and filt.schedule.frozen_age <= FREEZE_TICKS
+
+
+def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
+    """``--quick``: the floors, env.step, the vector envs, the reference environment and
+    the memory figures are all written (values are timings: only their presence and sign
+    are checked)."""
+    assert main(["bench", "--quick", "--out", str(tmp_path), "--filters", "kalman"]) == 0
+    env = json.loads((tmp_path / "bench.json").read_text())["env"]
+    rows = {(r["row"], r["batch"]) for r in env["results"]}
+    for row in (
+        ("mj_step loop", 1),
+        ("ClosedLoop.step", 1),
+        ("env.step (kalman)", 1),
+        ("GimbalVectorEnv", 1),
+        ("GimbalVectorEnv", 16),
+        ("SyncVectorEnv", 16),
+        ("InvertedPendulum-v5 env.step", 1),
+        ("InvertedPendulum-v5 mj_step loop", 1),
+    ):
+        assert row in rows, row
+    assert any(name == "mujoco.rollout 2 threads" for name, _ in rows)
+    assert all(r["us_per_tick"] > 0 for r in env["results"])
+    for key in (
+        "env_step_over_mj_step",
+        "inverted_pendulum_env_over_mj_step",
+        "closed_loop_step_over_mj_step",
+        "real_time_factor_env_step",
+    ):
+        assert env[key] > 0
+    assert env["memory"]["peak_bytes_long"] > 0 and env["memory"]["steps_long"] > 0

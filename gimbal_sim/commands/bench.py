@@ -58,6 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_sim.commands.bench_env import env_rows, env_text
 from gimbal_sim.filters import (
     FILTERS,
     FilterPyAdapter,
@@ -122,6 +123,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="loop",
         action="store_false",
         help="skip the closed-loop rows (a tick of the default scenario and its stages)",
+    )
+    p.add_argument(
+        "--no-env",
+        dest="env",
+        action="store_false",
+        help="skip the environment rows (env.step, vector envs, physics floors, memory)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="short blocks and small batches: a smoke run that writes every field",
     )
     p.set_defaults(handler=main)
 
@@ -329,6 +341,9 @@ def main(args: argparse.Namespace) -> int:
     for name in args.filters:
         if name not in FILTERS:
             raise SpecError(f"--filters: {name!r} is not known; allowed: {', '.join(FILTERS)}")
+    if args.quick:
+        args.ticks, args.repeat = min(args.ticks, 50), 1
+        args.batch, args.filterpy_gimbal_ticks = [1, 16], min(args.filterpy_gimbal_ticks, 200)
     rng = np.random.default_rng(args.seed)
     spec = bench_kalman_spec()
     # the model and z layout of FusionKalmanFilter(spec), for the filterpy reference
@@ -343,6 +358,7 @@ def main(args: argparse.Namespace) -> int:
         if args.loop:
             rows += bench_loop(batch, args)
     rows.append(bench_first_reset(spec, args))
+    env_table, env_summary = env_rows(args.quick, args.repeat) if args.env else ([], {})
     summary = {
         "command": "gimbal-sim " + " ".join(sys.argv[1:]),
         "date": _dt.datetime.now().isoformat(timespec="seconds"),
@@ -357,10 +373,13 @@ def main(args: argparse.Namespace) -> int:
         ),
         "results": rows,
         "ratios": ratios(rows),
+        "env": {"results": env_table, **env_summary},
     }
     with atomic_output_dir(args.out) as work:
         (work / "bench.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(table(rows, summary["ratios"]))
+    if env_table:
+        print(env_text(env_table, env_summary))
     print(f"wrote {args.out}/bench.json", file=sys.stderr)
     return 0
 
