@@ -64,6 +64,17 @@ class Profile(Protocol):
     carrier C = 6 in :data:`~gimbal_sim.signals.CARRIER_CHANNELS` order
     (m and rad, and their first two derivatives); for a rate command C = 2
     (azimuth, elevation), the "position" being the commanded rate (rad/s).
+
+    After any full reset, ``reset(B, g, indices=np.array([i]))`` gives element
+    i exactly the realisation that ``reset(1, g)`` gives a single element — its
+    reset-time draws (turn-on biases, ramp signs, initial states, sinusoid
+    phases) and every sample its later ``step`` calls produce — bit for bit,
+    whatever the other elements are doing, and at whatever tick the partial
+    reset happens (e.g. in the middle of a noise block). Several indices in one
+    call: g is drawn from exactly as by a full ``reset(len(indices), g)``, and
+    element ``indices[k]`` gets what element k of that reset gets.
+
+    For a profile, ``step`` means ``evaluate`` at the element's time since its reset.
     """
 
     def reset(
@@ -81,6 +92,15 @@ class Sensors(Protocol):
     gimbals and returns a :class:`~gimbal_sim.signals.Measurement`: the gyro
     (B, 3) in rad/s, the pair accelerometers (B, 2, 2) in m/s², the encoders
     (B, 2) in rad. All noise is drawn from the Generator given to ``reset``.
+
+    After any full reset, ``reset(B, g, indices=np.array([i]))`` gives element
+    i exactly the realisation that ``reset(1, g)`` gives a single element — its
+    reset-time draws (turn-on biases, ramp signs, initial states, sinusoid
+    phases) and every sample its later ``step`` calls produce — bit for bit,
+    whatever the other elements are doing, and at whatever tick the partial
+    reset happens (e.g. in the middle of a noise block). Several indices in one
+    call: g is drawn from exactly as by a full ``reset(len(indices), g)``, and
+    element ``indices[k]`` gets what element k of that reset gets.
     """
 
     def reset(

@@ -22,8 +22,25 @@ from gimbal_sim.sensors import (
     load_preset,
     simulate_static,
 )
-from gimbal_sim.sensors.noise import FLICKER_FLOOR, flicker_components, gauss_markov_avar
-from gimbal_sim.signals import PlantTruth, SensorGeometry, pair_angle_and_acceleration
+from gimbal_sim.sensors.noise import (
+    BLOCK,
+    FLICKER_FLOOR,
+    FlickerNoise,
+    GaussMarkov,
+    NoiseStream,
+    RandomWalk,
+    Sinusoid,
+    WhiteNoise,
+    flicker_components,
+    gauss_markov_avar,
+    row_generators,
+)
+from gimbal_sim.signals import (
+    Measurement,
+    PlantTruth,
+    SensorGeometry,
+    pair_angle_and_acceleration,
+)
 from gimbal_sim.validation import SpecError
 
 DEG = math.pi / 180
@@ -200,9 +217,8 @@ def test_partial_reset_keeps_the_other_rows_and_restarts_the_chosen_ones():
     before = reference.step(zeros)
     after = np.stack([model.step(zeros) for _ in range(500)], axis=1)
     expected = np.stack([before, *[reference.step(zeros) for _ in range(499)]], axis=1)
-    # the others keep their state and the samples already drawn (to the end of the block)
-    kept = 2048 - 1500
-    np.testing.assert_array_equal(after[[0, 2], :kept], expected[[0, 2], :kept])
+    # the others keep their state and their own noise streams
+    np.testing.assert_array_equal(after[[0, 2]], expected[[0, 2]])
     # restarted: a new turn-on bias, the ramp from t = 0 and the random walk from 0
     assert np.all(model.turn_on_bias[[1, 3]] != reference.turn_on_bias[[1, 3]])
     np.testing.assert_array_equal(model.tick[[1, 3]], 500)
@@ -277,6 +293,158 @@ def test_turn_on_bias_is_drawn_per_reset_with_its_std():
     out = accel.step(np.zeros((4000, 3)))
     assert np.std(out) == pytest.approx(0.05, rel=0.03)
     assert abs(np.mean(out)) < 0.003
+
+
+# ---------------------------------------------------------------- per-gimbal streams
+
+FS = 1000.0
+RESTARTS = {777: ([1], 877), 1500: ([3], 1600)}
+"""Tick → (the element restarted alone there, its seed); neither tick is on a block's edge."""
+AFTER = 3000
+"""Ticks compared after each restart."""
+
+
+def every_process(fs: float = FS) -> list:
+    return [
+        WhiteNoise(1e-3),
+        FlickerNoise(1e-4, (0.05, 20.0), fs),
+        RandomWalk(1e-5),
+        GaussMarkov((1e-3, 2e-3, 3e-3), 0.2, fs),
+        Sinusoid(2e-3, 37.0, fs),
+    ]
+
+
+@pytest.mark.parametrize("process", every_process(), ids=lambda p: type(p).__name__)
+def test_a_process_gives_the_same_bits_in_one_call_or_block_by_block(process):
+    whole, split = (row_generators(np.random.default_rng(0), 3, 1)[:, 0] for _ in range(2))
+    state_whole, state_split = process.start(whole, 3), process.start(split, 3)
+    once = process.generate(state_whole, (3, 3 * BLOCK, 3), whole)
+    blocks = [process.generate(state_split, (3, BLOCK, 3), split) for _ in range(3)]
+    np.testing.assert_array_equal(once, np.concatenate(blocks, axis=1))
+
+
+def test_a_stream_gives_the_same_bits_however_its_samples_are_taken():
+    record = NoiseStream(every_process(), 2, 3, np.random.default_rng(0)).take(5000).copy()
+    stream = NoiseStream(every_process(), 2, 3, np.random.default_rng(0))
+    pieces = [stream.take(n).copy() for n in (1, 700, 1, 1400, 2000, 898)]
+    np.testing.assert_array_equal(record, np.concatenate(pieces, axis=1))
+
+
+def every_term_suite() -> SensorSuiteSpec:
+    """A suite whose gyro and accelerometers have every error term."""
+    gyro = full_spec(gauss_markov=((2e-3, 0.05), (1e-3, 2.0)), sinusoids=((3e-3, 37.0),))
+    names = ({f.name for f in dataclasses.fields(cls)} for cls in (GyroSpec, AccelerometerSpec))
+    shared = {name: getattr(gyro, name) for name in set.intersection(*names)}
+    accelerometer = AccelerometerSpec(
+        **shared | {"range": 40.0},
+        velocity_random_walk=1e-3,
+        acceleration_random_walk=1e-5,
+        acceleration_ramp=1e-6,
+    )
+    return SensorSuiteSpec(
+        gyro=gyro, accelerometer=accelerometer, encoder_resolution=1e-4, pair_bias=(1e-3, 2e-3)
+    )
+
+
+STREAM_SPECS = {
+    "mpu6050-gyro": load_preset("mpu6050").gyro,
+    "mpu6050-accelerometer": load_preset("mpu6050").accelerometer,
+    "every-term-gyro": every_term_suite().gyro,
+    "every-term-accelerometer": every_term_suite().accelerometer,
+}
+
+
+def model_run(spec, inputs: np.ndarray, seed: int = 0, restarts: dict | None = None):
+    """Outputs (ticks, B, 3) of a model reset with ``seed``, restarted at tick t as
+    ``restarts[t]`` = (indices, seed) says; ``inputs`` (k, ticks, B, 3) are the step
+    arguments (the gyro's rate and specific force, the accelerometer's force)."""
+    restarts = restarts or {}
+    model = GyroModel(spec) if isinstance(spec, GyroSpec) else AccelerometerModel(spec)
+    batch = inputs.shape[2]
+    model.reset(batch, FS, np.random.default_rng(seed))
+    out = np.empty(inputs.shape[1:])
+    for t in range(inputs.shape[1]):
+        if t in restarts:
+            indices, again = restarts[t]
+            model.reset(batch, FS, np.random.default_rng(again), np.array(indices))
+        out[t] = model.step(*inputs[:, t])
+    return out
+
+
+@pytest.mark.parametrize("spec", STREAM_SPECS.values(), ids=STREAM_SPECS.keys())
+def test_a_model_element_restarted_alone_is_a_batch_of_one(spec):
+    arguments = 2 if isinstance(spec, GyroSpec) else 1
+    inputs = np.random.default_rng(1).standard_normal((arguments, max(RESTARTS) + AFTER, 5, 3))
+    out = model_run(spec, inputs, restarts=RESTARTS)
+    for t, ([i], seed) in RESTARTS.items():
+        window = slice(t, t + AFTER)
+        alone = model_run(spec, inputs[:, window, i : i + 1], seed)
+        np.testing.assert_array_equal(out[window, i], alone[:, 0], err_msg=f"element {i}")
+    # the elements never restarted are those of a run without restarts
+    kept = [0, 2, 4]
+    np.testing.assert_array_equal(out[:, kept], model_run(spec, inputs)[:, kept])
+
+
+def truth_rows(truth: PlantTruth, rows) -> PlantTruth:
+    return PlantTruth(**{f.name: getattr(truth, f.name)[rows] for f in dataclasses.fields(truth)})
+
+
+def suite_run(spec, truths: list, seed: int = 0, restarts: dict | None = None) -> list:
+    """Measurements of a suite fed ``truths``, reset with ``seed``, restarted at tick t as
+    ``restarts[t]`` = (indices, seed) says."""
+    restarts = restarts or {}
+    suite = SensorSuite(spec, FS)
+    suite.reset(truths[0].time.size, np.random.default_rng(seed))
+    out = []
+    for t, truth in enumerate(truths):
+        if t in restarts:
+            indices, again = restarts[t]
+            suite.reset(suite.batch, np.random.default_rng(again), np.array(indices))
+        out.append(suite.step(truth))
+    return out
+
+
+def assert_same_measurements(got: list, expected: list, rows, expected_rows=slice(None)):
+    """Each field of ``got``'s gimbals ``rows`` equals that of ``expected``'s ``expected_rows``."""
+    for field in dataclasses.fields(Measurement):
+        np.testing.assert_array_equal(
+            np.array([getattr(m, field.name)[rows] for m in got]),
+            np.array([getattr(m, field.name)[expected_rows] for m in expected]),
+            err_msg=field.name,
+        )
+
+
+SUITE_SPECS = {"mpu6050": load_preset("mpu6050"), "every-term": every_term_suite()}
+
+
+@pytest.mark.parametrize("spec", SUITE_SPECS.values(), ids=SUITE_SPECS.keys())
+def test_a_suite_gimbal_restarted_alone_is_a_batch_of_one(spec):
+    rng = np.random.default_rng(1)
+    truths = [make_truth(5, rng, t / FS) for t in range(max(RESTARTS) + AFTER)]
+    out = suite_run(spec, truths, restarts=RESTARTS)
+    for t, ([i], seed) in RESTARTS.items():
+        alone = suite_run(spec, [truth_rows(x, [i]) for x in truths[t : t + AFTER]], seed)
+        assert_same_measurements(out[t : t + AFTER], alone, [i])
+
+
+def test_gimbals_restarted_together_get_what_a_batch_of_them_gets_in_index_order():
+    spec = every_term_suite()
+    rng = np.random.default_rng(1)
+    truths = [make_truth(5, rng, t / FS) for t in range(777 + AFTER)]
+    out = suite_run(spec, truths, restarts={777: ([3, 1], 7)})
+    pair = suite_run(spec, [truth_rows(x, [3, 1]) for x in truths[777:]], 7)
+    assert_same_measurements(out[777:], pair, [3, 1])
+
+
+@pytest.mark.parametrize("spec", SUITE_SPECS.values(), ids=SUITE_SPECS.keys())
+def test_changing_the_generator_of_gimbal_0_leaves_the_others_unchanged(spec):
+    rng = np.random.default_rng(1)
+    truths = [make_truth(4, rng, t / FS) for t in range(AFTER)]
+    # gimbal 0 restarted from another generator before any sample is taken
+    changed = suite_run(spec, truths, restarts={0: ([0], 7)})
+    unchanged = suite_run(spec, truths)
+    assert_same_measurements(changed, unchanged, slice(1, None), slice(1, None))
+    assert not np.array_equal(changed[0].gyro[0], unchanged[0].gyro[0])
 
 
 # ---------------------------------------------------------------- bad input

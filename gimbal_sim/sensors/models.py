@@ -19,8 +19,9 @@ One tick of a sensor (input rate f = the physics rate, output rate f_o = f/D):
 4. the output is delayed by ``delay`` (whole ticks).
 
 The filter and the delay line start settled on the first input after a reset.
-Noise comes in blocks (:mod:`gimbal_sim.sensors.noise`): a tick costs a few
-array operations on (B, 3), whatever B.
+Noise comes in blocks, each row from its own generators
+(:mod:`gimbal_sim.sensors.noise`): a tick costs a few array operations on
+(B, 3), whatever B.
 """
 
 from __future__ import annotations
@@ -137,16 +138,25 @@ class _InertialSensorModel:
     ) -> None:
         """Start ``batch`` sensors at input rate ``fs`` (Hz), or restart rows ``indices`` only.
 
-        The noise streams are seeded from ``rng`` here; all later draws follow from it.
+        Each (re)started row draws from ``rng``, in this order and each for
+        all those rows, row after row: the seeds of its rate-noise and then of
+        its angle-noise (quantization) generators
+        (:func:`~gimbal_sim.sensors.noise.row_generators`), its turn-on bias,
+        its ramp signs (if R > 0) and its initial angle errors (if Q > 0); all
+        its later noise comes from its own generators. So row ``indices[k]``
+        gets, bit for bit, what row k of ``reset(len(indices), fs, rng)`` gets
+        (``batch`` and ``fs`` being those of the last full reset), whatever
+        the other rows do.
         """
         if indices is not None:
             if self.batch == 0:
                 raise SpecError("reset with indices needs a full reset first")
             rows = require_reset_indices(indices, self.batch)
-            self._draw_rows(rows, rng)
+            # the order of a full reset, so that a restarted row draws what a new one does
             for stream in (self._rate_noise, self._angle_noise):
                 if stream is not None:
-                    stream.restart_rows(rows)
+                    stream.restart_rows(rows, rng)
+            self._draw_rows(rows, rng)
             return
         if int(batch) != batch or batch < 1:
             raise SpecError(f"batch = {batch!r} must be a positive integer")

@@ -1,10 +1,17 @@
-"""Noise processes of the Allan terms, generated in blocks.
+"""Noise processes of the Allan terms, generated in blocks, each row from its own generators.
 
 A process draws a block of samples shaped (rows, n, channels) at once for
 ``rows`` independent rows, carrying its state between blocks in a dict of
 per-row arrays (first axis = row), so that single rows can be restarted.
 :class:`NoiseStream` sums processes, hands samples out a tick (or a record) at
 a time and refills its buffer in whole blocks of :data:`BLOCK` samples.
+
+Every row has one generator per process (:func:`row_generators`). A process
+draws a row's start state (its ``start``) and then, block after block, its
+innovations (its ``generate``) from that row's generator alone, and
+generating k blocks at once gives the same bits as k one-block calls. So a
+row's samples depend only on its seeds: not on the other rows, the number of
+rows, how the samples are taken, nor on when the row was (re)started.
 
 At sample period T, with w_k independent standard normal draws:
 
@@ -24,7 +31,7 @@ process               sample k                                Allan variance
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import cache
 
 import numpy as np
@@ -45,21 +52,47 @@ KNOTS_PER_CORRELATION_TIME = 64
 
 State = dict[str, np.ndarray]
 Shape = tuple[int, int, int]
+Generators = Sequence[np.random.Generator]
+"""One generator per row."""
 
 
-def block_normal(rng: np.random.Generator, rows: int, blocks: int, per_block: int, channels: int):
-    """Standard normal draws (blocks, rows, per_block, channels), block-major.
+def row_generators(rng: np.random.Generator, rows: int, processes: int) -> np.ndarray:
+    """The generators of ``rows`` rows × ``processes`` processes, seeded from ``rng``.
 
-    Each block's draws are contiguous in the generator's stream, so drawing k
-    blocks at once gives the same numbers as k successive one-block draws.
+    Row r's process p draws from ``default_rng(s[r, p])``, with
+    s = ``rng.integers(0, 2**63, size=(rows, processes))``: one draw of
+    ``rows·processes`` seeds, row after row, so one row started from ``rng``
+    gets the seeds of a one-row stream made from it. Each generator is its
+    own (no two rows share one); SeedSequence hashing makes the streams of
+    distinct seeds independent.
+
+    Returns
+    -------
+    ndarray of Generator, shape (rows, processes)
     """
-    return rng.standard_normal((blocks, rows, per_block, channels))
+    seeds = rng.integers(0, 2**63, size=(rows, processes))
+    generators = np.empty((rows, processes), dtype=object)
+    for index, seed in np.ndenumerate(seeds):
+        generators[index] = np.random.default_rng(seed)
+    return generators
 
 
-def _time_major(draws: np.ndarray) -> np.ndarray:
-    """(blocks, rows, m, channels) → (rows, blocks·m, channels)."""
-    blocks, rows, m, channels = draws.shape
-    return draws.transpose(1, 0, 2, 3).reshape(rows, blocks * m, channels)
+def row_draws(
+    rngs: Generators,
+    shape: tuple[int, ...],
+    draw: Callable[..., object] = np.random.Generator.standard_normal,
+) -> np.ndarray:
+    """Draws shaped (rows, *shape): row r filled by ``draw(rngs[r], out=...)`` in C order.
+
+    ``draw`` is a :class:`numpy.random.Generator` method that fills ``out``
+    (standard normal by default, ``Generator.random`` for uniforms). Drawing k
+    blocks along the first axis of ``shape`` at once gives the same numbers as
+    k successive one-block draws.
+    """
+    out = np.empty((len(rngs), *shape))
+    for row, rng in zip(out, rngs, strict=True):
+        draw(rng, out=row)
+    return out
 
 
 class WhiteNoise:
@@ -68,40 +101,33 @@ class WhiteNoise:
     def __init__(self, std: float) -> None:
         self.std = float(std)
 
-    def start(self, rows: int, channels: int, rng: np.random.Generator, lead: int = 0) -> State:
-        """No state: white noise has no memory."""
+    def start(self, rngs: Generators, channels: int) -> State:
+        """The state of ``len(rngs)`` fresh rows, drawn from their generators: none here."""
         return {}
 
-    def generate(self, state: State, shape: Shape, rng: np.random.Generator) -> np.ndarray:
+    def generate(self, state: State, shape: Shape, rngs: Generators) -> np.ndarray:
         """``shape`` = (rows, n, channels) samples, n a whole number of blocks."""
-        rows, n, channels = shape
-        return self.std * _time_major(block_normal(rng, rows, n // BLOCK, BLOCK, channels))
+        return self.std * row_draws(rngs, shape[1:])
 
 
 class RandomWalk:
-    """A random walk of steps with standard deviation ``step``.
+    """A random walk of steps with standard deviation ``step``: x_k = ∑_{i≤k} s·w_i.
 
-    The walk is zero just before the first sample observed: ``lead`` given to
-    :meth:`start` is the number of leading samples of the first block that the
-    caller discards.
+    The walk is zero just before a row's first sample.
     """
 
     def __init__(self, step: float) -> None:
         self.step = float(step)
 
-    def start(self, rows: int, channels: int, rng: np.random.Generator, lead: int = 0) -> State:
-        return {"level": np.zeros((rows, channels)), "lead": np.full(rows, lead)}
+    def start(self, rngs: Generators, channels: int) -> State:
+        return {"level": np.zeros((len(rngs), channels))}
 
-    def generate(self, state: State, shape: Shape, rng: np.random.Generator) -> np.ndarray:
-        rows, n, channels = shape
-        steps = _time_major(block_normal(rng, rows, n // BLOCK, BLOCK, channels))
-        walk = np.cumsum(self.step * steps, axis=1)
-        walk += state["level"][:, None, :]
-        lead = state["lead"]
-        if np.any(lead > 0):
-            rows = np.flatnonzero(lead > 0)
-            walk[rows] -= walk[rows, lead[rows] - 1][:, None, :]
-            lead[:] = 0
+    def generate(self, state: State, shape: Shape, rngs: Generators) -> np.ndarray:
+        increments = self.step * row_draws(rngs, shape[1:])
+        # the carried level starts the running sum, so that the sums are the same
+        # floating-point additions however many blocks are generated at once
+        increments[:, 0] += state["level"]
+        walk = np.cumsum(increments, axis=1)
         state["level"] = walk[:, -1].copy()
         return walk
 
@@ -216,21 +242,21 @@ class FlickerNoise:
         knots = BLOCK // self.decimation
         self._offsets = np.concatenate([[0], np.cumsum(knots)])
 
-    def start(self, rows: int, channels: int, rng: np.random.Generator, lead: int = 0) -> State:
+    def start(self, rngs: Generators, channels: int) -> State:
         std = np.sqrt(self.variances)
-        return {"value": std * rng.standard_normal((rows, channels, std.size))}
+        return {"value": std * row_draws(rngs, (channels, std.size))}
 
-    def generate(self, state: State, shape: Shape, rng: np.random.Generator) -> np.ndarray:
+    def generate(self, state: State, shape: Shape, rngs: Generators) -> np.ndarray:
         rows, n, channels = shape
         value = state["value"]
         # one draw per block for all components, so many blocks at once = block by block
-        draws = block_normal(rng, rows, n // BLOCK, int(self._offsets[-1]), channels)
+        draws = row_draws(rngs, (n // BLOCK, int(self._offsets[-1]), channels))
         level = int(self.decimation.max())
         knots = np.zeros((rows, n // level + 1, channels))
         while True:
             for i in np.flatnonzero(self.decimation == level):
                 mine = draws[:, :, self._offsets[i] : self._offsets[i + 1]]
-                innovations = self.innovation[i] * _time_major(mine)
+                innovations = self.innovation[i] * mine.reshape(rows, -1, channels)
                 start = value[:, :, i]
                 zi = self.phi[i] * start[:, None, :]
                 path = lfilter([1.0], [1.0, -self.phi[i]], innovations, axis=1, zi=zi)[0]
@@ -260,14 +286,13 @@ class GaussMarkov:
         self.phi = math.exp(-1.0 / (float(correlation_time) * float(fs)))
         self.innovation = self.sigma * math.sqrt(1.0 - self.phi**2)
 
-    def start(self, rows: int, channels: int, rng: np.random.Generator, lead: int = 0) -> State:
-        """A stationary start: the lead samples need no special care."""
-        draws = rng.standard_normal((rows, channels))
+    def start(self, rngs: Generators, channels: int) -> State:
+        """A stationary start: x₀ ~ N(0, σ²)."""
+        draws = row_draws(rngs, (channels,))
         return {"value": np.broadcast_to(self.sigma, (channels,)) * draws}
 
-    def generate(self, state: State, shape: Shape, rng: np.random.Generator) -> np.ndarray:
-        rows, n, channels = shape
-        steps = self.innovation * _time_major(block_normal(rng, rows, n // BLOCK, BLOCK, channels))
+    def generate(self, state: State, shape: Shape, rngs: Generators) -> np.ndarray:
+        steps = self.innovation * row_draws(rngs, shape[1:])
         zi = self.phi * state["value"][:, None, :]
         path = lfilter([1.0], [1.0, -self.phi], steps, axis=1, zi=zi)[0]
         state["value"] = path[:, -1].copy()
@@ -285,26 +310,39 @@ class Sinusoid:
         self.amplitude = np.asarray(amplitude, dtype=float)
         self.step = 2.0 * math.pi * float(frequency) / float(fs)
 
-    def start(self, rows: int, channels: int, rng: np.random.Generator, lead: int = 0) -> State:
-        return {"phase": 2.0 * math.pi * rng.random((rows, channels))}
+    def start(self, rngs: Generators, channels: int) -> State:
+        return {"phase": 2.0 * math.pi * row_draws(rngs, (channels,), np.random.Generator.random)}
 
-    def generate(self, state: State, shape: Shape, rng: np.random.Generator) -> np.ndarray:
-        n = shape[1]
-        phase = state["phase"][:, None, :] + self.step * np.arange(n)[None, :, None]
-        # keep the carried phase small so that long records lose no precision
-        state["phase"] = np.mod(state["phase"] + self.step * n, 2.0 * math.pi)
-        return self.amplitude * np.sin(phase)
+    def generate(self, state: State, shape: Shape, rngs: Generators) -> np.ndarray:
+        rows, n, channels = shape
+        # block b starts at φ_b = (φ_{b−1} + 2πf₀·BLOCK/fs) mod 2π: carrying a small phase
+        # keeps long records precise, and k blocks at once equal k one-block calls
+        starts = np.empty((rows, n // BLOCK, 1, channels))
+        phase = state["phase"]
+        for block in range(n // BLOCK):
+            starts[:, block, 0] = phase
+            phase = np.mod(phase + self.step * BLOCK, 2.0 * math.pi)
+        state["phase"] = phase
+        angle = starts + self.step * np.arange(BLOCK)[:, None]
+        return self.amplitude * np.sin(angle.reshape(shape))
 
 
 class NoiseStream:
     """The sum of ``processes`` for ``rows`` × ``channels`` signals, taken a few samples at a time.
 
-    Each process draws from its own generator, seeded from the one handed in,
-    block-major (:func:`block_normal`), so the samples do not depend on how
-    they are taken (tick by tick or a record at once) nor on other streams.
-    :meth:`restart_rows` gives chosen rows fresh processes from their next
-    sample on; the other rows keep their state and the samples already drawn
-    for them (later blocks of all rows come from the same generators).
+    Row r's process p draws from its own generator (:func:`row_generators`,
+    seeded from ``rng`` here or from the generator given to
+    :meth:`restart_rows`), so a row's samples do not depend on the other rows,
+    on how the samples are taken (tick by tick or a record at once) nor on
+    when the row was restarted: row k of rows restarted from g is, bit for bit,
+    row k of a new stream of that many rows made from g.
+
+    Each row is generated in whole blocks of :data:`BLOCK` samples from its
+    (re)start on. A refill generates the next blocks of every row that would
+    run short within a block, all in one vectorized call, so that rows at
+    different points of their blocks (restarted at different ticks) still
+    refill together, about once a block; generating a row's samples early
+    changes none of them.
     """
 
     def __init__(
@@ -312,45 +350,95 @@ class NoiseStream:
     ) -> None:
         self.processes = list(processes)
         self.channels = channels
-        seeds = rng.integers(0, 2**63, size=len(self.processes))
-        self.rngs = [np.random.default_rng(seed) for seed in seeds]
+        self._rngs = row_generators(rng, rows, len(self.processes))
         self.states = [
-            p.start(rows, channels, g) for p, g in zip(self.processes, self.rngs, strict=True)
+            process.start(self._rngs[:, p], channels) for p, process in enumerate(self.processes)
         ]
-        self.buffer = np.zeros((rows, 0, channels))
-        self.position = 0
-
-    def _generate(self, states: list[State], rows: int, blocks: int) -> np.ndarray:
-        shape = (rows, blocks * BLOCK, self.channels)
-        out = np.zeros(shape)
-        for process, state, rng in zip(self.processes, states, self.rngs, strict=True):
-            out += process.generate(state, shape, rng)
-        return out
+        # row r's samples not yet taken are buffer[r, position:end[r]]; ready = min(end)
+        self._buffer = np.empty((rows, 0, channels))
+        self._position = 0
+        self._end = np.zeros(rows, dtype=np.intp)
+        self._ready = 0
 
     def take(self, n: int) -> np.ndarray:
         """The next ``n`` samples, shape (rows, n, channels) (a view: copy before keeping)."""
-        if self.position + n > self.buffer.shape[1]:
-            tail = self.buffer[:, self.position :]
-            blocks = -(-(n - tail.shape[1]) // BLOCK)
-            fresh = self._generate(self.states, self.buffer.shape[0], blocks)
-            self.buffer = np.concatenate([tail, fresh], axis=1)
-            self.position = 0
-        out = self.buffer[:, self.position : self.position + n]
-        self.position += n
+        if self._position + n > self._ready:
+            self._refill(self._position + n)
+        out = self._buffer[:, self._position : self._position + n]
+        self._position += n
         return out
 
-    def restart_rows(self, rows: np.ndarray) -> None:
-        """Fresh processes for ``rows``, observed from their next sample on."""
-        remaining = self.buffer.shape[1] - self.position
-        blocks = -(-remaining // BLOCK)
-        lead = blocks * BLOCK - remaining
-        fresh = [
-            p.start(rows.size, self.channels, g, lead)
-            for p, g in zip(self.processes, self.rngs, strict=True)
-        ]
-        if remaining:
-            samples = self._generate(fresh, rows.size, blocks)
-            self.buffer[rows, self.position :] = samples[:, lead:]
-        for state, new in zip(self.states, fresh, strict=True):
-            for key, value in new.items():
+    def restart_rows(self, rows: np.ndarray, rng: np.random.Generator) -> None:
+        """Fresh generators (seeded from ``rng``) and processes for ``rows``.
+
+        Their next sample is the first of their fresh streams; what was
+        already drawn for them is dropped. The other rows are untouched.
+        """
+        fresh = row_generators(rng, rows.size, len(self.processes))
+        self._rngs[rows] = fresh
+        for p, (process, state) in enumerate(zip(self.processes, self.states, strict=True)):
+            for key, value in process.start(fresh[:, p], self.channels).items():
                 state[key][rows] = value
+        self._end[rows] = self._position
+        self._ready = min(self._ready, self._position)
+
+    def _refill(self, need: int) -> None:
+        """Generate samples up to buffer index ``need`` for every row, and more.
+
+        Every row whose samples end before h = need + BLOCK − 1 gets the
+        blocks that take it to h or beyond, so rows end within about a block
+        of each other after a refill and the next refill, a block later,
+        takes them all again, however their blocks are shifted.
+        """
+        horizon = need + BLOCK - 1
+        blocks = (np.maximum(horizon - self._end, 0) + BLOCK - 1) // BLOCK
+        self._make_room(int(np.max(self._end + blocks * BLOCK)))
+        for count in np.unique(blocks[blocks > 0]):
+            group = np.flatnonzero(blocks == count)
+            self._write(group, self._generate(group, int(count) * BLOCK))
+        self._end += blocks * BLOCK
+        self._ready = int(self._end.min())
+
+    def _write(self, group: np.ndarray, samples: np.ndarray) -> None:
+        """Append ``samples`` (rows of ``group``) after each of those rows' samples."""
+        ends = self._end[group]
+        length = samples.shape[1]
+        if np.all(ends == ends[0]):
+            rows = slice(None) if group.size == self._end.size else group
+            self._buffer[rows, ends[0] : ends[0] + length] = samples
+        else:
+            self._buffer[group[:, None], ends[:, None] + np.arange(length)] = samples
+
+    def _make_room(self, extent: int) -> None:
+        """Make buffer indices up to ``extent`` writable, moving the samples not yet taken."""
+        capacity = self._buffer.shape[1]
+        if extent <= capacity:
+            return
+        kept = int(self._end.max()) - self._position
+        # a block of slack after the move, so that the samples kept (up to two
+        # blocks a row) are moved about once a block, not at every refill
+        length = extent - self._position + BLOCK
+        if length > capacity:
+            moved = np.empty((self._end.size, length, self.channels))
+            moved[:, :kept] = self._buffer[:, self._position : self._position + kept]
+            self._buffer = moved
+        else:
+            self._buffer[:, :kept] = self._buffer[:, self._position : self._position + kept]
+        self._end -= self._position
+        self._ready -= self._position
+        self._position = 0
+
+    def _generate(self, group: np.ndarray, count: int) -> np.ndarray:
+        """``count`` samples (a whole number of blocks) of the rows ``group``."""
+        everyone = group.size == self._end.size
+        shape = (group.size, count, self.channels)
+        out = np.zeros(shape)
+        for p, (process, state) in enumerate(zip(self.processes, self.states, strict=True)):
+            if everyone:
+                out += process.generate(state, shape, self._rngs[:, p])
+                continue
+            mine = {key: value[group] for key, value in state.items()}
+            out += process.generate(mine, shape, self._rngs[group, p])
+            for key, value in mine.items():
+                state[key][group] = value
+        return out

@@ -64,7 +64,11 @@ class SensorSuite:
     ) -> None:
         """Start ``batch`` gimbals' sensors, or restart only the gimbals ``indices``.
 
-        The gyro draws from ``rng`` first, then the accelerometers.
+        The gyro draws from ``rng`` first (one row per gimbal), then the
+        accelerometers (rows 4i … 4i + 3 for gimbal i: azimuth plus, minus,
+        elevation plus, minus), each as :meth:`GyroModel.reset` says.
+        A restart of ``indices`` draws what ``reset(len(indices), rng)``
+        draws, so gimbal ``indices[k]`` gets what gimbal k of that reset gets.
         """
         batch = require_batch(batch)
         if indices is None:
