@@ -38,6 +38,9 @@ way. Every table is optional; what is left out takes the default below.
     amplitude_deg_per_s = 5.0
     frequency_hz = 1.0
 
+    [env]                              # gimbal_sim.task_spec.TaskSpec: the gym task
+    action_mode = "rate"
+
 A stage table whose ``type`` is a dotted path builds that class with the
 table's other keys (see :mod:`gimbal_sim.plugins`); a carrier or command given
 as one such table (``[carrier]``, not ``[[carrier]]``) replaces the whole
@@ -60,7 +63,8 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim.control import RateControllerSpec, controller_stage, make_controller
-from gimbal_sim.filters import FilterSpec, filter_name, filter_stage, make_filter
+from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, make_filter
+from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
 from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
@@ -70,7 +74,8 @@ from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.stages import Profile as ProfileStage
 from gimbal_sim.stages import Sensors
-from gimbal_sim.validation import SpecError, as_float, require_positive, spec_from_mapping
+from gimbal_sim.task_spec import TaskSpec
+from gimbal_sim.validation import SpecError, as_float, require_range, spec_from_mapping
 
 DEFAULT_SCENARIO = "sway"
 
@@ -84,6 +89,7 @@ TOP_KEYS = (
     "controller",
     "carrier",
     "command",
+    "env",
 )
 PLANT_KEYS = ("model", "physics_rate", "parameters")
 
@@ -139,6 +145,40 @@ def profile_stage(
     return specs
 
 
+def controller_choice(
+    value: Any,
+) -> tuple[RateControllerSpec | StagePlan, dict[str, RateControllerSpec | StagePlan]]:
+    """``[controller]``, with its optional ``[controller.per_filter.NAME]`` tables.
+
+    A lag-adding filter (a 20 Hz low-pass inside a 25 Hz loop) needs gentler
+    gains than the rest; ``per_filter`` gives them, each table overriding the
+    base table's keys when the scenario runs that filter::
+
+        [controller]
+        type = "pi"
+        kp = [1.74, 0.454]
+        [controller.per_filter.lowpass]
+        kp = [0.558, 0.145]
+    """
+    if not isinstance(value, Mapping) or "per_filter" not in value:
+        return controller_stage(value), {}
+    base = dict(value)
+    tables = base.pop("per_filter")
+    if not isinstance(tables, Mapping) or not all(isinstance(t, Mapping) for t in tables.values()):
+        raise SpecError(
+            f"per_filter = {tables!r}; a table of filter name → table of controller keys "
+            "([controller.per_filter.lowpass]) is required"
+        )
+    unknown = sorted(set(tables) - set(FILTERS))
+    if unknown:
+        raise SpecError(
+            f"per_filter names unknown filter(s) {', '.join(unknown)}; allowed: "
+            + ", ".join(FILTERS)
+        )
+    per_filter = {name: controller_stage({**base, **table}) for name, table in tables.items()}
+    return controller_stage(base), per_filter
+
+
 def check_pair_distance(sensors: SensorsStage, geometry: SensorGeometry) -> None:
     """Refuse a sensor preset whose ``[pairs] distance_m`` is not the plant's pair distance.
 
@@ -189,16 +229,26 @@ class Scenario:
     controller: RateControllerSpec | StagePlan = field(
         default_factory=lambda: controller_stage("pi")
     )
+    controller_per_filter: Mapping[str, RateControllerSpec | StagePlan] = field(
+        default_factory=dict
+    )
+    """Controllers to use instead of ``controller`` with particular filters (by name)."""
     carrier: ProfileChoice = ()
     command: ProfileChoice = ()
+    task: TaskSpec = field(default_factory=TaskSpec)
+    """What an environment over this scenario rewards (the ``[env]`` table)."""
     source: Path | None = None
     """The TOML file read, if any (its folder anchors relative paths)."""
 
     def __post_init__(self) -> None:
-        require_positive("duration", as_float("duration", self.duration))
-        require_positive("control_rate", as_float("control_rate", self.control_rate))
+        duration = as_float("duration", self.duration)
+        require_range("duration", duration, 0.0, MAX_DURATION, low_open=True)
+        control_rate = as_float("control_rate", self.control_rate)
+        require_range("control_rate", control_rate, 0.0, MAX_RATE_HZ, low_open=True)
         if self.physics_rate is not None:
-            require_positive("physics_rate", as_float("physics_rate", self.physics_rate))
+            rate = as_float("[plant] physics_rate", self.physics_rate)
+            require_range("[plant] physics_rate", rate, 0.0, MAX_RATE_HZ, low_open=True)
+        run_ticks(duration, 1.0 / control_rate, 1)
 
     def with_stages(self, **stages: Any) -> Scenario:
         """A copy with some stages replaced; None leaves a stage as it is.
@@ -209,7 +259,7 @@ class Scenario:
         parsers = {
             "sensors": sensor_stage,
             "filter": filter_stage,
-            "controller": controller_stage,
+            "controller": controller_choice,
             "carrier": lambda v: profile_stage(v, CARRIER_CHANNELS, "carrier", self._base_dir),
             "command": lambda v: profile_stage(v, AXES, "command", self._base_dir),
         }
@@ -219,7 +269,10 @@ class Scenario:
                 f"with_stages: unknown stage(s) {', '.join(unknown)}; allowed: "
                 + ", ".join(parsers)
             )
-        return replace(self, **{k: parsers[k](v) for k, v in stages.items() if v is not None})
+        parsed = {k: parsers[k](v) for k, v in stages.items() if v is not None}
+        if "controller" in parsed:
+            parsed["controller"], parsed["controller_per_filter"] = parsed["controller"]
+        return replace(self, **parsed)
 
     @property
     def _base_dir(self) -> Path | None:
@@ -231,7 +284,7 @@ class Scenario:
         return {
             "sensors": _stage_name(self.sensors, "inline"),
             "filter": filt.name if isinstance(filt, StagePlan) else filter_name(filt),
-            "controller": _stage_name(self.controller, "pi/pid"),
+            "controller": _stage_name(self.active_controller, "pi/pid"),
         }
 
     def summary(self) -> str:
@@ -241,6 +294,13 @@ class Scenario:
             f"{self.name}: sensors {names['sensors']}, filter {names['filter']}, "
             f"controller {names['controller']}"
         )
+
+    @property
+    def active_controller(self) -> RateControllerSpec | StagePlan:
+        """The controller this scenario runs: the one given for its filter, if any."""
+        filt = self.filter
+        name = filt.name if isinstance(filt, StagePlan) else filter_name(filt)
+        return self.controller_per_filter.get(name, self.controller)
 
     def build(self, on_divergence: str = "raise") -> ClosedLoop:
         """The closed loop this scenario describes (new stages each call)."""
@@ -260,7 +320,9 @@ class Scenario:
             plant,
             sensors,
             make_filter(self.filter, gyro=gyro, accelerometer=accelerometer, geometry=geometry),
-            make_controller(self.controller, geometry=geometry, inertia=plant.effective_inertia),
+            make_controller(
+                self.active_controller, geometry=geometry, inertia=plant.effective_inertia
+            ),
             _profile(self.carrier, CARRIER_CHANNELS),
             _profile(self.command, AXES) if self.command else None,
             LoopSpec(control_rate=self.control_rate, on_divergence=on_divergence),
@@ -271,11 +333,11 @@ def _profile(choice: ProfileChoice, channels: tuple[str, ...]) -> ProfileStage:
     return choice.build() if isinstance(choice, StagePlan) else Profile(choice, channels)
 
 
-def _model_file(value: Any, base_dir: Path | None, context: str) -> Path | None:
+def _model_file(value: Any, base_dir: Path | None) -> Path | None:
     if value is None:
         return None
     if not isinstance(value, str | os.PathLike):
-        raise SpecError(f"{context} [plant] model = {value!r} is not a file name")
+        raise SpecError(f"[plant] model = {value!r} is not a file name")
     path = Path(value)
     if not path.is_absolute() and base_dir is not None and (base_dir / path).is_file():
         return base_dir / path
@@ -288,7 +350,7 @@ def _model_file(value: Any, base_dir: Path | None, context: str) -> Path | None:
             pass
     where = f" (relative to {base_dir})" if base_dir is not None else ""
     raise SpecError(
-        f"{context} [plant] model = {str(value)!r}: no such file{where}, and no shipped "
+        f"[plant] model = {str(value)!r}: no such file{where}, and no shipped "
         f"model of that name; shipped: {model_path().name}"
     )
 
@@ -323,13 +385,16 @@ def scenario_from_mapping(
             f"allowed: {', '.join(PLANT_KEYS)}"
         )
 
-    def parse(key: str, parser: Any, *args: Any) -> Any:
+    def parse(table: str, parser: Any, *args: Any) -> Any:
+        # one prefix per message: the file, then the table unless the message names it
         try:
             return parser(*args)
         except SpecError as err:
             message = str(err)
-            prefix = "" if message.startswith(("[", key)) else f"[{key}] "
-            raise SpecError(f"{context} {prefix}{message}") from None
+            if message.startswith(context):
+                raise
+            named = not table or message.startswith(("[", table))
+            raise SpecError(f"{context} {'' if named else f'[{table}] '}{message}") from None
 
     parameters = parse(
         "plant.parameters",
@@ -345,33 +410,41 @@ def scenario_from_mapping(
     if not isinstance(description, str):
         raise SpecError(f"{context} description = {description!r} is not a string")
     with importable_from(base_dir):
-        return parse(
-            "scenario",
-            lambda: Scenario(
-                name=name,
-                description=description,
-                duration=data.get("duration", 5.0),
-                control_rate=data.get("control_rate", 1000.0),
-                model=_model_file(plant.get("model"), base_dir, ""),
-                physics_rate=plant.get("physics_rate"),
-                parameters=parameters,
-                sensors=parse("sensors", sensor_stage, data.get("sensors", "ideal")),
-                filter=parse("filter", filter_stage, data.get("filter", "passthrough")),
-                controller=parse("controller", controller_stage, data.get("controller", "pi")),
-                carrier=parse(
-                    "carrier",
-                    profile_stage,
-                    data.get("carrier", []),
-                    CARRIER_CHANNELS,
-                    "carrier",
-                    base_dir,
-                ),
-                command=parse(
-                    "command", profile_stage, data.get("command", []), AXES, "command", base_dir
-                ),
-                source=source,
-            ),
+        controller, per_filter = parse(
+            "controller", controller_choice, data.get("controller", "pi")
         )
+        stages = {
+            "sensors": parse("sensors", sensor_stage, data.get("sensors", "ideal")),
+            "filter": parse("filter", filter_stage, data.get("filter", "passthrough")),
+            "controller": controller,
+            "controller_per_filter": per_filter,
+            "carrier": parse(
+                "carrier",
+                profile_stage,
+                data.get("carrier", []),
+                CARRIER_CHANNELS,
+                "carrier",
+                base_dir,
+            ),
+            "command": parse(
+                "command", profile_stage, data.get("command", []), AXES, "command", base_dir
+            ),
+        }
+    return parse(
+        "",
+        lambda: Scenario(
+            name=name,
+            description=description,
+            duration=data.get("duration", 5.0),
+            control_rate=data.get("control_rate", 1000.0),
+            model=_model_file(plant.get("model"), base_dir),
+            physics_rate=plant.get("physics_rate"),
+            parameters=parameters,
+            task=parse("env", TaskSpec.from_mapping, data.get("env", {})),
+            source=source,
+            **stages,
+        ),
+    )
 
 
 def shipped_scenarios() -> list[str]:

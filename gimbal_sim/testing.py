@@ -14,9 +14,9 @@ fails:
   fields None or (B, 2), ``rejected`` None or (B,) bool) and are finite for
   finite input;
 - **batch B equals B runs of batch 1**: B gimbals stepped together, with
-  partial resets of some of them on the way, give what B separate batch-1
-  stages give when fed the same inputs and reset at the same ticks (to
-  1e-12, allowing for the summation order of batched products);
+  partial resets of some of them on the way, give bit for bit what B
+  separate batch-1 stages give when fed the same inputs and reset at the
+  same ticks (what a vector environment needs to equal single ones);
 - a full reset starts over: the same inputs after a reset give the same outputs;
 - (filters) a non-finite measurement in one gimbal is refused with an
   exception, or absorbed without poisoning that gimbal's later estimates.
@@ -80,20 +80,16 @@ def _row(record: Measurement, b: int) -> Measurement:
 
 
 def _compare(name: str, got: np.ndarray, expected: np.ndarray, what: str) -> None:
+    """Bit-for-bit equality (NaN where NaN), naming the first index that differs."""
     if got.shape != expected.shape:
         raise ContractViolation(f"{what}: {name} has shape {got.shape}, expected {expected.shape}")
-    finite = np.isfinite(expected)
-    scale = np.nanmax(np.abs(expected)) if finite.any() else 1.0
-    same_nan = np.array_equal(np.isnan(got), np.isnan(expected))
-    close = np.allclose(got[finite], expected[finite], rtol=1e-12, atol=1e-12 * scale)
-    if not (same_nan and close):
-        bad = np.argwhere(
-            ~np.isclose(got, expected, rtol=1e-12, atol=1e-12 * scale, equal_nan=True)
-        )
-        where = tuple(int(i) for i in bad[0]) if bad.size else "?"
+    if not np.array_equal(got, expected, equal_nan=True):
+        same = (got == expected) | (np.isnan(got) & np.isnan(expected))
+        where = tuple(int(i) for i in np.argwhere(~same)[0])
         raise ContractViolation(
-            f"{what}: {name} differs at index {where} (batch, tick, ...): "
-            f"{got[where] if bad.size else got!r} against {expected[where] if bad.size else ''}"
+            f"{what}: {name} differs at index {where} (batch, tick, ...): {got[where]!r} "
+            f"against {expected[where]!r}; a gimbal's output must not depend on the batch "
+            "(beware BLAS products over the batch: their kernel depends on its size)"
         )
 
 
@@ -268,3 +264,94 @@ def check_controller(
         "a second run after a full reset",
     )
     return together
+
+
+def _differs(a: Any, b: Any) -> str | None:
+    """Why ``a`` and ``b`` are not the same value (type, dtype, shape or bits), or None."""
+    a_arr, b_arr = np.asarray(a), np.asarray(b)
+    if a_arr.dtype != b_arr.dtype or a_arr.shape != b_arr.shape:
+        return f"{a_arr.dtype}{a_arr.shape} against {b_arr.dtype}{b_arr.shape}"
+    if a_arr.dtype == object:
+        return (
+            None
+            if all(_differs(x, y) is None for x, y in zip(a_arr, b_arr, strict=True))
+            else "values"
+        )
+    if not np.array_equal(a_arr, b_arr, equal_nan=a_arr.dtype.kind in "fc"):
+        same = a_arr == b_arr
+        if a_arr.dtype.kind in "fc":
+            same |= np.isnan(a_arr) & np.isnan(b_arr)
+        index = tuple(int(i) for i in np.argwhere(~same)[0]) if same.ndim else ()
+        return f"at index {index}: {a_arr[index]!r} against {b_arr[index]!r}"
+    return None
+
+
+def check_vector_env(
+    vector_env: Any,
+    make_single_env: Callable[[], Any],
+    seed: int = 0,
+    steps: int = 200,
+    actions: Callable[[int], np.ndarray] | None = None,
+) -> None:
+    """Compare a vector environment with ``SyncVectorEnv`` of single ones, step by step.
+
+    Both are reset with ``seed`` (environment i seeded ``seed + i``, as
+    Gymnasium does) and stepped with the same actions for ``steps`` steps,
+    across autoresets (next-step mode). Observations, rewards, terminations,
+    truncations and every info key with its ``_key`` mask must be equal bit
+    for bit, with the same dtypes. Raises :class:`ContractViolation` naming
+    the first step, field and index that differ.
+
+    Parameters
+    ----------
+    vector_env : gymnasium.vector.VectorEnv
+        The environment under test (e.g. ``gymnasium.make_vec(id, N,
+        vectorization_mode="vector_entry_point")``).
+    make_single_env : callable
+        Makes one single environment (e.g. ``lambda: gymnasium.make(id)``).
+    actions : callable step → ndarray (N, ...), optional
+        The actions of each step; by default uniform draws from a generator
+        seeded with ``seed``, reaching 20 % beyond a Box's bounds.
+    """
+    import gymnasium
+
+    n = vector_env.num_envs
+    sync = gymnasium.vector.SyncVectorEnv([make_single_env for _ in range(n)])
+    if actions is None:
+        space = vector_env.action_space
+        rng = np.random.default_rng(seed)
+
+        def actions(step: int) -> np.ndarray:
+            span = (space.high - space.low) * 0.6
+            centre = (space.high + space.low) / 2
+            return (centre + span * rng.uniform(-1, 1, space.shape)).astype(space.dtype)
+
+    def compare(step: int, what: str, got: Any, expected: Any) -> None:
+        why = _differs(got, expected)
+        if why is not None:
+            raise ContractViolation(f"step {step}: {what} differs from SyncVectorEnv {why}")
+
+    def compare_infos(step: int, got: dict, expected: dict) -> None:
+        if set(got) != set(expected):
+            raise ContractViolation(
+                f"step {step}: info keys {sorted(set(got) ^ set(expected))} are in one only"
+            )
+        for key in sorted(expected):
+            compare(step, f"info[{key!r}]", got[key], expected[key])
+
+    try:
+        obs, info = vector_env.reset(seed=seed)
+        ref_obs, ref_info = sync.reset(seed=seed)
+        compare(0, "reset observation", obs, ref_obs)
+        compare_infos(0, info, ref_info)
+        for step in range(1, steps + 1):
+            action = actions(step)
+            got = vector_env.step(action)
+            expected = sync.step(action)
+            for what, a, b in zip(
+                ("observation", "reward", "terminated", "truncated"), got, expected, strict=False
+            ):
+                compare(step, what, a, b)
+            compare_infos(step, got[4], expected[4])
+    finally:
+        sync.close()
