@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_sim.env.gimbal_env import GimbalEnv
 from gimbal_sim.limits import MAX_DURATION, run_ticks
 from gimbal_sim.loop import Record
 from gimbal_sim.metrics import loop_metrics
@@ -17,6 +18,8 @@ from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.plots import plot_run
 from gimbal_sim.scenario import DEFAULT_SCENARIO, Scenario, describe_stage, load_scenario
 from gimbal_sim.validation import SpecError, require_int, require_range
+from gimbal_sim.video import check_video_path
+from gimbal_sim.video import record as record_video
 
 MAX_BATCH = 100_000
 """Most gimbals one run simulates side by side (each is its own MjData)."""
@@ -44,6 +47,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics")
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/run-... folder)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--video",
+        type=Path,
+        metavar="FILE",
+        help="also record the scenario as a video (FILE.mp4 or FILE.gif; in --out unless "
+        "absolute): one gimbal, reset with --seed, for the same duration; it draws its noise "
+        "as gimbal_sim.env.GimbalEnv does (needs gimbal-sim[video])",
+    )
     p.set_defaults(handler=main)
 
 
@@ -76,6 +87,8 @@ def main(args: argparse.Namespace) -> int:
         raise SpecError(
             f"--settle = {args.settle} s is not shorter than the run, --duration = {duration} s"
         )
+    if args.video is not None:
+        check_video_path(args.video)  # before the run, not after it
     loop = scenario.build()
     run_ticks(duration, loop.dt, batch, settle=args.settle, prefix="--")
     with atomic_output_dir(out) as work:
@@ -83,6 +96,20 @@ def main(args: argparse.Namespace) -> int:
         write_results(
             work, scenario, record, duration=duration, batch=batch, seed=seed, settle=args.settle
         )
+        if args.video is not None:
+            # the environment's gimbal draws from its own stream: the same
+            # scenario and seed, not gimbal 0 of the record (see --help)
+            with GimbalEnv(scenario=scenario, render_mode="rgb_array") as env:
+                video = record_video(
+                    env,
+                    seconds=duration,
+                    path=args.video if args.video.is_absolute() else work / args.video,
+                    seed=seed,
+                    progress=not args.quiet,
+                )
+    if args.video is not None:
+        shown = video if args.video.is_absolute() else out / args.video
+        print(f"wrote {shown}", file=sys.stderr)
     print(f"wrote {out}/metrics.json, record.npz, timeplot.png", file=sys.stderr)
     return 0
 
