@@ -391,7 +391,10 @@ class GimbalPlant:
                     m.site_pos[site] *= distance[axis] / np.linalg.norm(m.site_pos[site])
         for name, i in zip(AXES, lay.motor_actuator, strict=True):
             if m.actuator_dynprm[i, 0] <= 0:
-                raise SpecError(f"model: {name} motor time constant must be > 0")
+                raise SpecError(
+                    f"model {self.model_file}: {name} motor time constant (actuator dynprm) "
+                    f"= {m.actuator_dynprm[i, 0]!r}; allowed: > 0 s"
+                )
 
     def _zero_pose_dynamics(self) -> tuple[np.ndarray, np.ndarray]:
         """Diagonal of the joint-space inertia and the bias force at qpos0, at rest."""

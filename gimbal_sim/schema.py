@@ -191,6 +191,9 @@ def scenario_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a scenario TOML file."""
     controller_props = spec_properties(RateControllerSpec)
     controller_props["secant_elevation_limit_deg"] = {"type": "number"}
+    controller_props["per_filter"] = _table(
+        {name: _table(dict(controller_props)) for name in FILTERS}
+    )
     properties = {
         "description": {"type": "string"},
         "duration": {"type": "number", "exclusiveMinimum": 0, "description": "s"},
