@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -87,44 +89,81 @@ def records():
     return out
 
 
-# Measured on these records (octave τ up to a tenth of the record): the selected fit's
-# preset misses at the longest one or two octaves on these axes; see the report.
-LONG_TAU_MISSES = {"mtig", "adis_gyro_0", "adis_accel_1", "adis_accel_2"}
+# Where the selected model (refitted within 10–15 % where the record admits it) still misses
+# the record by more than 15 % at some checked τ, with the record's own 95 % band there.
+UNMET = {
+    "mtig": "the admitted model is held at 1.15 (at 1.10 the record rejects it, Δχ² 3.87 > 3.84): "
+    "its tail falls faster than τ^-1/2, which no positive term follows; 6 simulated records "
+    "scatter ±6 % (1σ) at 328 s, where the record's own 95 % band is 0.75–1.49",
+    "adis_gyro_0": "the admitted model is held at 1.15 at 655 s (1.10 costs Δχ² 18); a GM term "
+    "with T ≈ 150 s in place of K would fit (0.94–1.08) but gains Δχ² 5.7 on 2 parameters "
+    "(p = 0.06, refused); simulated scatter ±7 % (1σ); the record's band at 655 s is 0.75–1.51",
+    "adis_accel_1": "the admitted terms cannot fall at 655 s (model 1.61, bounded refits cost "
+    "Δχ² ≥ 29); a GM term with T ≈ 166 s would fit (≤ 1.05) but gains Δχ² 4.7 on 2 parameters "
+    "(p = 0.09, refused); the record's band at 655 s is 0.75–1.51",
+}
+OUTSIDE_BAND = {
+    "adis_accel_1": "at 655 s the admitted model (1.61) lies beyond the record's own 95 % band "
+    "(0.75–1.51): the record hints at a GM term (T ≈ 166 s, p = 0.09) it does not establish",
+}
+
+SEEDS = 2
+"""Seeds simulated per preset, each giving three independent axes."""
 
 
-@pytest.mark.parametrize("record", records(), ids=[r[0] for r in records()])
-def test_calibrated_preset_reproduces_the_real_record(record, tmp_path, request):
-    name, file, array, column, sensor, factor = record
+@functools.cache
+def _reproduction(name: str):
+    """(calibration, simulated/measured at the checked τ) of one shared record's axis."""
+    _, file, array, column, sensor, factor = next(r for r in records() if r[0] == name)
     path = DATA / file
     if not path.is_file():
         pytest.skip(f"{path} is absent (the shared real records live outside the repository)")
-    if name in LONG_TAU_MISSES:
-        reason = "the selected model misses the record by more than 15 % at τ ≥ 328 s"
-        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
     with np.load(path) as archive:
         values = archive[array] if column is None else archive[array][:, column]
     samples = values * factor
     calibration = calibrate(samples, FS, sensor=sensor)
-    preset = tmp_path / "sensor.toml"
     source = {"input": str(path), "column": name, "units": "SI", "sample_rate_hz": FS}
-    preset.write_text(calibration.preset_toml(source))
-    suite = SensorSuiteSpec.from_toml(preset)
+    with tempfile.TemporaryDirectory() as folder:
+        preset = Path(folder) / "sensor.toml"
+        preset.write_text(calibration.preset_toml(source))
+        suite = SensorSuiteSpec.from_toml(preset)
     spec = suite.gyro if sensor == "gyro" else suite.accelerometer
-    # two seeds, each giving three independent axes: six records of the preset (fewer let
-    # the simulation's own scatter at τ = record/10 reach 10–20 %)
+    checked = calibration.checked
+    taus = calibration.analysis.taus[checked]
+    # the mean Allan variance of SEEDS × 3 simulated records of the preset, the record's
+    # rate and length, at the checked octaves only
     runs = [
         allan_deviation(
-            simulate_static(spec, FS, samples.size / FS, np.random.default_rng(s)), FS
+            simulate_static(spec, FS, samples.size / FS, np.random.default_rng(s)), FS, taus
         )[1]
-        for s in range(2)
+        for s in range(SEEDS)
     ]
     rms = np.sqrt(np.mean(np.concatenate(runs, axis=1) ** 2, axis=1))
-    checked = calibration.checked
-    ratio = rms[checked] / calibration.analysis.adev[checked]
-    assert np.all(np.abs(np.log(ratio)) <= math.log(1.15)), np.round(ratio, 3)
+    return calibration, rms / calibration.analysis.adev[checked]
+
+
+@pytest.mark.parametrize("record", records(), ids=[r[0] for r in records()])
+def test_calibrated_preset_lies_inside_the_records_own_band(record, request):
+    """The simulated preset lies inside the record's own 95 % band at every checked τ, and
+    within ±15 % wherever that band is narrower than ±15 %."""
+    if record[0] in OUTSIDE_BAND:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=OUTSIDE_BAND[record[0]]))
+    calibration, ratio = _reproduction(record[0])
+    low, high = calibration.band(0.95)
+    allowed = (np.minimum(low, 1 / 1.15), np.maximum(high, 1.15))
+    assert np.all((ratio >= allowed[0]) & (ratio <= allowed[1])), np.round(ratio, 3)
     assert (
         calibration.worst("selected")["worst_factor"] < calibration.worst("five")["worst_factor"]
     )
+
+
+@pytest.mark.parametrize("record", records(), ids=[r[0] for r in records()])
+def test_calibrated_preset_reproduces_the_real_record(record, request):
+    """The issue's criterion: within ±15 % of the record at every octave τ ≤ record/10."""
+    if record[0] in UNMET:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=UNMET[record[0]]))
+    _, ratio = _reproduction(record[0])
+    assert np.all(np.abs(np.log(ratio)) <= math.log(1.15)), np.round(ratio, 3)
 
 
 def test_cli_calibrates_from_an_npz_column_and_reports_both_fits(tmp_path):

@@ -12,15 +12,17 @@ model as a sensor preset in datasheet units.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import chi2
 
 from gimbal_sim import units
+from gimbal_sim.allan.deviation import confidence_interval
 from gimbal_sim.allan.fit import AllanAnalysis, analyse, fit_allan, flicker_band
 from gimbal_sim.allan.model import SENSORS, AllanCoefficients
-from gimbal_sim.allan.nonlinear import ModelFit
+from gimbal_sim.allan.nonlinear import ModelFit, fit_model
 from gimbal_sim.allan.outliers import OUTLIER_THRESHOLD, Outliers, find_outliers, replace_outliers
 from gimbal_sim.allan.select import tone_seeds
 from gimbal_sim.sensors.spec import (
@@ -41,6 +43,45 @@ is written as 0 (its process would cost simulation time and change nothing)."""
 CHECKED_FRACTION = 10
 """A preset must reproduce the record at octave τ up to record length / this."""
 
+REPRODUCTION_BOUNDS = (1.15, 1.10, 1.05)
+"""Factors tried, tightest last, as the most the selected model may differ from the record at
+a checked τ (see :func:`calibrate`): below 1.15 they leave room for a simulation's own
+scatter (6–12 % at τ = record/10 for the mean of six simulated records)."""
+
+REPRODUCTION_LEVEL = 0.95
+"""A bounded refit is kept when the record does not reject it at this level against the
+unbounded one: Δχ² ≤ χ²₁ quantile (3.84)."""
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """The bounded refit of the selected model (see :func:`calibrate`).
+
+    Attributes
+    ----------
+    bound : float or None
+        The factor kept (None: none was needed or none was admissible).
+    delta_chi2 : float
+        χ² of the kept (or last tried) bounded fit minus that of the unbounded one.
+    threshold : float
+        The largest Δχ² admitted.
+    tried : tuple of (float, float)
+        (bound, Δχ²) of each refit tried.
+    """
+
+    bound: float | None
+    delta_chi2: float
+    threshold: float
+    tried: tuple[tuple[float, float], ...] = ()
+
+    def as_dict(self) -> dict:
+        return {
+            "bound": self.bound,
+            "delta_chi2": self.delta_chi2,
+            "threshold": self.threshold,
+            "tried": [{"bound": b, "delta_chi2": d} for b, d in self.tried],
+        }
+
 
 @dataclass(frozen=True)
 class Calibration:
@@ -57,6 +98,8 @@ class Calibration:
     outlier_action : str
     checked : ndarray of bool
         The Allan points a preset must reproduce (τ ≤ record/10).
+    reproduction : Reproduction or None
+        The bounded refit of the selected model (None with five terms only).
     """
 
     sensor: str
@@ -65,6 +108,19 @@ class Calibration:
     outliers: Outliers
     outlier_action: str
     checked: np.ndarray
+    reproduction: Reproduction | None = None
+
+    def band(self, confidence: float = REPRODUCTION_LEVEL) -> tuple[np.ndarray, np.ndarray]:
+        """The record's own interval at each checked τ, as factors (low, high) of its value.
+
+        The chi-squared interval of each Allan point at level ``confidence``
+        with the equivalent degrees of freedom of the five-term fit
+        (:func:`gimbal_sim.allan.confidence_interval`): where a correct model
+        of the sensor lies if the record is one realization of it.
+        """
+        a = self.analysis
+        low, high = confidence_interval(a.adev, a.edf, confidence)
+        return low[self.checked] / a.adev[self.checked], high[self.checked] / a.adev[self.checked]
 
     def ratios(self, which: str) -> np.ndarray:
         """Model/measured Allan deviation at the checked points, ``"five"`` or ``"selected"``."""
@@ -218,4 +274,59 @@ def calibrate(
             tau_range=(low, min(high, longest)),
             sinusoids=tone_seeds(y, fs),
         )
-    return Calibration(sensor, analysis, selected, found, outliers, checked)
+    reproduction = None
+    if selected is not None:
+        selected, reproduction = _reproduce(selected, analysis, checked)
+    return Calibration(sensor, analysis, selected, found, outliers, checked, reproduction)
+
+
+def _reproduce(
+    selected: ModelFit, analysis: AllanAnalysis, checked: np.ndarray
+) -> tuple[ModelFit, Reproduction]:
+    """Refit the selected model bounded to the record, if the record admits it.
+
+    The generalized least-squares fit weights each point by its statistical
+    variance, so at the last octaves (a few degrees of freedom) it may leave
+    the model 15–60 % off the record although a model as likely exists that
+    is not. For each factor of :data:`REPRODUCTION_BOUNDS` in turn (loosest
+    first, each started from the last one kept), the same terms are refitted
+    with every checked point held within that factor (a penalty on the log
+    ratio beyond it); a refit is admissible when its χ² exceeds the unbounded
+    optimum's by at most the χ²₁ quantile at :data:`REPRODUCTION_LEVEL`: the
+    record does not tell it from the unbounded fit (a profile-likelihood test
+    of the model's value at the bounded τ). The tightest admissible refit is
+    kept; no term is added or removed. With none, the unbounded fit stays.
+    """
+    threshold = float(chi2.ppf(REPRODUCTION_LEVEL, 1))
+    taus, adev = analysis.taus[checked], analysis.adev[checked]
+    ratio = selected.model.adev(taus) / adev
+    if np.max(np.abs(np.log(ratio))) <= math.log(REPRODUCTION_BOUNDS[0]):
+        return selected, Reproduction(None, 0.0, threshold)
+    tried = []
+    best, start, reference = None, selected.model, selected.chi2
+    for bound in REPRODUCTION_BOUNDS:
+        trial = fit_model(
+            taus,
+            adev,
+            fs=analysis.fs,
+            n_samples=analysis.n_samples,
+            start=start,
+            bandwidth=selected.model.bandwidth > 0,
+            frequency_seeds=[f for _, f in selected.model.sinusoids],
+            reproduce=bound,
+        )
+        # a bounded fit below the unbounded one means that one stopped short of its optimum
+        reference = min(reference, trial.chi2)
+        tried.append((bound, trial))
+        within = np.max(np.abs(np.log(trial.model.adev(taus) / adev))) <= math.log(bound) + 1e-3
+        if not within or trial.chi2 - reference > threshold:
+            break
+        best, start = (bound, trial), trial.model
+    steps = tuple((bound, float(trial.chi2 - reference)) for bound, trial in tried)
+    if best is not None:
+        bound, trial = best
+        gain = float(trial.chi2 - reference)
+        return replace(trial, selection=selected.selection), Reproduction(
+            bound, gain, threshold, steps
+        )
+    return selected, Reproduction(None, steps[-1][1], threshold, steps)

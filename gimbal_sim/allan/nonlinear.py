@@ -29,6 +29,7 @@ the package already has, which GMWM replaces by a bootstrap or asymptotic one.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -46,6 +47,9 @@ MODEL_ERROR = 0.10
 
 EVALUATIONS = 60
 """Most Jacobian evaluations per least-squares pass (the objective is flat near its optimum)."""
+
+PENALTY = 1e3
+"""Weight of a log-ratio excess over the reproduction bound (see ``reproduce``)."""
 
 REWEIGHTS = 3
 """Passes of (fit, refresh Σ from the fitted model)."""
@@ -138,6 +142,14 @@ def _values(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool]) ->
     return out
 
 
+@functools.lru_cache(maxsize=16)
+def _five_term_covariance(taus: tuple, fs: float, n_samples: int, five: tuple) -> np.ndarray:
+    """:func:`allan_covariance` of ``five``, kept: the candidates of a selection step share it."""
+    out = allan_covariance(np.array(taus), fs, n_samples, AllanCoefficients(*five))
+    out.flags.writeable = False
+    return out
+
+
 def parameter_names(layout: tuple[int, int, bool]) -> tuple[str, ...]:
     gm, sines, bandwidth = layout
     names = ["Q2", "N2", "B2", "K2", "R2"]
@@ -157,6 +169,7 @@ def fit_model(
     start: AllanModel,
     bandwidth: bool = False,
     frequency_seeds: Sequence[float] | None = None,
+    reproduce: float | None = None,
 ) -> ModelFit:
     """Fit :class:`AllanModel` with ``start``'s terms (and a bandwidth if asked) to the points.
 
@@ -174,6 +187,11 @@ def fit_model(
     frequency_seeds : sequence of float, optional
         The spectral peak each sinusoid's frequency stays near (default: the
         start's frequencies).
+    reproduce : float, optional
+        Hold every point within this factor of the measured deviation: a
+        penalty (:data:`PENALTY` per unit of log ratio beyond log ``reproduce``)
+        is added to the residuals. The returned ``chi2`` and covariance are those
+        of the generalized least-squares part alone.
     """
     taus = np.asarray(taus, dtype=float)
     measured = np.asarray(adev, dtype=float) ** 2
@@ -212,7 +230,8 @@ def fit_model(
     x = np.clip(np.array(x0, dtype=float), low, high)
     five_start = start.five if any(start.five.as_tuple()) else AllanCoefficients(N=1.0)
     reference = five_start.term_variances(taus).sum(axis=1)
-    base = allan_covariance(taus, fs, n_samples, five_start)
+    base = _five_term_covariance(tuple(taus.tolist()), fs, n_samples, five_start.as_tuple())
+    bound = math.log(reproduce) if reproduce is not None else 0.0
     for _ in range(REWEIGHTS):
         model = _unpack(x, scales, layout, fs).avar(taus)
         level = model / reference
@@ -221,7 +240,11 @@ def fit_model(
 
         def residual(p: np.ndarray, factor: np.ndarray = factor) -> np.ndarray:
             model = _unpack(p, scales, layout, fs).avar(taus)
-            return np.linalg.solve(factor, measured - model)
+            out = np.linalg.solve(factor, measured - model)
+            if reproduce is None:
+                return out
+            excess = np.abs(0.5 * np.log(np.maximum(model, 1e-300) / measured)) - bound
+            return np.r_[out, PENALTY * np.maximum(excess, 0.0)]
 
         result = least_squares(
             residual,
@@ -235,10 +258,12 @@ def fit_model(
         )
         x = result.x
     values = _values(x, scales, layout)
-    covariance = _parameter_covariance(result.jac, x, scales, layout)
+    jac = result.jac[: taus.size]
+    covariance = _parameter_covariance(jac, x, scales, layout)
+    gls = residual(x)[: taus.size]
     return ModelFit(
         _unpack(x, scales, layout, fs),
-        float(2.0 * result.cost),
+        float(gls @ gls),
         int(taus.size),
         len(x),
         parameter_names(layout),

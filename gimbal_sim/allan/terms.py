@@ -20,11 +20,12 @@ K, R, Gauss–Markov) pass the low-pass unchanged; quantization is applied after
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import butter, freqz, lfilter
+from scipy.signal import butter, lfilter
 
 from gimbal_sim.allan.model import AllanCoefficients
 from gimbal_sim.sensors.models import FILTER_ORDER
@@ -35,6 +36,18 @@ _RESPONSE_TAIL = 1e-12
 """The low-pass impulse response is cut where it falls below this (relative)."""
 
 
+@functools.lru_cache(maxsize=64)
+def _response_correlation(bandwidth: float, fs: float) -> np.ndarray:
+    """r(k) = Σ hᵢhᵢ₊ₖ of the part's low-pass impulse response h (cut at its tail)."""
+    b, a = butter(FILTER_ORDER, bandwidth, fs=fs)
+    length = max(64, int(64 * fs / bandwidth))
+    h = lfilter(b, a, np.r_[1.0, np.zeros(length - 1)])
+    h = h[: int(np.flatnonzero(np.abs(h) > _RESPONSE_TAIL * np.abs(h).max())[-1]) + 1]
+    r = np.correlate(h, h, "full")[h.size - 1 :]
+    r.flags.writeable = False
+    return r
+
+
 def lowpass_white_factor(m: np.ndarray, bandwidth: float, fs: float) -> np.ndarray:
     """g(m): Allan variance of white noise through the part's low-pass over that without it.
 
@@ -43,11 +56,7 @@ def lowpass_white_factor(m: np.ndarray, bandwidth: float, fs: float) -> np.ndarr
     the Allan variance (4S(m) − S(2m))/(2m²) and the white one 1/m, so
     g(m) = (4S(m) − S(2m))/(2m); g → 1 for m ≫ fs/bandwidth.
     """
-    b, a = butter(FILTER_ORDER, bandwidth, fs=fs)
-    length = max(64, int(64 * fs / bandwidth))
-    h = lfilter(b, a, np.r_[1.0, np.zeros(length - 1)])
-    h = h[: int(np.flatnonzero(np.abs(h) > _RESPONSE_TAIL * np.abs(h).max())[-1]) + 1]
-    r = np.correlate(h, h, "full")[h.size - 1 :]
+    r = _response_correlation(float(bandwidth), float(fs))
     lags = np.arange(r.size)
     # S(m) from prefix sums of r(k) and k·r(k), k = 1 .. min(m − 1, len(r) − 1)
     first, moment = np.cumsum(np.r_[0.0, r[1:]]), np.cumsum(np.r_[0.0, (lags * r)[1:]])
@@ -61,9 +70,13 @@ def lowpass_white_factor(m: np.ndarray, bandwidth: float, fs: float) -> np.ndarr
 
 
 def lowpass_gain(frequency: float, bandwidth: float, fs: float) -> float:
-    """|H(f)| of the part's low-pass at ``frequency`` (Hz)."""
-    b, a = butter(FILTER_ORDER, bandwidth, fs=fs)
-    return float(np.abs(freqz(b, a, worN=[frequency], fs=fs)[1][0]))
+    """|H(f)| of the part's low-pass at ``frequency`` (Hz).
+
+    The digital Butterworth (bilinear, pre-warped at the bandwidth, as
+    ``scipy.signal.butter``) has |H|² = 1/(1 + (tan(πf/fs)/tan(πf_c/fs))^(2·order)).
+    """
+    ratio = math.tan(math.pi * frequency / fs) / math.tan(math.pi * bandwidth / fs)
+    return 1.0 / math.sqrt(1.0 + ratio ** (2 * FILTER_ORDER))
 
 
 @dataclass(frozen=True)

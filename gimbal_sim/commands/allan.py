@@ -201,7 +201,14 @@ def _calibrate(args: argparse.Namespace) -> int:
             "points": fit.points,
             "parameters": fit.parameters,
             "selection": [step.as_dict() for step in fit.selection],
+            "reproduction": calibration.reproduction.as_dict(),
             **calibration.model_datasheet(),
+        }
+        low, high = calibration.band(0.95)
+        report["record_band_95"] = {
+            "tau_s": calibration.analysis.taus[calibration.checked].tolist(),
+            "low": low.tolist(),
+            "high": high.tolist(),
         }
     text = json.dumps(_json_safe(report), indent=2, allow_nan=False)
     title = f"{args.sensor} Allan deviation: {source['input']} [{source['column']}]"
@@ -217,6 +224,13 @@ def _calibrate(args: argparse.Namespace) -> int:
         )
     if calibration.selected is not None:
         print("selected terms: " + ", ".join(report["selected"]["terms"]))
+        bound = calibration.reproduction.bound
+        if bound is not None:
+            print(
+                f"selected fit held within ×{bound:g} of the record "
+                f"(Δχ² {calibration.reproduction.delta_chi2:.2f} ≤ "
+                f"{calibration.reproduction.threshold:.2f})"
+            )
     print(f"outliers: {calibration.outliers.indices.size} ({args.outliers})")
     written = [args.out / name for name in ("allan.json", "allan.png", "sensor.toml")]
     print("wrote " + ", ".join(str(p) for p in written))
