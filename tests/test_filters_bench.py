@@ -73,8 +73,8 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
         ("ClosedLoop.step", 1),
         ("env.step (kalman)", 1),
         ("GimbalVectorEnv", 1),
-        ("GimbalVectorEnv", 16),
-        ("SyncVectorEnv", 16),
+        ("GimbalVectorEnv", 4),
+        ("SyncVectorEnv", 4),
         ("InvertedPendulum-v5 env.step", 1),
         ("InvertedPendulum-v5 mj_step loop", 1),
     ):

@@ -116,9 +116,9 @@ def peak_memory(env, steps: int) -> int:
 
 def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     """The table's rows and the summary ratios and memory figures."""
-    ticks = 200 if quick else 2000
-    batches = (1, 16) if quick else (1, 16, 256, 1024)
-    sync_batch = 16 if quick else 256
+    ticks = 50 if quick else 2000
+    batches = (1, 4) if quick else (1, 16, 256, 1024)
+    sync_batch = 4 if quick else 256
     model = mujoco.MjModel.from_xml_path(str(model_path()))
     rows = [_row("mj_step loop", 1, bare_mj_step(model, 5 * ticks, repeat))]
     floor_batch = batches[-1] if quick else 256
@@ -175,7 +175,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
             r["us_per_gimbal_tick"] for r in rows if r["row"] == name and r["batch"] == batch
         )
 
-    short = 500 if quick else 5000
+    short = 100 if quick else 5000
     vector = gymnasium.make_vec(
         ENV_ID, num_envs=4, vectorization_mode="vector_entry_point", max_episode_steps=100 * short
     )
