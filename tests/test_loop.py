@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.signal
 
 from gimbal_sim.control import RateControllerSpec, make_controller
 from gimbal_sim.filters import make_filter
 from gimbal_sim.filters.passthrough import PassThrough
+from gimbal_sim.linear import AxisModel
 from gimbal_sim.loop import (
     ClosedLoop,
     LoopSpec,
@@ -55,21 +55,10 @@ def test_sway_isolation_matches_linear_single_axis_model():
     base = phasor(a["carrier_velocity"][0, keep, 4], t, 1.0)  # carrier pitch rate
     simulated = 20 * np.log10(abs(los) / abs(base))
 
-    # The payload (inertia J, rotor included) on a hinge whose rotor (inertia a),
-    # bearing (b) and cable (k) act on the motion relative to the carrier (ω_c):
-    # J·ω̇ = a·ω̇_c − b(ω − ω_c) − k(θ − θ_c) − (kp + ki/s)·ω  ⇒
-    # ω/ω_c = (a·s² + b·s + k) / (J·s² + (b + kp)·s + k + ki)
-    m = loop.plant.model
-    joint = m.joint("elevation")
-    j = loop.plant.effective_inertia[1]
-    a_rotor = m.dof_armature[joint.dofadr[0]]
-    b = m.dof_damping[joint.dofadr[0]]
-    k = m.jnt_stiffness[joint.id]
+    # the linear single-axis model (gimbal_sim.linear) with the loop's PI gains
     spec = RateControllerSpec()
-    kp, ki = spec.kp[1], spec.ki[1]
-    system = scipy.signal.TransferFunction([a_rotor, b, k], [j, b + kp, k + ki])
-    _, response = scipy.signal.freqresp(system, [2 * np.pi * 1.0])
-    predicted = 20 * np.log10(abs(response[0]))
+    model = AxisModel.of_plant(loop.plant, "elevation")
+    predicted = model.isolation_db(spec.kp[1], spec.ki[1], 1.0)[0]
 
     print(f"isolation at 1 Hz: simulated {simulated:.2f} dB, linear model {predicted:.2f} dB")
     assert simulated < -30.0

@@ -73,6 +73,8 @@ class GimbalTask:
         self.previous_action = np.zeros((batch, 2))
         self.clipped_steps = np.zeros(batch, dtype=np.int64)
         self.dt = self.loop.dt
+        self.last_tick: Tick | None = None
+        """The tick just run (truth beside measurement), for metrics over a whole run."""
 
     def reset(
         self, rngs: Sequence[np.random.Generator], indices: np.ndarray | None = None
@@ -122,6 +124,7 @@ class GimbalTask:
         else:
             tick = self.loop.step(rate_offset=action * self.task.max_rate)
         self.previous_action = action
+        self.last_tick = tick
         return tick
 
     def outcome(

@@ -14,6 +14,7 @@ from gymnasium.vector.utils import batch_space
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.setup import make_task
 from gimbal_sim.env.task import INFO_KEYS, GimbalTask
+from gimbal_sim.loop import Tick
 from gimbal_sim.validation import SpecError, require_batch
 
 
@@ -86,6 +87,13 @@ class GimbalVectorEnv(VectorEnv):
     def loop(self):
         """The underlying :class:`~gimbal_sim.loop.ClosedLoop` (batch N)."""
         return self._task.loop
+
+    @property
+    def last_tick(self) -> Tick | None:
+        """The :class:`~gimbal_sim.loop.Tick` of the last ``reset`` or ``step`` (all N
+        gimbals, truth beside measurement): what :class:`~gimbal_sim.loop.Record` keeps
+        for :func:`~gimbal_sim.metrics.loop_metrics`."""
+        return self._task.last_tick
 
     def reset(
         self,

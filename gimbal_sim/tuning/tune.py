@@ -1,0 +1,281 @@
+"""``tune``: search a controller's tunable parameters for the lowest cost on fixed seeds.
+
+A run checks everything first (scenario, space, budget, seeds, method, the
+Ray address, the output folder), then evaluates the untuned parameters and
+hands an :class:`~gimbal_sim.tuning.objective.Objective` to the method.
+With ``out``, every candidate goes to ``history.jsonl`` as its batch
+completes, and the result files are written at the end
+(:mod:`gimbal_sim.tuning.results`).
+
+Resuming (:func:`resume`) reruns the journalled settings from the start with
+the same seeds: each batch the method asks for that the journal already holds
+is answered from it instead of being simulated again, so the method goes
+through exactly the states of the interrupted run and then on, and ends
+where an uninterrupted run ends. (Optuna resumes from its own journal; see
+:mod:`gimbal_sim.tuning.optuna_method`.)
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gimbal_sim.distributed import connect
+from gimbal_sim.outputs import check_output_dir
+from gimbal_sim.scenario import Scenario
+from gimbal_sim.scenario_edit import source_mapping, with_controller, with_overrides
+from gimbal_sim.toml_writer import dumps
+from gimbal_sim.tuning.evaluate import Evaluator, Target
+from gimbal_sim.tuning.journal import Journal
+from gimbal_sim.tuning.methods import METHODS, default_population, method_runner
+from gimbal_sim.tuning.objective import Objective, progress_bar
+from gimbal_sim.tuning.optuna_method import check_sampler
+from gimbal_sim.tuning.results import write_results
+from gimbal_sim.tuning.space import SearchSpace, SpaceChoice, resolve_space
+from gimbal_sim.validation import SpecError, require_choice, require_int
+
+MAX_BUDGET = 1_000_000
+MAX_SEEDS = 10_000
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What a tuning run found.
+
+    Attributes
+    ----------
+    parameters : dict
+        The best candidate's values by name.
+    cost : float
+        Its cost (minus the mean episode return over the seeds).
+    initial_parameters : dict
+        The values before tuning.
+    initial_cost : float
+        Their cost on the same seeds.
+    evaluations : int
+        Candidates evaluated by the search (the initial one not counted).
+    entries : list of dict
+        Every evaluation, as journalled (:mod:`gimbal_sim.tuning.journal`).
+    table : dict
+        The controller's TOML table with the best values.
+    folder : Path or None
+        Where the results were written.
+    """
+
+    parameters: dict[str, float]
+    cost: float
+    initial_parameters: dict[str, float]
+    initial_cost: float
+    evaluations: int
+    entries: list[dict[str, Any]]
+    table: dict[str, Any]
+    folder: Path | None
+
+    @property
+    def improvement(self) -> float:
+        """How many times lower the cost is than before tuning."""
+        return self.initial_cost / self.cost
+
+
+def tune(
+    target: Target,
+    space: SpaceChoice = None,
+    method: str = "cma",
+    budget: int = 200,
+    seeds: int | Sequence[int] = 2,
+    seed: int = 0,
+    out: str | os.PathLike[str] | None = None,
+    *,
+    population: int | None = None,
+    sampler: str = "tpe",
+    max_episode_steps: int | None = None,
+    ray: str | None = None,
+    progress: bool = True,
+    **env_kwargs: Any,
+) -> TuneResult:
+    """Tune the scenario's controller through its native vector environment.
+
+    Parameters
+    ----------
+    target : str, path or Scenario
+        An environment id (``"gimbal_sim/Sway-v0"``, ``"Sway"``), a scenario
+        name or a TOML path.
+    space : None, names, or name → bounds
+        What to search (see :data:`~gimbal_sim.tuning.space.SpaceChoice`);
+        all the controller's tunable parameters by default.
+    method : {"cma", "scipy", "optuna"}
+        See :mod:`gimbal_sim.tuning.methods`.
+    budget : int
+        Candidate evaluations (each on every seed), ≥ 1.
+    seeds : int or sequence of int
+        The evaluation seeds, the same for every candidate: a count n gives
+        seeds 0 … n − 1.
+    seed : int
+        Seeds the method's random draws.
+    out : path, optional
+        A new or empty folder for ``history.jsonl``, ``best.json``,
+        ``tuned.toml`` and ``convergence.png``; nothing is written without it.
+    population : int, optional
+        Candidates per batch (4 + ⌊3 ln P⌋ by default).
+    sampler : {"tpe", "cmaes", "gp"}
+        Optuna's sampler (``method="optuna"``).
+    max_episode_steps : int, optional
+        Episode length (the scenario's by default).
+    ray : str, optional
+        Evaluate batches as Ray tasks: ``"auto"`` or a cluster address.
+    progress : bool
+        A bar over batches (on a terminal).
+    **env_kwargs
+        Stage and task overrides for the environment (``controller="pid"``, ...).
+    """
+    require_choice("method", method, METHODS)
+    if method == "optuna":
+        check_sampler(sampler)
+    budget = require_int("budget", budget, 1, MAX_BUDGET)
+    seed = require_int("seed", seed, 0, 2**32 - 1)
+    seed_list = _seed_list(seeds)
+    settings = {
+        "target": _target_text(target, out is not None),
+        "env_kwargs": env_kwargs,
+        "space": space,
+        "method": method,
+        "sampler": sampler,
+        "budget": budget,
+        "seeds": seed_list,
+        "seed": seed,
+        "population": population,
+        "max_episode_steps": max_episode_steps,
+    }
+    folder = None if out is None else check_output_dir(out)
+    run = _Run(target, settings, ray)
+    settings = run.settings  # the space and population resolved
+    if folder is None:
+        return run.execute(None, None, progress)
+    try:
+        text = json.dumps(settings)
+    except TypeError as err:
+        raise SpecError(f"tune arguments must be JSON-like to be journalled: {err}") from None
+    folder.mkdir(parents=True, exist_ok=True)
+    return run.execute(folder, Journal.create(folder, json.loads(text)), progress)
+
+
+def resume(folder: str | os.PathLike[str], ray: str | None = None, progress: bool = True):
+    """Continue the tuning run journalled in ``folder`` (see the module docstring)."""
+    folder = Path(folder)
+    journal = Journal.open(folder)
+    run = _Run(journal.settings["target"], journal.settings, ray)
+    return run.execute(folder, journal, progress)
+
+
+class _Run:
+    """A tuning run's checked settings and evaluator, ready to execute."""
+
+    def __init__(self, target: Target, settings: dict[str, Any], ray: str | None) -> None:
+        if ray is not None:
+            connect(ray)  # an unreachable cluster fails now, not after the first batch
+        self.evaluator = Evaluator(
+            target, settings["max_episode_steps"], ray, **settings["env_kwargs"]
+        )
+        self.space: SearchSpace = resolve_space(self.evaluator.declared, settings["space"])
+        population = settings["population"]
+        population = (
+            default_population(self.space.dimension)
+            if population is None
+            else require_int("population", population, 2, 100_000)
+        )
+        if settings["method"] == "cma" and settings["budget"] < population:
+            raise SpecError(
+                f"budget = {settings['budget']} is less than one CMA-ES generation "
+                f"(population = {population})"
+            )
+        self.settings = {
+            **settings,
+            "space": {
+                n: {k: d[k] for k in ("low", "high", "log")}
+                for n, d in self.space.describe().items()
+            },
+            "population": population,
+            "max_episode_steps": self.evaluator.max_episode_steps,
+        }
+        self.runner = method_runner(settings["method"])
+        if settings["method"] == "optuna":
+            self.runner = functools.partial(self.runner, sampler=settings["sampler"])
+
+    def execute(self, folder: Path | None, journal: Journal | None, progress: bool) -> TuneResult:
+        s, space = self.settings, self.space
+        controller = self.evaluator.env(1).loop.controller
+        initial = space.from_unit(space.initial_unit()[None, :])[0]
+        if folder is not None:  # the scenario file must be writable before any work
+            scenario = self.evaluator.scenario
+            base = with_overrides(source_mapping(scenario), s["env_kwargs"])
+
+            def mapping(values: dict[str, float]) -> dict[str, Any]:
+                return with_controller(base, scenario, controller.tuned_table(values))
+
+            dumps(mapping(space.as_dict(initial)))
+        batches = -(-s["budget"] // s["population"]) + 1
+        with progress_bar(batches, f"tune {s['method']}", progress) as bar:
+            objective = Objective(self.evaluator, space, s["seeds"], s["budget"], journal, bar)
+            before = objective(space.initial_unit()[None, :], role="initial")[0]
+            self.runner(objective, s["population"], s["seed"], folder)
+        best = objective.best()
+        searched = [e for e in objective.entries if e["role"] == "search"]
+        table = controller.tuned_table(best["parameters"])
+        result = TuneResult(
+            parameters=dict(best["parameters"]),
+            cost=float(best["cost"]),
+            initial_parameters=space.as_dict(initial),
+            initial_cost=float(before),
+            evaluations=len(searched),
+            entries=list(objective.entries),
+            table=table,
+            folder=folder,
+        )
+        if folder is not None:
+            summary = {
+                "scenario": s["target"],
+                "method": s["method"],
+                **({"sampler": s["sampler"]} if s["method"] == "optuna" else {}),
+                "parameters": result.parameters,
+                "cost": result.cost,
+                "costs": best["costs"],
+                "cost_before_tuning": result.initial_cost,
+                "parameters_before_tuning": result.initial_parameters,
+                "improvement": result.improvement,
+                "evaluations": result.evaluations,
+                "seeds": s["seeds"],
+                "max_episode_steps": s["max_episode_steps"],
+                "controller": table,
+            }
+            title = f"{s['target']}: {s['method']}, {len(s['seeds'])} seed(s)"
+            write_results(folder, summary, mapping(result.parameters), objective.entries, title)
+        return result
+
+
+def _seed_list(seeds: int | Sequence[int]) -> list[int]:
+    if isinstance(seeds, int | np.integer):
+        count = require_int("seeds", seeds, 1, MAX_SEEDS)
+        return list(range(count))
+    values = [require_int("seeds", s, 0, 2**63 - 1) for s in seeds]
+    if not values:
+        raise SpecError("seeds = []; at least one evaluation seed is required")
+    return values
+
+
+def _target_text(target: Target, journalled: bool) -> str:
+    """The target as the journal's header keeps it (a resume reloads it from there)."""
+    if isinstance(target, Scenario):
+        if target.source is None and journalled:
+            raise SpecError(
+                f"scenario {target.name!r} has no source file; give a TOML path or a "
+                "scenario name to tune with an output folder"
+            )
+        return str(target.source) if target.source is not None else target.name
+    return str(target)
