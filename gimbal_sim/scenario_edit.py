@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from gimbal_sim.env.setup import STAGE_ARGUMENTS, TASK_ARGUMENTS
-from gimbal_sim.scenario import Scenario, scenario_from_mapping
+from gimbal_sim.scenario import Scenario
 from gimbal_sim.validation import SpecError
 
 
@@ -103,8 +103,3 @@ def _index(items: list, part: str, where: str) -> int:
     if not part.isdigit() or int(part) >= len(items):
         raise SpecError(f"{where}: {part!r} is not an index of an array of {len(items)}")
     return int(part)
-
-
-def scenario_of(data: Mapping[str, Any], like: Scenario) -> Scenario:
-    """``data`` parsed as a scenario named and anchored like ``like``."""
-    return scenario_from_mapping(data, like.name, like.source)

@@ -7,7 +7,10 @@ The sampler is made anew for each batch, seeded from (``seed``, batch
 number): the samplers keep nothing between batches that the study does not
 hold (Optuna's CMA-ES keeps its state in the trials), so a resumed study
 asks exactly what the uninterrupted one would. Trials a killed run left
-running are evaluated (or taken from ``history.jsonl``) and told first.
+running are evaluated (or taken from ``history.jsonl``) and told first. (A
+run killed within the few milliseconds of asking a batch leaves trials without
+all their parameters: those are marked failed, and the resumed study then
+goes its own way from there.)
 """
 
 from __future__ import annotations
@@ -84,6 +87,11 @@ def run_optuna(
     while True:
         trials = study.get_trials(deepcopy=False)
         running = [t.number for t in trials if t.state == TrialState.RUNNING]
+        for trial in trials:
+            if trial.state == TrialState.RUNNING and set(trial.params) != set(space.names):
+                # killed while it was being asked: it never ran, and is dropped
+                study.tell(trial.number, state=TrialState.FAIL)
+                running.remove(trial.number)
         if not running:
             count = min(population, objective.remaining)
             if count <= 0:

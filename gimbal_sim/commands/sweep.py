@@ -1,0 +1,99 @@
+"""``gimbal-sim sweep``: a grid or random sample over scenario keys; a table and plots."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.validation import SpecError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a grid or random sample of scenario variations and tabulate their metrics",
+        description="Vary dotted keys of a scenario (carrier.0.frequency_hz, "
+        "plant.parameters.friction, sensors, filter, controller, ...) and the seed; write "
+        "results.csv (and results.parquet with pyarrow), isolation.png (when a *frequency_hz "
+        "key is swept: simulated points beside the linear single-axis model) and sweep.json. "
+        "Points differing only in seed run as one batch.",
+    )
+    p.add_argument("scenario", help="an environment id (Sway), a scenario name or a TOML path")
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="grid values of a key (TOML values: 0.5,1,2 or [0.01,0.02],[0,0]); repeatable",
+    )
+    p.add_argument(
+        "--random",
+        action="append",
+        default=[],
+        metavar="KEY=LOW:HIGH",
+        help="uniform random values of a key, --samples of them; repeatable",
+    )
+    p.add_argument("--samples", type=int, default=0, help="random draws (with --random)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random draws (0)")
+    p.add_argument("--steps", type=int, help="run length in steps (the scenario's)")
+    p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics (0.5)")
+    p.add_argument("--ray", metavar="ADDRESS", help="run batches on Ray: auto, or HOST:PORT")
+    p.add_argument("--out", type=Path, help="output folder (default: a new runs/sweep-... one)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=main)
+
+
+def split_values(text: str) -> list[str]:
+    """``"0.5,[1,2],x"`` → ``["0.5", "[1,2]", "x"]``: commas outside brackets separate."""
+    parts, depth, current = [], 0, ""
+    for char in text:
+        depth += (char == "[") - (char == "]")
+        if char == "," and depth == 0:
+            parts.append(current)
+            current = ""
+        else:
+            current += char
+    return [*parts, current]
+
+
+def toml_value(text: str) -> Any:
+    """A TOML value (number, array, boolean, quoted string), or the bare text as a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _key_value(entry: str, option: str) -> tuple[str, str]:
+    key, sep, value = entry.partition("=")
+    if not sep or not key or not value:
+        raise SpecError(f"{option} {entry!r}; allowed: KEY=VALUES")
+    return key, value
+
+
+def main(args: argparse.Namespace) -> int:
+    from gimbal_sim.sweep import run_sweep, sweep_points
+
+    grid = {}
+    for entry in args.grid:
+        key, values = _key_value(entry, "--grid")
+        grid[key] = [toml_value(v) for v in split_values(values)]
+    random = {}
+    for entry in args.random:
+        key, bounds = _key_value(entry, "--random")
+        low, sep, high = bounds.partition(":")
+        value = (toml_value(low), toml_value(high))
+        if not sep or not all(isinstance(v, int | float) for v in value):
+            raise SpecError(f"--random {entry!r}; allowed: KEY=LOW:HIGH (numbers)")
+        random[key] = value
+    points = sweep_points(grid, random, args.samples, args.seed)
+    out = args.out if args.out is not None else new_output_dir("sweep")
+    result = run_sweep(
+        args.scenario, points, args.steps, args.settle, out, args.ray, progress=not args.quiet
+    )
+    print(f"{len(result.rows)} point(s); wrote {out}/results.csv", file=sys.stderr)
+    return 0

@@ -1,0 +1,122 @@
+"""``gimbal-sim tune``: tune a scenario's controller; results and a live journal in --out."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.tuning.methods import METHODS
+from gimbal_sim.tuning.optuna_method import SAMPLERS
+from gimbal_sim.validation import SpecError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="tune the controller's parameters for the lowest cost on fixed seeds",
+        description="Search the controller's tunable parameters (all by default) for the "
+        "lowest cost (minus the mean episode return over --seeds seeds, the same for every "
+        "candidate), a population at a time in one vector-env run. --out gets history.jsonl "
+        "(appended as batches complete), best.json, tuned.toml (the scenario with the tuned "
+        "controller: gimbal-sim run --scenario DIR/tuned.toml) and convergence.png.",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        help="an environment id (Sway, gimbal_sim/Sway-v0), a scenario name or a TOML path",
+    )
+    p.add_argument("--controller", help="controller name or dotted path (replaces the scenario's)")
+    p.add_argument("--filter", help="filter name (replaces the scenario's)")
+    p.add_argument("--sensors", help="sensor preset name (replaces the scenario's)")
+    p.add_argument("--method", default="cma", choices=METHODS, help="search method (cma)")
+    p.add_argument("--sampler", default="tpe", choices=SAMPLERS, help="Optuna's sampler (tpe)")
+    p.add_argument("--budget", type=int, default=200, help="candidate evaluations (200)")
+    p.add_argument("--seeds", type=int, default=2, help="evaluation seeds 0..N-1 (2)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the method's draws (0)")
+    p.add_argument("--population", type=int, help="candidates per batch (4 + 3 ln P)")
+    p.add_argument("--steps", type=int, help="episode length in steps (the scenario's)")
+    p.add_argument(
+        "--space",
+        action="append",
+        metavar="NAME[=LOW:HIGH]",
+        help="search only this parameter, optionally within these bounds (repeatable)",
+    )
+    p.add_argument("--ray", metavar="ADDRESS", help="run batches on Ray: auto, or HOST:PORT")
+    p.add_argument("--out", type=Path, help="output folder (default: a new runs/tune-... one)")
+    p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run journalled in DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=main)
+
+
+def parse_space(entries: list[str] | None) -> dict[str, Any] | None:
+    """``["kp_azimuth=0.1:5", "ki_azimuth"]`` → ``{"kp_azimuth": (0.1, 5.0),
+    "ki_azimuth": None}`` (None: the controller's bounds)."""
+    if not entries:
+        return None
+    space: dict[str, Any] = {}
+    for entry in entries:
+        name, _, bounds = entry.partition("=")
+        if not bounds:
+            space[name] = None
+            continue
+        low, sep, high = bounds.partition(":")
+        try:
+            space[name] = (float(low), float(high))
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise SpecError(f"--space {entry!r}; allowed: NAME or NAME=LOW:HIGH (numbers)")
+    return space
+
+
+def main(args: argparse.Namespace) -> int:
+    from gimbal_sim.tuning import resume, tune
+
+    progress = not args.quiet
+    if args.resume is not None:
+        if args.scenario is not None or args.out is not None:
+            raise SpecError(
+                "--resume DIR takes its settings from DIR's journal; give no scenario and no --out"
+            )
+        result = resume(args.resume, ray=args.ray, progress=progress)
+    else:
+        if args.scenario is None:
+            raise SpecError("a scenario is required (e.g. gimbal-sim tune Sway), or --resume DIR")
+        overrides = {
+            k: v
+            for k, v in (
+                ("controller", args.controller),
+                ("filter", args.filter),
+                ("sensors", args.sensors),
+            )
+            if v is not None
+        }
+        result = tune(
+            args.scenario,
+            space=parse_space(args.space),
+            method=args.method,
+            budget=args.budget,
+            seeds=args.seeds,
+            seed=args.seed,
+            out=args.out if args.out is not None else new_output_dir("tune"),
+            population=args.population,
+            sampler=args.sampler,
+            max_episode_steps=args.steps,
+            ray=args.ray,
+            progress=progress,
+            **overrides,
+        )
+    print(
+        f"cost before tuning {result.initial_cost:.6g}, tuned {result.cost:.6g} "
+        f"({result.improvement:.3g}× lower, {result.evaluations} evaluations)"
+    )
+    for name, value in result.parameters.items():
+        print(f"  {name:24s} {value:.6g}  (was {result.initial_parameters[name]:.6g})")
+    print(
+        f"wrote {result.folder}/best.json, tuned.toml, convergence.png, history.jsonl",
+        file=sys.stderr,
+    )
+    return 0
