@@ -92,13 +92,20 @@ def run_episodes(
     seeds : sequence of int
         One per gimbal (``reset(seed=[...])``).
     parameters : mapping of name to array (B,), optional
-        Per-gimbal controller parameters, set right after the reset.
+        Per-gimbal controller parameters, set right after the reset (see below).
     record : bool
         Keep every step's signals (for :func:`~gimbal_sim.metrics.loop_metrics`).
     """
     n, length = env.num_envs, env.max_episode_steps
-    env.reset(seed=[int(s) for s in seeds])
+    seeds = [int(s) for s in seeds]
+    env.reset(seed=seeds)
     if parameters:
+        env.loop.controller.set_parameters(parameters)
+        # The reset's own tick ran the controller with whatever values it held
+        # before (a stage may keep set values across resets, as RateController
+        # does): a second reset makes that tick independent of the env's past,
+        # and runs it with the new values where the stage keeps them.
+        env.reset(seed=seeds)
         env.loop.controller.set_parameters(parameters)
     returns = np.zeros(n)
     steps = np.zeros(n, dtype=np.int64)

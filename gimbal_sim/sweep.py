@@ -306,6 +306,8 @@ def plot_isolation(result: Sweep, frequency: str, path: Path, title: str) -> Non
         for ax, axis in zip(axes, AXES, strict=True):
             key = f"isolation_db.{axis}"
             mean = [_mean(r[key] for r in rows if float(r[frequency]) == x) for x in f]
+            if np.isnan(mean).all():
+                continue  # the carrier does not turn this axis: no isolation to show
             ax.semilogx(f, mean, "o", color=f"C{color}", label=f"{label} (simulated)")
             linear = [
                 _mean(r.get(f"linear_{key}") for r in rows if float(r[frequency]) == x) for x in f

@@ -213,7 +213,7 @@ class _Run:
         controller = self.evaluator.env(1).loop.controller
         initial = space.from_unit(space.initial_unit()[None, :])[0]
         if folder is not None:  # the scenario file must be writable before any work
-            scenario = self.evaluator.scenario
+            scenario = self.evaluator.env(1).scenario  # with the overrides: its filter
             base = with_overrides(source_mapping(scenario), s["env_kwargs"])
 
             def mapping(values: dict[str, float]) -> dict[str, Any]:
