@@ -319,7 +319,8 @@ def plot_isolation(result: Sweep, frequency: str, path: Path, title: str) -> Non
         ax.set_ylabel("isolation (dB)")
         ax.set_title(f"{axis}")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.suptitle(f"{title}: base-motion isolation")
     fig.savefig(path, dpi=110)
     plt.close(fig)

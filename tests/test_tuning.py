@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from gimbal_sim.cli import main
-from gimbal_sim.episodes import run_episodes
 from gimbal_sim.env.vector_env import GimbalVectorEnv
+from gimbal_sim.episodes import run_episodes
 from gimbal_sim.scenario import load_scenario
 from gimbal_sim.tuning import Evaluator, evaluate, resume, tune
 from gimbal_sim.validation import SpecError
@@ -229,5 +229,5 @@ def test_a_corrupt_journal_line_is_refused_by_number(tmp_path, capsys):
     (out / "history.jsonl").write_text("\n".join(lines) + "\n")
     assert main(["tune", "--resume", str(out), "--quiet"]) == 2
     assert "line 4 is not valid JSON" in capsys.readouterr().err
-    with pytest.raises(SpecError, match="no history.jsonl"):
+    with pytest.raises(SpecError, match=r"no history\.jsonl"):
         resume(tmp_path / "nothing")

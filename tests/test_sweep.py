@@ -1,0 +1,115 @@
+"""Sweeps: points, batches, the table and the isolation plot against the linear model."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+
+from gimbal_sim.cli import main
+from gimbal_sim.sweep import run_sweep, sweep_points
+from gimbal_sim.validation import SpecError
+
+LINEAR_SWAY = """
+description = "pitch sway, friction-free and imbalance-free gimbal, ideal sensors"
+duration = 2.0
+[plant.parameters]
+friction = 0.0
+imbalance = [0.0, 0.0, 0.0]
+[sensors]
+preset = "ideal"
+[filter]
+type = "passthrough"
+[controller]
+type = "pi"
+[[carrier]]
+type = "sine"
+channel = "pitch"
+amplitude_deg = 2.0
+frequency_hz = 1.0
+"""
+
+
+@pytest.fixture
+def linear_sway(tmp_path):
+    path = tmp_path / "linear-sway.toml"
+    path.write_text(LINEAR_SWAY)
+    return path
+
+
+def test_a_small_sweep_writes_the_table_and_matches_the_linear_model(linear_sway, tmp_path):
+    out = tmp_path / "sweep"
+    points = sweep_points({"carrier.0.frequency_hz": [0.5, 1.0, 2.0]})
+    result = run_sweep(linear_sway, points, settle=1.0, out=out, progress=False)
+    with (out / "results.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [float(r["carrier.0.frequency_hz"]) for r in rows] == [0.5, 1.0, 2.0]
+    assert (out / "isolation.png").stat().st_size > 10_000
+    at_1hz = next(r for r in result.rows if r["carrier.0.frequency_hz"] == 1.0)
+    print(
+        f"1 Hz: simulated {at_1hz['isolation_db.elevation']:.2f} dB, "
+        f"linear {at_1hz['linear_isolation_db.elevation']:.2f} dB"
+    )
+    assert at_1hz["isolation_db.elevation"] == pytest.approx(
+        at_1hz["linear_isolation_db.elevation"], abs=1.0
+    )
+
+
+def test_points_differing_only_in_seed_share_a_batch_and_keep_their_own_rows(linear_sway):
+    points = sweep_points({"seed": [0, 1], "plant.parameters.friction": [0.0, [0.01, 0.02]]})
+    result = run_sweep(linear_sway, points, max_episode_steps=200, settle=0.05, progress=False)
+    assert len(result.rows) == 4
+    frictionless = [r for r in result.rows if r["plant.parameters.friction"] == 0.0]
+    assert {r["seed"] for r in frictionless} == {0, 1}
+    assert all(r["return"] > min(x["return"] for x in result.rows) for r in frictionless)
+
+
+def test_random_points_come_from_the_seed():
+    a = sweep_points(
+        {"filter": ["passthrough", "lowpass"]},
+        {"carrier.0.amplitude_deg": (1, 3)},
+        samples=3,
+        seed=7,
+    )
+    assert a == sweep_points(
+        {"filter": ["passthrough", "lowpass"]},
+        {"carrier.0.amplitude_deg": (1, 3)},
+        samples=3,
+        seed=7,
+    )
+    assert len(a) == 6 and all(1 <= p["carrier.0.amplitude_deg"] <= 3 for p in a)
+    with pytest.raises(SpecError, match="low < high"):
+        sweep_points(random={"carrier.0.amplitude_deg": (3, 1)}, samples=2)
+
+
+def test_sweep_command_line_and_bad_keys(linear_sway, tmp_path, capsys):
+    out = tmp_path / "cli"
+    argv = [
+        "sweep",
+        str(linear_sway),
+        "--grid",
+        "carrier.0.frequency_hz=1,2",
+        "--steps",
+        "300",
+        "--settle",
+        "0.1",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    assert (out / "results.csv").is_file() and (out / "isolation.png").is_file()
+    bad = [
+        "sweep",
+        str(linear_sway),
+        "--grid",
+        "carrier.5.frequency_hz=1",
+        "--steps",
+        "300",
+        "--out",
+        str(tmp_path / "bad"),
+        "--quiet",
+    ]
+    assert main(bad) == 2
+    assert "not an index" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
