@@ -53,12 +53,6 @@ def test_a_population_costs_what_each_candidate_costs_alone():
     assert together[1].mean() < together[0].mean()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known bug outside tuning: the sensors' running noise (NoiseStream) of a per-gimbal "
-    "reset comes from a generator shared by the batch and seeded 0, so it depends on the "
-    "gimbal's row, not its seed: candidates do not yet see common random numbers",
-)
 def test_with_noisy_sensors_a_candidate_sees_the_noise_of_its_seeds():
     together = evaluate("Sway", CANDIDATES, [3, 4], max_episode_steps=100)
     alone = [evaluate("Sway", c[None, :], [3, 4], max_episode_steps=100) for c in CANDIDATES]
@@ -96,8 +90,8 @@ def test_results_and_a_tuned_scenario_that_runs_the_tuned_gains(tmp_path):
     assert scenario.active_controller.ki == (p["ki_azimuth"], p["ki_elevation"])
     env = GimbalVectorEnv(num_envs=2, max_episode_steps=300, scenario=scenario)
     returns = run_episodes(env, [0, 1]).returns
-    # the sensors' noise depends on the gimbal's row (see the xfail above): close, not equal
-    assert -returns.mean() == pytest.approx(result.cost, rel=2e-2)
+    # each gimbal draws from its own seed, whatever its row: the same episodes exactly
+    assert -returns.mean() == result.cost
 
 
 def test_tuned_toml_keeps_the_scenario_s_per_filter_tables(tmp_path):
