@@ -480,6 +480,16 @@ class GimbalPlant:
         return self._zero_pose_dynamics()[0][self._layout.gimbal_dof]
 
     @property
+    def friction(self) -> np.ndarray:
+        """Coulomb bearing friction (N·m) of each gimbal axis (``frictionloss``), shape (2,)."""
+        return self.model.dof_frictionloss[self._layout.gimbal_dof].copy()
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Viscous bearing friction (N·m·s/rad) of each gimbal axis, shape (2,)."""
+        return self.model.dof_damping[self._layout.gimbal_dof].copy()
+
+    @property
     def time(self) -> np.ndarray:
         """Simulation time of each gimbal since its reset (s), shape (B,)."""
         return np.array([d.time for d in self._data])

@@ -18,7 +18,8 @@ Context keywords: a stage's constructor may ask for what the scenario knows
 by naming it: a filter or controller ``geometry`` (the
 :class:`~gimbal_sim.signals.SensorGeometry` of the scenario's plant),
 ``gyro`` and ``accelerometer`` (the sensor specs), ``inertia`` (kg·m², per
-axis), a sensor stage ``physics_rate`` (Hz). A constructor that does not
+axis), a controller also ``friction`` (Coulomb, N·m) and ``damping``
+(viscous, N·m·s/rad), per axis; a sensor stage ``physics_rate`` (Hz). A constructor that does not
 name them does not get them.
 """
 

@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_sim.control import RateControllerSpec, controller_stage, make_controller
+from gimbal_sim.control import ControllerChoice, controller_stage, make_controller
 from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
 from gimbal_sim.loop import ClosedLoop, LoopSpec
@@ -145,9 +145,7 @@ def profile_stage(
     return specs
 
 
-def controller_choice(
-    value: Any,
-) -> tuple[RateControllerSpec | StagePlan, dict[str, RateControllerSpec | StagePlan]]:
+def controller_choice(value: Any) -> tuple[ControllerChoice, dict[str, ControllerChoice]]:
     """``[controller]``, with its optional ``[controller.per_filter.NAME]`` tables.
 
     A lag-adding filter (a 20 Hz low-pass inside a 25 Hz loop) needs gentler
@@ -226,12 +224,8 @@ class Scenario:
     parameters: GimbalParameters = field(default_factory=GimbalParameters)
     sensors: SensorsStage = field(default_factory=SensorSuiteSpec)
     filter: FilterSpec | StagePlan = field(default_factory=lambda: filter_stage("passthrough"))
-    controller: RateControllerSpec | StagePlan = field(
-        default_factory=lambda: controller_stage("pi")
-    )
-    controller_per_filter: Mapping[str, RateControllerSpec | StagePlan] = field(
-        default_factory=dict
-    )
+    controller: ControllerChoice = field(default_factory=lambda: controller_stage("pi"))
+    controller_per_filter: Mapping[str, ControllerChoice] = field(default_factory=dict)
     """Controllers to use instead of ``controller`` with particular filters (by name)."""
     carrier: ProfileChoice = ()
     command: ProfileChoice = ()
@@ -284,7 +278,9 @@ class Scenario:
         return {
             "sensors": _stage_name(self.sensors, "inline"),
             "filter": filt.name if isinstance(filt, StagePlan) else filter_name(filt),
-            "controller": _stage_name(self.active_controller, "pi/pid"),
+            "controller": _stage_name(
+                self.active_controller, getattr(self.active_controller, "type", "pi/pid")
+            ),
         }
 
     def summary(self) -> str:
@@ -296,7 +292,7 @@ class Scenario:
         )
 
     @property
-    def active_controller(self) -> RateControllerSpec | StagePlan:
+    def active_controller(self) -> ControllerChoice:
         """The controller this scenario runs: the one given for its filter, if any."""
         filt = self.filter
         name = filt.name if isinstance(filt, StagePlan) else filter_name(filt)
@@ -321,7 +317,11 @@ class Scenario:
             sensors,
             make_filter(self.filter, gyro=gyro, accelerometer=accelerometer, geometry=geometry),
             make_controller(
-                self.active_controller, geometry=geometry, inertia=plant.effective_inertia
+                self.active_controller,
+                geometry=geometry,
+                inertia=plant.effective_inertia,
+                friction=plant.friction,
+                damping=plant.damping,
             ),
             _profile(self.carrier, CARRIER_CHANNELS),
             _profile(self.command, AXES) if self.command else None,

@@ -1,42 +1,35 @@
-"""Rate controllers: the stage that turns a rate command and the filter's estimate into torque.
+"""The rate loop: a per-axis PI/PID on the estimated rate.
 
-Any object with the :class:`gimbal_sim.stages.Controller` methods plugs into the loop. The
-shipped one, :class:`RateController`, is a per-axis PI/PID on the estimated
-rate with output saturation, anti-windup, a filtered derivative and
-sec(elevation) compensation of the azimuth loop.
+:class:`RateController` has output saturation, anti-windup, a filtered
+derivative and sec(elevation) compensation of the azimuth loop; it takes an
+optional torque ``feedforward`` inside its saturation, which is how the
+disturbance observer and the friction feed-forward
+(:mod:`gimbal_sim.control.compensated`) join it.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
-from gimbal_sim.plugins import StagePlan, plan_of
+from gimbal_sim.control.base import ControllerBase, checked_input
+from gimbal_sim.control.tuning import TUNING_SPAN, axis_space, axis_values
 from gimbal_sim.signals import AXES, Estimate, Measurement
-from gimbal_sim.stages import Controller
 from gimbal_sim.tunable import Tunable, check_values
 from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
     as_float,
     per_axis,
-    require_batch,
     require_choice,
     require_finite_array,
     require_positive,
-    require_reset_indices,
     require_shape,
-    spec_from_mapping,
 )
-
-
-class NonFiniteInputError(ValueError):
-    """A controller input (command, estimate or encoder) holds NaN or ±inf."""
-
 
 ANTI_WINDUP = ("back_calculation", "conditional", "none")
 DERIVATIVE_ON = ("measurement", "error")
@@ -131,7 +124,7 @@ class RateControllerSpec:
         return np.divide(ki, kp, out=np.zeros(2), where=kp > 0)
 
 
-class RateController:
+class RateController(ControllerBase):
     """Per-axis PI/PID on the estimated rate, batch-first.
 
     Per axis, with error e = command − ``estimate.rate``, the continuous law is
@@ -181,25 +174,8 @@ class RateController:
         self._kp, self._ki, self._kd = np.array(s.kp), np.array(s.ki), np.array(s.kd)
         self._tau, self._limit = np.array(s.derivative_time_constant), np.array(s.output_limit)
         self._kt = s.effective_tracking_gain()
-        self._batch: int | None = None
-        self._dt: float | None = None
 
-    def reset(self, batch: int, dt: float, indices: np.ndarray | None = None) -> None:
-        """Start ``batch`` controllers at period ``dt`` (s), or restart only ``indices``."""
-        batch = require_batch(batch)
-        dt = as_float("dt", dt)
-        require_positive("dt", dt)
-        selection = require_reset_indices(indices, batch)
-        if selection is not None:
-            if (self._batch, self._dt) != (batch, dt):
-                raise SpecError(
-                    f"partial reset with batch = {batch}, dt = {dt} of a controller running "
-                    f"with batch = {self._batch}, dt = {self._dt}; "
-                    "reset all elements first"
-                )
-            for state in (self._integral, self._derivative, self._previous):
-                state[selection] = 0.0
-            return
+    def _start(self, batch: int, dt: float) -> None:
         if self.spec.anti_windup == "back_calculation" and np.any(self._kt * dt > 1):
             source = (
                 f"tracking_gain = {list(self.spec.tracking_gain)}"
@@ -210,12 +186,15 @@ class RateController:
                 f"tracking gain {self._kt.tolist()} 1/s from {source} with dt = {dt} s gives "
                 "kt·dt > 1, an oscillating back-calculation; allowed: tracking_gain ≤ 1/dt"
             )
-        self._batch, self._dt = int(batch), dt
         self._integral = np.zeros((batch, 2))
         self._derivative = np.zeros((batch, 2))
         self._previous = np.zeros((batch, 2))
         self._decay = self._tau / (self._tau + dt)
         self._derivative_gain = self._kd / (self._tau + dt)
+
+    def _restart(self, rows: np.ndarray) -> None:
+        for state in (self._integral, self._derivative, self._previous):
+            state[rows] = 0.0
 
     def set_gains(
         self,
@@ -256,8 +235,14 @@ class RateController:
         self._derivative_gain = self._kd / (self._tau + self._dt)
 
     # -- tuning (gimbal_sim.tunable) ---------------------------------------------------
-    TUNING_SPAN = 10.0
+    TUNING_SPAN = TUNING_SPAN
     """A gain is searched within a factor of this either side of its spec value."""
+
+    _GAIN_UNITS: ClassVar[dict[str, str]] = {
+        "kp": "N·m·s/rad",
+        "ki": "N·m/rad",
+        "kd": "N·m·s²/rad",
+    }
 
     def tunable_parameters(self) -> dict[str, Tunable]:
         """kp, ki (and kd where the spec has one) of each axis, on log scales.
@@ -267,18 +252,8 @@ class RateController:
         not tuned).
         """
         out = {}
-        units = {"kp": "N·m·s/rad", "ki": "N·m/rad", "kd": "N·m·s²/rad"}
-        for gain in ("kp", "ki", "kd"):
-            for axis, name in enumerate(AXES):
-                value = float(getattr(self.spec, gain)[axis])
-                if value > 0:
-                    out[f"{gain}_{name}"] = Tunable(
-                        value,
-                        value / self.TUNING_SPAN,
-                        value * self.TUNING_SPAN,
-                        True,
-                        units[gain],
-                    )
+        for gain, unit in self._GAIN_UNITS.items():
+            out |= axis_space(gain, getattr(self.spec, gain), unit)
         return out
 
     def set_parameters(self, values: Mapping[str, np.ndarray]) -> None:
@@ -286,14 +261,12 @@ class RateController:
         if self._batch is None:
             raise SpecError("set_parameters before reset: the values are per gimbal")
         arrays = check_values(values, self.tunable_parameters(), self._batch)
-        gains = {}
-        for gain in ("kp", "ki", "kd"):
-            current = np.broadcast_to(getattr(self, f"_{gain}"), (self._batch, 2)).copy()
-            for axis, name in enumerate(AXES):
-                if f"{gain}_{name}" in arrays:
-                    current[:, axis] = arrays[f"{gain}_{name}"]
-            gains[gain] = current
-        self.set_gains(**gains)
+        self.set_gains(
+            **{
+                gain: axis_values(gain, arrays, getattr(self, f"_{gain}"), self._batch)
+                for gain in self._GAIN_UNITS
+            }
+        )
 
     def tuned_table(self, values: Mapping[str, float]) -> dict[str, Any]:
         """The ``[controller]`` table of this spec with ``values`` put in."""
@@ -310,28 +283,36 @@ class RateController:
             table[gain][AXES.index(axis)] = float(value)
         return table
 
-    def _check(self, key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != shape:
-            raise SpecError(f"{key} has shape {arr.shape}; expected {shape}")
-        bad = ~np.isfinite(arr)
-        if np.any(bad):
-            rows = np.flatnonzero(bad.reshape(shape[0], -1).any(axis=1))
-            raise NonFiniteInputError(
-                f"{key} holds non-finite values at batch element(s) {rows[:10].tolist()} "
-                f"(first: {float(arr[bad][0])!r}); the controller refuses to propagate them"
-            )
-        return arr
+    def output_scale(self, measurement: Measurement) -> np.ndarray:
+        """What the output is multiplied by after its clip, (B, 2): sₖ on azimuth, 1 on elevation.
+
+        All ones without secant compensation (see the class docstring).
+        """
+        batch, _ = self._require_started()
+        if not self.spec.secant_compensation:
+            return np.ones((batch, 2))
+        elevation = checked_input("measurement.encoder", measurement.encoder, (batch, 2))[:, 1]
+        limit = self.spec.secant_elevation_limit
+        secant = 1.0 / np.cos(np.clip(elevation, -limit, limit))
+        return np.stack([secant, np.ones_like(secant)], axis=1)
 
     def step(
-        self, command: np.ndarray, estimate: Estimate, measurement: Measurement
+        self,
+        command: np.ndarray,
+        estimate: Estimate,
+        measurement: Measurement,
+        feedforward: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Torque command (B, 2) in N·m for rate ``command`` (B, 2) in rad/s."""
-        if self._batch is None:
-            raise RuntimeError("RateController.step called before reset")
-        shape = (self._batch, 2)
-        command = self._check("command", command, shape)
-        rate = self._check("estimate.rate", estimate.rate, shape)
+        """Torque command (B, 2) in N·m for rate ``command`` (B, 2) in rad/s.
+
+        ``feedforward`` (B, 2) is a torque (N·m) added to the output inside the
+        saturation: the output is clip(s·v + f, ±L) and the anti-windup sees
+        that clip (in the recursion above, f/s joins v).
+        """
+        batch, dt = self._require_started()
+        shape = (batch, 2)
+        command = checked_input("command", command, shape)
+        rate = checked_input("estimate.rate", estimate.rate, shape)
         error = command - rate
         signal = error if self.spec.derivative_on == "error" else -rate
         self._derivative = self._decay * self._derivative + self._derivative_gain * (
@@ -339,90 +320,16 @@ class RateController:
         )
         self._previous = signal
         unsaturated = self._kp * error + self._integral + self._derivative
-        if self.spec.secant_compensation:
-            elevation = self._check("measurement.encoder", measurement.encoder, shape)[:, 1]
-            limit = self.spec.secant_elevation_limit
-            secant = 1.0 / np.cos(np.clip(elevation, -limit, limit))
-            scale = np.stack([secant, np.ones_like(secant)], axis=1)
-            bound = self._limit / scale
-        else:
-            scale, bound = 1.0, self._limit
+        scale = self.output_scale(measurement)
+        if feedforward is not None:
+            unsaturated = unsaturated + feedforward / scale
+        bound = self._limit / scale
         output = np.clip(unsaturated, -bound, bound)
         if self.spec.anti_windup == "back_calculation":
-            self._integral += self._dt * (self._ki * error + self._kt * (output - unsaturated))
+            self._integral += dt * (self._ki * error + self._kt * (output - unsaturated))
         elif self.spec.anti_windup == "conditional":
             hold = (output != unsaturated) & (error * unsaturated > 0)
-            self._integral += np.where(hold, 0.0, self._dt * self._ki * error)
+            self._integral += np.where(hold, 0.0, dt * self._ki * error)
         else:
-            self._integral += self._dt * self._ki * error
+            self._integral += dt * self._ki * error
         return output * scale
-
-
-CONTROLLER_TYPES: dict[str, RateControllerSpec] = {
-    "pi": RateControllerSpec(kd=0.0),
-    # kd = 0.2·J: the derivative acts like 20 % more inertia, damping the
-    # resonance the cable spring and the loop delay leave.
-    "pid": RateControllerSpec(kd=(2.2e-3, 5.8e-4), derivative_time_constant=1e-3),
-}
-"""The named controllers and their default specs (see :class:`RateControllerSpec`)."""
-
-_DERIVATIVE_KEYS = ("kd", "derivative_time_constant", "derivative_on")
-
-
-def controller_stage(value: Any) -> RateControllerSpec | StagePlan:
-    """A shipped controller's spec, or the :class:`~gimbal_sim.plugins.StagePlan` of a user's.
-
-    A name is one of :data:`CONTROLLER_TYPES` (``"pi"``, ``"pid"``) with its
-    default gains. A mapping has ``type`` (a name) and overrides any
-    :class:`RateControllerSpec` field, e.g.
-    ``{"type": "pi", "kp": [0.4, 0.8], "ki": 12, "secant_elevation_limit_deg": 75}``;
-    a ``"pi"`` refuses derivative keys. A class, a dotted path
-    (``"my_package.control:MyController"``), a table whose ``type`` is one, or
-    an instance names a user's controller (see :mod:`gimbal_sim.plugins`).
-    """
-    plan = plan_of(value, "controller", Controller)
-    if plan is not None:
-        return plan
-    if isinstance(value, RateControllerSpec):
-        return value
-    if isinstance(value, str):
-        require_choice("controller", value, CONTROLLER_TYPES)
-        return CONTROLLER_TYPES[value]
-    if not isinstance(value, Mapping):
-        raise SpecError(
-            f"controller = {value!r} is not a name, a table, a RateControllerSpec, a class "
-            "or a dotted path"
-        )
-    items = dict(value)
-    name = items.pop("type", None)
-    require_choice("controller type", name, CONTROLLER_TYPES)
-    if name == "pi":
-        given = [k for k in _DERIVATIVE_KEYS if k in items]
-        if given:
-            raise SpecError(
-                f"{', '.join(given)} given for type = 'pi', which has no derivative; "
-                "use type = 'pid'"
-            )
-    if "secant_elevation_limit_deg" in items:
-        if "secant_elevation_limit" in items:
-            raise SpecError("give secant_elevation_limit or secant_elevation_limit_deg, not both")
-        degrees = as_float("secant_elevation_limit_deg", items.pop("secant_elevation_limit_deg"))
-        if not 0 < degrees < 90:
-            raise SpecError(
-                f"secant_elevation_limit_deg = {degrees!r} is outside the allowed range (0, 90)"
-            )
-        items["secant_elevation_limit"] = degrees * DEG
-    merged = {**asdict(CONTROLLER_TYPES[name]), **items}
-    return spec_from_mapping(RateControllerSpec, merged, f"controller {name!r}")
-
-
-def make_controller(value: Any, **context: Any) -> Controller:
-    """A new controller from anything :func:`controller_stage` accepts.
-
-    ``context`` (e.g. ``geometry``, ``inertia``) goes to a user's controller
-    whose constructor names it; the shipped :class:`RateController` takes none.
-    """
-    stage = controller_stage(value)
-    if isinstance(stage, StagePlan):
-        return stage.build(**context)
-    return RateController(stage)
