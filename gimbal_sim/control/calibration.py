@@ -8,12 +8,19 @@ at start, before the loop closes, and subtract the average.
 Design: a controller wrapper, not a filter. The calibration both keeps the
 loop open while it averages (a filter cannot) and corrects exactly the rate
 the controller sees (the filter's estimate), whatever the filter; a
-filter's own drift states (the Kalman filter's) are left alone. During the
-still period the motors get no torque: on a still carrier the bearing
-friction holds the gimbal (the shipped model's 0.5 mm imbalance gives 3.9
-mN·m under gravity, below its 20 mN·m Coulomb friction), so the gyro reads
-its offset and its noise only. On a moving carrier the average also takes
-the payload's mean true rate over the period: calibrate at rest.
+filter's own drift states (the Kalman filter's) are left alone.
+
+During the still period the motors get no torque, and the gimbal's own
+motion is taken out with the encoders: the gyro reads the carrier's rate plus
+the joint rates plus its offset, the encoders the joint angles, so the mean
+rate less the encoders' mean rate is the offset on a still carrier. Why not
+trust the bearings to hold a free gimbal: the shipped model's 0.5 mm
+imbalance gives 3.9 mN·m under gravity, below the 20 mN·m Coulomb friction,
+but MuJoCo's friction is a soft constraint and lets the payload creep at
+0.08 °/s in elevation, twice the offset's ARW-limited error over 0.5 s (an
+encoder hold would leave gravity/stiffness of displacement, as much again). A
+moving carrier's mean rate over the period is taken for offset: calibrate at
+rest.
 """
 
 from __future__ import annotations
@@ -67,11 +74,21 @@ class ZeroRateCalibration(TunableWrapper, ControllerBase):
     """An inner controller that starts after a zero-rate calibration, batch-first.
 
     After a reset of gimbal b, for its first N = max(1, round(T_avg/T)) ticks
-    the torque is 0 and the rate estimate ω̂ is summed; at tick N − 1 the
-    offset b̂ = (1/N)·Σ ω̂ is fixed (on the calibrated axes; 0 on the others),
-    the inner controller restarts from rest for that gimbal, and from then on
-    it runs on ω̂ − b̂. With a white rate noise of density N (rad/√s) the
-    error of b̂ has the standard deviation N/√(N·T) = N/√T_avg.
+    the torque is 0 and the rate estimate ω̂ and the encoders θ (elevation ε,
+    azimuth α) are read; at tick N − 1 the offset is fixed as
+
+    .. math::
+
+        \\hat b = \\frac{1}{N}\\sum_{k=0}^{N-1}\\hat\\omega_k
+                 - \\frac{1}{(N-1)\\,T}
+                   \\big(\\cos\\varepsilon_{N-1}\\,(\\alpha_{N-1} - \\alpha_0),\\;
+                         \\varepsilon_{N-1} - \\varepsilon_0\\big)
+
+    (the azimuth gyro measures the cross-elevation rate, cos ε·α̇; the
+    encoder term is 0 for N = 1) on the calibrated axes, 0 on the others; the
+    inner controller restarts from rest for that gimbal and from then on runs
+    on ω̂ − b̂. With a white rate noise of density N (rad/√s) the error of b̂
+    has the standard deviation N/√(N·T) = N/√T_avg.
 
     Parameters
     ----------
@@ -93,6 +110,7 @@ class ZeroRateCalibration(TunableWrapper, ControllerBase):
         self._sum = np.zeros((batch, 2))
         self._count = np.zeros(batch, dtype=int)
         self._offset = np.zeros((batch, 2))
+        self._start_angle = np.zeros((batch, 2))
 
     def _restart(self, rows: np.ndarray) -> None:
         self.inner.reset(self._batch, self._dt, indices=rows)
@@ -111,12 +129,17 @@ class ZeroRateCalibration(TunableWrapper, ControllerBase):
         """Torque command (B, 2) in N·m: 0 while calibrating, then the inner controller's."""
         batch, dt = self._require_started()
         rate = checked_input("estimate.rate", estimate.rate, (batch, 2))
+        encoder = checked_input("measurement.encoder", measurement.encoder, (batch, 2))
+        self._start_angle = np.where((self._count == 0)[:, None], encoder, self._start_angle)
         averaging = self._count < self._ticks
         self._sum = self._sum + np.where(averaging[:, None], rate, 0.0)
         self._count = self._count + averaging
         done = averaging & (self._count == self._ticks)
         if done.any():
-            self._offset[done] = self._sum[done] / self._ticks * self._mask
+            moved = encoder[done] - self._start_angle[done]
+            moved[:, 0] *= np.cos(encoder[done, 1])
+            joint_rate = moved / (max(1, self._ticks - 1) * dt)
+            self._offset[done] = (self._sum[done] / self._ticks - joint_rate) * self._mask
             self.inner.reset(batch, dt, indices=np.flatnonzero(done))
         torque = self.inner.step(command, replace(estimate, rate=rate - self._offset), measurement)
         return np.where((averaging & ~done)[:, None], 0.0, torque)
