@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from gimbal_sim.control import CONTROLLER_TYPES, RateControllerSpec
+from gimbal_sim.control import CONTROLLER_TYPES, RateControllerSpec, controller_tables
 from gimbal_sim.filters import FILTERS
 from gimbal_sim.plant import GimbalParameters
 from gimbal_sim.profiles import CHANNEL_KINDS, COMPONENT_TYPES
@@ -189,8 +189,21 @@ def _sensors() -> dict[str, Any]:
 
 def scenario_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a scenario TOML file."""
-    controller_props = spec_properties(RateControllerSpec)
-    controller_props["secant_elevation_limit_deg"] = {"type": "number"}
+    rate_props = spec_properties(RateControllerSpec)
+    rate_props["secant_elevation_limit_deg"] = {"type": "number"}
+    rate_props["per_filter"] = {
+        "type": "object",
+        "description": "controller keys overriding these with a filter (by name)",
+        "propertyNames": {"enum": list(FILTERS)},
+        "additionalProperties": {"type": "object"},
+    }
+    controller_props = {
+        name: {
+            **rate_props,
+            **{key: _table(spec_properties(cls)) for key, cls in controller_tables(name).items()},
+        }
+        for name in CONTROLLER_TYPES
+    }
     properties = {
         "description": {"type": "string"},
         "duration": {"type": "number", "exclusiveMinimum": 0, "description": "s"},
@@ -206,9 +219,7 @@ def scenario_schema() -> dict[str, Any]:
         "filter": _named_stage(
             "filter", list(FILTERS), {n: spec_properties(s) for n, (s, _) in FILTERS.items()}
         ),
-        "controller": _named_stage(
-            "controller", list(CONTROLLER_TYPES), {n: controller_props for n in CONTROLLER_TYPES}
-        ),
+        "controller": _named_stage("controller", list(CONTROLLER_TYPES), controller_props),
         "carrier": _profile(CARRIER_CHANNELS, "carrier profile"),
         "command": _profile(AXES, "command profile"),
         "env": _table(
