@@ -191,19 +191,14 @@ def scenario_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a scenario TOML file."""
     rate_props = spec_properties(RateControllerSpec)
     rate_props["secant_elevation_limit_deg"] = {"type": "number"}
-    rate_props["per_filter"] = {
-        "type": "object",
-        "description": "controller keys overriding these with a filter (by name)",
-        "propertyNames": {"enum": list(FILTERS)},
-        "additionalProperties": {"type": "object"},
-    }
-    controller_props = {
-        name: {
+    controller_props = {}
+    for name in CONTROLLER_TYPES:
+        props = {
             **rate_props,
             **{key: _table(spec_properties(cls)) for key, cls in controller_tables(name).items()},
         }
-        for name in CONTROLLER_TYPES
-    }
+        props["per_filter"] = _table({f: _table(dict(props)) for f in FILTERS})
+        controller_props[name] = props
     properties = {
         "description": {"type": "string"},
         "duration": {"type": "number", "exclusiveMinimum": 0, "description": "s"},
