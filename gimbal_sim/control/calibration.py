@@ -17,8 +17,8 @@ rate less the encoders' mean rate is the offset on a still carrier. Why not
 trust the bearings to hold a free gimbal: the shipped model's 0.5 mm
 imbalance gives 3.9 mN·m under gravity, below the 20 mN·m Coulomb friction,
 but MuJoCo's friction is a soft constraint and lets the payload creep at
-0.08 °/s in elevation, twice the offset's ARW-limited error over 0.5 s (an
-encoder hold would leave gravity/stiffness of displacement, as much again). A
+0.08 °/s in elevation, which the average would take for offset (an encoder
+hold would still leave a displacement of gravity torque/stiffness). A
 moving carrier's mean rate over the period is taken for offset: calibrate at
 rest.
 """

@@ -10,13 +10,15 @@ nominal plant through a low-pass Q-filter,
     \\hat d = Q(s)\\,\\big[(J s + b)\\,\\hat\\omega - \\tau\\big],\\qquad
     Q(s) = \\frac{1}{(\\tau_q s + 1)^n},\\ \\tau_q = \\frac{1}{2\\pi f_q},
 
-from the filter's rate estimate ω̂ and the torque already commanded;
+from a rate ω̂ (the axis gyro's, or the filter's estimate) and the torque
+already commanded;
 :class:`~gimbal_sim.control.compensated.CompensatedRateController` subtracts d̂
 from the rate loop's torque. Below f_q the axis then behaves as the nominal
 J s + b whatever the disturbance (a disturbance reaches the rate as
 (1 − Q)·d); above it the observer hands over to the rate loop. The order
 n ≥ 2 makes Q·(J s + b) strictly proper: the observer never differentiates
-the rate noise without limit.
+the rate noise without limit. (The sign: d̂ estimates the torque acting on
+the axis, J ω̇ + b ω − τ, and the controller subtracts it.)
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ a wrapper around any of them::
     [controller.dob]              # DisturbanceObserverSpec (types with _dob only)
     bandwidth_hz = 80.0
     [controller.friction]         # FrictionFeedforwardSpec (types with _ff only)
-    smoothing_rate = 0.01
+    smoothing_rate = 0.03
     [controller.pointing]         # PointingSpec: an angle-hold loop over it (any type)
     kp = 31.4
     [controller.calibration]      # ZeroRateCalibrationSpec: a zero-rate calibration first
