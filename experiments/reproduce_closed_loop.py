@@ -1,0 +1,12 @@
+"""The paper's closed loop study alone: ``gimbal-sim reproduce --only closed_loop``.
+
+Run: ``python experiments/reproduce_closed_loop.py --out DIR [--quick] [--seed N]``.
+The study lives in ``gimbal_sim.reproduce`` (so the installed wheel has it).
+"""
+
+import sys
+
+from gimbal_sim.commands.reproduce import study_main
+
+if __name__ == "__main__":
+    sys.exit(study_main("closed_loop"))

@@ -1,0 +1,188 @@
+"""The linear single-axis model of a rate-stabilized gimbal axis, in frequency responses.
+
+One axis of the gimbal: the payload (inertia J about the axis, rotor
+included) on a hinge whose rotor (inertia a), viscous bearing (b) and cable
+(k) act on the motion relative to the carrier (rate ω_c), driven by a motor of
+electrical lag τ_m. The sampled-data loop (period T) measures the rate at
+t_k, filters it (H), and the PI controller C(z) = kp + ki·T/(z − 1) (forward
+Euler, as :class:`~gimbal_sim.control.RateController`) computes a torque that
+is applied, held, over [t_{k+1}, t_{k+2}): one sample of delay z⁻¹ on top of
+the zero-order hold.
+
+Two responses are given, both as complex arrays over frequency:
+
+* :func:`noise_to_output`, exact for the discrete loop: with G_θ, G_ω, G_α the
+  ZOH-sampled responses from the held torque to the angle, rate and angular
+  acceleration at the sample instants (:meth:`AxisModel.sampled`), and a
+  filter seen as a row H = [H_θ, H_ω, H_α] over the measurements (θ_acc,
+  ω_gyro, α_acc; a gyro-only filter has H = [0, H, 0]), the gyro error n
+  reaches the true rate as
+
+  .. math::
+
+      \\frac{\\omega}{n} = \\frac{-G_\\omega C z^{-1} H_\\omega}
+                              {1 + C z^{-1} (H_\\theta G_\\theta + H_\\omega G_\\omega
+                               + H_\\alpha G_\\alpha)}.
+
+* :func:`isolation`, the carrier-to-line-of-sight rate ratio (the model of
+  ``tests/test_loop.py``, with the loop's delay, hold, motor lag and filter):
+
+  .. math::
+
+      \\frac{\\omega}{\\omega_c} = \\frac{a s^2 + b s + k}
+          {J s^2 + b s + k + s\\,L(s)},\\qquad
+      L = C z^{-1} \\frac{1 - e^{-sT}}{sT} \\frac{1}{\\tau_m s + 1}
+          \\left(\\frac{H_\\theta}{s} + H_\\omega + s H_\\alpha\\right),
+
+  with z = e^{sT}, s = j2πf; a hybrid approximation, close below the
+  Nyquist frequency.
+
+:func:`kalman_row`, :func:`lowpass_row` and :func:`fir_row` give the H rows of
+the shipped filters as linear time-invariant filters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from gimbal_sim.filters import (
+    ForwardLinearPredictor,
+    FusionKalmanFilter,
+    LowPassFilter,
+    PassThrough,
+)
+from gimbal_sim.filters.kalman import FusionModel, steady_state_gain
+
+
+@dataclass(frozen=True)
+class AxisModel:
+    """One gimbal axis (SI): J, a (kg·m²), b (N·m·s/rad), k (N·m/rad), τ_m (s), T (s)."""
+
+    inertia: float
+    rotor: float
+    damping: float
+    stiffness: float
+    motor_time_constant: float
+    dt: float
+
+    @classmethod
+    def from_plant(cls, plant, axis: int, dt: float) -> AxisModel:
+        """The parameters of axis ``axis`` (0 azimuth, 1 elevation) of a GimbalPlant."""
+        m = plant.model
+        joint = m.joint(("azimuth", "elevation")[axis])
+        dof = joint.dofadr[0]
+        motor = m.actuator(("azimuth_motor", "elevation_motor")[axis])
+        return cls(
+            inertia=float(plant.effective_inertia[axis]),
+            rotor=float(m.dof_armature[dof]),
+            damping=float(m.dof_damping[dof]),
+            stiffness=float(m.jnt_stiffness[joint.id]),
+            motor_time_constant=float(motor.dynprm[0]),
+            dt=dt,
+        )
+
+    def z(self, frequency: np.ndarray) -> np.ndarray:
+        """z = e^{j2πfT} at ``frequency`` (Hz)."""
+        return np.exp(2j * np.pi * np.asarray(frequency) * self.dt)
+
+    def sampled(self, frequency: np.ndarray) -> np.ndarray:
+        """G_θ, G_ω, G_α (3, F): held torque → angle, rate, angular acceleration at t_k.
+
+        ZOH discretization (``scipy.signal.cont2discrete``) of the motor lag
+        times s^i/(J s² + b s + k), i = 0, 1, 2.
+        """
+        j, b, k, tau = self.inertia, self.damping, self.stiffness, self.motor_time_constant
+        den = np.polymul([tau, 1.0], [j, b, k])
+        out = []
+        for num in ([1.0], [1.0, 0.0], [1.0, 0.0, 0.0]):
+            numd, dend, _ = signal.cont2discrete((num, den), self.dt, method="zoh")
+            _, h = signal.freqz(np.ravel(numd), dend, worN=2 * np.pi * frequency * self.dt)
+            out.append(h)
+        return np.array(out)
+
+    def controller(self, kp: float, ki: float, frequency: np.ndarray) -> np.ndarray:
+        """C(z) = kp + ki·T/(z − 1) at ``frequency``."""
+        return kp + ki * self.dt / (self.z(frequency) - 1.0)
+
+
+def gyro_row(h: np.ndarray) -> np.ndarray:
+    """The H row (3, F) of a filter of the gyro alone with response ``h`` (F,)."""
+    zero = np.zeros_like(h)
+    return np.array([zero, h, zero])
+
+
+def lowpass_row(sos: np.ndarray, frequency: np.ndarray, dt: float) -> np.ndarray:
+    """H row of a second-order-section low-pass (exact)."""
+    _, h = signal.sosfreqz(sos, worN=2 * np.pi * np.asarray(frequency) * dt)
+    return gyro_row(h)
+
+
+def fir_row(weights: np.ndarray, frequency: np.ndarray, dt: float) -> np.ndarray:
+    """H row of the forward linear predictor at fixed weights: Σᵢ wᵢ z^{−(i+1)}."""
+    _, h = signal.freqz(np.concatenate([[0.0], weights]), worN=2 * np.pi * frequency * dt)
+    return gyro_row(h)
+
+
+def kalman_row(model: FusionModel, axis: int, frequency: np.ndarray, dt: float) -> np.ndarray:
+    """H row (3, F) of the fusion Kalman filter at its steady-state gain K∞.
+
+    x̂_k = F x̂_{k−1} + K∞ z_k with F = (I − K∞C)A, so the rate estimate is
+    e_ωᵀ z(zI − F)⁻¹K∞ Z(z). Columns of the measurements the axis lacks are 0.
+    """
+    gain, _ = steady_state_gain(model.A, model.C, model.Q, model.R)
+    n = model.A.shape[0]
+    f = (np.eye(n) - gain @ model.C) @ model.A
+    out_row = model.states.index((axis, "rate"))
+    names = ("angle", "rate", "angular_acceleration")
+    row = np.zeros((3, len(frequency)), dtype=complex)
+    for i, zi in enumerate(np.exp(2j * np.pi * np.asarray(frequency) * dt)):
+        response = zi * np.linalg.solve(zi * np.eye(n) - f, gain)[out_row]
+        for m, meas in enumerate(model.measurements):
+            if meas[0] == axis:
+                row[names.index(meas[1]), i] = response[m]
+    return row
+
+
+def filter_row(filt, axis: int, frequency: np.ndarray, dt: float) -> np.ndarray:
+    """H row of a shipped filter as it stands (after a reset): pass-through, low-pass,
+    Kalman (steady state) or FLP (its current weights, averaged over the batch)."""
+    if isinstance(filt, LowPassFilter):
+        return lowpass_row(filt.sos, frequency, dt)
+    if isinstance(filt, FusionKalmanFilter):
+        return kalman_row(filt.model, axis, frequency, dt)
+    if isinstance(filt, ForwardLinearPredictor):
+        return fir_row(filt.weights[:, axis].mean(axis=0), frequency, dt)
+    if isinstance(filt, PassThrough):
+        return gyro_row(np.ones(np.size(frequency), complex))
+    raise TypeError(f"no linear model of the filter {filt!r}")
+
+
+def noise_to_output(
+    axis: AxisModel, kp: float, ki: float, row: np.ndarray, frequency: np.ndarray
+) -> np.ndarray:
+    """ω/n of the discrete loop (module docstring) at ``frequency`` (Hz)."""
+    g = axis.sampled(frequency)
+    loop = axis.controller(kp, ki, frequency) / axis.z(frequency)
+    return -g[1] * loop * row[1] / (1.0 + loop * np.sum(row * g, axis=0))
+
+
+def isolation(
+    axis: AxisModel, kp: float, ki: float, row: np.ndarray, frequency: np.ndarray
+) -> np.ndarray:
+    """ω/ω_c, line-of-sight over carrier rate (module docstring), at ``frequency`` (Hz)."""
+    s = 2j * np.pi * np.asarray(frequency)
+    t = axis.dt
+    hold = (1.0 - np.exp(-s * t)) / (s * t)
+    motor = 1.0 / (axis.motor_time_constant * s + 1.0)
+    seen = row[0] / s + row[1] + s * row[2]
+    loop = axis.controller(kp, ki, frequency) / axis.z(frequency) * hold * motor * seen
+    j, a, b, k = axis.inertia, axis.rotor, axis.damping, axis.stiffness
+    return (a * s**2 + b * s + k) / (j * s**2 + b * s + k + s * loop)
+
+
+def output_variance(frequency: np.ndarray, psd: np.ndarray, response: np.ndarray) -> float:
+    """∫ S(f)·|T(f)|² df (trapezoid): the paper's eq. (7), S one-sided over [0, fs/2]."""
+    return float(np.trapezoid(psd * np.abs(response) ** 2, frequency))

@@ -1,0 +1,256 @@
+"""Study 5, closed loop (§4.2): the filter inside the rate loop, same gains, then retuned.
+
+``paper-experiment`` sensors on the shipped gimbal (friction, cable,
+imbalance), still carrier. Two systems: raw gyro feedback ("unfiltered",
+pass-through) and the Kalman's rate ("filtered").
+
+1. Same PI gains (the scenarios' defaults, kp = J·2π·25 Hz, ki = kp·ωc/5; the
+   paper's are lost), zero rate command: the measured gyro rate's variance
+   (what the paper looked at), the true rate's, and the angular acceleration
+   as the accelerometer pair measures it, α_acc, with its Welch spectrum read
+   at 250 Hz (and the true one's, from the differenced true rate).
+2. Gains retuned for each system. ``gimbal_sim.tuning`` has not landed on
+   main, so a small search of our own: crossovers f_c on a grid (6 values,
+   10–90 Hz), kp = J·2πf_c, ki = kp·2πf_c/5, all six evaluated as one batch
+   (per-gimbal gains) on the ``track`` scenario (5 °/s, 1 Hz square-wave
+   command). The paper's reason to retune is the noise (§2.2: with a noisy
+   gyro "the controller parameters are often not further optimized"), so the
+   criterion is the tracking mean-square rate error after the first 0.5 s,
+   subject to the noise-driven jitter (true rate rms more than 0.2 s after an
+   edge) staying within that of the unfiltered loop at the default 25 Hz; a
+   diverged gimbal is out. The chosen gimbal's step response gives rise time
+   (10–90 %), overshoot and 5 % settling time, averaged over its edges.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gimbal_sim.reproduce import loops
+from gimbal_sim.reproduce.context import StudyContext
+from gimbal_sim.reproduce.records import ELEVATION
+from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
+from gimbal_sim.reproduce.spectra import db_at, welch_db
+from gimbal_sim.reproduce.timing import rise_to
+from gimbal_sim.sensors import load_preset
+from gimbal_sim.signals import NOMINAL_GEOMETRY
+from gimbal_sim.units import DEG
+
+NAME = "closed_loop"
+TITLE = "Closed loop (§4.2)"
+CROSSOVERS_HZ = (10.0, 15.0, 25.0, 40.0, 60.0, 90.0)
+REFERENCE = 2  # index of 25 Hz, the default crossover: the jitter allowance
+QUIET_AFTER = 0.2  # s after an edge
+SETTLE = 0.5
+BAND = 0.05
+
+
+def step_metrics(record, gimbal: int) -> dict:
+    """Rise (10–90 %), overshoot and 5 % settling of gimbal's response, mean over edges."""
+    a = record.arrays
+    dt = float(a["time"][0, 1] - a["time"][0, 0])
+    command = a["command"][gimbal, :, ELEVATION]
+    rate = a["true_rate"][gimbal, :, 1]
+    edges = np.flatnonzero(np.diff(np.sign(command)) != 0) + 1
+    edges = edges[a["time"][0, edges] >= SETTLE]
+    length = int(np.min(np.diff(edges))) if edges.size > 1 else command.size - edges[0]
+    curves = []
+    for e in edges:
+        if e + length > command.size:
+            continue
+        before, after = command[e - 1], command[e]
+        curves.append((rate[e : e + length] - before) / (after - before))
+    y = np.mean(curves, axis=0)
+    outside = np.flatnonzero(np.abs(y - 1.0) > BAND)
+    return {
+        "rise_s": rise_to(y, dt, 0.9) - rise_to(y, dt, 0.1),
+        "overshoot": float(y.max() - 1.0),
+        "settling_s": float((outside[-1] + 1) * dt) if outside.size else 0.0,
+        "edges": len(curves),
+        "_curve": y,
+    }
+
+
+def run(ctx: StudyContext) -> StudyResult:
+    sensors = load_preset("paper-experiment")
+    result = StudyResult(NAME)
+    duration = ctx.pick(quick=2.0, full=10.0)
+    same = {}
+    for system, filt in loops.SYSTEMS.items():
+        scn = loops.scenario("static", sensors, filt)
+        record = loops.run(
+            scn.build(),
+            duration,
+            2,
+            ctx.rng(f"same {system}"),
+            progress=ctx.progress,
+            label=f"{NAME} {system}",
+        )
+        a = record.arrays
+        keep = a["time"][0] >= SETTLE
+        true = a["true_rate"][:, keep, 1]
+        pairs = a["accel_pairs"][:, keep, ELEVATION]
+        alpha = (pairs[:, :, 0] - pairs[:, :, 1]) / (2 * NOMINAL_GEOMETRY.pair_distance[1])
+        f, alpha_db = welch_db(alpha / DEG, 1000.0)
+        _, true_alpha_db = welch_db(np.diff(true, axis=1) * 1000.0 / DEG, 1000.0)
+        same[system] = {
+            "measured_rate_variance": float(
+                np.var(a["measured_rate"][:, keep, 1], 1).mean() / DEG**2
+            ),
+            "true_rate_variance": float(np.var(true, axis=1).mean() / DEG**2),
+            "alpha_db_250": db_at(f, alpha_db, 250.0),
+            "true_alpha_db_250": db_at(f, true_alpha_db, 250.0),
+            "gains": {"kp": loops.gains(scn).kp[1], "ki": loops.gains(scn).ki[1]},
+            "_plot": (a["time"][0, keep], true[0] / DEG, f, alpha_db, true_alpha_db),
+        }
+    tuned = _retune(ctx, sensors)
+    _plot(result, ctx, same, tuned)
+    result.parameters = {
+        "same_gains_seconds": duration,
+        "crossovers_hz": CROSSOVERS_HZ,
+        "ki_over_kp": "2π·f_c/5",
+        "criterion": "tracking mean-square error "
+        "after 0.5 s, jitter ≤ the unfiltered 25 Hz loop's",
+        "settling_band": BAND,
+    }
+    result.chosen = {
+        "same gains": "the paper's are lost: the shipped defaults, crossover 25 Hz",
+        "retuned gains": "gimbal_sim.tuning not on main: a 6-point crossover grid of our own",
+    }
+    for record in (same, tuned):
+        for v in record.values():
+            v.pop("_plot", None)
+            v.pop("_curve", None)
+    result.data = {"same_gains": same, "retuned": tuned}
+    u, fl = same["unfiltered"], same["filtered"]
+    reduction = u["alpha_db_250"] - fl["alpha_db_250"]
+    ratio = u["measured_rate_variance"] / fl["measured_rate_variance"]
+    tu, tf = tuned["unfiltered"], tuned["filtered"]
+    result.add(
+        Comparison(
+            "exp.loop.rate_difference",
+            f"gyro rate variance {u['measured_rate_variance']:.3g} vs "
+            f"{fl['measured_rate_variance']:.3g} (deg/s)²",
+            "little difference in the (measured) rate",
+            0.5 < ratio < 2.0,
+            "the gyro's own noise dominates what it reads; the true rate differs more: "
+            f"{u['true_rate_variance']:.3g} vs {fl['true_rate_variance']:.3g} (deg/s)²",
+        ),
+        Comparison(
+            "exp.loop.accel_psd_reduction_250hz",
+            reduction,
+            "filtered α PSD lower at 250 Hz",
+            reduction > 0,
+            "α_acc as the pair measures it (its own noise included); the true α: "
+            f"{u['true_alpha_db_250'] - fl['true_alpha_db_250']:.3g} dB",
+        ),
+        Comparison(
+            "exp.track.command",
+            5.0,
+            "5 deg/s, 1 Hz square wave (used as given)",
+            None,
+            "the track scenario's command",
+        ),
+        Comparison(
+            "exp.track.filtered_faster",
+            f"rise {tf['rise_s'] * 1e3:.3g} ms vs {tu['rise_s'] * 1e3:.3g} ms",
+            "retuned filtered system steps faster",
+            tf["rise_s"] < tu["rise_s"],
+            f"crossover chosen {tf['crossover_hz']:g} Hz (filtered) vs "
+            f"{tu['crossover_hz']:g} Hz (unfiltered); overshoot {tf['overshoot']:.1%} vs "
+            f"{tu['overshoot']:.1%}, settling {tf['settling_s'] * 1e3:.3g} vs "
+            f"{tu['settling_s'] * 1e3:.3g} ms",
+        ),
+    )
+    return result
+
+
+def _retune(ctx: StudyContext, sensors) -> dict:
+    duration = ctx.pick(quick=1.6, full=4.0)
+    out = {}
+    allowance = None
+    for system, filt in loops.SYSTEMS.items():
+        scn = loops.scenario("track", sensors, filt)
+        loop = scn.build(on_divergence="flag")
+        kp, ki = loops.crossover_gains(loop.plant.effective_inertia[ELEVATION], CROSSOVERS_HZ)
+        record = loops.run(
+            loop,
+            duration,
+            len(CROSSOVERS_HZ),
+            ctx.rng(f"tune {system}"),
+            kp=kp,
+            ki=ki,
+            progress=ctx.progress,
+            label=f"tune {system}",
+        )
+        a = record.arrays
+        keep = a["time"][0] >= SETTLE
+        error = a["true_rate"][:, keep, 1] - a["command"][:, keep, ELEVATION]
+        cost = np.where(loop.diverged, np.inf, np.nanmean(error**2, axis=1)) / DEG**2
+        since = _time_since_edge(a["command"][0, keep, ELEVATION], a["time"][0, keep])
+        jitter = np.sqrt(np.nanmean(error[:, since >= QUIET_AFTER] ** 2, axis=1)) / DEG
+        if allowance is None:  # the unfiltered loop runs first: its 25 Hz jitter
+            allowance = float(jitter[REFERENCE])
+        allowed = ~loop.diverged & (jitter <= allowance * (1 + 1e-9))
+        best = int(np.argmin(np.where(allowed, cost, np.inf)))
+        out[system] = {
+            "cost_deg2_per_s2": cost.tolist(),
+            "jitter_deg_per_s": jitter.tolist(),
+            "jitter_allowance_deg_per_s": allowance,
+            "crossover_hz": CROSSOVERS_HZ[best],
+            "kp": float(kp[best]),
+            "ki": float(ki[best]),
+            **step_metrics(record, best),
+        }
+    return out
+
+
+def _time_since_edge(command: np.ndarray, time: np.ndarray) -> np.ndarray:
+    """Seconds since the last sign change of ``command`` (since the start before the first)."""
+    edges = np.flatnonzero(np.diff(np.sign(command)) != 0) + 1
+    last = np.zeros(command.size, dtype=int)
+    last[edges] = edges
+    return time - time[np.maximum.accumulate(last)]
+
+
+def _plot(result: StudyResult, ctx: StudyContext, same: dict, tuned: dict) -> None:
+    fig, axes = figure(1, 2, (11.0, 4.0))
+    for system, v in same.items():
+        t, rate, f, alpha_db, true_db = v["_plot"]
+        axes[0, 0].plot(t, rate, lw=0.6, label=f"{system}: true rate")
+        axes[0, 1].plot(f, alpha_db, lw=1, label=f"{system}: α_acc (measured)")
+        axes[0, 1].plot(f, true_db, lw=1, ls="--", label=f"{system}: true α")
+    axes[0, 0].set(xlabel="t (s)", ylabel="deg/s", title="same PI gains, zero command")
+    axes[0, 1].axvline(250.0, color="0.5", ls=":")
+    axes[0, 1].set(xlabel="f (Hz)", ylabel="PSD (dB (deg/s²)²/Hz)", title="angular acceleration")
+    for ax in axes[0]:
+        ax.legend(fontsize=7)
+    result.save(fig, ctx.out, "closed_loop_same_gains.png")
+    fig, axes = figure(1, 2, (11.0, 4.0))
+    for system, v in tuned.items():
+        axes[0, 0].semilogy(CROSSOVERS_HZ, v["cost_deg2_per_s2"], "o-", label=f"{system}: MSE")
+        axes[0, 0].semilogy(
+            CROSSOVERS_HZ, np.square(v["jitter_deg_per_s"]), "s--", label=f"{system}: jitter²"
+        )
+        y = v["_curve"]
+        axes[0, 1].plot(
+            np.arange(y.size) * 1e-3 * 1e3, y, label=f"{system}, f_c = {v['crossover_hz']:g} Hz"
+        )
+    axes[0, 0].axhline(
+        tuned["unfiltered"]["jitter_allowance_deg_per_s"] ** 2,
+        color="0.5",
+        ls=":",
+        label="jitter allowance²",
+    )
+    axes[0, 0].set(
+        xlabel="crossover f_c (Hz)", ylabel="(deg/s)²", title="retuning on the 5 °/s square wave"
+    )
+    axes[0, 1].set(
+        xlabel="t after edge (ms)",
+        ylabel="normalized true rate",
+        title="step response, retuned gains",
+        xlim=(0, 100),
+    )
+    for ax in axes[0]:
+        ax.legend(fontsize=7)
+    result.save(fig, ctx.out, "closed_loop_track.png")

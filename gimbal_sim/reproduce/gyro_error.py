@@ -1,0 +1,154 @@
+"""Study 7, gyro error through the loop (§2.2): simulated rate error against eq. (7).
+
+The paper's eq. (7): the line-of-sight rate error variance the gyro error
+causes is ∫ S_n(f)·|T_n(f)|² df, S_n the gyro error's PSD and T_n the
+closed loop's noise-to-output response. Here the loop runs the linear plant
+(``LINEAR``: no Coulomb friction, no imbalance, which would make it
+nonlinear), a still carrier and a zero command, with the paper-experiment
+gyro's white noise alone (one-sided PSD 2N², N its angle random walk) and
+noise-free accelerometers; the variance of the true elevation rate is
+compared with :func:`gimbal_sim.linear.noise_to_output` integrated over
+[0, fs/2] for each filter: the raw gyro, the 20 Hz low-pass (exact), the
+Kalman at its steady-state gain (its noise levels those of paper-experiment)
+and the FLP at its weights. The FLP's weights adapt slowly (time constant
+≈ K/μ samples), so its formula is averaged over snapshots of each gimbal's
+weights during the measured window (quasi-static: they move far slower
+than the loop).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gimbal_sim import linear
+from gimbal_sim.reproduce import loops
+from gimbal_sim.reproduce.context import StudyContext
+from gimbal_sim.reproduce.records import ELEVATION
+from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
+from gimbal_sim.sensors import AccelerometerSpec, SensorSuiteSpec, load_preset
+from gimbal_sim.units import DEG
+
+NAME = "gyro_error"
+TITLE = "Gyro error through the loop (§2.2)"
+FILTERS = ("passthrough", "lowpass", "flp", "kalman")
+TOLERANCE = 0.10
+SNAPSHOT_EVERY = 250
+"""Ticks between snapshots of the FLP's weights."""
+
+
+def run(ctx: StudyContext) -> StudyResult:
+    duration = ctx.pick(quick=3.0, full=30.0)
+    settle, batch = 0.5, ctx.pick(quick=6, full=6)
+    noise_of = load_preset("paper-experiment")
+    sensors = SensorSuiteSpec(
+        gyro=noise_of.gyro.white_noise_only(),
+        accelerometer=AccelerometerSpec(),
+        pair_distance=noise_of.pair_distance,
+        description="paper-experiment gyro white noise only, ideal accelerometers",
+    )
+    result = StudyResult(NAME)
+    result.parameters = {
+        "duration_s": duration,
+        "settle_s": settle,
+        "batch": batch,
+        "plant": "LINEAR (friction 0, imbalance 0)",
+        "sensors": sensors.description,
+    }
+    frequency = np.linspace(0.0, 500.0, 4001)[1:]
+    fs = 1000.0
+    psd = np.full_like(frequency, 2.0 * noise_of.gyro.angle_random_walk**2)
+    fig, axes = figure(1, 2, (10.0, 4.0))
+    rows = {}
+    for name in FILTERS:
+        scn = loops.scenario(
+            "static", sensors, "passthrough" if name == "kalman" else name, parameters=loops.LINEAR
+        )
+        spec = loops.gains(scn)
+        kp, ki = spec.kp[ELEVATION], spec.ki[ELEVATION]
+        loop = scn.build()
+        if name == "kalman":
+            loops.with_filter(loop, "kalman", noise_of)
+        snapshots: list[np.ndarray] = []
+        start = int(settle * fs)
+
+        def observe(k: int, lp, snapshots=snapshots, start=start) -> None:
+            if k >= start and k % SNAPSHOT_EVERY == 0:
+                snapshots.append(lp.filter.weights[:, ELEVATION])
+
+        record = loops.run(
+            loop,
+            duration,
+            batch,
+            ctx.rng(name),
+            progress=ctx.progress,
+            label=f"{NAME} {name}",
+            observe=observe if name == "flp" else None,
+        )
+        rate = record.arrays["true_rate"][:, start:, 1]
+        simulated = float(np.var(rate, axis=1).mean())
+        axis = linear.AxisModel.from_plant(loop.plant, ELEVATION, loop.dt)
+        if name == "flp":
+            weights = np.concatenate(snapshots)  # (snapshots·B, K)
+            responses = [
+                linear.noise_to_output(
+                    axis, kp, ki, linear.fir_row(w, frequency, loop.dt), frequency
+                )
+                for w in weights
+            ]
+            formula = float(
+                np.mean([linear.output_variance(frequency, psd, t) for t in responses])
+            )
+            response = np.sqrt(np.mean(np.abs(responses) ** 2, axis=0))
+        else:
+            row = linear.filter_row(loop.filter, ELEVATION, frequency, loop.dt)
+            response = linear.noise_to_output(axis, kp, ki, row, frequency)
+            formula = linear.output_variance(frequency, psd, response)
+        ratio = simulated / formula
+        rows[name] = {
+            "simulated_deg2_per_s2": simulated / DEG**2,
+            "formula_deg2_per_s2": formula / DEG**2,
+            "ratio": ratio,
+            "kp": kp,
+            "ki": ki,
+        }
+        result.add(
+            Comparison(
+                f"beyond.gyro_error.{name}",
+                simulated / DEG**2,
+                f"simulated within {TOLERANCE:.0%} of eq. (7) ({formula / DEG**2:.4g} (deg/s)²)",
+                abs(ratio - 1.0) <= TOLERANCE,
+                f"simulated/formula = {ratio:.3f}",
+            )
+        )
+        axes[0, 0].loglog(frequency, np.abs(response), label=name)
+        axes[0, 1].bar(
+            name,
+            simulated / DEG**2,
+            color="C0",
+            alpha=0.6,
+            label="simulated" if name == FILTERS[0] else None,
+        )
+        axes[0, 1].plot(
+            name,
+            formula / DEG**2,
+            "k_",
+            ms=30,
+            mew=2,
+            label="eq. (7)" if name == FILTERS[0] else None,
+        )
+    axes[0, 0].set(
+        xlabel="frequency (Hz)", ylabel="|ω / n|", title="noise-to-output response (elevation)"
+    )
+    axes[0, 0].legend(fontsize=8)
+    axes[0, 1].set(
+        ylabel="LOS rate variance ((deg/s)²)", title="gyro noise alone: simulation vs eq. (7)"
+    )
+    axes[0, 1].legend(fontsize=8)
+    result.save(fig, ctx.out, "gyro_error.png")
+    result.data = {
+        "filters": rows,
+        "gyro_noise_std_deg_per_s": noise_of.gyro.angle_random_walk * math.sqrt(fs) / DEG,
+    }
+    return result

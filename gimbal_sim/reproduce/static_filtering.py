@@ -1,0 +1,324 @@
+"""Study 2, static filtering (§3.3.1 on ``paper-sim``, §4.1.1 on ``paper-experiment``).
+
+The platform at rest (zero rate command; the true rate is 0), the preset's
+sensors (:func:`~gimbal_sim.reproduce.records.sensor_record`), and the three
+filters of :func:`~gimbal_sim.reproduce.records.make_filters`. Over the second
+half of the record (the first is left for convergence), per gimbal and
+averaged: the noise variance var(output − truth) of the raw gyro and of each
+filter; the Kalman drift estimate's mean absolute error against the injected
+drift; the angular-acceleration noise variance of α_acc = (a₊ − a₋)/(2d) and
+of the Kalman's α, and the error of its α-drift estimate; Welch spectra of
+each error (dB) and the largest reduction below the raw one (f ≥ 1 Hz).
+
+The paper-sim Kalman variance depends on an assumption the paper does not
+state: how noisy the accelerometers' angle θ_acc is. paper-sim gives only
+the noise of the pair's angular acceleration, and the pair members then
+carry so little noise that θ_acc is precise to about 0.01°, which the filter
+fuses. A sweep adds white angle noise σ_θ (common to both members, known to
+the filter) and plots the Kalman variance against it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gimbal_sim.filters.prediction import DEFAULT_ORDER, DEFAULT_STEP_SIZE
+from gimbal_sim.reproduce.context import StudyContext
+from gimbal_sim.reproduce.records import (
+    ELEVATION,
+    error_variance,
+    filtered,
+    make_filters,
+    sensor_record,
+    still,
+)
+from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
+from gimbal_sim.reproduce.spectra import largest_reduction_db, welch_db
+from gimbal_sim.sensors import load_preset
+from gimbal_sim.signals import NOMINAL_GEOMETRY
+from gimbal_sim.units import DEG
+
+NAME = "static"
+TITLE = "Static filtering (§3.3.1, §4.1.1)"
+CASES = {"sim": "paper-sim", "exp": "paper-experiment"}
+DT = 1e-3
+SWEEP_DEG = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+QUICK_SWEEP_DEG = (0.0, 0.1, 1.0)
+DRIFT_CLAIM = 0.02  # deg/s, the paper's mean error
+ACCEL_DRIFT_CLAIM = 0.1  # deg/s², the paper's mean error (unit assumed)
+
+
+def _order(raw: float, flp: float, kalman: float) -> bool:
+    return kalman < flp < raw
+
+
+def analyse_case(ctx: StudyContext, key: str, flp_order: int, flp_step: float) -> dict:
+    """One preset at rest: variances, drift errors, spectra (SI inside, deg outside)."""
+    sensors = load_preset(CASES[key])
+    ticks = int(ctx.pick(quick=6.0, full=60.0) / DT)
+    motion = still(2, ticks, DT)
+    record = sensor_record(sensors, motion, ctx.rng(key))
+    outputs = filtered(make_filters(sensors, flp_order, flp_step), record, DT)
+    half = ticks // 2
+    truth = motion.rate
+    raw = record.gyro[:, :, 1]
+    out: dict = {"preset": CASES[key], "seconds": ticks * DT}
+    out["raw_mean_deg_per_s"] = float(raw[:, half:].mean() / DEG)
+    out["variance_deg2_per_s2"] = {"raw": error_variance(raw, truth, half) / DEG**2} | {
+        name: error_variance(e.rate[:, :, ELEVATION], truth, half) / DEG**2
+        for name, e in outputs.items()
+    }
+    kalman = outputs["kalman"]
+    drift = float(np.broadcast_to(np.asarray(sensors.gyro.bias, float), (3,))[1])
+    out["gyro_drift_injected_deg_per_s"] = drift / DEG
+    estimate = kalman.gyro_drift[:, half:, ELEVATION]
+    out["gyro_drift_estimate_deg_per_s"] = float(estimate.mean() / DEG)
+    out["gyro_drift_error_deg_per_s"] = float(np.abs(estimate - drift).mean() / DEG)
+    d = float(sensors.pair_distance or NOMINAL_GEOMETRY.pair_distance[ELEVATION])
+    pairs = record.accel_pairs[:, :, ELEVATION]
+    alpha = (pairs[:, :, 0] - pairs[:, :, 1]) / (2.0 * d)
+    accel_drift = float(np.broadcast_to(np.asarray(sensors.pair_bias, float), (2,))[1]) / d
+    out["accel_mean_deg_per_s2"] = float(alpha[:, half:].mean() / DEG)
+    out["accel_variance_deg2_per_s4"] = {
+        "raw": float(np.var(alpha[:, half:], axis=1).mean() / DEG**2),
+        "kalman": float(
+            np.var(kalman.angular_acceleration[:, half:, ELEVATION], axis=1).mean() / DEG**2
+        ),
+    }
+    accel_estimate = kalman.accel_drift[:, half:, ELEVATION]
+    out["accel_drift_injected_deg_per_s2"] = accel_drift / DEG
+    out["accel_drift_error_deg_per_s2"] = float(np.abs(accel_estimate - accel_drift).mean() / DEG)
+    frequency, raw_db = welch_db((raw[:, half:] - truth[:, half:]) / DEG, 1.0 / DT)
+    spectra = {"raw": raw_db}
+    out["psd_reduction_db"] = {}
+    for name, e in outputs.items():
+        _, spectra[name] = welch_db((e.rate[:, half:, ELEVATION] - truth[:, half:]) / DEG, 1 / DT)
+        out["psd_reduction_db"][name] = largest_reduction_db(raw_db, spectra[name], frequency)
+    out["_plot"] = {
+        "time": motion.time,
+        "raw": raw[0] / DEG,
+        "rates": {n: e.rate[0, :, ELEVATION] / DEG for n, e in outputs.items()},
+        "drift": kalman.gyro_drift[0, :, ELEVATION] / DEG,
+        "frequency": frequency,
+        "spectra": spectra,
+    }
+    return out
+
+
+def angle_noise_sweep(ctx: StudyContext, levels_deg, flp_order, flp_step) -> dict:
+    """Kalman static variance on paper-sim against the extra angle noise σ_θ (deg)."""
+    sensors = load_preset("paper-sim")
+    ticks = int(ctx.pick(quick=4.0, full=20.0) / DT)
+    motion = still(2, ticks, DT)
+    variance = []
+    for level in levels_deg:
+        record = sensor_record(sensors, motion, ctx.rng(f"sweep {level}"), level * DEG)
+        kalman = make_filters(sensors, flp_order, flp_step, level * DEG)["kalman"]
+        (estimate,) = filtered({"kalman": kalman}, record, DT).values()
+        variance.append(
+            error_variance(estimate.rate[:, :, ELEVATION], motion.rate, ticks // 2) / DEG**2
+        )
+    return {"angle_noise_deg": list(levels_deg), "kalman_variance_deg2_per_s2": variance}
+
+
+def run(
+    ctx: StudyContext, flp_order: int = DEFAULT_ORDER, flp_step: float = DEFAULT_STEP_SIZE
+) -> StudyResult:
+    result = StudyResult(NAME)
+    result.parameters = {
+        "flp_order": flp_order,
+        "flp_step_size": flp_step,
+        "flp_variant": "nlms",
+        "batch": 2,
+        "sample_time_s": DT,
+    }
+    result.chosen = {
+        "flp_order, flp_step_size": (
+            f"the paper's K and μ are lost: K = {flp_order}, μ = {flp_step} (NLMS), the package "
+            "defaults chosen by experiments/flp_study.py"
+        )
+    }
+    cases = {key: analyse_case(ctx, key, flp_order, flp_step) for key in CASES}
+    sweep = angle_noise_sweep(
+        ctx, ctx.pick(quick=QUICK_SWEEP_DEG, full=SWEEP_DEG), flp_order, flp_step
+    )
+    for key, case in cases.items():
+        _plot_case(result, ctx, key, case.pop("_plot"))
+    _plot_sweep(result, ctx, sweep, cases["sim"])
+    result.data = {"cases": cases, "angle_noise_sweep": sweep}
+    result.add(*_comparisons(cases, sweep))
+    return result
+
+
+def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
+    sim, exp = cases["sim"], cases["exp"]
+    out = [
+        Comparison(
+            "sim.gyro_noise_variance",
+            sim["variance_deg2_per_s2"]["raw"],
+            "injected as given",
+            None,
+            "measured on our raw record",
+        ),
+        Comparison(
+            "sim.gyro_noise_mean",
+            sim["raw_mean_deg_per_s"],
+            "injected as given",
+            None,
+            "measured on our raw record",
+        ),
+        Comparison(
+            "sim.accel_noise_variance",
+            sim["accel_variance_deg2_per_s4"]["raw"],
+            "injected as given",
+            None,
+            "measured on α_acc = (a₊ − a₋)/(2d), d = 5 cm",
+        ),
+        Comparison(
+            "sim.accel_noise_mean",
+            sim["accel_mean_deg_per_s2"],
+            "injected as given",
+            None,
+            "measured on α_acc",
+        ),
+    ]
+    levels, values = sweep["angle_noise_deg"], sweep["kalman_variance_deg2_per_s2"]
+    plateau = values[-1]
+    for key, case in cases.items():
+        v, red = case["variance_deg2_per_s2"], case["psd_reduction_db"]
+        holds = _order(v["raw"], v["flp"], v["kalman"])
+        kalman_note = f"20 Hz low-pass {v['lowpass']:.3g}. " + (
+            "paper-sim states no angle noise; its pair members are then so quiet that "
+            "θ_acc is good to ~0.01°, and the filter leans on it. With extra angle noise "
+            f"σ_θ the variance rises to {plateau:.3g} at σ_θ = {levels[-1]:g}° "
+            "(static_angle_noise_sweep.png), near the paper's 0.0056: the paper's angle "
+            "measurement evidently told the filter little."
+            if key == "sim"
+            else "the Kalman is limited by θ_acc, whose noise follows from the pair noise "
+            "176 (deg/s²)² at the assumed d = 5 cm; the paper's d and the members' own "
+            "noise are lost."
+        )
+        flp_note = (
+            "our FLP (K = 64 NLMS) averages far more than the paper's (whose K and μ are "
+            f"lost): ratio to raw {v['flp'] / v['raw']:.3g} vs the paper's "
+            + ("0.0119" if key == "sim" else f"{0.127 / 0.323:.2f}")
+        )
+        if key == "exp":
+            out.append(
+                Comparison(
+                    "exp.static.raw_variance",
+                    v["raw"],
+                    "injected as given",
+                    None,
+                    "the paper-experiment preset injects the paper's 0.323",
+                )
+            )
+        out += [
+            Comparison(
+                f"{key}.static.kalman_variance",
+                v["kalman"],
+                "Kalman < FLP < raw",
+                holds,
+                kalman_note,
+            ),
+            Comparison(
+                f"{key}.static.flp_variance", v["flp"], "Kalman < FLP < raw", holds, flp_note
+            ),
+            Comparison(
+                f"{key}.static.kalman_psd_reduction",
+                red["kalman"],
+                "Kalman reduces the PSD more than FLP",
+                red["kalman"] > red["flp"],
+                "largest Welch-PSD reduction over f ≥ 1 Hz (the Kalman's grows with f)",
+            ),
+            Comparison(
+                f"{key}.static.flp_psd_reduction",
+                red["flp"],
+                "Kalman reduces the PSD more than FLP",
+                red["kalman"] > red["flp"],
+                flp_note,
+            ),
+        ]
+    out += [
+        Comparison(
+            "exp.static.gyro_drift",
+            exp["gyro_drift_estimate_deg_per_s"],
+            "Kalman drift estimate fluctuates around the drift",
+            abs(exp["gyro_drift_estimate_deg_per_s"] - exp["gyro_drift_injected_deg_per_s"])
+            < DRIFT_CLAIM,
+            f"injected {exp['gyro_drift_injected_deg_per_s']:.3g} deg/s; ours is the mean "
+            "Kalman estimate",
+        ),
+        Comparison(
+            "exp.static.drift_error",
+            exp["gyro_drift_error_deg_per_s"],
+            f"mean drift error ≤ {DRIFT_CLAIM} deg/s",
+            exp["gyro_drift_error_deg_per_s"] <= DRIFT_CLAIM,
+            f"paper-sim: {sim['gyro_drift_error_deg_per_s']:.3g} deg/s",
+        ),
+        Comparison(
+            "exp.static.accel_raw_variance",
+            exp["accel_variance_deg2_per_s4"]["raw"],
+            "injected as given",
+            None,
+            "measured on α_acc",
+        ),
+        Comparison(
+            "exp.static.accel_kalman_variance",
+            exp["accel_variance_deg2_per_s4"]["kalman"],
+            "Kalman reduces the α noise",
+            exp["accel_variance_deg2_per_s4"]["kalman"] < exp["accel_variance_deg2_per_s4"]["raw"],
+            "set by the filter's angular_jerk_noise (a tuning value, default 3 rad/s³/√Hz)",
+        ),
+        Comparison(
+            "exp.static.accel_drift_error",
+            exp["accel_drift_error_deg_per_s2"],
+            f"mean α-drift error ≤ {ACCEL_DRIFT_CLAIM}",
+            exp["accel_drift_error_deg_per_s2"] <= ACCEL_DRIFT_CLAIM,
+            f"injected α drift {exp['accel_drift_injected_deg_per_s2']:.3g} deg/s² "
+            "(the paper's is lost; paper-sim's 1 assumed); it converges slowly "
+            "(α_acc is noisy), so a short record leaves a larger error",
+        ),
+    ]
+    return out
+
+
+def _plot_case(result: StudyResult, ctx: StudyContext, key: str, p: dict) -> None:
+    fig, axes = figure(1, 3, (14.0, 4.0))
+    show = p["time"] <= 2.0
+    axes[0, 0].plot(p["time"][show], p["raw"][show], color="0.7", lw=0.5, label="raw gyro")
+    for name, rate in p["rates"].items():
+        axes[0, 0].plot(p["time"][show], rate[show], lw=0.8, label=name)
+    axes[0, 0].set(xlabel="t (s)", ylabel="rate (deg/s)", title=f"{CASES[key]}: at rest")
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[0, 1].plot(p["time"], p["drift"], label="Kalman drift estimate")
+    axes[0, 1].axhline(np.mean(p["raw"]), color="k", ls="--", label="raw mean")
+    axes[0, 1].set(xlabel="t (s)", ylabel="deg/s", title="gyro drift")
+    axes[0, 1].legend(fontsize=7)
+    for name, db in p["spectra"].items():
+        axes[0, 2].semilogx(
+            p["frequency"][1:], db[1:], lw=1, label=name, color="0.5" if name == "raw" else None
+        )
+    axes[0, 2].set(xlabel="f (Hz)", ylabel="PSD (dB (deg/s)²/Hz)", title="error spectra")
+    axes[0, 2].legend(fontsize=7)
+    result.save(fig, ctx.out, f"static_{CASES[key]}.png")
+
+
+def _plot_sweep(result: StudyResult, ctx: StudyContext, sweep: dict, sim: dict) -> None:
+    fig, axes = figure(1, 1, (6.0, 4.0))
+    ax = axes[0, 0]
+    levels = np.maximum(sweep["angle_noise_deg"], 1e-3)
+    ax.loglog(levels, sweep["kalman_variance_deg2_per_s2"], "o-", label="Kalman (ours)")
+    ax.axhline(0.0056, color="C0", ls="--", label="paper Kalman 0.0056")
+    ax.axhline(sim["variance_deg2_per_s2"]["flp"], color="C1", ls=":", label="our FLP")
+    ax.axhline(0.0119, color="C1", ls="--", label="paper FLP 0.0119")
+    ax.set(
+        xlabel="extra angle noise σ_θ (deg; 0 plotted at 1e-3)",
+        ylabel="static variance ((deg/s)²)",
+        title="paper-sim: Kalman vs angle noise",
+    )
+    ax.legend(fontsize=7)
+    result.save(fig, ctx.out, "static_angle_noise_sweep.png")
+
+
+__all__ = ["NAME", "TITLE", "run"]
