@@ -74,7 +74,7 @@ def run(
     ctx: StudyContext,
     amplitude_deg: float = 2.0,
     frequency_hz: float = 1.0,
-    moving_base_angle_noise_deg: float = 2.0,
+    moving_base_angle_noise_deg: float = 20.0,
 ) -> StudyResult:
     sensors = load_preset("paper-experiment")
     result = StudyResult(NAME)

@@ -39,8 +39,8 @@ SNAPSHOT_EVERY = 250
 
 
 def run(ctx: StudyContext) -> StudyResult:
-    duration = ctx.pick(quick=3.0, full=30.0)
-    settle, batch = 0.5, ctx.pick(quick=6, full=6)
+    duration = ctx.pick(quick=4.0, full=30.0)
+    settle, batch = 1.0, ctx.pick(quick=6, full=6)
     noise_of = load_preset("paper-experiment")
     sensors = SensorSuiteSpec(
         gyro=noise_of.gyro.white_noise_only(),
