@@ -190,9 +190,10 @@ def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
         kalman_note = f"20 Hz low-pass {v['lowpass']:.3g}. " + (
             "paper-sim states no angle noise; its pair members are then so quiet that "
             "θ_acc is good to ~0.01°, and the filter leans on it. With extra angle noise "
-            f"σ_θ the variance rises to {plateau:.3g} at σ_θ = {levels[-1]:g}° "
-            "(static_angle_noise_sweep.png), near the paper's 0.0056: the paper's angle "
-            "measurement evidently told the filter little."
+            f"σ_θ = {levels[-1]:g}° the variance rises {plateau / values[0]:.2g}× to "
+            f"{plateau:.3g} (static_angle_noise_sweep.png), {0.0056 / plateau:.2g}× below "
+            "the paper's 0.0056: the angle noise explains part of the gap, the rest lies in "
+            "the α route (the jerk-noise tuning, the pair noise at the assumed d)."
             if key == "sim"
             else "the Kalman is limited by θ_acc, whose noise follows from the pair noise "
             "176 (deg/s²)² at the assumed d = 5 cm; the paper's d and the members' own "
