@@ -1,4 +1,20 @@
-"""The linear single-axis model of a rate-stabilized gimbal axis, in frequency responses.
+"""The linear single-axis model of a rate-stabilized gimbal axis.
+
+The payload (inertia J, rotor included) sits on a hinge whose rotor (inertia
+a), bearing (viscous b) and cable (stiffness k) act on the motion relative to
+the carrier (rate ω_c); a PI rate loop (kp, ki) acts on the payload's inertial
+rate ω:
+
+    J·ω̇ = a·ω̇_c − b(ω − ω_c) − k(θ − θ_c) − (kp + ki/s)·ω
+
+so the ideal base-motion isolation (:meth:`AxisModel.isolation`) is
+
+    ω/ω_c = (a·s² + b·s + k) / (J·s² + (b + kp)·s + k + ki).
+
+It leaves out bearing friction, mass imbalance, the sensors and filter, the
+loop's sample delay and the motor lag: a friction-free, imbalance-free plant
+with ideal sensors follows it closely at low frequency. The functions below
+add what it leaves out but the nonlinear paths, as frequency responses.
 
 One axis of the gimbal: the payload (inertia J about the axis, rotor
 included) on a hinge whose rotor (inertia a), viscous bearing (b) and cable
@@ -55,34 +71,68 @@ from gimbal_sim.filters import (
     PassThrough,
 )
 from gimbal_sim.filters.kalman import FusionModel, steady_state_gain
+from gimbal_sim.plant import GimbalPlant
+
+AXIS_INDEX = {"azimuth": 0, "elevation": 1}
+_JOINTS = ("azimuth", "elevation")
+_MOTORS = ("azimuth_motor", "elevation_motor")
 
 
 @dataclass(frozen=True)
 class AxisModel:
-    """One gimbal axis (SI): J, a (kg·m²), b (N·m·s/rad), k (N·m/rad), τ_m (s), T (s)."""
+    """One axis's linear constants, SI units.
+
+    Attributes
+    ----------
+    inertia : float
+        J (kg·m²), the payload's effective inertia about the axis.
+    rotor : float
+        a (kg·m²), the armature (rotor) inertia, driven by the carrier.
+    damping : float
+        b (N·m·s/rad), viscous bearing damping.
+    stiffness : float
+        k (N·m/rad), cable stiffness.
+    motor_time_constant : float
+        τ_m (s), the motor's electrical lag (used by the sampled-loop responses).
+    dt : float
+        T (s), the control period (used by the sampled-loop responses).
+    """
 
     inertia: float
     rotor: float
     damping: float
     stiffness: float
-    motor_time_constant: float
-    dt: float
+    motor_time_constant: float = 0.0
+    dt: float = 1e-3
 
     @classmethod
-    def from_plant(cls, plant, axis: int, dt: float) -> AxisModel:
-        """The parameters of axis ``axis`` (0 azimuth, 1 elevation) of a GimbalPlant."""
-        m = plant.model
-        joint = m.joint(("azimuth", "elevation")[axis])
+    def of_plant(cls, plant: GimbalPlant, axis: str = "elevation", dt: float = 1e-3) -> AxisModel:
+        """The constants of ``axis`` of a built plant (its MuJoCo model), control period ``dt``."""
+        model = plant.model
+        index = AXIS_INDEX[axis]
+        joint = model.joint(_JOINTS[index])
         dof = joint.dofadr[0]
-        motor = m.actuator(("azimuth_motor", "elevation_motor")[axis])
         return cls(
-            inertia=float(plant.effective_inertia[axis]),
-            rotor=float(m.dof_armature[dof]),
-            damping=float(m.dof_damping[dof]),
-            stiffness=float(m.jnt_stiffness[joint.id]),
-            motor_time_constant=float(motor.dynprm[0]),
+            inertia=float(plant.effective_inertia[index]),
+            rotor=float(model.dof_armature[dof]),
+            damping=float(model.dof_damping[dof]),
+            stiffness=float(model.jnt_stiffness[joint.id]),
+            motor_time_constant=float(model.actuator(_MOTORS[index]).dynprm[0]),
             dt=dt,
         )
+
+    def isolation(self, kp: float, ki: float) -> signal.TransferFunction:
+        """The ideal ω/ω_c with PI gains ``kp`` (N·m·s/rad) and ``ki`` (N·m/rad)."""
+        return signal.TransferFunction(
+            [self.rotor, self.damping, self.stiffness],
+            [self.inertia, self.damping + kp, self.stiffness + ki],
+        )
+
+    def isolation_db(self, kp: float, ki: float, frequency_hz: np.ndarray) -> np.ndarray:
+        """20·log10|ω/ω_c| (dB) of :meth:`isolation` at each frequency (Hz)."""
+        frequency = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+        _, response = signal.freqresp(self.isolation(kp, ki), 2 * np.pi * frequency)
+        return 20 * np.log10(np.abs(response))
 
     def z(self, frequency: np.ndarray) -> np.ndarray:
         """z = e^{j2πfT} at ``frequency`` (Hz)."""

@@ -9,8 +9,8 @@ pass-through) and the Kalman's rate ("filtered").
    (what the paper looked at), the true rate's, and the angular acceleration
    as the accelerometer pair measures it, α_acc, with its Welch spectrum read
    at 250 Hz (and the true one's, from the differenced true rate).
-2. Gains retuned for each system. ``gimbal_sim.tuning`` has not landed on
-   main, so a small search of our own: crossovers f_c on a grid (6 values,
+2. Gains retuned for each system. ``gimbal_sim.tuning`` reached main only at
+   this branch's last merge, so a small search of our own: crossovers f_c on a grid (6 values,
    10–90 Hz), kp = J·2πf_c, ki = kp·2πf_c/5, all six evaluated as one batch
    (per-gimbal gains) on the ``track`` scenario (5 °/s, 1 Hz square-wave
    command). The paper's reason to retune is the noise (§2.2: with a noisy
@@ -115,7 +115,10 @@ def run(ctx: StudyContext) -> StudyResult:
     }
     result.chosen = {
         "same gains": "the paper's are lost: the shipped defaults, crossover 25 Hz",
-        "retuned gains": "gimbal_sim.tuning not on main: a 6-point crossover grid of our own",
+        "retuned gains": (
+            "a 6-point crossover grid of our own (gimbal_sim.tuning reached main only at the "
+            "final merge; using it here is left)"
+        ),
     }
     for record in (same, tuned):
         for v in record.values():

@@ -218,7 +218,7 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
                 for i, f in enumerate(frequency)
             ]
         )
-        axis = linear.AxisModel.from_plant(loop.plant, ELEVATION, loop.dt)
+        axis = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
         spec = loops.gains(scn)
         kp, ki = spec.kp[ELEVATION], spec.ki[ELEVATION]
         dense = np.geomspace(frequency[0], frequency[-1], 200)

@@ -88,7 +88,7 @@ def run(ctx: StudyContext) -> StudyResult:
         )
         rate = record.arrays["true_rate"][:, start:, 1]
         simulated = float(np.var(rate, axis=1).mean())
-        axis = linear.AxisModel.from_plant(loop.plant, ELEVATION, loop.dt)
+        axis = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
         if name == "flp":
             weights = np.concatenate(snapshots)  # (snapshots·B, K)
             responses = [
