@@ -1,0 +1,37 @@
+"""The reinforcement-learning baseline runs in its --quick form and writes what it promises."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.rl
+
+SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "rl_torque_stabilize.py"
+
+
+def test_rl_baseline_quick(tmp_path):
+    pytest.importorskip(
+        "stable_baselines3", reason="Stable-Baselines3 is not installed (pip install -e '.[rl]')"
+    )
+    out = tmp_path / "rl"
+    subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
+        check=True,
+        capture_output=True,
+        env={"MPLBACKEND": "Agg", "PATH": ""},
+    )
+    summary = json.loads((out / "rl.json").read_text())
+    assert summary["quick"] is True and summary["training_steps"] > 0
+    assert set(summary["results"]) == {"ppo", "pi", "pi_dob"}
+    for result in summary["results"].values():
+        assert len(result["returns"]) == 2
+        assert all(math.isfinite(v) for v in result["los_rate_rms_deg_per_s"].values())
+    # the rate loops hold the line of sight far better than the carrier moves
+    assert summary["results"]["pi"]["isolation_db_elevation"] < -10
+    assert (out / "rl.png").stat().st_size > 10_000
