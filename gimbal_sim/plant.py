@@ -16,222 +16,30 @@ sample of computational delay, as in a sampled-data servo.
 from __future__ import annotations
 
 import copy
-import math
 import os
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from gimbal_sim.limits import MAX_RATE_HZ
-from gimbal_sim.resources import model_path
+from gimbal_sim.plant_model import (
+    _PAIR_SITES,
+    GimbalParameters,
+    PlantVariation,
+    _apply_parameters,
+    _resolve,
+    check_model,
+    load_model,
+)
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
 from gimbal_sim.validation import (
     SpecError,
-    per_axis,
     require_batch,
-    require_finite,
     require_finite_array,
-    require_nonnegative,
-    require_positive,
     require_range,
     require_reset_indices,
     require_shape,
 )
-
-_MOTORS = ("azimuth_motor", "elevation_motor")
-_PAIR_SITES = (
-    ("accel_azimuth_plus", "accel_azimuth_minus"),
-    ("accel_elevation_plus", "accel_elevation_minus"),
-)
-_REQUIRED_SENSORS = (
-    "imu_gyro",
-    "imu_accelerometer",
-    "payload_quat",
-    "payload_angacc",
-    "payload_xaxis",
-    "payload_yaxis",
-    "payload_zaxis",
-    *(name for pair in _PAIR_SITES for name in pair),
-    "azimuth_angle",
-    "elevation_angle",
-    "azimuth_rate",
-    "elevation_rate",
-    "azimuth_torque",
-    "elevation_torque",
-    *(f"carrier_{c}_pos" for c in CARRIER_CHANNELS),
-    *(f"carrier_{c}_vel" for c in CARRIER_CHANNELS),
-)
-
-
-def _axis_pair(key: str, value: float | tuple[float, float] | None) -> np.ndarray | None:
-    return None if value is None else np.array(per_axis(key, value))
-
-
-@dataclass(frozen=True)
-class GimbalParameters:
-    """Overrides of the model's disturbance paths, per axis (azimuth, elevation).
-
-    ``None`` keeps the value in the MJCF file. A scalar applies to both axes.
-
-    Attributes
-    ----------
-    friction : float or (2,), N·m
-        Coulomb bearing friction (MuJoCo ``frictionloss``).
-    damping : float or (2,), N·m·s/rad
-        Viscous friction.
-    cable_stiffness : float or (2,), N·m/rad
-        Restoring torque of the cable harness about the joint's zero.
-    armature : float or (2,), kg·m²
-        Motor rotor inertia reflected to the axis.
-    torque_limit : float or (2,), N·m
-        Peak motor torque (clamps both the command and the delivered torque).
-    motor_time_constant : float or (2,), s
-        Electrical (current loop) lag of the motor drive.
-    imbalance : (3,), m
-        Position of the payload's centre of mass relative to the elevation
-        axis, in the payload frame (x along the line of sight).
-    pair_distance : float or (2,), m
-        Distance d of each accelerometer of a pair from its axis.
-    """
-
-    friction: float | tuple[float, float] | None = None
-    damping: float | tuple[float, float] | None = None
-    cable_stiffness: float | tuple[float, float] | None = None
-    armature: float | tuple[float, float] | None = None
-    torque_limit: float | tuple[float, float] | None = None
-    motor_time_constant: float | tuple[float, float] | None = None
-    imbalance: tuple[float, float, float] | None = None
-    pair_distance: float | tuple[float, float] | None = None
-
-    def __post_init__(self) -> None:
-        for key in ("friction", "damping", "cable_stiffness", "armature"):
-            if _axis_pair(key, getattr(self, key)) is not None:
-                require_nonnegative(key, getattr(self, key))
-        for key in ("torque_limit", "motor_time_constant", "pair_distance"):
-            if _axis_pair(key, getattr(self, key)) is not None:
-                require_positive(key, getattr(self, key))
-        if self.imbalance is not None:
-            require_shape("imbalance", self.imbalance, (3,))
-            require_finite("imbalance", self.imbalance)
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """Indices into the model, resolved once by name."""
-
-    sensor: dict[str, slice]
-    gimbal_qpos: np.ndarray
-    gimbal_dof: np.ndarray
-    carrier_qpos: np.ndarray
-    carrier_dof: np.ndarray
-    carrier_actuator: np.ndarray
-    motor_actuator: np.ndarray
-    pair_site: np.ndarray = field(repr=False)
-
-
-def _resolve(model: mujoco.MjModel, path: Path) -> _Layout:
-    def ident(obj: mujoco.mjtObj, name: str, kind: str) -> int:
-        i = mujoco.mj_name2id(model, obj, name)
-        if i < 0:
-            raise SpecError(f"model {path}: no {kind} named {name!r}, which gimbal_sim requires")
-        return i
-
-    sensor = {}
-    for name in _REQUIRED_SENSORS:
-        i = ident(mujoco.mjtObj.mjOBJ_SENSOR, name, "sensor")
-        adr = int(model.sensor_adr[i])
-        sensor[name] = slice(adr, adr + int(model.sensor_dim[i]))
-    joints = [ident(mujoco.mjtObj.mjOBJ_JOINT, axis, "joint") for axis in AXES]
-    carrier_joints = [
-        ident(mujoco.mjtObj.mjOBJ_JOINT, f"carrier_{c}", "joint") for c in CARRIER_CHANNELS
-    ]
-    carrier_act = [
-        ident(mujoco.mjtObj.mjOBJ_ACTUATOR, f"carrier_{c}", "actuator") for c in CARRIER_CHANNELS
-    ]
-    motors = [ident(mujoco.mjtObj.mjOBJ_ACTUATOR, m, "actuator") for m in _MOTORS]
-    sites = [[ident(mujoco.mjtObj.mjOBJ_SITE, s, "site") for s in pair] for pair in _PAIR_SITES]
-    return _Layout(
-        sensor=sensor,
-        gimbal_qpos=model.jnt_qposadr[joints].copy(),
-        gimbal_dof=model.jnt_dofadr[joints].copy(),
-        carrier_qpos=model.jnt_qposadr[carrier_joints].copy(),
-        carrier_dof=model.jnt_dofadr[carrier_joints].copy(),
-        carrier_actuator=np.asarray(carrier_act),
-        motor_actuator=np.asarray(motors),
-        pair_site=np.asarray(sites),
-    )
-
-
-_CHECKED_ARRAYS = (
-    ("body", "body_mass"),
-    ("body", "body_inertia"),
-    ("body", "body_ipos"),
-    ("body", "body_pos"),
-    ("dof", "dof_damping"),
-    ("dof", "dof_frictionloss"),
-    ("dof", "dof_armature"),
-    ("joint", "jnt_stiffness"),
-    ("joint", "jnt_range"),
-    ("site", "site_pos"),
-    ("actuator", "actuator_gainprm"),
-    ("actuator", "actuator_biasprm"),
-    ("actuator", "actuator_dynprm"),
-    ("actuator", "actuator_ctrlrange"),
-    ("actuator", "actuator_forcerange"),
-)
-"""Compiled-model arrays the plant relies on, each of which must be finite."""
-
-_OBJECTS = {
-    "body": mujoco.mjtObj.mjOBJ_BODY,
-    "dof": mujoco.mjtObj.mjOBJ_JOINT,  # a hinge or slide has one dof, named by its joint
-    "joint": mujoco.mjtObj.mjOBJ_JOINT,
-    "site": mujoco.mjtObj.mjOBJ_SITE,
-    "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
-}
-
-
-def check_model(model: mujoco.MjModel, path: Path, *, timestep: bool = True) -> None:
-    """Refuse a compiled model whose values the simulation relies on are not finite.
-
-    MuJoCo compiles ``mass="nan"`` or ``timestep="nan"`` with only a printed
-    warning; the failure would surface much later, far from its cause. The
-    message names the file, the element and the attribute. ``timestep=False``
-    skips the time step (the scenario's physics rate replaces it).
-    """
-    if timestep and not (math.isfinite(model.opt.timestep) and model.opt.timestep > 0):
-        raise SpecError(
-            f"model {path}: <option timestep> = {model.opt.timestep!r}; allowed: a finite "
-            "time step > 0 (s), or give [plant] physics_rate"
-        )
-    if not np.isfinite(model.opt.gravity).all():
-        raise SpecError(
-            f"model {path}: <option gravity> = {model.opt.gravity.tolist()} is not finite"
-        )
-    for kind, name in _CHECKED_ARRAYS:
-        values = getattr(model, name)
-        bad = ~np.isfinite(values).all(axis=tuple(range(1, values.ndim)))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            ident = int(model.dof_jntid[i]) if kind == "dof" else i
-            element = mujoco.mj_id2name(model, _OBJECTS[kind], ident) or f"#{ident}"
-            raise SpecError(
-                f"model {path}: {kind} {element!r} has {name} = {values[i].tolist()}; "
-                "finite values are required"
-            )
-
-
-def load_model(path: str | os.PathLike[str] | None = None) -> tuple[mujoco.MjModel, Path]:
-    """Compile an MJCF file (the shipped ``gimbal.xml`` by default)."""
-    resolved = model_path() if path is None else Path(path)
-    if not resolved.is_file():
-        raise SpecError(f"model = {str(resolved)!r}: no such file")
-    try:
-        return mujoco.MjModel.from_xml_path(str(resolved)), resolved
-    except ValueError as err:
-        raise SpecError(f"model = {str(resolved)!r} does not compile: {err}") from None
-
 
 _INSTABILITY = [
     int(w)
@@ -245,32 +53,6 @@ _INSTABILITY = [
 
 _MAX_CONTROL = 1e10
 """MuJoCo's bound on a control value (mjMAXVAL); beyond it a control is zeroed."""
-
-
-@dataclass(frozen=True)
-class PlantVariation:
-    """One gimbal's departure from the nominal model (see :meth:`GimbalPlant.vary`).
-
-    Attributes
-    ----------
-    inertia, friction, damping, cable_stiffness : float
-        Factors (> 0) on the masses and inertias of the two frames and the
-        payload, on the Coulomb friction, the viscous damping and the cable
-        stiffness of both axes.
-    imbalance : (3,) m
-        Added to the payload's centre-of-mass offset (payload frame).
-    """
-
-    inertia: float = 1.0
-    friction: float = 1.0
-    damping: float = 1.0
-    cable_stiffness: float = 1.0
-    imbalance: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        for key in ("inertia", "friction", "damping", "cable_stiffness"):
-            require_positive(key, getattr(self, key))
-        require_finite("imbalance", require_shape("imbalance", self.imbalance, (3,)))
 
 
 class SimulationDiverged(RuntimeError):
@@ -319,7 +101,9 @@ class GimbalPlant:
         self._layout = _resolve(self.model, self.model_file)
         self._columns = self._sensor_columns()
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
-        self._apply(parameters or GimbalParameters())
+        _apply_parameters(
+            self.model, self._layout, parameters or GimbalParameters(), self.model_file
+        )
         self._gimbal_joints = np.array(
             [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
         )
@@ -361,40 +145,6 @@ class GimbalPlant:
             "carrier_position": cols(*(f"carrier_{c}_pos" for c in CARRIER_CHANNELS)),
             "carrier_velocity": cols(*(f"carrier_{c}_vel" for c in CARRIER_CHANNELS)),
         }
-
-    def _apply(self, p: GimbalParameters) -> None:
-        m, lay = self.model, self._layout
-        joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
-        for key, target, index in (
-            ("friction", m.dof_frictionloss, lay.gimbal_dof),
-            ("damping", m.dof_damping, lay.gimbal_dof),
-            ("armature", m.dof_armature, lay.gimbal_dof),
-            ("cable_stiffness", m.jnt_stiffness, np.asarray(joints)),
-        ):
-            value = _axis_pair(key, getattr(p, key))
-            if value is not None:
-                target[index] = value
-        limit = _axis_pair("torque_limit", p.torque_limit)
-        if limit is not None:
-            m.actuator_ctrlrange[lay.motor_actuator] = np.stack([-limit, limit], -1)
-            m.actuator_forcerange[lay.motor_actuator] = np.stack([-limit, limit], -1)
-        tau = _axis_pair("motor_time_constant", p.motor_time_constant)
-        if tau is not None:
-            m.actuator_dynprm[lay.motor_actuator, 0] = tau
-        if p.imbalance is not None:
-            payload = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload")
-            m.body_ipos[payload] = np.asarray(p.imbalance, dtype=float)
-        distance = _axis_pair("pair_distance", p.pair_distance)
-        if distance is not None:
-            for axis, sites in enumerate(lay.pair_site):
-                for site in sites:
-                    m.site_pos[site] *= distance[axis] / np.linalg.norm(m.site_pos[site])
-        for name, i in zip(AXES, lay.motor_actuator, strict=True):
-            if m.actuator_dynprm[i, 0] <= 0:
-                raise SpecError(
-                    f"model {self.model_file}: {name} motor time constant (actuator dynprm) "
-                    f"= {m.actuator_dynprm[i, 0]!r}; allowed: > 0 s"
-                )
 
     def _zero_pose_dynamics(self) -> tuple[np.ndarray, np.ndarray]:
         """Diagonal of the joint-space inertia and the bias force at qpos0, at rest."""
