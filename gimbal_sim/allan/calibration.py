@@ -25,13 +25,13 @@ from gimbal_sim.allan.model import SENSORS, AllanCoefficients
 from gimbal_sim.allan.nonlinear import ModelFit, fit_model
 from gimbal_sim.allan.outliers import OUTLIER_THRESHOLD, Outliers, find_outliers, replace_outliers
 from gimbal_sim.allan.select import tone_seeds
-from gimbal_sim.sensors.spec import (
-    ALLAN_TERMS,
+from gimbal_sim.sensors.datasheet import (
     DATASHEET_KEYS,
     DATASHEET_OUTPUT_KEYS,
     TERM_SIZE_UNITS,
     datasheet_values,
 )
+from gimbal_sim.sensors.spec import ALLAN_TERMS
 from gimbal_sim.validation import require_choice
 
 OUTLIER_ACTIONS = ("keep", "remove")

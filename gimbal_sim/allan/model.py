@@ -15,15 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gimbal_sim.sensors.datasheet import DATASHEET_KEYS, NOISE_DENSITY_KEY, datasheet_values
 from gimbal_sim.sensors.noise import FLICKER_FLOOR
-from gimbal_sim.sensors.spec import (
-    ALLAN_TERMS,
-    DATASHEET_KEYS,
-    NOISE_DENSITY_KEY,
-    AccelerometerSpec,
-    GyroSpec,
-    datasheet_values,
-)
+from gimbal_sim.sensors.spec import ALLAN_TERMS, AccelerometerSpec, GyroSpec
 from gimbal_sim.validation import SpecError
 
 SENSORS = {"gyro": GyroSpec, "accelerometer": AccelerometerSpec}

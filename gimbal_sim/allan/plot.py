@@ -10,14 +10,8 @@ import numpy as np
 from gimbal_sim import units
 from gimbal_sim.allan.fit import AllanAnalysis
 from gimbal_sim.allan.model import SENSORS, _term_shapes
-from gimbal_sim.sensors.spec import (
-    ALLAN_TERMS,
-    DATASHEET_OUTPUT_KEYS,
-    AccelerometerSpec,
-    GyroSpec,
-    datasheet_values,
-    key_unit,
-)
+from gimbal_sim.sensors.datasheet import DATASHEET_OUTPUT_KEYS, datasheet_values, key_unit
+from gimbal_sim.sensors.spec import ALLAN_TERMS, AccelerometerSpec, GyroSpec
 from gimbal_sim.validation import require_choice
 
 PLOT_UNITS = {GyroSpec: "deg_per_h", AccelerometerSpec: "mg"}

@@ -12,20 +12,16 @@
 ======================================  ==============================================
 """
 
-from gimbal_sim.sensors.models import AccelerometerModel, GyroModel, simulate_static
-from gimbal_sim.sensors.spec import (
-    ALLAN_TERMS,
+from gimbal_sim.sensors.datasheet import (
     DATASHEET_KEYS,
     DATASHEET_OUTPUT_KEYS,
-    AccelerometerSpec,
-    GyroSpec,
-    SensorSuiteSpec,
-    available_presets,
     datasheet_values,
-    load_preset,
     to_datasheet,
 )
+from gimbal_sim.sensors.models import AccelerometerModel, GyroModel, simulate_static
+from gimbal_sim.sensors.spec import ALLAN_TERMS, AccelerometerSpec, GyroSpec
 from gimbal_sim.sensors.suite import SensorSuite
+from gimbal_sim.sensors.suite_spec import SensorSuiteSpec, available_presets, load_preset
 
 __all__ = [
     "ALLAN_TERMS",

@@ -24,21 +24,16 @@ white rate of per-sample variance σ² at rate f has S₁ = 2σ²/f and σ²(τ)
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
-import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from gimbal_sim.resources import shipped_file
-from gimbal_sim.units import DEG, UNITS, factor
 from gimbal_sim.validation import (
     SpecError,
-    as_float,
     require_finite,
     require_nonnegative,
     require_positive,
@@ -272,6 +267,9 @@ class _InertialSensorSpec:
     @classmethod
     def from_datasheet(cls, mapping: Mapping[str, Any], context: str = ""):
         """Build the spec from datasheet-unit keys (see :data:`DATASHEET_KEYS`)."""
+        # the datasheet tables are keyed by the spec classes, so they import this module
+        from gimbal_sim.sensors.datasheet import DATASHEET_KEYS, _convert_datasheet
+
         try:
             return spec_from_mapping(cls, _convert_datasheet(cls, mapping, context), context)
         except SpecError as err:
@@ -374,403 +372,38 @@ class AccelerometerSpec(_InertialSensorSpec):
     _ramp_name = "acceleration_ramp"
 
 
-# Datasheet keys: key -> (SI field, factor to SI), the factor that of the unit
-# the key ends in (gimbal_sim.units). Special keys are handled in _convert_datasheet:
-# sensitivity_* (reciprocal) and white_noise_variance_* (needs a rate).
-_COMMON_KEYS = {
-    "bias_instability_band_s": ("bias_instability_band", factor("s")),
-    "scale_factor_error_percent": ("scale_factor_error", factor("percent")),
-    "scale_factor_error_ppm": ("scale_factor_error", factor("ppm")),
-    "misalignment_deg": ("misalignment", factor("deg")),
-    "bandwidth_hz": ("bandwidth", factor("hz")),
-    "output_rate_hz": ("output_rate", factor("hz")),
-    "delay_s": ("delay", factor("s")),
-    "delay_ms": ("delay", factor("ms")),
-}
-
-# A noise density n (one-sided PSD amplitude) is the random walk N = n/√2 (module docstring).
-DATASHEET_KEYS: dict[type, dict[str, tuple[str, float]]] = {
-    GyroSpec: {
-        "quantization_deg": ("quantization", factor("deg")),
-        "arw_deg_per_sqrt_h": ("angle_random_walk", factor("deg_per_sqrt_h")),
-        "noise_density_dps_per_sqrt_hz": (
-            "angle_random_walk",
-            factor("dps_per_sqrt_hz") / SQRT2,
-        ),
-        "bias_instability_deg_per_h": ("bias_instability", factor("deg_per_h")),
-        "bias_instability_dps": ("bias_instability", factor("dps")),
-        "rrw_deg_per_h_per_sqrt_h": ("rate_random_walk", factor("deg_per_h_per_sqrt_h")),
-        "rate_ramp_deg_per_h2": ("rate_ramp", factor("deg_per_h2")),
-        "bias_dps": ("bias", factor("dps")),
-        "bias_deg_per_h": ("bias", factor("deg_per_h")),
-        "turn_on_bias_dps": ("turn_on_bias", factor("dps")),
-        "turn_on_bias_deg_per_h": ("turn_on_bias", factor("deg_per_h")),
-        "g_sensitivity_dps_per_g": ("g_sensitivity", factor("dps_per_g")),
-        "range_dps": ("range", factor("dps")),
-        "lsb_dps": ("lsb", factor("dps")),
-        **_COMMON_KEYS,
-    },
-    AccelerometerSpec: {
-        "quantization_m_per_s": ("quantization", factor("m_per_s")),
-        "vrw_m_per_s_per_sqrt_h": ("velocity_random_walk", factor("m_per_s_per_sqrt_h")),
-        "noise_density_ug_per_sqrt_hz": (
-            "velocity_random_walk",
-            factor("ug_per_sqrt_hz") / SQRT2,
-        ),
-        "bias_instability_ug": ("bias_instability", factor("ug")),
-        "bias_instability_m_per_s2": ("bias_instability", factor("m_per_s2")),
-        "acceleration_random_walk_m_per_s_per_h_per_sqrt_h": (
-            "acceleration_random_walk",
-            factor("m_per_s_per_h_per_sqrt_h"),
-        ),
-        "acceleration_ramp_m_per_s_per_h2": ("acceleration_ramp", factor("m_per_s_per_h2")),
-        "bias_mg": ("bias", factor("mg")),
-        "bias_m_per_s2": ("bias", factor("m_per_s2")),
-        "turn_on_bias_mg": ("turn_on_bias", factor("mg")),
-        "range_g": ("range", factor("g")),
-        "lsb_mg": ("lsb", factor("mg")),
-        "lsb_m_per_s2": ("lsb", factor("m_per_s2")),
-        **_COMMON_KEYS,
-    },
-}
-"""For each spec class, the datasheet keys a TOML table may use: key → (SI field, factor)."""
-
-# Reciprocal keys (an LSB given as a sensitivity) and the unit of the reciprocal.
-_SENSITIVITY_KEYS = {
-    GyroSpec: ("sensitivity_lsb_per_dps", factor("dps")),
-    AccelerometerSpec: ("sensitivity_lsb_per_g", factor("g")),
-}
-# White noise given as a variance per sample at a stated rate: key -> SI unit of the std.
-_VARIANCE_KEYS = {
-    GyroSpec: ("white_noise_variance_dps2", factor("dps")),
-    AccelerometerSpec: ("white_noise_variance_m2_per_s4", factor("m_per_s2")),
-}
-_VARIANCE_RATE_KEY = "white_noise_sample_rate_hz"
-
-# Lists of terms ([[gyro.gauss_markov]] tables): key -> (the term's size field,
-# its time or frequency field and that field's key). The size key is the size field
-# and a unit of TERM_SIZE_UNITS (sigma_deg_per_h, amplitude_dps, ...).
-_TERM_LIST_KEYS = {
-    "gauss_markov": ("sigma", "correlation_time", "correlation_time_s"),
-    "sinusoids": ("amplitude", "frequency", "frequency_hz"),
-}
-TERM_SIZE_UNITS = {
-    GyroSpec: ("deg_per_h", "dps", "rad_per_s"),
-    AccelerometerSpec: ("ug", "mg", "m_per_s2"),
-}
-"""The units a Gauss–Markov σ or a sinusoid amplitude may be given in; the first is written."""
-
-DATASHEET_OUTPUT_KEYS: dict[type, tuple[str, ...]] = {
-    GyroSpec: (
-        "quantization_deg",
-        "arw_deg_per_sqrt_h",
-        "bias_instability_deg_per_h",
-        "rrw_deg_per_h_per_sqrt_h",
-        "rate_ramp_deg_per_h2",
+_MOVED = {
+    "gimbal_sim.sensors.datasheet": (
+        "DATASHEET_KEYS",
+        "DATASHEET_OUTPUT_KEYS",
+        "NOISE_DENSITY_KEY",
+        "TERM_SIZE_UNITS",
+        "datasheet_values",
+        "key_unit",
+        "to_datasheet",
+        "_COMMON_KEYS",
+        "_SENSITIVITY_KEYS",
+        "_TERM_LIST_KEYS",
+        "_VARIANCE_KEYS",
+        "_VARIANCE_RATE_KEY",
+        "_convert_datasheet",
+        "_datasheet_terms",
+        "_positive",
+        "_scaled",
     ),
-    AccelerometerSpec: (
-        "quantization_m_per_s",
-        "vrw_m_per_s_per_sqrt_h",
-        "bias_instability_ug",
-        "acceleration_random_walk_m_per_s_per_h_per_sqrt_h",
-        "acceleration_ramp_m_per_s_per_h2",
+    "gimbal_sim.sensors.suite_spec": (
+        "SensorSuiteSpec",
+        "available_presets",
+        "load_preset",
+        "_pairs_into_accelerometer",
+        "_table",
     ),
 }
-"""The datasheet key in which each of Q, N, B, K, R is reported and written."""
-
-NOISE_DENSITY_KEY = {
-    GyroSpec: "noise_density_dps_per_sqrt_hz",
-    AccelerometerSpec: "noise_density_ug_per_sqrt_hz",
-}
-"""The datasheet key of the noise density (N·√2) of each sensor class."""
+"""Names that moved to modules importing this one, still importable from here (lazily)."""
 
 
-def key_unit(key: str) -> str:
-    """The unit name (of :data:`gimbal_sim.units.UNITS`) a datasheet key ends in.
-
-    The longest ``_``-separated tail of ``key`` that is a unit name:
-    ``"arw_deg_per_sqrt_h"`` → ``"deg_per_sqrt_h"``.
-    """
-    parts = key.split("_")
-    for start in range(len(parts)):
-        tail = "_".join(parts[start:])
-        if tail in UNITS:
-            return tail
-    raise SpecError(f"key {key!r} ends in no known unit; allowed: {', '.join(sorted(UNITS))}")
-
-
-def _scaled(key: str, value: Any, factor: float) -> Any:
-    arr = _float_array(value)
-    if arr is None:
-        raise SpecError(f"{key} = {value!r} is not a number or a list of numbers")
-    arr = arr * factor
-    return float(arr) if arr.ndim == 0 else arr.tolist()
-
-
-def _convert_datasheet(cls: type, mapping: Mapping[str, Any], context: str) -> dict[str, Any]:
-    """Translate datasheet keys into SI keyword arguments of ``cls``, refusing ambiguity."""
-    where = f"{context}: " if context else ""
-    table = DATASHEET_KEYS[cls]
-    sens_key, sens_unit = _SENSITIVITY_KEYS[cls]
-    var_key, var_unit = _VARIANCE_KEYS[cls]
-    allowed = sorted([*table, sens_key, var_key, _VARIANCE_RATE_KEY, *_TERM_LIST_KEYS])
-    out: dict[str, Any] = {}
-    origin: dict[str, str] = {}
-
-    def put(field_name: str, value: Any, key: str) -> None:
-        if field_name in out:
-            raise SpecError(
-                f"{where}{origin[field_name]} and {key} both set {cls.__name__}.{field_name}; "
-                "give only one"
-            )
-        out[field_name] = value
-        origin[field_name] = key
-
-    for key, value in mapping.items():
-        if key in (var_key, _VARIANCE_RATE_KEY):
-            continue
-        if key == sens_key:
-            put("lsb", sens_unit / _positive(f"{where}{key}", value), key)
-        elif key in _TERM_LIST_KEYS:
-            put(key, _datasheet_terms(cls, key, value, f"{where}{key}"), key)
-        elif key in table:
-            name, factor = table[key]
-            put(name, _scaled(f"{where}{key}", value, factor), key)
-        else:
-            raise SpecError(
-                f"{where}unknown key {key!r} for {cls.__name__}; allowed: {', '.join(allowed)}"
-            )
-    if (var_key in mapping) != (_VARIANCE_RATE_KEY in mapping):
-        raise SpecError(f"{where}{var_key} and {_VARIANCE_RATE_KEY} must be given together")
-    if var_key in mapping:
-        variance = as_float(f"{where}{var_key}", mapping[var_key])
-        require_nonnegative(f"{where}{var_key}", variance)
-        rate = _positive(f"{where}{_VARIANCE_RATE_KEY}", mapping[_VARIANCE_RATE_KEY])
-        put(cls._white_name, math.sqrt(variance) * var_unit / math.sqrt(rate), var_key)
-    return out
-
-
-def _datasheet_terms(cls: type, key: str, value: Any, where: str) -> list[dict[str, Any]]:
-    """A list of term tables in datasheet units → the SI keyword arguments of each term."""
-    size, time, time_key = _TERM_LIST_KEYS[key]
-    size_keys = {f"{size}_{unit}": unit for unit in TERM_SIZE_UNITS[cls]}
-    allowed = ", ".join([*size_keys, time_key])
-    if not isinstance(value, list):
-        raise SpecError(f"{where} = {value!r} must be a list of tables ({allowed})")
-    out = []
-    for index, entry in enumerate(value):
-        here = f"{where}[{index}]"
-        if not isinstance(entry, Mapping):
-            raise SpecError(f"{here} = {entry!r} must be a table with keys {allowed}")
-        unknown = sorted(set(entry) - {*size_keys, time_key})
-        given = [k for k in size_keys if k in entry]
-        if unknown or len(given) != 1 or time_key not in entry:
-            raise SpecError(
-                f"{here} = {dict(entry)!r}: give exactly one of {', '.join(size_keys)} "
-                f"and {time_key}" + (f" (unknown: {', '.join(unknown)})" if unknown else "")
-            )
-        size_key = f"{here}.{given[0]}"
-        _per_axis_amplitude(size_key, entry[given[0]])
-        scaled = _scaled(size_key, entry[given[0]], factor(size_keys[given[0]]))
-        out.append({size: scaled, time: _positive(f"{here}.{time_key}", entry[time_key])})
-    return out
-
-
-def _positive(key: str, value: Any) -> float:
-    out = as_float(key, value)
-    require_positive(key, out)
-    return out
-
-
-@dataclass(frozen=True)
-class SensorSuiteSpec:
-    """The sensors of one gimbal: a gyro, four pair accelerometers and two encoders.
-
-    Attributes
-    ----------
-    gyro : GyroSpec
-        The IMU gyro on the payload.
-    accelerometer : AccelerometerSpec
-        The model of each of the four pair accelerometers (each with its own
-        independent noise; only its x axis, the sensitive one, is reported).
-    encoder_resolution : float
-        Joint encoder step (rad); 0 = ideal.
-    pair_bias : float or (float, float)
-        Antisymmetric bias of the pair members (m/s²) per axis (azimuth,
-        elevation): +value on the plus member, −value on the minus one, so the
-        pair's angular acceleration (a₊ − a₋)/(2d) carries a bias value/d.
-    description : str
-        Free text (the preset's title).
-    pair_distance : float or None
-        The pair distance d (m) that the preset's ``[pairs]`` values assume
-        (they are converted to per-member noise and bias with it); None when
-        the preset gives none. The plant's geometry is the one owner of d: a
-        scenario refuses a preset whose d differs from its plant's.
-    """
-
-    gyro: GyroSpec = field(default_factory=GyroSpec)
-    accelerometer: AccelerometerSpec = field(default_factory=AccelerometerSpec)
-    encoder_resolution: float = 0.0
-    pair_bias: float | tuple[float, float] = 0.0
-    description: str = ""
-    pair_distance: float | None = None
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.gyro, GyroSpec):
-            raise SpecError(f"gyro = {self.gyro!r} is not a GyroSpec")
-        if not isinstance(self.accelerometer, AccelerometerSpec):
-            raise SpecError(f"accelerometer = {self.accelerometer!r} is not an AccelerometerSpec")
-        require_nonnegative("encoder_resolution", self.encoder_resolution)
-        bias = self.pair_bias
-        arr = _float_array(bias)
-        if arr is None or arr.shape not in ((), (2,)):
-            raise SpecError(
-                f"pair_bias = {self.pair_bias!r} must be a number or [azimuth, elevation] (m/s²)"
-            )
-        require_finite("pair_bias", arr)
-        if self.pair_distance is not None:
-            require_positive("pair_distance", self.pair_distance)
-        object.__setattr__(
-            self, "pair_bias", float(arr) if arr.ndim == 0 else (float(arr[0]), float(arr[1]))
-        )
-
-    def white_noise_only(self) -> SensorSuiteSpec:
-        """The same white rate and specific-force noise, every other error removed."""
-        return SensorSuiteSpec(
-            gyro=self.gyro.white_noise_only(),
-            accelerometer=self.accelerometer.white_noise_only(),
-            description=f"{self.description} (white noise only)".strip(),
-            pair_distance=self.pair_distance,
-        )
-
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any], context: str = "") -> SensorSuiteSpec:
-        """Build from a TOML-like mapping in datasheet units.
-
-        Top-level keys: ``description``, ``encoder_resolution_deg``, the tables
-        ``[gyro]`` and ``[accelerometer]`` (keys of :data:`DATASHEET_KEYS`), and
-        an optional ``[pairs]`` table giving the pair accelerometers' noise and
-        bias as they appear in the combined angular acceleration
-        α = (a₊ − a₋)/(2d): ``distance_m`` (d), ``angular_acceleration_noise_variance_deg2_per_s4``
-        with ``angular_acceleration_noise_sample_rate_hz`` (each member then
-        gets white noise of per-sample variance 2d²·var), and
-        ``angular_acceleration_bias_deg_per_s2`` (members get ±d·value).
-        """
-        where = f"{context}: " if context else ""
-        allowed = {"description", "encoder_resolution_deg", "gyro", "accelerometer", "pairs"}
-        unknown = sorted(set(mapping) - allowed)
-        if unknown:
-            raise SpecError(
-                f"{where}unknown key(s) {', '.join(unknown)} for a sensor preset; "
-                f"allowed: {', '.join(sorted(allowed))}"
-            )
-        accel_table = dict(_table(mapping, "accelerometer", where))
-        pairs = _table(mapping, "pairs", where)
-        pair_bias, pair_distance = 0.0, None
-        if pairs:
-            pair_bias = _pairs_into_accelerometer(pairs, accel_table, f"{where}[pairs]")
-            pair_distance = _positive(f"{where}[pairs] distance_m", pairs["distance_m"])
-        description = mapping.get("description", "")
-        if not isinstance(description, str):
-            raise SpecError(f"{where}description = {description!r} is not a string")
-        resolution = as_float(
-            f"{where}encoder_resolution_deg", mapping.get("encoder_resolution_deg", 0.0)
-        )
-        gyro = GyroSpec.from_datasheet(_table(mapping, "gyro", where), f"{where}[gyro]")
-        accelerometer = AccelerometerSpec.from_datasheet(accel_table, f"{where}[accelerometer]")
-        try:
-            return cls(
-                gyro, accelerometer, resolution * DEG, pair_bias, description, pair_distance
-            )
-        except SpecError as err:
-            raise SpecError(f"{where}{err}") from None
-
-    @classmethod
-    def from_toml(cls, path: str | Path) -> SensorSuiteSpec:
-        """Read a sensor preset file (datasheet units, see :meth:`from_mapping`)."""
-        path = Path(path)
-        try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise SpecError(f"sensor preset file {str(path)!r} does not exist") from None
-        except tomllib.TOMLDecodeError as err:
-            raise SpecError(f"{path}: not valid TOML: {err}") from None
-        return cls.from_mapping(data, context=str(path))
-
-    @classmethod
-    def preset(cls, name: str) -> SensorSuiteSpec:
-        """A shipped preset by name (see :func:`available_presets`)."""
-        return load_preset(name)
-
-
-def _table(mapping: Mapping[str, Any], name: str, where: str) -> Mapping[str, Any]:
-    table = mapping.get(name, {})
-    if not isinstance(table, Mapping):
-        raise SpecError(f"{where}{name} must be a table, got {table!r}")
-    return table
-
-
-def _pairs_into_accelerometer(
-    pairs: Mapping[str, Any], accel_table: dict[str, Any], where: str
-) -> float:
-    """Fold the pair-combined noise into ``accel_table``; return the member bias (m/s²)."""
-    var_key = "angular_acceleration_noise_variance_deg2_per_s4"
-    rate_key = "angular_acceleration_noise_sample_rate_hz"
-    bias_key = "angular_acceleration_bias_deg_per_s2"
-    allowed = {"distance_m", var_key, rate_key, bias_key}
-    unknown = sorted(set(pairs) - allowed)
-    if unknown:
-        raise SpecError(
-            f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
-        )
-    if "distance_m" not in pairs:
-        raise SpecError(f"{where}: distance_m (the pair distance d the values assume) is required")
-    d = _positive(f"{where} distance_m", pairs["distance_m"])
-    if (var_key in pairs) != (rate_key in pairs):
-        raise SpecError(f"{where}: {var_key} and {rate_key} must be given together")
-    if var_key in pairs:
-        accel_var_key = _VARIANCE_KEYS[AccelerometerSpec][0]
-        white_keys = {accel_var_key, _VARIANCE_RATE_KEY} | {
-            k
-            for k, (name, _) in DATASHEET_KEYS[AccelerometerSpec].items()
-            if name == "velocity_random_walk"
-        }
-        clashes = sorted(white_keys & set(accel_table))
-        if clashes:
-            raise SpecError(
-                f"{where}: {var_key} and [accelerometer] {clashes[0]} both set the "
-                "accelerometer white noise; give only one"
-            )
-        variance = as_float(f"{where} {var_key}", pairs[var_key])
-        require_nonnegative(f"{where} {var_key}", variance)
-        accel_table[accel_var_key] = 2.0 * d**2 * variance * DEG**2
-        accel_table[_VARIANCE_RATE_KEY] = pairs[rate_key]
-    return d * as_float(f"{where} {bias_key}", pairs.get(bias_key, 0.0)) * DEG
-
-
-def available_presets() -> list[str]:
-    """Names of the shipped sensor presets."""
-    root = resources.files(PRESET_PACKAGE)
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
-
-
-def load_preset(name: str) -> SensorSuiteSpec:
-    """The shipped sensor preset ``name`` (e.g. ``"mpu6050"``, ``"paper-sim"``, ``"ideal"``)."""
-    if name not in available_presets():
-        raise SpecError(
-            f"unknown sensor preset {name!r}; available: {', '.join(available_presets())}"
-        )
-    return SensorSuiteSpec.from_toml(shipped_file(PRESET_PACKAGE, f"{name}.toml", "sensor preset"))
-
-
-def to_datasheet(spec: _InertialSensorSpec) -> dict[str, float]:
-    """The five Allan terms of ``spec`` under their keys in :data:`DATASHEET_OUTPUT_KEYS`."""
-    return datasheet_values(type(spec), spec.allan_coefficients)
-
-
-def datasheet_values(cls: type, coefficients) -> dict[str, float]:
-    """(Q, N, B, K, R) in SI for sensor class ``cls`` → {datasheet key: value}."""
-    keys = DATASHEET_OUTPUT_KEYS[cls]
-    table = DATASHEET_KEYS[cls]
-    return {key: float(c) / table[key][1] for key, c in zip(keys, coefficients, strict=True)}
+def __getattr__(name: str) -> Any:
+    for module, names in _MOVED.items():
+        if name in names:
+            return getattr(importlib.import_module(module), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

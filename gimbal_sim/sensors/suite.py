@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
-from gimbal_sim.sensors.spec import SensorSuiteSpec
+from gimbal_sim.sensors.suite_spec import SensorSuiteSpec
 from gimbal_sim.signals import Measurement, PlantTruth
 from gimbal_sim.validation import (
     SpecError,
