@@ -24,7 +24,6 @@ white rate of per-sample variance σ² at rate f has S₁ = 2σ²/f and σ²(τ)
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -370,40 +369,3 @@ class AccelerometerSpec(_InertialSensorSpec):
     _white_name = "velocity_random_walk"
     _walk_name = "acceleration_random_walk"
     _ramp_name = "acceleration_ramp"
-
-
-_MOVED = {
-    "gimbal_sim.sensors.datasheet": (
-        "DATASHEET_KEYS",
-        "DATASHEET_OUTPUT_KEYS",
-        "NOISE_DENSITY_KEY",
-        "TERM_SIZE_UNITS",
-        "datasheet_values",
-        "key_unit",
-        "to_datasheet",
-        "_COMMON_KEYS",
-        "_SENSITIVITY_KEYS",
-        "_TERM_LIST_KEYS",
-        "_VARIANCE_KEYS",
-        "_VARIANCE_RATE_KEY",
-        "_convert_datasheet",
-        "_datasheet_terms",
-        "_positive",
-        "_scaled",
-    ),
-    "gimbal_sim.sensors.suite_spec": (
-        "SensorSuiteSpec",
-        "available_presets",
-        "load_preset",
-        "_pairs_into_accelerometer",
-        "_table",
-    ),
-}
-"""Names that moved to modules importing this one, still importable from here (lazily)."""
-
-
-def __getattr__(name: str) -> Any:
-    for module, names in _MOVED.items():
-        if name in names:
-            return getattr(importlib.import_module(module), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
