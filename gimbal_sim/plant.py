@@ -41,14 +41,25 @@ from gimbal_sim.validation import (
     require_shape,
 )
 
-_INSTABILITY = [
-    int(w)
-    for w in (
-        mujoco.mjtWarning.mjWARN_BADQPOS,
-        mujoco.mjtWarning.mjWARN_BADQVEL,
-        mujoco.mjtWarning.mjWARN_BADQACC,
-    )
-]
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """A slice where the indices run consecutively (a view instead of a copy), else them."""
+    index = np.asarray(index, dtype=int)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
+_INSTABILITY = _as_slice(
+    [
+        int(w)
+        for w in (
+            mujoco.mjtWarning.mjWARN_BADQPOS,
+            mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_BADQACC,
+        )
+    ]
+)
 """Warnings MuJoCo raises when it resets an unstable simulation."""
 
 _MAX_CONTROL = 1e10
@@ -101,6 +112,8 @@ class GimbalPlant:
         self._layout = _resolve(self.model, self.model_file)
         self._columns = self._sensor_columns()
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
+        self._servo_columns = _as_slice(self._layout.carrier_actuator)
+        self._motor_columns = _as_slice(self._layout.motor_actuator)
         _apply_parameters(
             self.model, self._layout, parameters or GimbalParameters(), self.model_file
         )
@@ -117,7 +130,11 @@ class GimbalPlant:
         self._feedforward_setup()
         self._data: list[mujoco.MjData] = []
         self._models: list[mujoco.MjModel] = []
+        self._views: list[tuple] = []
+        self._buffers: dict[str, np.ndarray] = {}
+        self._time = np.zeros(0)
         self.diverged = np.zeros(0, dtype=bool)
+        self._fresh = np.zeros(0, dtype=bool)
         self._warnings = np.zeros((0, 0), dtype=int)
 
     # -- model set-up -------------------------------------------------------
@@ -127,10 +144,7 @@ class GimbalPlant:
         s = self._layout.sensor
 
         def cols(*names: str) -> slice | np.ndarray:
-            index = np.concatenate([np.arange(s[n].start, s[n].stop) for n in names])
-            if np.array_equal(index, np.arange(index[0], index[0] + index.size)):
-                return slice(int(index[0]), int(index[0]) + index.size)  # a view, no copy
-            return index
+            return _as_slice(np.concatenate([np.arange(s[n].start, s[n].stop) for n in names]))
 
         return {
             "imu_gyro": cols("imu_gyro"),
@@ -187,7 +201,7 @@ class GimbalPlant:
         if not 0 <= index < len(self._data):
             raise SpecError(f"index = {index!r} is outside the batch [0, {len(self._data)})")
         if variation == PlantVariation():
-            self._models[index] = self.model
+            self._set_model(index, self.model)
             return
         model = copy.copy(self.model)
         lay = self._layout
@@ -198,7 +212,28 @@ class GimbalPlant:
         model.body_mass[bodies] *= variation.inertia
         model.body_inertia[bodies] *= variation.inertia
         model.body_ipos[self._payload] += np.asarray(variation.imbalance, dtype=float)
+        self._set_model(index, model)
+
+    def _set_model(self, index: int, model: mujoco.MjModel) -> None:
         self._models[index] = model
+        self._views[index] = (model, *self._views[index][1:])
+
+    def _data_views(self, index: int) -> tuple:
+        """What a step touches of gimbal ``index``: its model and data, then pairs of
+        (row of the plant's buffer, view on the data) for ``ctrl``, ``sensordata``, ``qacc``
+        and the warning counters. Made once per allocation, so that the per-gimbal loop of
+        :meth:`step` only copies (MjData arrays are never reallocated)."""
+        d, buffers = self._data[index], self._buffers
+        return (
+            self._models[index],
+            d,
+            buffers["ctrl"][index],
+            d.ctrl,
+            d.sensordata,
+            buffers["sensordata"][index],
+            d.qacc,
+            buffers["qacc"][index],
+        )
 
     @property
     def models(self) -> tuple[mujoco.MjModel, ...]:
@@ -245,7 +280,7 @@ class GimbalPlant:
     @property
     def time(self) -> np.ndarray:
         """Simulation time of each gimbal since its reset (s), shape (B,)."""
-        return np.array([d.time for d in self._data])
+        return self._time.copy()
 
     # -- stepping -----------------------------------------------------------
 
@@ -297,6 +332,15 @@ class GimbalPlant:
         if indices is None and len(self._data) != batch:
             self._data = [mujoco.MjData(self.model) for _ in range(batch)]
             self._models = [self.model] * batch
+            m = self.model
+            self._buffers = {
+                "ctrl": np.zeros((batch, m.nu)),
+                "sensordata": np.zeros((batch, m.nsensordata)),
+                "qacc": np.zeros((batch, m.nv)),
+            }
+            self._views = [self._data_views(i) for i in range(batch)]
+            self._time = np.zeros(batch)
+            self._fresh = np.zeros(batch, dtype=bool)
             self.diverged = np.zeros(batch, dtype=bool)
             self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), int)
         lay = self._layout
@@ -308,6 +352,8 @@ class GimbalPlant:
             d.qpos[lay.gimbal_qpos] = states["joint_angle"][row]
             d.qvel[lay.gimbal_dof] = states["joint_rate"][row]
             self._warnings[i] = d.warning.number
+            self._time[i] = d.time
+            self._fresh[i] = True
             self.diverged[i] = False
 
     def check_joint_angle(self, joint_angle: np.ndarray) -> None:
@@ -374,46 +420,42 @@ class GimbalPlant:
         cmd = np.asarray(motor_command, dtype=float)
         if cmd.shape != (self.batch, 2):
             raise SpecError(f"motor_command has shape {cmd.shape}; expected ({self.batch}, 2)")
-        require_finite_array("motor_command", cmd)
-        lay, m = self._layout, self.model
-        # MuJoCo would zero a control beyond its bound with only a warning
-        if not (np.abs(cmd) < _MAX_CONTROL).all():
+        # one reduction on the happy path: NaN fails the comparison too
+        if not np.abs(cmd).max(initial=0.0) < _MAX_CONTROL:
+            require_finite_array("motor_command", cmd)
+            # MuJoCo would zero a control beyond its bound with only a warning
             raise SpecError(
                 f"motor_command = {np.abs(cmd).max():.3g} N·m is beyond MuJoCo's control "
                 f"bound {_MAX_CONTROL:g}; a torque command must be finite and below it"
             )
         servo = self.carrier_control(*carrier_reference)
-        if not (np.abs(servo) < _MAX_CONTROL).all():
-            row, column = np.argwhere(~(np.abs(servo) < _MAX_CONTROL))[0]
-            channel = CARRIER_CHANNELS[column]
-            position, velocity, acceleration = (
-                np.asarray(r)[row, column] for r in carrier_reference
-            )
-            raise SpecError(
-                f"the carrier reference of gimbal {row} on {channel} (position {position:.3g}, "
-                f"velocity {velocity:.3g}, acceleration {acceleration:.3g}, SI) needs a servo "
-                f"control {servo[row, column]:.3g}, beyond MuJoCo's bound {_MAX_CONTROL:g}: "
-                "the carrier profile is non-finite or far outside gimbal_sim.limits"
-            )
-        ctrl = np.empty((self.batch, m.nu))
-        ctrl[:, lay.carrier_actuator] = servo
-        ctrl[:, lay.motor_actuator] = cmd
-        rows = np.empty((self.batch, m.nsensordata))
-        qacc = np.empty((self.batch, m.nv))
-        time = np.empty(self.batch)
-        warnings = np.empty_like(self._warnings)
-        for i, (model, d) in enumerate(zip(self._models, self._data, strict=True)):
-            d.ctrl = ctrl[i]
-            time[i] = d.time
-            mujoco.mj_step(model, d)
-            rows[i] = d.sensordata
-            qacc[i] = d.qacc
-            warnings[i] = d.warning.number
-        # MuJoCo answers an unstable state by resetting the data with only a
-        # warning; a non-finite signal means the same.
-        unstable = (warnings[:, _INSTABILITY] > self._warnings[:, _INSTABILITY]).any(axis=1)
-        unstable |= ~np.isfinite(rows).all(axis=1)
-        self._warnings = warnings
+        if not np.abs(servo).max(initial=0.0) < _MAX_CONTROL:
+            self._refuse_servo(servo, carrier_reference)
+        m, buffers = self.model, self._buffers
+        buffers["ctrl"][:, self._servo_columns] = servo
+        buffers["ctrl"][:, self._motor_columns] = cmd
+        time = self._time
+        after = []
+        step = mujoco.mj_step
+        for model, d, c, d_ctrl, d_rows, rows, d_qacc, qacc in self._views:
+            d_ctrl[:] = c
+            step(model, d)
+            rows[:] = d_rows
+            qacc[:] = d_qacc
+            after.append(d.time)
+        rows, qacc = buffers["sensordata"].copy(), buffers["qacc"].copy()
+        self._time = np.array(after)
+        # MuJoCo answers an unstable state by resetting the data (time 0, then one
+        # step on) with a warning; a non-finite signal means the same. Its clock
+        # shows the reset except on a gimbal's first step, where its warnings tell.
+        unstable = self._time != time + m.opt.timestep
+        if self._fresh.any():
+            for i in np.flatnonzero(self._fresh):
+                counts = self._data[i].warning.number[_INSTABILITY]
+                unstable[i] |= (counts > self._warnings[i, _INSTABILITY]).any()
+            self._fresh[:] = False
+        if not np.isfinite(rows.sum()):
+            unstable |= ~np.isfinite(rows).all(axis=1)
         if unstable.any():
             self.diverged |= unstable
         if self.diverged.any():
@@ -421,10 +463,28 @@ class GimbalPlant:
             qacc[self.diverged] = np.nan
         return self._truth(rows, qacc[:, self._acc_dofs], time)
 
+    def _refuse_servo(
+        self, servo: np.ndarray, carrier_reference: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> None:
+        row, column = np.argwhere(~(np.abs(servo) < _MAX_CONTROL))[0]
+        channel = CARRIER_CHANNELS[column]
+        position, velocity, acceleration = (np.asarray(r)[row, column] for r in carrier_reference)
+        raise SpecError(
+            f"the carrier reference of gimbal {row} on {channel} (position {position:.3g}, "
+            f"velocity {velocity:.3g}, acceleration {acceleration:.3g}, SI) needs a servo "
+            f"control {servo[row, column]:.3g}, beyond MuJoCo's bound {_MAX_CONTROL:g}: "
+            "the carrier profile is non-finite or far outside gimbal_sim.limits"
+        )
+
     def _truth(self, rows: np.ndarray, qacc: np.ndarray, time: np.ndarray) -> PlantTruth:
         c = self._columns
         axes = rows[:, c["axes"]].reshape(-1, 3, 3)  # rows: payload x, y, z axes in world
         los = axes[:, 0]
+        los_angles = np.empty((rows.shape[0], 2))
+        np.arctan2(los[:, 1], los[:, 0], out=los_angles[:, 0])
+        # minimum/maximum: np.clip's dispatch costs more than the asin at batch 1
+        np.arcsin(np.minimum(np.maximum(los[:, 2], -1.0), 1.0), out=los_angles[:, 1])
+        np.negative(los_angles[:, 1], out=los_angles[:, 1])
         return PlantTruth(
             time=time,
             imu_rate=rows[:, c["imu_gyro"]],
@@ -436,9 +496,7 @@ class GimbalPlant:
             joint_acceleration=qacc[:, 6:],
             payload_quat=rows[:, c["payload_quat"]],
             payload_rotation=axes.transpose(0, 2, 1),
-            los_angles=np.stack(
-                [np.arctan2(los[:, 1], los[:, 0]), -np.arcsin(np.clip(los[:, 2], -1, 1))], -1
-            ),
+            los_angles=los_angles,
             carrier_position=rows[:, c["carrier_position"]],
             carrier_velocity=rows[:, c["carrier_velocity"]],
             carrier_acceleration=qacc[:, :6],

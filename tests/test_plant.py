@@ -276,6 +276,34 @@ def test_divergence_is_flagged_not_silent(tmp_path, monkeypatch):
     assert plant.diverged.tolist() == [False, False]
 
 
+def test_divergence_mid_run_is_flagged_by_mujocos_reset(tmp_path, monkeypatch):
+    """MuJoCo answers a state gone bad after the first step by resetting that data (its
+    clock restarts); the plant flags exactly that gimbal and keeps the others' time."""
+    monkeypatch.chdir(tmp_path)
+    plant = GimbalPlant()
+    plant.reset(3)
+    for _ in range(5):
+        plant.step(np.zeros((3, 2)), still_carrier(3))
+    plant.data[2].qvel[:] = 1e30
+    truth = plant.step(np.zeros((3, 2)), still_carrier(3))
+    assert plant.diverged.tolist() == [False, False, True]
+    assert plant.data[2].warning[mujoco.mjtWarning.mjWARN_BADQVEL].number == 1
+    assert np.isnan(truth.imu_rate[2]).all() and np.isfinite(truth.imu_rate[:2]).all()
+
+
+def test_plant_time_is_mujocos_own_clock():
+    """The plant's time (what the loop hands the carrier profile) is each data's d.time,
+    bit for bit, after many steps and a partial reset."""
+    plant = GimbalPlant()
+    plant.reset(2)
+    for k in range(1500):
+        plant.step(np.zeros((2, 2)), still_carrier(2))
+        if k == 700:
+            plant.reset(2, indices=np.array([0]))
+    assert plant.time.tolist() == [d.time for d in plant.data]
+    assert plant.time[1] > plant.time[0] > 0
+
+
 def test_stabilizing_joint_rates_cancel_the_carrier_rotation():
     rng = np.random.default_rng(3)
     position = np.concatenate([np.zeros((4, 3)), rng.uniform(-0.6, 0.6, (4, 3))], axis=1)

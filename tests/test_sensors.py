@@ -8,7 +8,7 @@ import math
 import allantools
 import numpy as np
 import pytest
-from scipy.signal import lfilter
+from scipy.signal import butter, lfilter, lfilter_zi
 
 from gimbal_sim.allan import allan_deviation, analyse
 from gimbal_sim.sensors import (
@@ -22,6 +22,7 @@ from gimbal_sim.sensors import (
     load_preset,
     simulate_static,
 )
+from gimbal_sim.sensors.models import filter_sample
 from gimbal_sim.sensors.noise import (
     BLOCK,
     FLICKER_FLOOR,
@@ -196,6 +197,22 @@ def test_tick_by_tick_equals_one_block():
     block = GyroModel(spec)
     block.reset(3, 1000.0, np.random.default_rng(1))
     np.testing.assert_array_equal(steps, block.run(rate, force))
+
+
+@pytest.mark.parametrize(
+    "order, cutoff, fs", [(1, 5.0, 1000.0), (2, 188.0, 1000.0), (4, 23.7, 100.0)]
+)
+def test_one_sample_filter_equals_scipy_lfilter_to_the_last_bit(order, cutoff, fs):
+    """The per-tick IIR update the sensors use (``filter_sample``) gives lfilter's output
+    and final state bit for bit, from lfilter's own steady-state initial condition."""
+    b, a = butter(order, cutoff, fs=fs)
+    x = np.random.default_rng(order).standard_normal((5, 400, 3))
+    zi = lfilter_zi(b, a)[None, :, None] * x[:, :1, :]
+    expected, final = lfilter(b, a, x, axis=1, zi=zi.copy())
+    state = zi.copy()
+    got = np.concatenate([filter_sample(b, a, x[:, k : k + 1], state) for k in range(400)], 1)
+    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(state, final)
 
 
 def test_partial_reset_keeps_the_other_rows_and_restarts_the_chosen_ones():

@@ -50,15 +50,15 @@ import datetime as _dt
 import json
 import math
 import platform
-import statistics
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from gimbal_sim.commands.bench_env import env_rows, env_text
+from gimbal_sim.commands.bench_stages import bench_stages
+from gimbal_sim.commands.bench_timing import entry, timed
 from gimbal_sim.filters import (
     FILTERS,
     FilterPyAdapter,
@@ -155,37 +155,12 @@ def measurements(batch: int, rng: np.random.Generator) -> list[Measurement]:
     return out
 
 
-def timed(run: Callable[[int], None], ticks: int, repeat: int) -> float:
-    """Median seconds per tick of ``run(ticks)`` over ``repeat`` blocks."""
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        run(ticks)
-        times.append((time.perf_counter() - start) / ticks)
-    return statistics.median(times)
-
-
 def stepper(filt, data: list[Measurement]) -> Callable[[int], None]:
     def run(ticks: int) -> None:
         for k in range(ticks):
             filt.step(data[k % CYCLE])
 
     return run
-
-
-def entry(name: str, batch: int, regime: str, seconds: float, ticks: int) -> dict:
-    print(
-        f"  {name:16s} batch {batch:4d} {regime:15s} {seconds * 1e6:10.2f} µs/tick",
-        file=sys.stderr,
-    )
-    return {
-        "filter": name,
-        "batch": batch,
-        "regime": regime,
-        "ticks": ticks,
-        "us_per_tick": seconds * 1e6,
-        "us_per_gimbal_tick": seconds * 1e6 / batch,
-    }
 
 
 def stagger(filt, batch: int, data) -> None:
@@ -357,6 +332,7 @@ def main(args: argparse.Namespace) -> int:
         rows += bench_filterpy(batch, data, spec, model, layout, args)
         if args.loop:
             rows += bench_loop(batch, args)
+            rows += bench_stages(batch, args)
     rows.append(bench_first_reset(spec, args))
     env_table, env_summary = env_rows(args.quick, args.repeat) if args.env else ([], {})
     summary = {

@@ -23,31 +23,28 @@ over a short and a ten-times longer duration: flat means no per-tick growth.
 
 from __future__ import annotations
 
+import cProfile
 import gc
-import time
+import pstats
 import tracemalloc
 from collections.abc import Callable
 
 import gymnasium
 import mujoco
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 
+from gimbal_sim.commands.bench_timing import timed
+from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.filters import FILTERS
-from gimbal_sim.resources import model_path
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
 
 ENV_ID = "gimbal_sim/Sway-v0"
 
 
 def _per_tick(run: Callable[[int], None], ticks: int, repeat: int) -> float:
-    """Median seconds per tick over ``repeat`` blocks of ``ticks`` (after a warm-up)."""
-    run(max(1, ticks // 10))
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        run(ticks)
-        times.append((time.perf_counter() - start) / ticks)
-    return float(np.median(times))
+    """Median seconds per tick over ``repeat`` blocks of ``ticks``, after a warm-up."""
+    return timed(run, ticks, repeat, warm_up=max(1, ticks // 10))
 
 
 def _row(name: str, batch: int, seconds: float) -> dict:
@@ -59,35 +56,112 @@ def _row(name: str, batch: int, seconds: float) -> dict:
     }
 
 
-def bare_mj_step(model: mujoco.MjModel, ticks: int, repeat: int) -> float:
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+Physics = tuple[mujoco.MjModel, np.ndarray, np.ndarray]
+"""A model, initial states (B, nstate) and controls (B, steps, nu) to replay."""
+
+
+def scenario_physics(batch: int, ticks: int) -> Physics:
+    """The default scenario's own physics: its model, the initial states (B, nstate) of
+    ``batch`` gimbals after a reset and their controls (B, ticks, nu) over ``ticks`` loop
+    ticks, recorded from the closed loop (untimed).
+
+    The floors replay these, so they step what the environment steps (the
+    same states, the same constraint work) without any of the simulator.
+    """
+    loop = load_scenario(DEFAULT_SCENARIO).build()
+    loop.reset(batch, np.random.default_rng(0))
+    model = loop.plant.model
+    start = np.empty((batch, mujoco.mj_stateSize(model, _STATE)))
+    for row, data in zip(start, loop.plant.data, strict=True):
+        mujoco.mj_getState(model, data, row, _STATE)
+    controls = np.empty((batch, ticks * loop.substeps, model.nu))
+    for k in range(ticks):
+        loop.step()
+        controls[:, k] = [data.ctrl for data in loop.plant.data]
+    return model, start, controls
+
+
+def resting_physics(env: gymnasium.Env, steps: int) -> Physics:
+    """A Gymnasium MuJoCo environment's physics after its reset, with zero controls: what
+    its ``env.step`` of a zero action steps."""
+    env.reset(seed=0)
+    model, data = env.unwrapped.model, env.unwrapped.data
+    start = np.empty((1, mujoco.mj_stateSize(model, _STATE)))
+    mujoco.mj_getState(model, data, start[0], _STATE)
+    return model, start, np.zeros((1, steps, model.nu))
+
+
+def bare_mj_step(physics: Physics, ticks: int, repeat: int) -> float:
+    """A Python loop of ``mj_step`` (with its ``ctrl``) replaying :func:`scenario_physics`."""
+    model, start, controls = physics
     data = mujoco.MjData(model)
 
     def run(n: int) -> None:
-        for _ in range(n):
+        mujoco.mj_setState(model, data, start[0], _STATE)
+        for control in controls[0, :n]:
+            data.ctrl[:] = control
             mujoco.mj_step(model, data)
 
     return _per_tick(run, ticks, repeat)
 
 
-def rollout_floor(model: mujoco.MjModel, batch: int, ticks: int, repeat: int) -> float:
-    """Seconds per tick for ``batch`` data stepped one tick per call by a persistent Rollout."""
+def rollout_floor(physics: Physics, ticks: int, repeat: int) -> float:
+    """Seconds per tick of a persistent ``Rollout`` (2 threads) stepping the batch of
+    :func:`scenario_physics` one tick per call, as a closed loop would have to."""
     from mujoco import rollout
 
+    model, start, controls = physics
     threads = 2
     datas = [mujoco.MjData(model) for _ in range(threads)]  # one per thread
-    size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    start = np.zeros(size)
-    mujoco.mj_getState(model, datas[0], start, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    state = np.tile(start, (batch, 1))
-    models = [model] * batch
+    models = [model] * len(start)
     with rollout.Rollout(nthread=threads) as runner:
 
         def run(n: int) -> None:
-            nonlocal state
-            for _ in range(n):
-                state = runner.rollout(models, datas, state, nstep=1)[0][:, -1]
+            state = start
+            for k in range(n):
+                state = runner.rollout(models, datas, state, controls[:, k : k + 1])[0][:, -1]
 
         return _per_tick(run, ticks, repeat)
+
+
+class _EmptyEnv(gymnasium.Env):
+    """An environment of this one's spaces that does nothing: what Gymnasium's default
+    wrappers cost by themselves."""
+
+    def __init__(self) -> None:
+        self.observation_space = observation_space(
+            np.ones(len(OBSERVATION_NAMES), dtype=np.float32)
+        )
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self._obs = np.zeros(len(OBSERVATION_NAMES), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        return self._obs.copy(), {}
+
+    def step(self, action):
+        return self._obs.copy(), 0.0, False, False, {}
+
+
+def empty_env() -> gymnasium.Env:
+    """:class:`_EmptyEnv` through ``gymnasium.make``, with the wrappers every id gets."""
+    spec = EnvSpec("gimbal_sim_bench/Empty-v0", entry_point=_EmptyEnv, max_episode_steps=10**9)
+    return gymnasium.make(spec)
+
+
+def calls_per_step(env, steps: int) -> float:
+    """Python and C function calls (as cProfile counts them) per ``env.step``: a measure of
+    the per-tick overhead that does not depend on the machine's speed."""
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    profile = cProfile.Profile()
+    profile.enable()
+    for _ in range(steps):
+        env.step(action)
+    profile.disable()
+    return pstats.Stats(profile).total_calls / steps
 
 
 def env_step(env, ticks: int, repeat: int) -> float:
@@ -99,6 +173,14 @@ def env_step(env, ticks: int, repeat: int) -> float:
             env.step(action)
 
     return _per_tick(run, ticks, repeat)
+
+
+def env_for(filter_name: str) -> gymnasium.Env:
+    """``gymnasium.make(ENV_ID)`` with the default scenario's filter replaced by this one."""
+    scenario = load_scenario(DEFAULT_SCENARIO)
+    if scenario.stage_names()["filter"] != filter_name:
+        scenario = scenario.with_stages(filter=filter_name)
+    return gymnasium.make(ENV_ID, scenario=scenario)
 
 
 def peak_memory(env, steps: int) -> int:
@@ -119,16 +201,21 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     ticks = 50 if quick else 2000
     batches = (1, 4) if quick else (1, 16, 256, 1024)
     sync_batch = 4 if quick else 256
-    model = mujoco.MjModel.from_xml_path(str(model_path()))
-    rows = [_row("mj_step loop", 1, bare_mj_step(model, 5 * ticks, repeat))]
     floor_batch = batches[-1] if quick else 256
+    rows = [
+        _row("mj_step loop", 1, bare_mj_step(scenario_physics(1, 5 * ticks), 5 * ticks, repeat))
+    ]
+    floor_ticks = max(10, ticks // 10)
     rows.append(
         _row(
             "mujoco.rollout 2 threads",
             floor_batch,
-            rollout_floor(model, floor_batch, max(10, ticks // 10), repeat),
+            rollout_floor(scenario_physics(floor_batch, floor_ticks), floor_ticks, repeat),
         )
     )
+    empty = empty_env()
+    rows.append(_row("Gymnasium wrappers, empty env", 1, env_step(empty, 5 * ticks, repeat)))
+    empty.close()
     loop = load_scenario(DEFAULT_SCENARIO).build()
     loop.reset(1, np.random.default_rng(0))
     rows.append(
@@ -139,10 +226,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         )
     )
     for name in FILTERS if not quick else ("kalman",):
-        scenario = load_scenario(DEFAULT_SCENARIO)
-        if scenario.stage_names()["filter"] != name:
-            scenario = scenario.with_stages(filter=name)
-        env = gymnasium.make(ENV_ID, scenario=scenario)
+        env = env_for(name)
         rows.append(_row(f"env.step ({name})", 1, env_step(env, ticks, repeat)))
         env.close()
     for batch in batches:
@@ -159,13 +243,12 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     sync.close()
     pendulum = gymnasium.make("InvertedPendulum-v5")
     rows.append(_row("InvertedPendulum-v5 env.step", 1, env_step(pendulum, ticks, repeat)))
-    pendulum_model = pendulum.unwrapped.model
     steps = pendulum.unwrapped.frame_skip
     rows.append(
         _row(
             "InvertedPendulum-v5 mj_step loop",
             1,
-            steps * bare_mj_step(pendulum_model, steps * ticks, repeat),
+            steps * bare_mj_step(resting_physics(pendulum, steps * ticks), steps * ticks, repeat),
         )
     )
     pendulum.close()
@@ -199,6 +282,9 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         if sync_batch in batches
         else None,
         "closed_loop_step_over_mj_step": us("ClosedLoop.step") / us("mj_step loop"),
+        "gymnasium_wrappers_over_mj_step": us("Gymnasium wrappers, empty env")
+        / us("mj_step loop"),
+        "calls_per_env_step": calls_per_step(env_for("kalman"), 20 if quick else 200),
         "real_time_factor_env_step": 1e3 / us("env.step (kalman)"),
         "memory": memory,
     }

@@ -33,8 +33,8 @@ def checked_input(key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.nda
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
         raise SpecError(f"{key} has shape {arr.shape}; expected {shape}")
-    bad = ~np.isfinite(arr)
-    if np.any(bad):
+    if not np.isfinite(arr).all():
+        bad = ~np.isfinite(arr)
         rows = np.flatnonzero(bad.reshape(shape[0], -1).any(axis=1))
         raise NonFiniteInputError(
             f"{key} holds non-finite values at batch element(s) {rows[:10].tolist()} "

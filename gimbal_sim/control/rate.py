@@ -315,16 +315,19 @@ class RateController(ControllerBase):
         rate = checked_input("estimate.rate", estimate.rate, shape)
         error = command - rate
         signal = error if self.spec.derivative_on == "error" else -rate
-        self._derivative = self._decay * self._derivative + self._derivative_gain * (
-            signal - self._previous
-        )
+        # with kd = 0 and a zero term (a PI) the term stays exactly zero
+        if self._derivative_gain.any() or self._derivative.any():
+            self._derivative = self._decay * self._derivative + self._derivative_gain * (
+                signal - self._previous
+            )
         self._previous = signal
         unsaturated = self._kp * error + self._integral + self._derivative
-        scale = self.output_scale(measurement)
+        # without secant compensation s = 1: skipping its products changes no number
+        scale = self.output_scale(measurement) if self.spec.secant_compensation else None
         if feedforward is not None:
-            unsaturated = unsaturated + feedforward / scale
-        bound = self._limit / scale
-        output = np.clip(unsaturated, -bound, bound)
+            unsaturated = unsaturated + (feedforward if scale is None else feedforward / scale)
+        bound = self._limit if scale is None else self._limit / scale
+        output = np.minimum(np.maximum(unsaturated, -bound), bound)
         if self.spec.anti_windup == "back_calculation":
             self._integral += dt * (self._ki * error + self._kt * (output - unsaturated))
         elif self.spec.anti_windup == "conditional":
@@ -332,4 +335,4 @@ class RateController(ControllerBase):
             self._integral += np.where(hold, 0.0, dt * self._ki * error)
         else:
             self._integral += dt * self._ki * error
-        return output * scale
+        return output if scale is None else output * scale

@@ -58,6 +58,38 @@ def whole_ratio(name: str, numerator: float, denominator: float, what: str) -> i
     return int(whole)
 
 
+def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """One sample of ``lfilter(b, a, x, axis=1, zi=z)``, with ``z`` updated in place.
+
+    The transposed direct form II that lfilter evaluates for an IIR filter,
+    term for term and in its order (``a[0] == 1``):
+
+    .. math::
+
+        y = z_0 + b_0 x,\\qquad z_i \\leftarrow z_{i+1} + b_{i+1} x - a_{i+1} y,
+
+    with :math:`z_{M} = 0`, so the result equals lfilter's to the last bit
+    (tested). At one sample per call it skips lfilter's per-call overhead,
+    most of a sensor's cost in the closed loop. (lfilter's FIR path, for a
+    one-element ``a``, sums in another order; it is not this function's.)
+
+    Parameters
+    ----------
+    b, a : ndarray, shape (M + 1,)
+        Numerator and denominator with ``a[0] == 1``, as ``scipy.signal.butter`` gives.
+    x : ndarray, shape (B, 1, C)
+    z : ndarray, shape (B, M, C)
+        Filter state (lfilter's ``zi`` layout along axis 1).
+    """
+    u = x[:, 0]
+    y = z[:, 0] + b[0] * u
+    last = z.shape[1] - 1
+    for i in range(last):
+        z[:, i] = z[:, i + 1] + u * b[i + 1] - y * a[i + 1]
+    z[:, last] = u * b[last + 1] - y * a[last + 1]
+    return y[:, None]
+
+
 def _misalignment_matrix(value) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 1:
@@ -233,7 +265,7 @@ class _InertialSensorModel:
             x += offset[:, None, :]
         if self._rate_noise is not None:
             x += self._rate_noise.take(n)
-        ticks = self.tick[:, None] + np.arange(n)
+        ticks = self.tick[:, None] if n == 1 else self.tick[:, None] + np.arange(n)
         if self._ramp > 0:
             x += (self._ramp / self.fs) * ticks[:, :, None] * self.ramp_sign[:, None, :]
         fresh = np.flatnonzero(self._fresh) if self._any_fresh else np.empty(0, dtype=int)
@@ -241,7 +273,10 @@ class _InertialSensorModel:
             b, a = self._filter
             if fresh.size:
                 self._zi[fresh] = lfilter_zi(b, a)[None, :, None] * x[fresh, :1, :]
-            x, self._zi = lfilter(b, a, x, axis=1, zi=self._zi)
+            if n == 1 and a.size > 1:
+                x = filter_sample(b, a, x, self._zi)
+            else:
+                x, self._zi = lfilter(b, a, x, axis=1, zi=self._zi)
         x = self._sample(x, ticks)
         if self._delay_ticks:
             if fresh.size:
