@@ -92,21 +92,15 @@ def run_episodes(
     seeds : sequence of int
         One per gimbal (``reset(seed=[...])``).
     parameters : mapping of name to array (B,), optional
-        Per-gimbal controller parameters, set right after the reset (see below).
+        Per-gimbal controller parameters, given to the reset (``options``).
     record : bool
         Keep every step's signals (for :func:`~gimbal_sim.metrics.loop_metrics`).
     """
     n, length = env.num_envs, env.max_episode_steps
     seeds = [int(s) for s in seeds]
-    env.reset(seed=seeds)
-    if parameters:
-        env.loop.controller.set_parameters(parameters)
-        # The reset's own tick ran the controller with whatever values it held
-        # before (a stage may keep set values across resets, as RateController
-        # does): a second reset makes that tick independent of the env's past,
-        # and runs it with the new values where the stage keeps them.
-        env.reset(seed=seeds)
-        env.loop.controller.set_parameters(parameters)
+    # set between the stages' reset and the reset's own tick, so that every tick of
+    # the episode runs with them
+    env.reset(seed=seeds, options={"controller_parameters": parameters} if parameters else None)
     returns = np.zeros(n)
     steps = np.zeros(n, dtype=np.int64)
     alive = np.ones(n, dtype=bool)

@@ -208,3 +208,45 @@ def test_randomized_vector_env_equals_sync_vector_env():
         "gimbal_sim/Sway-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs
     )
     check_vector_env(vector, lambda: gymnasium.make("gimbal_sim/Sway-v0", **kwargs), 7, 70)
+
+
+def test_reset_options_set_the_controller_as_a_scenario_table_does():
+    """``reset(options={"controller_parameters": ...})`` runs the whole episode, reset tick
+    included, exactly as a scenario whose ``[controller]`` table holds those gains."""
+    tuned = gymnasium.make(
+        "gimbal_sim/Sway-v0", controller={"type": "pi", "kp": [1.2, 0.454], "ki": [30.0, 14.3]}
+    )
+    default = gymnasium.make("gimbal_sim/Sway-v0")
+    first = tuned.reset(seed=4)[0]
+    options = {"controller_parameters": {"kp_azimuth": 1.2, "ki_azimuth": 30.0}}
+    np.testing.assert_array_equal(default.reset(seed=4, options=options)[0], first)
+    action = np.array([0.3, -0.2], dtype=np.float32)
+    for _ in range(50):
+        np.testing.assert_array_equal(default.step(action)[0], tuned.step(action)[0])
+    vector = gymnasium.make_vec(
+        "gimbal_sim/Sway-v0", num_envs=2, vectorization_mode="vector_entry_point"
+    )
+    per_gimbal = {"controller_parameters": {"kp_azimuth": [1.74, 1.2], "ki_azimuth": [54.7, 30.0]}}
+    obs, _ = vector.reset(seed=[7, 4], options=per_gimbal)
+    np.testing.assert_array_equal(obs[1], first)
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"gains": {}}, "'gains' unknown; allowed: controller_parameters"),
+        ({"controller_parameters": {"kq_azimuth": 1.0}}, "unknown parameter.*kq_azimuth"),
+        ({"controller_parameters": {"kp_azimuth": 1e9}}, r"kp_azimuth = \[1000000000.0\]"),
+        ({"controller_parameters": 3.0}, "not a dict of parameter values"),
+        ("kp", "is not a dict"),
+    ],
+)
+def test_bad_reset_options_are_refused_and_change_nothing(options, message):
+    env = gymnasium.make("gimbal_sim/Sway-v0")
+    twin = gymnasium.make("gimbal_sim/Sway-v0")
+    env.reset(seed=1)
+    twin.reset(seed=1)
+    with pytest.raises(SpecError, match=message):
+        env.reset(seed=2, options=options)
+    action = np.zeros(2, dtype=np.float32)
+    np.testing.assert_array_equal(env.step(action)[0], twin.step(action)[0])

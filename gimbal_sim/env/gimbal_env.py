@@ -83,6 +83,14 @@ class GimbalEnv(gym.Env):
     phases are drawn from ``np_random``. ``reset`` runs the first control
     tick (the sensors' first sample) with zero action, and observes it.
 
+    ``reset(options={"controller_parameters": {"kp_azimuth": 1.2, ...}})``
+    sets the controller's tunable parameters (its ``tunable_parameters()``,
+    e.g. ``kp_azimuth``, ``ki_elevation``) after the stages' reset and before
+    that first tick, so the whole episode runs with them (a vector
+    environment takes a number or one value per gimbal). Other keys, names
+    outside the controller's tunables and values outside their bounds are
+    refused before anything changes.
+
     ## Episode End
 
     Terminated when the elevation comes within 1° of its mechanical stop
@@ -163,8 +171,9 @@ class GimbalEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        parameters = self._task.reset_parameters(options)
         super().reset(seed=seed)
-        self._task.reset([self.np_random])
+        self._task.reset([self.np_random], parameters=parameters)
         tick = self._task.tick(np.zeros((1, 2)), np.ones(1, dtype=bool))
         obs, _, _, info = self._task.outcome(tick, np.zeros(1, dtype=bool))
         self._render_frame()

@@ -9,7 +9,7 @@ with the same random stream.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -20,7 +20,13 @@ from gimbal_sim.plant import PlantVariation
 from gimbal_sim.scenario import Scenario
 from gimbal_sim.signals import GYRO_COMPONENT
 from gimbal_sim.task_spec import TaskSpec
+from gimbal_sim.tunable import TunableStage, check_values
 from gimbal_sim.validation import SpecError
+
+RESET_OPTIONS = ("controller_parameters",)
+"""Keys ``reset(options=...)`` accepts: ``controller_parameters``, values of the controller's
+``tunable_parameters()`` (a number for every gimbal, or one per gimbal), set after the
+stages' reset and before the reset's own tick."""
 
 STOP_MARGIN = np.deg2rad(1.0)
 """rad: an episode ends when the elevation comes this close to its mechanical stop."""
@@ -77,9 +83,16 @@ class GimbalTask:
         """The tick just run (truth beside measurement), for metrics over a whole run."""
 
     def reset(
-        self, rngs: Sequence[np.random.Generator], indices: np.ndarray | None = None
+        self,
+        rngs: Sequence[np.random.Generator],
+        indices: np.ndarray | None = None,
+        parameters: Mapping[str, np.ndarray] | None = None,
     ) -> None:
-        """Restart all gimbals (``indices`` None) or some, each from its own Generator."""
+        """Restart all gimbals (``indices`` None) or some, each from its own Generator.
+
+        ``parameters`` (from :meth:`reset_parameters`) go to the controller after
+        the stages' reset.
+        """
         rngs = list(rngs)
         rows_reset = np.arange(self.batch) if indices is None else np.asarray(indices)
         if self.task.randomize.active:
@@ -90,10 +103,44 @@ class GimbalTask:
             for i, rng in zip(rows_reset, rngs, strict=True):
                 self.loop.plant.vary(int(i), PlantVariation(**self.task.randomize.draw(rng)))
         self.loop.reset(self.batch, rngs, indices)
+        if parameters:
+            self.loop.controller.set_parameters(parameters)
         rows = slice(None) if indices is None else indices
         self.pointing_error[rows] = 0.0
         self.previous_action[rows] = 0.0
         self.clipped_steps[rows] = 0
+
+    def reset_parameters(self, options: Mapping[str, Any] | None) -> dict[str, np.ndarray]:
+        """The checked ``controller_parameters`` of reset ``options`` (arrays (B,)); an
+        environment calls it before its reset changes anything."""
+        if options is None:
+            return {}
+        if not isinstance(options, Mapping):
+            raise SpecError(
+                f"options = {options!r} is not a dict; allowed keys: {', '.join(RESET_OPTIONS)}"
+            )
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise SpecError(
+                f"options key(s) {', '.join(map(repr, unknown))} unknown; allowed: "
+                f"{', '.join(RESET_OPTIONS)}"
+            )
+        values = options.get("controller_parameters")
+        if values is None:
+            return {}
+        controller = self.loop.controller
+        if not isinstance(controller, TunableStage):
+            raise SpecError(
+                f"options['controller_parameters'] given, but the controller "
+                f"{type(controller).__name__} has no tunable parameters "
+                "(gimbal_sim.tunable.TunableStage)"
+            )
+        if not isinstance(values, Mapping):
+            raise SpecError(
+                f"options['controller_parameters'] = {values!r} is not a dict of parameter "
+                f"values; tunable: {', '.join(controller.tunable_parameters())}"
+            )
+        return check_values(values, controller.tunable_parameters(), self.batch)
 
     def check_action(
         self, action: Any, ignore: np.ndarray | None = None

@@ -110,8 +110,9 @@ class GimbalVectorEnv(VectorEnv):
                     f"seed has {len(seeds)} entries; one per environment ({self.num_envs}) "
                     "or a single int is required"
                 )
+        parameters = self._task.reset_parameters(options)
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        self._task.reset(self._rngs)
+        self._task.reset(self._rngs, parameters=parameters)
         fresh = np.ones(self.num_envs, dtype=bool)
         tick = self._task.tick(np.zeros((self.num_envs, 2)), fresh)
         obs, _, _, info = self._task.outcome(tick, np.zeros(self.num_envs, dtype=bool))
