@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 
@@ -86,8 +87,18 @@ def _covariance_components(m: np.ndarray, n_samples: int, fs: float, flicker: bo
     """C, shape (5, 5, k, k): Cov(σ̂²ᵢ, σ̂²ⱼ) = Σₜᵤ cₜ cᵤ Cₜᵤᵢⱼ with c = (Q², N², B², K², R²).
 
     See :func:`allan_covariance` for the model; ``flicker`` False skips the
-    flicker tails (B = 0).
+    flicker tails (B = 0). C depends on the averaging factors and the record
+    only, not on the coefficients, so it is kept (read-only) for the next
+    call: a calibration asks for it once per fit of the selection and once
+    for the intervals, always with the same points.
     """
+    key = tuple(int(v) for v in np.asarray(m, dtype=np.int64))
+    return _components(key, int(n_samples), float(fs), bool(flicker))
+
+
+@functools.lru_cache(maxsize=32)
+def _components(m: tuple[int, ...], n_samples: int, fs: float, flicker: bool) -> np.ndarray:
+    """:func:`_covariance_components` for averaging factors given as a tuple (cached)."""
     period = 1.0 / fs
     m = np.asarray(m, dtype=np.int64)
     counts = n_samples + 1 - 2 * m
@@ -118,6 +129,7 @@ def _covariance_components(m: np.ndarray, n_samples: int, fs: float, flicker: bo
             block = np.triu(block) + np.triu(block, 1).T
             block /= 4 * (m1 * period) ** 2 * (m2 * period) ** 2 * count1 * count2
             out[:, :, i, j] = out[:, :, j, i] = block
+    out.flags.writeable = False
     return out
 
 

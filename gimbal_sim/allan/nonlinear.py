@@ -29,7 +29,6 @@ the package already has, which GMWM replaces by a bootstrap or asymptotic one.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -142,14 +141,6 @@ def _values(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool]) ->
     return out
 
 
-@functools.lru_cache(maxsize=16)
-def _five_term_covariance(taus: tuple, fs: float, n_samples: int, five: tuple) -> np.ndarray:
-    """:func:`allan_covariance` of ``five``, kept: the candidates of a selection step share it."""
-    out = allan_covariance(np.array(taus), fs, n_samples, AllanCoefficients(*five))
-    out.flags.writeable = False
-    return out
-
-
 def parameter_names(layout: tuple[int, int, bool]) -> tuple[str, ...]:
     gm, sines, bandwidth = layout
     names = ["Q2", "N2", "B2", "K2", "R2"]
@@ -230,7 +221,7 @@ def fit_model(
     x = np.clip(np.array(x0, dtype=float), low, high)
     five_start = start.five if any(start.five.as_tuple()) else AllanCoefficients(N=1.0)
     reference = five_start.term_variances(taus).sum(axis=1)
-    base = _five_term_covariance(tuple(taus.tolist()), fs, n_samples, five_start.as_tuple())
+    base = allan_covariance(taus, fs, n_samples, five_start)
     bound = math.log(reproduce) if reproduce is not None else 0.0
     for _ in range(REWEIGHTS):
         model = _unpack(x, scales, layout, fs).avar(taus)
