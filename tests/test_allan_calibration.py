@@ -89,31 +89,40 @@ def records():
     return out
 
 
-# Where the selected model (refitted within 10–15 % where the record admits it) still misses
-# the record by more than 15 % at some checked τ, with the record's own 95 % band there.
-UNMET = {
-    "mtig": "the admitted model is held at 1.15 (at 1.10 the record rejects it, Δχ² 3.87 > 3.84): "
-    "its tail falls faster than τ^-1/2, which no positive term follows; 6 simulated records "
-    "scatter ±6 % (1σ) at 328 s, where the record's own 95 % band is 0.75–1.49",
-    "adis_gyro_0": "the admitted model is held at 1.15 at 655 s (1.10 costs Δχ² 18); a GM term "
-    "with T ≈ 150 s in place of K would fit (0.94–1.08) but gains Δχ² 5.7 on 2 parameters "
-    "(p = 0.06, refused); simulated scatter ±7 % (1σ); the record's band at 655 s is 0.75–1.51",
-    "adis_accel_1": "the admitted terms cannot fall at 655 s (model 1.61, bounded refits cost "
-    "Δχ² ≥ 29); a GM term with T ≈ 166 s would fit (≤ 1.05) but gains Δχ² 4.7 on 2 parameters "
-    "(p = 0.09, refused); the record's band at 655 s is 0.75–1.51",
-}
-OUTSIDE_BAND = {
-    "adis_accel_1": "at 655 s the admitted model (1.61) lies beyond the record's own 95 % band "
-    "(0.75–1.51): the record hints at a GM term (T ≈ 166 s, p = 0.09) it does not establish",
-}
-
 SEEDS = 2
 """Seeds simulated per preset, each giving three independent axes."""
+
+CRITERION = 1.15
+"""The issue's factor: the simulated preset within ×/÷ this of the record."""
+
+# Where the simulated preset misses the record by more than 15 % at some checked τ.
+UNMET = {
+    "adis_gyro_0": "at 655 s the simulated preset is 1.28× the record: the model is held at "
+    "1.15 there (at 1.10 the record rejects it, Δχ² 18 > 3.84) and the mean of 6 simulated "
+    "records scatters ±8 % (1σ); a GM term with T ≈ 160 s would fit, but under one "
+    "covariance for both models it gains Δχ² 6.4 on 2 parameters (p = 0.04; 7.1, p = 0.03, "
+    "with the model-error floor at its moment estimate), so the record does not establish "
+    "it; the record's own 95 % band at 655 s is 0.75–1.51",
+    "adis_accel_1": "at 655 s the model is 1.61× the record (simulated 1.53×): no admissible "
+    "bounded refit (Δχ² 57 > 3.84) and a GM term with T ≈ 150–170 s gains only Δχ² 4.5 "
+    "(p = 0.10; 5.5, p = 0.07, at the moment-estimated floor); the record's own 95 % band at "
+    "655 s is 0.75–1.51",
+}
+OUTSIDE_BAND = {
+    "adis_accel_1": "at 655 s the selected model (1.61) lies beyond the record's own 95 % band "
+    "(0.75–1.51), and its worst factor (1.61) is no better than the five-term fit's (1.57): "
+    "the record hints at a GM term (T ≈ 150–170 s, p = 0.07–0.10) it does not establish",
+}
 
 
 @functools.cache
 def _reproduction(name: str):
-    """(calibration, simulated/measured at the checked τ) of one shared record's axis."""
+    """(calibration, simulated/measured, relative 1σ scatter of that mean) at the checked τ.
+
+    The simulated value is the root mean square over SEEDS × 3 simulated records of the
+    preset (the record's rate and length, three independent axes per seed); its scatter is
+    the standard error of the mean Allan variance over those records, halved (deviation).
+    """
     _, file, array, column, sensor, factor = next(r for r in records() if r[0] == name)
     path = DATA / file
     if not path.is_file():
@@ -128,30 +137,59 @@ def _reproduction(name: str):
         preset.write_text(calibration.preset_toml(source))
         suite = SensorSuiteSpec.from_toml(preset)
     spec = suite.gyro if sensor == "gyro" else suite.accelerometer
-    checked = calibration.checked
-    taus = calibration.analysis.taus[checked]
-    # the mean Allan variance of SEEDS × 3 simulated records of the preset, the record's
-    # rate and length, at the checked octaves only
-    runs = [
-        allan_deviation(
-            simulate_static(spec, FS, samples.size / FS, np.random.default_rng(s)), FS, taus
-        )[1]
-        for s in range(SEEDS)
-    ]
-    rms = np.sqrt(np.mean(np.concatenate(runs, axis=1) ** 2, axis=1))
-    return calibration, rms / calibration.analysis.adev[checked]
+    taus = calibration.analysis.taus[calibration.checked]
+    runs = np.concatenate(
+        [
+            allan_deviation(
+                simulate_static(spec, FS, samples.size / FS, np.random.default_rng(s)), FS, taus
+            )[1]
+            for s in range(SEEDS)
+        ],
+        axis=1,
+    )
+    variance = runs**2
+    mean = variance.mean(axis=1)
+    scatter = variance.std(axis=1, ddof=1) / math.sqrt(variance.shape[1]) / mean / 2
+    return calibration, np.sqrt(mean) / calibration.analysis.adev[calibration.checked], scatter
+
+
+def _precision_limits(calibration, scatter=None):
+    """(low, high) factors allowed at each checked τ by the record's own precision.
+
+    ±15 % wherever the record's 95 % band is narrower than that; elsewhere the band itself,
+    each side widened in quadrature (in log) by 1.96 × the simulated mean's ``scatter``
+    (none for the analytic model).
+    """
+    width = math.log(CRITERION)
+    low, high = np.log(calibration.band(0.95))
+    narrow = (low >= -width) & (high <= width)
+    if scatter is not None:
+        extra = (1.96 * np.log1p(scatter)) ** 2
+        low, high = -np.sqrt(low**2 + extra), np.sqrt(high**2 + extra)
+    return np.exp(np.where(narrow, -width, low)), np.exp(np.where(narrow, width, high))
 
 
 @pytest.mark.parametrize("record", records(), ids=[r[0] for r in records()])
-def test_calibrated_preset_lies_inside_the_records_own_band(record, request):
-    """The simulated preset lies inside the record's own 95 % band at every checked τ, and
-    within ±15 % wherever that band is narrower than ±15 %."""
+def test_calibrated_preset_meets_the_records_own_precision(record):
+    """The statistically meetable form of the issue's criterion: the simulated preset within
+    ±15 % wherever the record's own 95 % band is narrower than ±15 %, and inside that band
+    (widened by the simulated mean's own scatter) at the longer τ, where a single record
+    cannot pin its Allan deviation to ±15 % (about 0.75–1.51 at τ = record/10)."""
+    calibration, ratio, scatter = _reproduction(record[0])
+    low, high = _precision_limits(calibration, scatter)
+    assert np.all((ratio >= low) & (ratio <= high)), np.round(np.c_[low, ratio, high], 3)
+
+
+@pytest.mark.parametrize("record", records(), ids=[r[0] for r in records()])
+def test_selected_model_lies_inside_the_records_own_band(record, request):
+    """The selected model itself (analytic, no simulation scatter) meets the record's own
+    precision as above, and its worst factor beats the five-term fit's."""
     if record[0] in OUTSIDE_BAND:
         request.applymarker(pytest.mark.xfail(strict=True, reason=OUTSIDE_BAND[record[0]]))
-    calibration, ratio = _reproduction(record[0])
-    low, high = calibration.band(0.95)
-    allowed = (np.minimum(low, 1 / 1.15), np.maximum(high, 1.15))
-    assert np.all((ratio >= allowed[0]) & (ratio <= allowed[1])), np.round(ratio, 3)
+    calibration, _, _ = _reproduction(record[0])
+    low, high = _precision_limits(calibration)
+    ratio = calibration.ratios("selected")
+    assert np.all((ratio >= low) & (ratio <= high)), np.round(np.c_[low, ratio, high], 3)
     assert (
         calibration.worst("selected")["worst_factor"] < calibration.worst("five")["worst_factor"]
     )
@@ -162,8 +200,8 @@ def test_calibrated_preset_reproduces_the_real_record(record, request):
     """The issue's criterion: within ±15 % of the record at every octave τ ≤ record/10."""
     if record[0] in UNMET:
         request.applymarker(pytest.mark.xfail(strict=True, reason=UNMET[record[0]]))
-    _, ratio = _reproduction(record[0])
-    assert np.all(np.abs(np.log(ratio)) <= math.log(1.15)), np.round(ratio, 3)
+    _, ratio, _ = _reproduction(record[0])
+    assert np.all(np.abs(np.log(ratio)) <= math.log(CRITERION)), np.round(ratio, 3)
 
 
 def test_cli_calibrates_from_an_npz_column_and_reports_both_fits(tmp_path):

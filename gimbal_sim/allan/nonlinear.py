@@ -141,6 +141,21 @@ def _values(x: np.ndarray, scales: np.ndarray, layout: tuple[int, int, bool]) ->
     return out
 
 
+def point_covariance(
+    taus: np.ndarray, fs: float, n_samples: int, five: AllanCoefficients, model: np.ndarray
+) -> np.ndarray:
+    """Σ of the Allan variance points (module docstring) for the model values ``model``.
+
+    The exact covariance of the five-term model ``five`` (its correlation
+    structure), each point's variance rescaled from that model's value to
+    ``model``, plus the model-error floor (:data:`MODEL_ERROR`).
+    """
+    five = five if any(five.as_tuple()) else AllanCoefficients(N=1.0)
+    level = model / five.term_variances(taus).sum(axis=1)
+    base = allan_covariance(taus, fs, n_samples, five)
+    return base * np.outer(level, level) + np.diag((MODEL_ERROR * model) ** 2)
+
+
 def parameter_names(layout: tuple[int, int, bool]) -> tuple[str, ...]:
     gm, sines, bandwidth = layout
     names = ["Q2", "N2", "B2", "K2", "R2"]
@@ -161,6 +176,7 @@ def fit_model(
     bandwidth: bool = False,
     frequency_seeds: Sequence[float] | None = None,
     reproduce: float | None = None,
+    covariance: np.ndarray | None = None,
 ) -> ModelFit:
     """Fit :class:`AllanModel` with ``start``'s terms (and a bandwidth if asked) to the points.
 
@@ -183,6 +199,10 @@ def fit_model(
         penalty (:data:`PENALTY` per unit of log ratio beyond log ``reproduce``)
         is added to the residuals. The returned ``chi2`` and covariance are those
         of the generalized least-squares part alone.
+    covariance : ndarray, shape (k, k), optional
+        Hold Σ at this matrix (one pass of :data:`REWEIGHTS` × :data:`EVALUATIONS`
+        evaluations, no reweighting), so that the χ² of nested models fitted
+        with it are distances under one covariance and can be compared.
     """
     taus = np.asarray(taus, dtype=float)
     measured = np.asarray(adev, dtype=float) ** 2
@@ -219,15 +239,16 @@ def fit_model(
         high.append(bounds[1])
     scales = np.array(scales)
     x = np.clip(np.array(x0, dtype=float), low, high)
-    five_start = start.five if any(start.five.as_tuple()) else AllanCoefficients(N=1.0)
-    reference = five_start.term_variances(taus).sum(axis=1)
-    base = allan_covariance(taus, fs, n_samples, five_start)
     bound = math.log(reproduce) if reproduce is not None else 0.0
-    for _ in range(REWEIGHTS):
-        model = _unpack(x, scales, layout, fs).avar(taus)
-        level = model / reference
-        floor = np.diag((MODEL_ERROR * model) ** 2)
-        factor = np.linalg.cholesky(base * np.outer(level, level) + floor)
+    passes, evaluations = (
+        (REWEIGHTS, EVALUATIONS) if covariance is None else (1, REWEIGHTS * EVALUATIONS)
+    )
+    for _ in range(passes):
+        if covariance is None:
+            model = _unpack(x, scales, layout, fs).avar(taus)
+            factor = np.linalg.cholesky(point_covariance(taus, fs, n_samples, start.five, model))
+        else:
+            factor = np.linalg.cholesky(covariance)
 
         def residual(p: np.ndarray, factor: np.ndarray = factor) -> np.ndarray:
             model = _unpack(p, scales, layout, fs).avar(taus)
@@ -243,7 +264,7 @@ def fit_model(
             bounds=(low, high),
             x_scale="jac",
             method="trf",
-            max_nfev=EVALUATIONS,
+            max_nfev=evaluations,
             xtol=1e-6,
             ftol=1e-6,
         )

@@ -11,7 +11,17 @@ the one whose χ² drop Δχ² is least likely under "the term is absent"
 sinusoid, 1 for the bandwidth), if that p-value is below ``significance``.
 Under the Allan-point covariance χ² is the −2 log likelihood of the Gaussian
 approximation of the points, so a term the record cannot distinguish from
-the rest (Δχ² within its own noise) is never added.
+the rest (Δχ² within its own noise) is never added. Within a step the null
+and every candidate are measured under one Σ, the null fit's (full,
+correlated, with the model-error floor): Δχ² of nested models under one
+covariance is a likelihood ratio, while each fit's own reweighted Σ would
+favour models that overshoot and made Δχ² of the shared records 2–4 below
+it (even negative). A kept candidate is then refitted with its own weights.
+The 10 % floor (:data:`~gimbal_sim.allan.nonlinear.MODEL_ERROR`) leaves χ²
+below its degrees of freedom on every shared record's axis (0.7–9.1 on 9–11):
+it is conservative; at the floor where χ² equals them (its moment estimate,
+1–8 %) no refused term reached p < 0.01 (the smallest p, 0.02–0.03, on the
+ADIS gyro x and accel x GM term).
 """
 
 from __future__ import annotations
@@ -23,7 +33,7 @@ import numpy as np
 from scipy.signal import find_peaks, welch
 from scipy.stats import chi2
 
-from gimbal_sim.allan.nonlinear import ModelFit, fit_model
+from gimbal_sim.allan.nonlinear import ModelFit, fit_model, point_covariance
 from gimbal_sim.allan.terms import AllanModel
 
 SIGNIFICANCE = 0.01
@@ -121,6 +131,12 @@ def select_model(
     bandwidth = False
     steps: list[SelectionStep] = []
     while True:
+        # the null and every candidate are measured under one Σ, the null's: each fit's own
+        # reweighted Σ would favour a model that overshoots (its points weigh less), and Δχ²
+        # between distances under two covariances is no likelihood ratio
+        covariance = point_covariance(taus, fs, n_samples, fit.model.five, fit.model.avar(taus))
+        whitened = np.linalg.solve(np.linalg.cholesky(covariance), adev**2 - fit.model.avar(taus))
+        null = float(whitened @ whitened)
         best = None
         for name, model, with_band, added in _candidates(fit, bandwidth, tones, taus, fs):
             seeds = [f for _, f in model.sinusoids]
@@ -132,8 +148,9 @@ def select_model(
                 start=model,
                 bandwidth=with_band,
                 frequency_seeds=seeds,
+                covariance=covariance,
             )
-            gain = fit.chi2 - trial.chi2
+            gain = null - trial.chi2
             p_value = float(chi2.sf(gain, added))
             if best is None or p_value < best[0]:
                 best = (p_value, name, gain, trial, with_band, added)
@@ -145,4 +162,14 @@ def select_model(
         steps.append(SelectionStep(name, float(gain), threshold, kept))
         if not kept:
             return fit, steps
-        fit, bandwidth = trial, with_band
+        seeds = [f for _, f in trial.model.sinusoids]
+        fit = fit_model(
+            taus,
+            adev,
+            fs=fs,
+            n_samples=n_samples,
+            start=trial.model,
+            bandwidth=with_band,
+            frequency_seeds=seeds,
+        )
+        bandwidth = with_band
