@@ -15,13 +15,14 @@ the rest (Δχ² within its own noise) is never added. Within a step the null
 and every candidate are measured under one Σ, the null fit's (full,
 correlated, with the model-error floor): Δχ² of nested models under one
 covariance is a likelihood ratio, while each fit's own reweighted Σ would
-favour models that overshoot and made Δχ² of the shared records 2–4 below
-it (even negative). A kept candidate is then refitted with its own weights.
+favour models that overshoot and moved Δχ² on the shared records by up to 4
+(ADIS gyro x, GM term: 2.3 instead of 6.4; negative at a lower floor). A
+kept candidate is then refitted with its own weights.
 The 10 % floor (:data:`~gimbal_sim.allan.nonlinear.MODEL_ERROR`) leaves χ²
 below its degrees of freedom on every shared record's axis (0.7–9.1 on 9–11):
 it is conservative; at the floor where χ² equals them (its moment estimate,
-1–8 %) no refused term reached p < 0.01 (the smallest p, 0.02–0.03, on the
-ADIS gyro x and accel x GM term).
+1–8 %) no refused term reached p < 0.01 (the smallest, 0.02–0.03: a GM term
+on ADIS gyro x, gyro y and accel x).
 """
 
 from __future__ import annotations
