@@ -21,6 +21,7 @@ import os
 import mujoco
 import numpy as np
 
+from gimbal_sim.indexing import as_slice
 from gimbal_sim.limits import MAX_RATE_HZ
 from gimbal_sim.plant_model import (
     _PAIR_SITES,
@@ -41,16 +42,7 @@ from gimbal_sim.validation import (
     require_shape,
 )
 
-
-def _as_slice(index: np.ndarray) -> slice | np.ndarray:
-    """A slice where the indices run consecutively (a view instead of a copy), else them."""
-    index = np.asarray(index, dtype=int)
-    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
-        return slice(int(index[0]), int(index[0]) + index.size)
-    return index
-
-
-_INSTABILITY = _as_slice(
+_INSTABILITY = as_slice(
     [
         int(w)
         for w in (
@@ -112,8 +104,8 @@ class GimbalPlant:
         self._layout = _resolve(self.model, self.model_file)
         self._columns = self._sensor_columns()
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
-        self._servo_columns = _as_slice(self._layout.carrier_actuator)
-        self._motor_columns = _as_slice(self._layout.motor_actuator)
+        self._servo_columns = as_slice(self._layout.carrier_actuator)
+        self._motor_columns = as_slice(self._layout.motor_actuator)
         _apply_parameters(
             self.model, self._layout, parameters or GimbalParameters(), self.model_file
         )
@@ -144,7 +136,7 @@ class GimbalPlant:
         s = self._layout.sensor
 
         def cols(*names: str) -> slice | np.ndarray:
-            return _as_slice(np.concatenate([np.arange(s[n].start, s[n].stop) for n in names]))
+            return as_slice(np.concatenate([np.arange(s[n].start, s[n].stop) for n in names]))
 
         return {
             "imu_gyro": cols("imu_gyro"),

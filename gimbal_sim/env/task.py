@@ -28,6 +28,8 @@ RESET_OPTIONS = ("controller_parameters",)
 ``tunable_parameters()`` (a number for every gimbal, or one per gimbal), set after the
 stages' reset and before the reset's own tick."""
 
+_GYRO_COLUMNS = np.array(GYRO_COMPONENT)
+
 STOP_MARGIN = np.deg2rad(1.0)
 """rad: an episode ends when the elevation comes this close to its mechanical stop."""
 
@@ -181,7 +183,7 @@ class GimbalTask:
         of the tick just run."""
         task = self.task
         truth = tick.truth
-        los = truth.imu_rate[:, GYRO_COMPONENT]
+        los = truth.imu_rate[:, _GYRO_COLUMNS]
         applied = self.previous_action
         offset = 0.0 if task.action_mode == "torque" else applied * task.max_rate
         reference = tick.command - offset

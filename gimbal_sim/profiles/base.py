@@ -18,6 +18,7 @@ from typing import Any, ClassVar, Self
 import numpy as np
 
 from gimbal_sim import units
+from gimbal_sim.indexing import as_slice
 from gimbal_sim.limits import AMPLITUDE_LIMITS, MAX_RATE
 from gimbal_sim.stages import Triple
 from gimbal_sim.units import DEG
@@ -306,7 +307,7 @@ class Profile:
             require_choice("channel", name, CHANNEL_KINDS)
         self.specs = tuple(specs)
         registered = tuple(_registry().values())
-        self._components: list[tuple[Component, np.ndarray]] = []
+        self._components: list[tuple[Component, slice | np.ndarray]] = []
         for i, spec in enumerate(self.specs):
             if not isinstance(spec, registered):
                 raise SpecError(
@@ -319,7 +320,7 @@ class Profile:
                     f"profile component {i} ({spec.type}): channel(s) {missing} not in this "
                     f"profile; allowed: {', '.join(self.channels)}"
                 )
-            index = np.array([self.channels.index(c) for c in spec.channels])
+            index = as_slice([self.channels.index(c) for c in spec.channels])
             self._components.append((spec.build(), index))
         self._batch: int | None = None
 
