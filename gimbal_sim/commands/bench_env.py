@@ -2,23 +2,32 @@
 
 In one process, one after the other (read the ratios; the machine is shared):
 
-=============================  ===================================================
-row                            what is timed, per control tick
-=============================  ===================================================
-``mj_step loop``               a bare Python loop of ``mujoco.mj_step`` on the
-                               shipped model: the floor at one gimbal
-``mujoco.rollout``             ``mujoco.rollout.Rollout`` (2 threads) stepping N
-                               data of the model, per gimbal-tick: the floor at N
-``ClosedLoop.step``            the default scenario's loop (sensors, Kalman, PI)
-``env.step``                   ``gymnasium.make("gimbal_sim/Sway-v0")`` with its
-                               default wrappers, per filter
-``GimbalVectorEnv``            the native vector env at N gimbals, per gimbal-tick
-``SyncVectorEnv``              N single environments, per gimbal-tick
-``InvertedPendulum-v5``        Gymnasium's own, and its bare ``mj_step`` loop
-=============================  ===================================================
+=================================  ===================================================
+row                                what is timed, per control tick
+=================================  ===================================================
+``mj_step loop``                   a bare Python loop of ``mujoco.mj_step`` (setting
+                                   ``ctrl``) replaying the default scenario's own
+                                   physics: the floor at one gimbal
+``mujoco.rollout 2 threads``       a persistent ``mujoco.rollout.Rollout`` replaying
+                                   the same physics of N gimbals one tick per call,
+                                   per gimbal-tick: the floor at N
+``Gymnasium wrappers, empty env``  ``gymnasium.make``'s default wrappers around an
+                                   environment that does nothing
+``ClosedLoop.step``                the default scenario's loop (sensors, Kalman, PI)
+``env.step (<filter>)``            ``gymnasium.make("gimbal_sim/Sway-v0")`` with its
+                                   default wrappers, per filter
+``GimbalVectorEnv``                the native vector env at N gimbals, per gimbal-tick
+``SyncVectorEnv``                  N single environments, per gimbal-tick
+``InvertedPendulum-v5``            Gymnasium's own, and its bare ``mj_step`` loop
+=================================  ===================================================
 
-and the peak memory (tracemalloc) of an unrecorded episode of the vector env
-over a short and a ten-times longer duration: flat means no per-tick growth.
+The floors replay states and controls recorded from the closed loop, so they
+do the constraint work the environment's physics does (a model at rest
+steps faster). Beside the rows: the function calls per ``env.step`` (as
+cProfile counts them, a machine-independent measure of the Python
+overhead) and the peak memory (tracemalloc) of an unrecorded episode of the
+vector env over a short and a ten-times longer duration: flat means no
+per-tick growth.
 """
 
 from __future__ import annotations

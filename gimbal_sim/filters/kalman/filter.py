@@ -78,17 +78,23 @@ class FusionLayout:
 def rowwise(x: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     """x @ matrix for a batch of rows x (B, n), each row's result independent of B.
 
-    A BLAS product (and einsum) picks its kernel by the shapes and strides, so
-    one gimbal's row can differ in the last bit between B = 1 and B = 256. A
-    product summed over the contiguous last axis runs the same loop for every
-    row, which is what lets a vector environment equal single ones.
+    A 2-D BLAS product (and einsum) picks its kernel by the shapes and
+    strides, so one gimbal's row can differ in the last bit between B = 1
+    and B = 256. A stacked product, (B, 1, n) @ (n, m), makes B separate
+    vector-matrix products of one shape: every row runs the same kernel,
+    whatever B, which is what lets a vector environment equal single ones
+    (``gimbal_sim.testing.check_filter`` holds every filter to it).
     """
-    return (x[:, None, :] * matrix.T).sum(axis=-1)
+    return np.matmul(x[:, None, :], matrix)[:, 0]
 
 
 def apply_gains(gains: np.ndarray, innovation: np.ndarray) -> np.ndarray:
-    """K·ν per row: gains (B, n, m), innovation (B, m) → (B, n), as :func:`rowwise`."""
-    return (gains * innovation[:, None, :]).sum(axis=-1)
+    """K·ν per row: gains (B, n, m), innovation (B, m) → (B, n), as :func:`rowwise`.
+
+    The gains are made contiguous first: a broadcast (stride-0) stack and a
+    gathered one would otherwise take different matmul loops.
+    """
+    return np.matmul(np.ascontiguousarray(gains), innovation[:, :, None])[..., 0]
 
 
 class FusionKalmanFilter(FilterBase):
