@@ -293,8 +293,10 @@ class RateController(ControllerBase):
             return np.ones((batch, 2))
         elevation = checked_input("measurement.encoder", measurement.encoder, (batch, 2))[:, 1]
         limit = self.spec.secant_elevation_limit
-        secant = 1.0 / np.cos(np.clip(elevation, -limit, limit))
-        return np.stack([secant, np.ones_like(secant)], axis=1)
+        scale = np.ones((batch, 2))
+        # checked finite: minimum/maximum give np.clip's result, at less cost per tick
+        scale[:, 0] = 1.0 / np.cos(np.minimum(np.maximum(elevation, -limit), limit))
+        return scale
 
     def step(
         self,

@@ -112,5 +112,6 @@ def observe(
         ],
         axis=1,
     )
-    obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(obs, -high, high).astype(np.float32)
+    # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower
+    obs = np.minimum(np.maximum(np.where(np.isfinite(obs), obs, 0.0), -high), high)
+    return obs.astype(np.float32)

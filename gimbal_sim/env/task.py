@@ -161,7 +161,7 @@ class GimbalTask:
             arr[ignore] = 0.0
         if not np.isfinite(arr).all():
             raise SpecError(f"action = {arr.tolist()} is not finite; allowed: [-1, 1]")
-        clipped = np.clip(arr, -1.0, 1.0)
+        clipped = np.minimum(np.maximum(arr, -1.0), 1.0)  # finite here: np.clip's result
         return clipped, (clipped != arr).any(axis=1)
 
     def tick(self, action: np.ndarray, fresh: np.ndarray) -> Tick:
