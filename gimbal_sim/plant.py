@@ -123,7 +123,8 @@ class GimbalPlant:
         self._data: list[mujoco.MjData] = []
         self._models: list[mujoco.MjModel] = []
         self._views: list[tuple] = []
-        self._buffers: dict[str, np.ndarray] = {}
+        self._ctrl = np.zeros((0, 0))
+        self._outputs: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
         self._time = np.zeros(0)
         self.diverged = np.zeros(0, dtype=bool)
         self._fresh = np.zeros(0, dtype=bool)
@@ -211,21 +212,11 @@ class GimbalPlant:
         self._views[index] = (model, *self._views[index][1:])
 
     def _data_views(self, index: int) -> tuple:
-        """What a step touches of gimbal ``index``: its model and data, then pairs of
-        (row of the plant's buffer, view on the data) for ``ctrl``, ``sensordata``, ``qacc``
-        and the warning counters. Made once per allocation, so that the per-gimbal loop of
-        :meth:`step` only copies (MjData arrays are never reallocated)."""
-        d, buffers = self._data[index], self._buffers
-        return (
-            self._models[index],
-            d,
-            buffers["ctrl"][index],
-            d.ctrl,
-            d.sensordata,
-            buffers["sensordata"][index],
-            d.qacc,
-            buffers["qacc"][index],
-        )
+        """What a step hands gimbal ``index``: its model, its data, its row of the control
+        buffer and a view on the data's ``ctrl``. Made once per allocation, so that the
+        per-gimbal loop of :meth:`step` only copies (MjData arrays are never reallocated)."""
+        d = self._data[index]
+        return (self._models[index], d, self._ctrl[index], d.ctrl)
 
     @property
     def models(self) -> tuple[mujoco.MjModel, ...]:
@@ -324,13 +315,10 @@ class GimbalPlant:
         if indices is None and len(self._data) != batch:
             self._data = [mujoco.MjData(self.model) for _ in range(batch)]
             self._models = [self.model] * batch
-            m = self.model
-            self._buffers = {
-                "ctrl": np.zeros((batch, m.nu)),
-                "sensordata": np.zeros((batch, m.nsensordata)),
-                "qacc": np.zeros((batch, m.nv)),
-            }
+            self._ctrl = np.zeros((batch, self.model.nu))
             self._views = [self._data_views(i) for i in range(batch)]
+            # live views: stacked in one call after every gimbal has stepped
+            self._outputs = ([d.sensordata for d in self._data], [d.qacc for d in self._data])
             self._time = np.zeros(batch)
             self._fresh = np.zeros(batch, dtype=bool)
             self.diverged = np.zeros(batch, dtype=bool)
@@ -423,19 +411,17 @@ class GimbalPlant:
         servo = self.carrier_control(*carrier_reference)
         if not np.abs(servo).max(initial=0.0) < _MAX_CONTROL:
             self._refuse_servo(servo, carrier_reference)
-        m, buffers = self.model, self._buffers
-        buffers["ctrl"][:, self._servo_columns] = servo
-        buffers["ctrl"][:, self._motor_columns] = cmd
+        m = self.model
+        self._ctrl[:, self._servo_columns] = servo
+        self._ctrl[:, self._motor_columns] = cmd
         time = self._time
         after = []
         step = mujoco.mj_step
-        for model, d, c, d_ctrl, d_rows, rows, d_qacc, qacc in self._views:
+        for model, d, c, d_ctrl in self._views:
             d_ctrl[:] = c
             step(model, d)
-            rows[:] = d_rows
-            qacc[:] = d_qacc
             after.append(d.time)
-        rows, qacc = buffers["sensordata"].copy(), buffers["qacc"].copy()
+        rows, qacc = np.array(self._outputs[0]), np.array(self._outputs[1])
         self._time = np.array(after)
         # MuJoCo answers an unstable state by resetting the data (time 0, then one
         # step on) with a warning; a non-finite signal means the same. Its clock

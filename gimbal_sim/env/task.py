@@ -157,7 +157,7 @@ class GimbalTask:
             raise SpecError(
                 f"action = {action!r}; {self.batch}×2 finite numbers in [-1, 1] are required"
             ) from None
-        if ignore is not None:
+        if ignore is not None and ignore.any():
             arr[ignore] = 0.0
         if not np.isfinite(arr).all():
             raise SpecError(f"action = {arr.tolist()} is not finite; allowed: [-1, 1]")
@@ -167,7 +167,8 @@ class GimbalTask:
     def tick(self, action: np.ndarray, fresh: np.ndarray) -> Tick:
         """One control tick with ``action`` (B, 2) in [−1, 1]; ``fresh`` rows act with zero
         (their reset tick)."""
-        action = np.where(fresh[:, None], 0.0, action)
+        if fresh.any():
+            action = np.where(fresh[:, None], 0.0, action)
         if self.task.action_mode == "torque":
             tick = self.loop.step(torque=action * self.torque_limit)
         else:

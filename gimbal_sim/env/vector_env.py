@@ -133,11 +133,12 @@ class GimbalVectorEnv(VectorEnv):
             self._steps[rows] = 0
         tick = self._task.tick(action, fresh)
         obs, reward, terminated, info = self._task.outcome(tick, clipped & ~fresh)
-        self._steps[~fresh] += 1
+        self._steps += ~fresh
         truncated = self._steps >= self.max_episode_steps
-        reward[fresh] = 0.0
-        terminated[fresh] = False
-        truncated[fresh] = False
+        if fresh.any():
+            reward[fresh] = 0.0
+            terminated[fresh] = False
+            truncated[fresh] = False
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, _with_masks(info)
 
