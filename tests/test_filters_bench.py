@@ -8,7 +8,10 @@ import pytest
 
 from gimbal_sim.cli import main
 from gimbal_sim.commands.bench import DT, FREEZE_TICKS, bench_kalman_spec
+from gimbal_sim.control import CONTROLLER_TYPES
 from gimbal_sim.filters import FusionKalmanFilter
+from gimbal_sim.scenario import shipped_scenarios
+from gimbal_sim.sensors import available_presets
 
 
 def test_bench_writes_results_and_ratios(tmp_path, capsys):
@@ -41,6 +44,12 @@ def test_bench_writes_results_and_ratios(tmp_path, capsys):
         assert ("filterpy KF", batch, "predict+update") in seen
         for stage in ("loop tick", "  plant step", "  sensors", "  filter", "  controller"):
             assert (stage, batch, "sway") in seen
+        # every shipped sensor preset, controller and scenario profile is a stage row
+        stages = [f"sensors ({name})" for name in available_presets()]
+        stages += [f"controller ({name})" for name in CONTROLLER_TYPES]
+        stages += [f"carrier ({name})" for name in shipped_scenarios()]
+        for stage in stages:
+            assert (stage, batch, "stage") in seen, stage
     for r in summary["results"]:
         assert r["us_per_tick"] > 0
         assert r["us_per_gimbal_tick"] * r["batch"] == pytest.approx(r["us_per_tick"])
@@ -70,6 +79,7 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
     rows = {(r["row"], r["batch"]) for r in env["results"]}
     for row in (
         ("mj_step loop", 1),
+        ("Gymnasium wrappers, empty env", 1),
         ("ClosedLoop.step", 1),
         ("env.step (kalman)", 1),
         ("GimbalVectorEnv", 1),
@@ -86,6 +96,8 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
         "inverted_pendulum_env_over_mj_step",
         "closed_loop_step_over_mj_step",
         "real_time_factor_env_step",
+        "gymnasium_wrappers_over_mj_step",
+        "calls_per_env_step",
     ):
         assert env[key] > 0
     assert env["memory"]["peak_bytes_long"] > 0 and env["memory"]["steps_long"] > 0
