@@ -98,6 +98,8 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
         "real_time_factor_env_step",
         "gymnasium_wrappers_over_mj_step",
         "calls_per_env_step",
+        "vector_env_4_over_rollout_4",
+        "sync_4_over_vector_env_4",
     ):
         assert env[key] > 0
     assert env["memory"]["peak_bytes_long"] > 0 and env["memory"]["steps_long"] > 0

@@ -209,19 +209,16 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     """The table's rows and the summary ratios and memory figures."""
     ticks = 50 if quick else 2000
     batches = (1, 4) if quick else (1, 16, 256, 1024)
-    sync_batch = 4 if quick else 256
-    floor_batch = batches[-1] if quick else 256
+    sync_batches = (4,) if quick else (16, 256)
     rows = [
         _row("mj_step loop", 1, bare_mj_step(scenario_physics(1, 5 * ticks), 5 * ticks, repeat))
     ]
     floor_ticks = max(10, ticks // 10)
-    rows.append(
-        _row(
-            "mujoco.rollout 2 threads",
-            floor_batch,
-            rollout_floor(scenario_physics(floor_batch, floor_ticks), floor_ticks, repeat),
+    for batch in batches[1:]:
+        physics = scenario_physics(batch, floor_ticks)
+        rows.append(
+            _row("mujoco.rollout 2 threads", batch, rollout_floor(physics, floor_ticks, repeat))
         )
-    )
     empty = empty_env()
     rows.append(_row("Gymnasium wrappers, empty env", 1, env_step(empty, 5 * ticks, repeat)))
     empty.close()
@@ -245,11 +242,10 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         n = max(10, ticks // batch)
         rows.append(_row("GimbalVectorEnv", batch, env_step(vector, n, repeat)))
         vector.close()
-    sync = gymnasium.make_vec(ENV_ID, num_envs=sync_batch, vectorization_mode="sync")
-    rows.append(
-        _row("SyncVectorEnv", sync_batch, env_step(sync, max(5, ticks // sync_batch), repeat))
-    )
-    sync.close()
+    for batch in sync_batches:
+        sync = gymnasium.make_vec(ENV_ID, num_envs=batch, vectorization_mode="sync")
+        rows.append(_row("SyncVectorEnv", batch, env_step(sync, max(5, ticks // batch), repeat)))
+        sync.close()
     pendulum = gymnasium.make("InvertedPendulum-v5")
     rows.append(_row("InvertedPendulum-v5 env.step", 1, env_step(pendulum, ticks, repeat)))
     steps = pendulum.unwrapped.frame_skip
@@ -279,17 +275,19 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     }
     vector.close()
     memory["long_over_short"] = memory["peak_bytes_long"] / memory["peak_bytes_short"]
-    big = batches[-1] if 256 not in batches else 256
     summary = {
         "env_step_over_mj_step": us("env.step (kalman)") / us("mj_step loop"),
         "inverted_pendulum_env_over_mj_step": us("InvertedPendulum-v5 env.step")
         / us("InvertedPendulum-v5 mj_step loop"),
-        f"vector_env_{big}_over_rollout_{floor_batch}": us("GimbalVectorEnv", big)
-        / us("mujoco.rollout 2 threads", floor_batch),
-        f"sync_{sync_batch}_over_vector_env_{sync_batch}": us("SyncVectorEnv", sync_batch)
-        / us("GimbalVectorEnv", sync_batch)
-        if sync_batch in batches
-        else None,
+        **{
+            f"vector_env_{n}_over_rollout_{n}": us("GimbalVectorEnv", n)
+            / us("mujoco.rollout 2 threads", n)
+            for n in batches[1:]
+        },
+        **{
+            f"sync_{n}_over_vector_env_{n}": us("SyncVectorEnv", n) / us("GimbalVectorEnv", n)
+            for n in sync_batches
+        },
         "closed_loop_step_over_mj_step": us("ClosedLoop.step") / us("mj_step loop"),
         "gymnasium_wrappers_over_mj_step": us("Gymnasium wrappers, empty env")
         / us("mj_step loop"),
