@@ -216,7 +216,12 @@ def _calibrate(args: argparse.Namespace) -> int:
         (work / "allan.json").write_text(text + "\n")
         plot_calibration(calibration, title=title, path=work / "allan.png")
         (work / "sensor.toml").write_text(calibration.preset_toml(source))
-    print(_table(args.sensor, source, None, by_name))
+    fit = (
+        "five-term fit"
+        if calibration.selected is None
+        else ("five-term fit; the selected terms' values are in sensor.toml and allan.json")
+    )
+    print(_table(args.sensor, source, None, by_name, fit))
     for which, worst in report["model_over_measured"].items():
         print(
             f"{which} fit: model/measured {worst['lowest']:.3f} to {worst['highest']:.3f} "
@@ -419,13 +424,17 @@ def _interval_text(kind: str, low: float, high: float) -> str:
 
 
 def _table(
-    sensor: str, source: dict, injected: dict | None, by_name: dict[str, AllanAnalysis]
+    sensor: str,
+    source: dict,
+    injected: dict | None,
+    by_name: dict[str, AllanAnalysis],
+    fit: str = "five-term fit",
 ) -> str:
     """The recovered coefficients and their intervals (and the injected ones), one row each."""
     first = next(iter(by_name.values()))
     level = f"{100 * first.intervals.confidence:.4g} %"
     what = source.get("preset") or source["input"]
-    lines = [f"{sensor} Allan coefficients of {what}, {level} confidence intervals:"]
+    lines = [f"{sensor} Allan coefficients ({fit}) of {what}, {level} confidence intervals:"]
     columns = ["axis", "coefficient", *(["injected"] if injected else []), "recovered"]
     columns += ["interval", *(["inside"] if injected else [])]
     rows = []
