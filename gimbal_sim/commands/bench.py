@@ -1,8 +1,11 @@
 """``gimbal-sim bench``: cost per tick of each filter at batch 1 and 256, beside filterpy.
 
 It also times a whole closed-loop tick of the shipped default scenario and
-each of its stages (plant, sensors, filter, controller, carrier motion) at the
-same batch sizes (``--no-loop`` skips them).
+each of its stages (plant, sensors, filter, controller, carrier motion), then
+every shipped sensor preset, controller type and scenario profile as a stage
+of its own (:mod:`~gimbal_sim.commands.bench_stages`), at the same batch
+sizes (``--no-loop`` skips them); and the environment against the physics
+floors (:mod:`~gimbal_sim.commands.bench_env`; ``--no-env`` skips it).
 
 Every stage is timed through its public interface only: filters are built
 by :func:`~gimbal_sim.filters.make_filter` (or their constructors) and driven
