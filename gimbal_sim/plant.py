@@ -124,10 +124,9 @@ class GimbalPlant:
         self._models: list[mujoco.MjModel] = []
         self._views: list[tuple] = []
         self._ctrl = np.zeros((0, 0))
-        self._outputs: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
+        self._outputs: tuple[list[np.ndarray], ...] = ([], [], [])
         self._time = np.zeros(0)
         self.diverged = np.zeros(0, dtype=bool)
-        self._fresh = np.zeros(0, dtype=bool)
         self._warnings = np.zeros((0, 0), dtype=int)
 
     # -- model set-up -------------------------------------------------------
@@ -318,9 +317,12 @@ class GimbalPlant:
             self._ctrl = np.zeros((batch, self.model.nu))
             self._views = [self._data_views(i) for i in range(batch)]
             # live views: stacked in one call after every gimbal has stepped
-            self._outputs = ([d.sensordata for d in self._data], [d.qacc for d in self._data])
+            self._outputs = (
+                [d.sensordata for d in self._data],
+                [d.qacc for d in self._data],
+                [d.warning.number for d in self._data],
+            )
             self._time = np.zeros(batch)
-            self._fresh = np.zeros(batch, dtype=bool)
             self.diverged = np.zeros(batch, dtype=bool)
             self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), int)
         lay = self._layout
@@ -333,7 +335,6 @@ class GimbalPlant:
             d.qvel[lay.gimbal_dof] = states["joint_rate"][row]
             self._warnings[i] = d.warning.number
             self._time[i] = d.time
-            self._fresh[i] = True
             self.diverged[i] = False
 
     def check_joint_angle(self, joint_angle: np.ndarray) -> None:
@@ -415,27 +416,23 @@ class GimbalPlant:
         self._ctrl[:, self._servo_columns] = servo
         self._ctrl[:, self._motor_columns] = cmd
         time = self._time
-        after = []
         step = mujoco.mj_step
         for model, d, c, d_ctrl in self._views:
             d_ctrl[:] = c
             step(model, d)
-            after.append(d.time)
-        rows, qacc = np.array(self._outputs[0]), np.array(self._outputs[1])
-        self._time = np.array(after)
-        # MuJoCo answers an unstable state by resetting the data (time 0, then one
-        # step on) with a warning; a non-finite signal means the same. Its clock
-        # shows the reset except on a gimbal's first step, where its warnings tell.
-        unstable = self._time != time + m.opt.timestep
-        if self._fresh.any():
-            for i in np.flatnonzero(self._fresh):
-                counts = self._data[i].warning.number[_INSTABILITY]
-                unstable[i] |= (counts > self._warnings[i, _INSTABILITY]).any()
-            self._fresh[:] = False
+        rows, qacc, warnings = (np.array(views) for views in self._outputs)
+        # MuJoCo answers an unstable state by resetting the data with only a
+        # warning; a non-finite signal means the same.
+        unstable = (warnings[:, _INSTABILITY] > self._warnings[:, _INSTABILITY]).any(axis=1)
+        self._warnings = warnings
         if not np.isfinite(rows.sum()):
             unstable |= ~np.isfinite(rows).all(axis=1)
+        # MuJoCo's own update of d.time (mj_advance); a reset data restarted its clock
+        self._time = time + m.opt.timestep
         if unstable.any():
             self.diverged |= unstable
+            for i in np.flatnonzero(unstable):
+                self._time[i] = self._data[i].time
         if self.diverged.any():
             rows[self.diverged] = np.nan
             qacc[self.diverged] = np.nan

@@ -39,6 +39,10 @@ AXES = ("azimuth", "elevation")
 GYRO_COMPONENT = (2, 1)
 """IMU-frame gyro component that measures each gimbal axis's rate (azimuth, elevation)."""
 
+GYRO_COLUMNS = np.array(GYRO_COMPONENT)
+GYRO_COLUMNS.flags.writeable = False
+""":data:`GYRO_COMPONENT` as an index array (a tuple index is converted on every use)."""
+
 CARRIER_CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 """Carrier degrees of freedom in array order: translations (m), then rotations (rad).
 
@@ -144,7 +148,7 @@ class Measurement:
 
     def axis_rates(self) -> np.ndarray:
         """Gyro rate of each gimbal axis, shape (B, 2): IMU z (azimuth) and y (elevation)."""
-        return self.gyro[:, GYRO_COMPONENT]
+        return self.gyro[:, GYRO_COLUMNS]
 
 
 @dataclass(frozen=True)

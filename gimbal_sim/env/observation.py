@@ -26,7 +26,7 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from gimbal_sim.signals import GYRO_COMPONENT, SensorGeometry, pair_angle_and_acceleration
+from gimbal_sim.signals import SensorGeometry, pair_angle_and_acceleration
 from gimbal_sim.units import DEG, STANDARD_GRAVITY
 
 OBSERVATION_NAMES = (
@@ -52,8 +52,6 @@ DEFAULT_RATE_RANGE = 2000.0 * DEG
 
 DEFAULT_ACCEL_RANGE = 16.0 * STANDARD_GRAVITY
 """m/s²: the bound used when the accelerometers state no range."""
-
-_COLUMNS = np.array(GYRO_COMPONENT)
 
 
 def _range(value: float, default: float) -> float:
@@ -102,7 +100,7 @@ def observe(
     obs = np.concatenate(
         [
             est.rate,
-            m.gyro[:, _COLUMNS],
+            m.axis_rates(),
             angle[:, 1:],
             alpha,
             m.encoder,

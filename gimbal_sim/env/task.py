@@ -18,7 +18,7 @@ from gimbal_sim.env.observation import observation_bounds, observe
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant import PlantVariation
 from gimbal_sim.scenario import Scenario
-from gimbal_sim.signals import GYRO_COMPONENT
+from gimbal_sim.signals import GYRO_COLUMNS
 from gimbal_sim.task_spec import TaskSpec
 from gimbal_sim.tunable import TunableStage, check_values
 from gimbal_sim.validation import SpecError
@@ -27,8 +27,6 @@ RESET_OPTIONS = ("controller_parameters",)
 """Keys ``reset(options=...)`` accepts: ``controller_parameters``, values of the controller's
 ``tunable_parameters()`` (a number for every gimbal, or one per gimbal), set after the
 stages' reset and before the reset's own tick."""
-
-_GYRO_COLUMNS = np.array(GYRO_COMPONENT)
 
 STOP_MARGIN = np.deg2rad(1.0)
 """rad: an episode ends when the elevation comes this close to its mechanical stop."""
@@ -184,7 +182,7 @@ class GimbalTask:
         of the tick just run."""
         task = self.task
         truth = tick.truth
-        los = truth.imu_rate[:, _GYRO_COLUMNS]
+        los = truth.imu_rate[:, GYRO_COLUMNS]
         applied = self.previous_action
         offset = 0.0 if task.action_mode == "torque" else applied * task.max_rate
         reference = tick.command - offset

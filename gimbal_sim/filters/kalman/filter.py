@@ -20,7 +20,6 @@ from gimbal_sim.filters.kalman.noise import noise_levels
 from gimbal_sim.filters.kalman.schedule import SHARED_SCHEDULES, GainSchedule, ScheduleCache
 from gimbal_sim.filters.kalman.spec import FusionKalmanSpec
 from gimbal_sim.signals import (
-    GYRO_COMPONENT,
     Estimate,
     Measurement,
     SensorGeometry,
@@ -28,7 +27,6 @@ from gimbal_sim.signals import (
 )
 
 _ESTIMATE_FIELDS = ("rate", "angle", "gyro_drift", "angular_acceleration", "accel_drift")
-_GYRO_COLUMNS = np.array(GYRO_COMPONENT)
 
 
 class FusionLayout:
@@ -63,7 +61,7 @@ class FusionLayout:
     def measurement_vector(self, measurement: Measurement) -> np.ndarray:
         """z (B, m), the rows of ``model.measurements``, from one tick's measurement."""
         angle, alpha = pair_angle_and_acceleration(measurement.accel_pairs, self.geometry)
-        rates = measurement.gyro[:, _GYRO_COLUMNS]
+        rates = measurement.axis_rates()
         return np.concatenate((angle, rates, alpha), axis=1)[:, self._z_cols]
 
     def estimate(self, x: np.ndarray, rejected: np.ndarray | None = None) -> Estimate:
