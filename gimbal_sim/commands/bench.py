@@ -61,7 +61,7 @@ import numpy as np
 
 from gimbal_sim.commands.bench_env import env_rows, env_text
 from gimbal_sim.commands.bench_stages import bench_stages
-from gimbal_sim.commands.bench_timing import entry, timed
+from gimbal_sim.commands.bench_timing import entry, text_table, timed
 from gimbal_sim.filters import (
     FILTERS,
     FilterPyAdapter,
@@ -378,15 +378,11 @@ def ratios(rows: list[dict]) -> dict:
 
 
 def table(rows: list[dict], summary_ratios: dict) -> str:
-    lines = [
-        f"{'filter':18s} {'batch':>5s} {'regime':15s} {'µs/tick':>10s} {'µs/gimbal/tick':>15s}"
+    columns = [
+        ("filter", "filter", "18s"),
+        ("batch", "batch", "5d"),
+        ("regime", "regime", "15s"),
+        ("us_per_tick", "µs/tick", "10.2f"),
+        ("us_per_gimbal_tick", "µs/gimbal/tick", "15.3f"),
     ]
-    for r in rows:
-        lines.append(
-            f"{r['filter']:18s} {r['batch']:5d} {r['regime']:15s} {r['us_per_tick']:10.2f} "
-            f"{r['us_per_gimbal_tick']:15.3f}"
-        )
-    lines.append("")
-    for key, value in summary_ratios.items():
-        lines.append(f"{key:45s} {value:.2f}")
-    return "\n".join(lines)
+    return "\n".join(text_table(columns, rows, summary_ratios))

@@ -43,7 +43,7 @@ import mujoco
 import numpy as np
 from gymnasium.envs.registration import EnvSpec
 
-from gimbal_sim.commands.bench_timing import timed
+from gimbal_sim.commands.bench_timing import text_table, timed
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.filters import FILTERS
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
@@ -300,16 +300,14 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
 
 def env_text(rows: list[dict], summary: dict) -> str:
     """The environment rows and ratios as a printed table."""
-    lines = [f"{'row':34s} {'batch':>5s} {'µs/tick':>10s} {'µs/gimbal/tick':>15s}"]
-    for r in rows:
-        lines.append(
-            f"{r['row']:34s} {r['batch']:5d} {r['us_per_tick']:10.2f} "
-            f"{r['us_per_gimbal_tick']:15.3f}"
-        )
-    lines.append("")
-    for key, value in summary.items():
-        if key != "memory" and value is not None:
-            lines.append(f"{key:45s} {value:.2f}")
+    columns = [
+        ("row", "row", "34s"),
+        ("batch", "batch", "5d"),
+        ("us_per_tick", "µs/tick", "10.2f"),
+        ("us_per_gimbal_tick", "µs/gimbal/tick", "15.3f"),
+    ]
+    ratios = {key: value for key, value in summary.items() if key != "memory"}
+    lines = text_table(columns, rows, ratios)
     memory = summary["memory"]
     lines.append(
         f"{'peak memory, long over short episode':45s} {memory['long_over_short']:.2f} "

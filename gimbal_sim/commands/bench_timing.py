@@ -38,3 +38,22 @@ def entry(name: str, batch: int, regime: str, seconds: float, ticks: int) -> dic
         "us_per_tick": seconds * 1e6,
         "us_per_gimbal_tick": seconds * 1e6 / batch,
     }
+
+
+def text_table(columns: list[tuple[str, str, str]], rows: list[dict], ratios: dict) -> list[str]:
+    """Rows as fixed-width text lines, then one line per ratio.
+
+    ``columns`` holds (key, header, format spec) per column, e.g. ``("batch", "batch",
+    "5d")``; a header is padded to the spec's width, on the right of a number column.
+    Ratios that are None are left out.
+    """
+
+    def head(header: str, spec: str) -> str:
+        width = int("".join(c for c in spec.split(".")[0] if c.isdigit()) or 0)
+        return f"{header:{'>' if spec[-1] in 'df' else '<'}{width}s}"
+
+    lines = [" ".join(head(header, spec) for _, header, spec in columns).rstrip()]
+    lines += [" ".join(f"{r[key]:{spec}}" for key, _, spec in columns) for r in rows]
+    lines.append("")
+    lines += [f"{key:45s} {value:.2f}" for key, value in ratios.items() if value is not None]
+    return lines
