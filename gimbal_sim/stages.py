@@ -91,16 +91,8 @@ class Sensors(Protocol):
     ``step(truth)`` receives a :class:`~gimbal_sim.signals.PlantTruth` of B
     gimbals and returns a :class:`~gimbal_sim.signals.Measurement`: the gyro
     (B, 3) in rad/s, the pair accelerometers (B, 2, 2) in m/s², the encoders
-    (B, 2) in rad. All noise is drawn from the Generator given to ``reset``.
-
-    After any full reset, ``reset(B, g, indices=np.array([i]))`` gives element
-    i exactly the realisation that ``reset(1, g)`` gives a single element — its
-    reset-time draws (turn-on biases, ramp signs, initial states, sinusoid
-    phases) and every sample its later ``step`` calls produce — bit for bit,
-    whatever the other elements are doing, and at whatever tick the partial
-    reset happens (e.g. in the middle of a noise block). Several indices in one
-    call: g is drawn from exactly as by a full ``reset(len(indices), g)``, and
-    element ``indices[k]`` gets what element k of that reset gets.
+    (B, 2) in rad. All noise is drawn from the Generator given to ``reset``,
+    under the partial-reset contract written in :class:`Profile`.
     """
 
     def reset(
