@@ -29,6 +29,7 @@ from gimbal_sim.stages import Controller, Filter, Profile, Sensors, protocol_met
 from gimbal_sim.validation import (
     SpecError,
     require_batch,
+    require_bool,
     require_choice,
     require_finite_array,
     require_positive,
@@ -89,14 +90,24 @@ class LoopSpec:
         count per gimbal), ``"raise"`` (:class:`RejectedMeasurementsError` at
         the first), or ``"ignore"``. Every rejection is recorded either way
         (``Record.arrays["rejected"]``) and counted in the metrics.
+    fused : bool
+        Run each tick through compiled kernels (:mod:`gimbal_sim.fused`;
+        needs numba, the ``fast`` extra) instead of the stages' NumPy code:
+        the same tick to rounding, several times faster at small batches.
+        Only the shipped stages and options the kernels implement are
+        accepted; building a loop with anything else refuses and names it
+        (:meth:`~gimbal_sim.fused.FusedTick.refusal`), so a user's own stage
+        runs on the general path (``fused = False``, the default).
     """
 
     control_rate: float = 1000.0
     on_divergence: str = "raise"
     on_rejected: str = "warn"
+    fused: bool = False
 
     def __post_init__(self) -> None:
         require_positive("control_rate", self.control_rate)
+        require_bool("fused", self.fused)
         require_choice("on_divergence", self.on_divergence, ("raise", "flag"))
         require_choice("on_rejected", self.on_rejected, ("warn", "raise", "ignore"))
 
@@ -163,6 +174,11 @@ class ClosedLoop:
             )
         self._torque = np.zeros((0, 2))
         self._batch = 0
+        self._fused = None
+        if self.spec.fused:
+            from gimbal_sim.fused import FusedTick
+
+            self._fused = FusedTick(self)
 
     @property
     def dt(self) -> float:
@@ -272,19 +288,45 @@ class ClosedLoop:
         measurement and estimate are NaN from then on, its controller gets
         zeros and its torque is zero, and the others run on unaffected.
         """
+        if self._fused is not None:
+            return self._fused.step(torque, rate_offset)
+        return self.general_step(torque, rate_offset)
+
+    def general_step(
+        self, torque: np.ndarray | None = None, rate_offset: np.ndarray | None = None
+    ) -> Tick:
+        """:meth:`step` through the stages' own code, whether or not the loop is fused
+        (the fused tick hands what its kernels do not handle to it)."""
         applied = self._torque if torque is None else self._checked("torque", torque)
         offset = None if rate_offset is None else self._checked("rate_offset", rate_offset)
         for _ in range(self.substeps):
             truth = self.plant.step(applied, self.carrier.evaluate(self.plant.time))
-            diverged = self.plant.diverged
-            if self.spec.on_divergence == "raise" and diverged.any():
-                which = np.flatnonzero(diverged).tolist()
-                raise SimulationDiverged(
-                    f"gimbal(s) {which} diverged at t = {truth.time[which]} s; the model or "
-                    "the commands are unstable at this time step"
-                )
+            self.check_divergence(truth)
             measurement = self.sensors.step(truth)
-        estimate = self.filter.step(measurement)
+        return self.finish_tick(truth, measurement, self.filter.step(measurement), offset)
+
+    def check_divergence(self, truth: PlantTruth) -> None:
+        """Raise :class:`SimulationDiverged` if a gimbal diverged and the policy says so."""
+        diverged = self.plant.diverged
+        if self.spec.on_divergence == "raise" and diverged.any():
+            which = np.flatnonzero(diverged).tolist()
+            raise SimulationDiverged(
+                f"gimbal(s) {which} diverged at t = {truth.time[which]} s; the model or "
+                "the commands are unstable at this time step"
+            )
+
+    def finish_tick(
+        self,
+        truth: PlantTruth,
+        measurement: Measurement,
+        estimate: Estimate,
+        offset: np.ndarray | None,
+    ) -> Tick:
+        """The end of a tick after the filter: command, controller (frozen rows zeroed), Tick.
+
+        Shared with the fused tick for the rows it hands back to the stages.
+        """
+        diverged = self.plant.diverged
         command = (
             np.zeros((self._batch, 2))
             if self.command is None

@@ -324,7 +324,8 @@ class GimbalPlant:
             )
             self._time = np.zeros(batch)
             self.diverged = np.zeros(batch, dtype=bool)
-            self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), int)
+            # MuJoCo's own counters' type, so that a stack of them keeps it
+            self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), np.int32)
         lay = self._layout
         for row, i in enumerate(idx):
             d = self._data[i]
@@ -412,14 +413,29 @@ class GimbalPlant:
         servo = self.carrier_control(*carrier_reference)
         if not np.abs(servo).max(initial=0.0) < _MAX_CONTROL:
             self._refuse_servo(servo, carrier_reference)
-        m = self.model
         self._ctrl[:, self._servo_columns] = servo
         self._ctrl[:, self._motor_columns] = cmd
         time = self._time
+        self._step_gimbals()
+        return self._truth(*self._collect(time), time)
+
+    def _step_gimbals(self) -> None:
+        """``mj_step`` of every gimbal on the controls in ``_ctrl``.
+
+        Shared with the fused tick (:mod:`gimbal_sim.fused`), which writes
+        ``_ctrl`` and reads the outputs itself.
+        """
         step = mujoco.mj_step
         for model, d, c, d_ctrl in self._views:
             d_ctrl[:] = c
             step(model, d)
+
+    def _collect(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The outputs of the step from ``time`` (B,), divergence marked, the clock advanced.
+
+        Returns the ``sensordata`` rows (B, nsensordata) and the accelerations
+        of the carrier and gimbal dofs (B, 8), NaN for a diverged gimbal.
+        """
         rows, qacc, warnings = (np.array(views) for views in self._outputs)
         # MuJoCo answers an unstable state by resetting the data with only a
         # warning; a non-finite signal means the same.
@@ -428,7 +444,7 @@ class GimbalPlant:
         if not np.isfinite(rows.sum()):
             unstable |= ~np.isfinite(rows).all(axis=1)
         # MuJoCo's own update of d.time (mj_advance); a reset data restarted its clock
-        self._time = time + m.opt.timestep
+        self._time = time + self.model.opt.timestep
         if unstable.any():
             self.diverged |= unstable
             for i in np.flatnonzero(unstable):
@@ -436,7 +452,7 @@ class GimbalPlant:
         if self.diverged.any():
             rows[self.diverged] = np.nan
             qacc[self.diverged] = np.nan
-        return self._truth(rows, qacc[:, self._acc_dofs], time)
+        return rows, qacc[:, self._acc_dofs]
 
     def _refuse_servo(
         self, servo: np.ndarray, carrier_reference: tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -452,25 +468,38 @@ class GimbalPlant:
         )
 
     def _truth(self, rows: np.ndarray, qacc: np.ndarray, time: np.ndarray) -> PlantTruth:
-        c = self._columns
-        axes = rows[:, c["axes"]].reshape(-1, 3, 3)  # rows: payload x, y, z axes in world
+        axes = rows[:, self._columns["axes"]].reshape(-1, 3, 3)  # payload x, y, z in world
         los = axes[:, 0]
         los_angles = np.empty((rows.shape[0], 2))
         np.arctan2(los[:, 1], los[:, 0], out=los_angles[:, 0])
         # minimum/maximum: np.clip's dispatch costs more than the asin at batch 1
         np.arcsin(np.minimum(np.maximum(los[:, 2], -1.0), 1.0), out=los_angles[:, 1])
         np.negative(los_angles[:, 1], out=los_angles[:, 1])
+        angular_acceleration = (axes @ rows[:, self._columns["angacc"], None])[..., 0]
+        return self._assemble_truth(rows, qacc, time, angular_acceleration, los_angles)
+
+    def _assemble_truth(
+        self,
+        rows: np.ndarray,
+        qacc: np.ndarray,
+        time: np.ndarray,
+        angular_acceleration: np.ndarray,
+        los_angles: np.ndarray,
+    ) -> PlantTruth:
+        """The truth from the step's outputs (see :meth:`_collect`) and the two derived
+        fields: the IMU-frame angular acceleration (B, 3) and the line of sight (B, 2)."""
+        c = self._columns
         return PlantTruth(
             time=time,
             imu_rate=rows[:, c["imu_gyro"]],
             imu_specific_force=rows[:, c["imu_accelerometer"]],
-            imu_angular_acceleration=(axes @ rows[:, c["angacc"], None])[..., 0],
+            imu_angular_acceleration=angular_acceleration,
             accel_specific_force=rows[:, c["pairs"]].reshape(-1, 2, 2, 3),
             joint_angle=rows[:, c["joint_angle"]],
             joint_rate=rows[:, c["joint_rate"]],
             joint_acceleration=qacc[:, 6:],
             payload_quat=rows[:, c["payload_quat"]],
-            payload_rotation=axes.transpose(0, 2, 1),
+            payload_rotation=rows[:, c["axes"]].reshape(-1, 3, 3).transpose(0, 2, 1),
             los_angles=los_angles,
             carrier_position=rows[:, c["carrier_position"]],
             carrier_velocity=rows[:, c["carrier_velocity"]],

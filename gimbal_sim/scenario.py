@@ -10,6 +10,7 @@ way. Every table is optional; what is left out takes the default below.
     description = "1 Hz carrier sway, 2° in pitch and 1° in roll"
     duration = 5.0                     # s, default length of `gimbal-sim run`
     control_rate = 1000.0              # Hz, a whole fraction of the physics rate
+    fused = false                      # compiled ticks (numba), gimbal_sim.loop.LoopSpec
 
     [plant]
     model = "gimbal.xml"               # a shipped model, or a path (relative: to this file)
@@ -75,7 +76,13 @@ from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.stages import Profile as ProfileStage
 from gimbal_sim.stages import Sensors
 from gimbal_sim.task_spec import TaskSpec
-from gimbal_sim.validation import SpecError, as_float, require_range, spec_from_mapping
+from gimbal_sim.validation import (
+    SpecError,
+    as_float,
+    require_bool,
+    require_range,
+    spec_from_mapping,
+)
 
 DEFAULT_SCENARIO = "sway"
 
@@ -83,6 +90,7 @@ TOP_KEYS = (
     "description",
     "duration",
     "control_rate",
+    "fused",
     "plant",
     "sensors",
     "filter",
@@ -219,6 +227,8 @@ class Scenario:
     description: str = ""
     duration: float = 5.0
     control_rate: float = 1000.0
+    fused: bool = False
+    """Run the loop's ticks through the compiled kernels (:class:`~gimbal_sim.loop.LoopSpec`)."""
     model: Path | None = None
     physics_rate: float | None = None
     parameters: GimbalParameters = field(default_factory=GimbalParameters)
@@ -239,6 +249,7 @@ class Scenario:
         require_range("duration", duration, 0.0, MAX_DURATION, low_open=True)
         control_rate = as_float("control_rate", self.control_rate)
         require_range("control_rate", control_rate, 0.0, MAX_RATE_HZ, low_open=True)
+        require_bool("fused", self.fused)
         if self.physics_rate is not None:
             rate = as_float("[plant] physics_rate", self.physics_rate)
             require_range("[plant] physics_rate", rate, 0.0, MAX_RATE_HZ, low_open=True)
@@ -325,7 +336,9 @@ class Scenario:
             ),
             _profile(self.carrier, CARRIER_CHANNELS),
             _profile(self.command, AXES) if self.command else None,
-            LoopSpec(control_rate=self.control_rate, on_divergence=on_divergence),
+            LoopSpec(
+                control_rate=self.control_rate, on_divergence=on_divergence, fused=self.fused
+            ),
         )
 
 
@@ -437,6 +450,7 @@ def scenario_from_mapping(
             description=description,
             duration=data.get("duration", 5.0),
             control_rate=data.get("control_rate", 1000.0),
+            fused=data.get("fused", False),
             model=_model_file(plant.get("model"), base_dir),
             physics_rate=plant.get("physics_rate"),
             parameters=parameters,

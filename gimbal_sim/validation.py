@@ -106,6 +106,12 @@ def require_int(key: str, value: Any, low: int, high: int) -> int:
     return int(value)
 
 
+def require_bool(key: str, value: Any) -> None:
+    """Raise unless ``value`` is True or False (not 0, 1 or a string)."""
+    if not isinstance(value, bool):
+        raise SpecError(f"{key} = {value!r} is not a boolean; allowed: true, false")
+
+
 def require_choice(key: str, value: Any, choices: Iterable[Any]) -> None:
     """Raise unless ``value`` is one of ``choices``."""
     options = list(choices)

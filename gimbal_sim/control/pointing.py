@@ -22,7 +22,7 @@ from gimbal_sim.control.tuning import TunableWrapper, axis_space, axis_values, s
 from gimbal_sim.signals import Estimate, Measurement
 from gimbal_sim.stages import Controller
 from gimbal_sim.tunable import Tunable
-from gimbal_sim.validation import SpecError, per_axis
+from gimbal_sim.validation import per_axis, require_bool
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,8 +50,7 @@ class PointingSpec:
     def __post_init__(self) -> None:
         for key in ("kp", "ki"):
             object.__setattr__(self, key, per_axis(key, getattr(self, key), minimum=0.0))
-        if not isinstance(self.rate_feedforward, bool):
-            raise SpecError(f"rate_feedforward = {self.rate_feedforward!r} is not a boolean")
+        require_bool("rate_feedforward", self.rate_feedforward)
 
 
 class PointingController(TunableWrapper, ControllerBase):

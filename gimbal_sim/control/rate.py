@@ -25,6 +25,7 @@ from gimbal_sim.validation import (
     SpecError,
     as_float,
     per_axis,
+    require_bool,
     require_choice,
     require_finite_array,
     require_positive,
@@ -95,8 +96,7 @@ class RateControllerSpec:
         require_positive("output_limit", self.output_limit)
         require_choice("derivative_on", self.derivative_on, DERIVATIVE_ON)
         require_choice("anti_windup", self.anti_windup, ANTI_WINDUP)
-        if not isinstance(self.secant_compensation, bool):
-            raise SpecError(f"secant_compensation = {self.secant_compensation!r} is not a boolean")
+        require_bool("secant_compensation", self.secant_compensation)
         limit = as_float("secant_elevation_limit", self.secant_elevation_limit)
         if not 0 < limit < math.pi / 2:
             raise SpecError(

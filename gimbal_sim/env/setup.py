@@ -17,13 +17,16 @@ TASK_ARGUMENTS = tuple(f.name for f in dataclasses.fields(TaskSpec))
 def make_task(
     scenario: str | os.PathLike[str] | Scenario = DEFAULT_SCENARIO,
     control_rate: float | None = None,
+    fused: bool | None = None,
     **overrides: Any,
 ) -> tuple[Scenario, TaskSpec]:
     """The scenario (a shipped name, a TOML path or a Scenario) with the given stages and
     task settings replaced; every argument is checked here, before anything is built."""
     unknown = sorted(set(overrides) - set(STAGE_ARGUMENTS) - set(TASK_ARGUMENTS))
     if unknown:
-        allowed = ", ".join(["scenario", "control_rate", *STAGE_ARGUMENTS, *TASK_ARGUMENTS])
+        allowed = ", ".join(
+            ["scenario", "control_rate", "fused", *STAGE_ARGUMENTS, *TASK_ARGUMENTS]
+        )
         raise SpecError(f"unknown argument(s) {', '.join(unknown)}; allowed: {allowed}")
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -32,6 +35,8 @@ def make_task(
         rate = as_float("control_rate", control_rate)
         require_positive("control_rate", rate)
         scenario = dataclasses.replace(scenario, control_rate=rate)
+    if fused is not None:
+        scenario = dataclasses.replace(scenario, fused=fused)
     task = scenario.task.with_overrides(
         **{k: overrides[k] for k in TASK_ARGUMENTS if k in overrides}
     )
