@@ -203,6 +203,10 @@ def scenario_schema() -> dict[str, Any]:
         "description": {"type": "string"},
         "duration": {"type": "number", "exclusiveMinimum": 0, "description": "s"},
         "control_rate": {"type": "number", "exclusiveMinimum": 0, "description": "Hz"},
+        "fused": {
+            "type": "boolean",
+            "description": "compiled control ticks (gimbal_sim.fused; needs gimbal-sim[fast])",
+        },
         "plant": _table(
             {
                 "model": {"type": "string"},

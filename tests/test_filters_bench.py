@@ -87,6 +87,10 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
         ("SyncVectorEnv", 4),
         ("InvertedPendulum-v5 env.step", 1),
         ("InvertedPendulum-v5 mj_step loop", 1),
+        ("ClosedLoop.step, fused", 1),
+        ("env.step (kalman), fused", 1),
+        ("GimbalVectorEnv, fused", 1),
+        ("GimbalVectorEnv, fused", 4),
     ):
         assert row in rows, row
     assert any(name == "mujoco.rollout 2 threads" for name, _ in rows)
@@ -100,6 +104,12 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
         "calls_per_env_step",
         "vector_env_4_over_rollout_4",
         "sync_4_over_vector_env_4",
+        "fused_env_step_over_mj_step",
+        "fused_closed_loop_step_over_mj_step",
+        "fused_vector_env_4_over_rollout_4",
+        "fused_real_time_factor_env_step",
     ):
         assert env[key] > 0
+    assert env["fused_start"]["first_tick_empty_cache_s"] > 0
+    assert env["fused_start"]["first_tick_warm_cache_s"] > 0
     assert env["memory"]["peak_bytes_long"] > 0 and env["memory"]["steps_long"] > 0

@@ -19,6 +19,8 @@ row                                what is timed, per control tick
 ``GimbalVectorEnv``                the native vector env at N gimbals, per gimbal-tick
 ``SyncVectorEnv``                  N single environments, per gimbal-tick
 ``InvertedPendulum-v5``            Gymnasium's own, and its bare ``mj_step`` loop
+``…, fused``                       the same rows with ``fused = True``: the compiled
+                                   tick (:mod:`gimbal_sim.fused`; when numba is there)
 =================================  ===================================================
 
 The floors replay states and controls recorded from the closed loop, so they
@@ -28,13 +30,26 @@ cProfile counts them, a machine-independent measure of the Python
 overhead) and the peak memory (tracemalloc) of an unrecorded episode of the
 vector env over a short and a ten-times longer duration: flat means no
 per-tick growth.
+
+The Kalman filter's gain schedule is built once per process and model, as
+the oldest filter ages (:mod:`gimbal_sim.filters.kalman.schedule`); it is
+built ahead for every age the rows reach, untimed, and its cost per age is
+reported beside them, so the rows time the steady state of a simulator
+that has run before. And the fused tick's start-up: the first tick of a fresh
+process, with numba's cache empty (the compile) and warm (loading it).
 """
 
 from __future__ import annotations
 
 import cProfile
+import dataclasses
 import gc
+import os
 import pstats
+import subprocess
+import sys
+import tempfile
+import time
 import tracemalloc
 from collections.abc import Callable
 
@@ -46,6 +61,7 @@ from gymnasium.envs.registration import EnvSpec
 from gimbal_sim.commands.bench_timing import text_table, timed
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.filters import FILTERS
+from gimbal_sim.fused import numba_available
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
 
 ENV_ID = "gimbal_sim/Sway-v0"
@@ -184,12 +200,45 @@ def env_step(env, ticks: int, repeat: int) -> float:
     return _per_tick(run, ticks, repeat)
 
 
-def env_for(filter_name: str) -> gymnasium.Env:
+def env_for(filter_name: str, fused: bool = False) -> gymnasium.Env:
     """``gymnasium.make(ENV_ID)`` with the default scenario's filter replaced by this one."""
     scenario = load_scenario(DEFAULT_SCENARIO)
     if scenario.stage_names()["filter"] != filter_name:
         scenario = scenario.with_stages(filter=filter_name)
-    return gymnasium.make(ENV_ID, scenario=scenario)
+    return gymnasium.make(ENV_ID, scenario=scenario, fused=fused)
+
+
+_FIRST_TICK = """
+import time, numpy as np
+from dataclasses import replace
+from gimbal_sim.scenario import load_scenario
+loop = replace(load_scenario({scenario!r}), fused=True).build()
+loop.reset(1, np.random.default_rng(0))
+start = time.perf_counter()
+loop.step()
+print(time.perf_counter() - start)
+"""
+
+
+def fused_start() -> dict:
+    """Seconds of the first fused tick of the default scenario in a fresh process, with
+    an empty numba cache (the kernels' compile) and then with the cache it left."""
+    code = _FIRST_TICK.format(scenario=DEFAULT_SCENARIO)
+    with tempfile.TemporaryDirectory() as cache:
+        environment = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        seconds = [
+            float(
+                subprocess.run(
+                    [sys.executable, "-c", code],
+                    env=environment,
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                ).stdout
+            )
+            for _ in ("cold", "warm")
+        ]
+    return {"first_tick_empty_cache_s": seconds[0], "first_tick_warm_cache_s": seconds[1]}
 
 
 def peak_memory(env, steps: int) -> int:
@@ -205,11 +254,28 @@ def peak_memory(env, steps: int) -> int:
     return peak
 
 
+def build_gain_schedule(ages: int) -> float:
+    """Build the default scenario's shared Kalman gain schedule up to ``ages``; the
+    seconds it took per age (what a filter older than any before pays once per process)."""
+    loop = load_scenario(DEFAULT_SCENARIO).build()
+    loop.reset(1, np.random.default_rng(0))
+    schedule = loop.filter.schedule
+    before, start = schedule.built_through, time.perf_counter()
+    schedule.ensure(ages)
+    seconds = time.perf_counter() - start
+    # a schedule that froze was built only to its frozen age
+    return seconds / max(1.0, min(schedule.built_through, ages) - before)
+
+
 def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     """The table's rows and the summary ratios and memory figures."""
     ticks = 50 if quick else 2000
     batches = (1, 4) if quick else (1, 16, 256, 1024)
     sync_batches = (4,) if quick else (16, 256)
+    short = 100 if quick else 5000
+    # the longest a filter runs here: the memory episode, or a row's warm-up and blocks
+    schedule_ages = max(10 * short, 5 * ticks * (repeat + 1))
+    schedule_seconds = build_gain_schedule(schedule_ages)
     rows = [
         _row("mj_step loop", 1, bare_mj_step(scenario_physics(1, 5 * ticks), 5 * ticks, repeat))
     ]
@@ -222,26 +288,31 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     empty = empty_env()
     rows.append(_row("Gymnasium wrappers, empty env", 1, env_step(empty, 5 * ticks, repeat)))
     empty.close()
-    loop = load_scenario(DEFAULT_SCENARIO).build()
-    loop.reset(1, np.random.default_rng(0))
-    rows.append(
-        _row(
-            "ClosedLoop.step",
-            1,
-            _per_tick(lambda n: [loop.step() for _ in range(n)], ticks, repeat),
+    fusing = (False, True) if numba_available() else (False,)
+    for fused in fusing:
+        suffix = ", fused" if fused else ""
+        scenario = load_scenario(DEFAULT_SCENARIO)
+        loop = dataclasses.replace(scenario, fused=fused).build()
+        loop.reset(1, np.random.default_rng(0))
+        rows.append(
+            _row(
+                f"ClosedLoop.step{suffix}",
+                1,
+                _per_tick(lambda n, loop=loop: [loop.step() for _ in range(n)], ticks, repeat),
+            )
         )
-    )
-    for name in FILTERS if not quick else ("kalman",):
-        env = env_for(name)
-        rows.append(_row(f"env.step ({name})", 1, env_step(env, ticks, repeat)))
-        env.close()
-    for batch in batches:
-        vector = gymnasium.make_vec(
-            ENV_ID, num_envs=batch, vectorization_mode="vector_entry_point"
-        )
-        n = max(10, ticks // batch)
-        rows.append(_row("GimbalVectorEnv", batch, env_step(vector, n, repeat)))
-        vector.close()
+        # the fused tick takes the shipped Kalman filter only
+        for name in ("kalman",) if quick or fused else FILTERS:
+            env = env_for(name, fused)
+            rows.append(_row(f"env.step ({name}){suffix}", 1, env_step(env, ticks, repeat)))
+            env.close()
+        for batch in batches:
+            vector = gymnasium.make_vec(
+                ENV_ID, num_envs=batch, vectorization_mode="vector_entry_point", fused=fused
+            )
+            n = max(10, ticks // batch)
+            rows.append(_row(f"GimbalVectorEnv{suffix}", batch, env_step(vector, n, repeat)))
+            vector.close()
     for batch in sync_batches:
         sync = gymnasium.make_vec(ENV_ID, num_envs=batch, vectorization_mode="sync")
         rows.append(_row("SyncVectorEnv", batch, env_step(sync, max(5, ticks // batch), repeat)))
@@ -263,7 +334,6 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
             r["us_per_gimbal_tick"] for r in rows if r["row"] == name and r["batch"] == batch
         )
 
-    short = 100 if quick else 5000
     vector = gymnasium.make_vec(
         ENV_ID, num_envs=4, vectorization_mode="vector_entry_point", max_episode_steps=100 * short
     )
@@ -275,6 +345,20 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     }
     vector.close()
     memory["long_over_short"] = memory["peak_bytes_long"] / memory["peak_bytes_short"]
+    fused = {}
+    if numba_available():
+        fused = {
+            "fused_env_step_over_mj_step": us("env.step (kalman), fused") / us("mj_step loop"),
+            "fused_closed_loop_step_over_mj_step": us("ClosedLoop.step, fused")
+            / us("mj_step loop"),
+            **{
+                f"fused_vector_env_{n}_over_rollout_{n}": us("GimbalVectorEnv, fused", n)
+                / us("mujoco.rollout 2 threads", n)
+                for n in batches[1:]
+            },
+            "fused_real_time_factor_env_step": 1e3 / us("env.step (kalman), fused"),
+            "fused_start": fused_start(),
+        }
     summary = {
         "env_step_over_mj_step": us("env.step (kalman)") / us("mj_step loop"),
         "inverted_pendulum_env_over_mj_step": us("InvertedPendulum-v5 env.step")
@@ -294,6 +378,8 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         "calls_per_env_step": calls_per_step(env_for("kalman"), 20 if quick else 200),
         "real_time_factor_env_step": 1e3 / us("env.step (kalman)"),
         "memory": memory,
+        "gain_schedule": {"ages_built_ahead": schedule_ages, "us_per_age": 1e6 * schedule_seconds},
+        **fused,
     }
     return rows, summary
 
@@ -306,7 +392,11 @@ def env_text(rows: list[dict], summary: dict) -> str:
         ("us_per_tick", "µs/tick", "10.2f"),
         ("us_per_gimbal_tick", "µs/gimbal/tick", "15.3f"),
     ]
-    ratios = {key: value for key, value in summary.items() if key != "memory"}
+    ratios = {
+        key: value
+        for key, value in summary.items()
+        if key not in ("memory", "fused_start", "gain_schedule")
+    }
     lines = text_table(columns, rows, ratios)
     memory = summary["memory"]
     lines.append(
@@ -314,4 +404,15 @@ def env_text(rows: list[dict], summary: dict) -> str:
         f"({memory['peak_bytes_short'] / 1e6:.1f} MB over {memory['steps_short']} steps, "
         f"{memory['peak_bytes_long'] / 1e6:.1f} MB over {memory['steps_long']})"
     )
+    schedule = summary["gain_schedule"]
+    lines.append(
+        f"{'Kalman gain schedule, built ahead (untimed)':45s} {schedule['ages_built_ahead']} "
+        f"ages, {schedule['us_per_age']:.1f} µs per age once per process"
+    )
+    if "fused_start" in summary:
+        start = summary["fused_start"]
+        lines.append(
+            f"{'first fused tick, empty / warm numba cache':45s} "
+            f"{start['first_tick_empty_cache_s']:.2f} s / {start['first_tick_warm_cache_s']:.2f} s"
+        )
     return "\n".join(lines)

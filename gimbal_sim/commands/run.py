@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import json
 import sys
@@ -48,6 +49,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/run-... folder)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
+        "--fused",
+        action="store_true",
+        help="compiled ticks (the scenario's fused = true; needs gimbal-sim[fast])",
+    )
+    p.add_argument(
         "--video",
         type=Path,
         metavar="FILE",
@@ -81,6 +87,8 @@ def main(args: argparse.Namespace) -> int:
     scenario = scenario.with_stages(
         sensors=args.sensors, filter=args.filter, controller=args.controller
     )
+    if args.fused:
+        scenario = dataclasses.replace(scenario, fused=True)
     duration = scenario.duration if args.duration is None else args.duration
     require_range("--duration", duration, 0.0, MAX_DURATION, low_open=True)
     if args.settle >= duration:

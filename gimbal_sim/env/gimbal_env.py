@@ -121,6 +121,7 @@ class GimbalEnv(gym.Env):
     | ``carrier`` | scenario's | the disturbance: component tables or a profile stage |
     | ``command`` | scenario's | the rate reference, likewise |
     | ``control_rate`` | scenario's | Hz, a whole fraction of the physics rate |
+    | ``fused`` | scenario's | compiled ticks (:class:`~gimbal_sim.loop.LoopSpec`) |
     | ``action_mode``, ``max_rate`` | ``[env]`` | see Action Space |
     | ``rate_weight``, ``angle_weight``, | ``[env]`` | see Rewards and |
     | ``effort_weight``, ``rate_scale``, | | :class:`~gimbal_sim.task_spec.TaskSpec` |
