@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import literal_unroll, njit
 
 MAX_CONTROL = 1e10
 """MuJoCo's bound on a control value (mjMAXVAL); as ``gimbal_sim.plant._MAX_CONTROL``."""
@@ -58,24 +58,25 @@ def _sine_sum_add(t, row, weights, omega, channels, position, velocity, accelera
 
 
 @njit(cache=True)
-def _scratch(omegas):
+def _scratch(components):
     """Room for the sines and cosines of the profile component with the most tones."""
     size = 0
-    for omega in omegas:
-        size = max(size, 2 * omega.size)
+    for component in literal_unroll(components):
+        size = max(size, 2 * component[1].size)
     return np.empty(size)
 
 
 @njit(cache=True)
-def _profile_row(t, row, weights, omegas, channels, position, velocity, acceleration, scratch):
-    """p, v, a (each (width,), overwritten) of a profile of sine-sum components at ``t``."""
+def _profile_row(t, row, components, position, velocity, acceleration, scratch):
+    """p, v, a (each (width,), overwritten) of a profile at ``t``: the sum, in order, of
+    its sine-sum components, each (weights, ωₖ, channels). ``literal_unroll``: the
+    components' weights may differ in memory layout, so the tuple is heterogeneous."""
     position[:] = 0.0
     velocity[:] = 0.0
     acceleration[:] = 0.0
-    for j in range(len(weights)):
-        _sine_sum_add(
-            t, row, weights[j], omegas[j], channels[j], position, velocity, acceleration, scratch
-        )
+    for component in literal_unroll(components):
+        weights, omega, channels = component
+        _sine_sum_add(t, row, weights, omega, channels, position, velocity, acceleration, scratch)
 
 
 @njit(cache=True)
@@ -85,9 +86,7 @@ def before_physics(
     age_range,
     time,
     applied,
-    weights,
-    omegas,
-    channels,
+    carrier,
     ff_velocity,
     ff_acceleration,
     ff_offset,
@@ -112,12 +111,12 @@ def before_physics(
             return HAND_OVER
     servo = np.empty((batch, ff_offset.size))
     p, v, acc = np.empty(ff_offset.size), np.empty(ff_offset.size), np.empty(ff_offset.size)
-    scratch = _scratch(omegas)
+    scratch = _scratch(carrier)
     for i in range(batch):
         for a in range(applied.shape[1]):
             if not abs(applied[i, a]) < MAX_CONTROL:
                 return HAND_OVER
-        _profile_row(time[i], i, weights, omegas, channels, p, v, acc, scratch)
+        _profile_row(time[i], i, carrier, p, v, acc, scratch)
         for c in range(ff_offset.size):
             u = p[c] + ff_velocity[c] * v[c] + ff_acceleration[c] * acc[c] + ff_offset[c]
             if not abs(u) < MAX_CONTROL:
@@ -279,9 +278,7 @@ def after_physics(
     blank,
     # command profile (at ``time``) and controller
     offset,
-    c_weights,
-    c_omegas,
-    c_channels,
+    command_profile,
     kp,
     ki,
     kt,
@@ -483,9 +480,9 @@ def after_physics(
 
     width = command.shape[1]
     p, v, acc = np.empty(width), np.empty(width), np.empty(width)
-    scratch = _scratch(c_omegas)
+    scratch = _scratch(command_profile)
     for i in range(batch):
-        _profile_row(time[i], i, c_weights, c_omegas, c_channels, p, v, acc, scratch)
+        _profile_row(time[i], i, command_profile, p, v, acc, scratch)
         for axis in range(width):
             command[i, axis] = p[axis] + offset[i, axis] if offset.size else p[axis]
             if not (math.isfinite(command[i, axis]) and math.isfinite(estimate[i, axis])):

@@ -77,10 +77,13 @@ def _load_kernels() -> ModuleType:
     return _kernels
 
 
-def _sine_profile_arrays(
-    profile: Profile,
-) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-    """Each component's sine weights, ωₖ (rad/s) and profile channel indices, as tuples.
+ProfileArrays = tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
+"""A profile as the kernels take it: per component, its sine weights, ωₖ (rad/s) and
+profile channel indices."""
+
+
+def _sine_profile_arrays(profile: Profile) -> ProfileArrays:
+    """Each component's sine weights, ωₖ (rad/s) and profile channel indices.
 
     The weights are the components' own arrays (a partial reset writes into
     them in place); a full reset of a random vibration replaces them, which
@@ -88,12 +91,14 @@ def _sine_profile_arrays(
     """
     if not profile._components:
         return _zero_profile_arrays(len(profile.channels))
-    weights, omegas, channels = [], [], []
-    for component, index in profile._components:
-        weights.append(component._weights)
-        omegas.append(component._omega if isinstance(component, _FixedSines) else component.omega)
-        channels.append(np.arange(len(profile.channels))[index])
-    return tuple(weights), tuple(omegas), tuple(channels)
+    return tuple(
+        (
+            component._weights,
+            component._omega if isinstance(component, _FixedSines) else component.omega,
+            np.arange(len(profile.channels))[index],
+        )
+        for component, index in profile._components
+    )
 
 
 class _ProfileArrays:
@@ -110,7 +115,7 @@ class _ProfileArrays:
         self.arrays = _sine_profile_arrays(self.profile)
         self._seen = [c._weights for c in self._random]
 
-    def get(self) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    def get(self) -> ProfileArrays:
         if self.arrays is None or any(
             c._weights is not w for c, w in zip(self._random, self._seen, strict=True)
         ):
@@ -118,13 +123,11 @@ class _ProfileArrays:
         return self.arrays
 
 
-def _zero_profile_arrays(
-    width: int,
-) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+def _zero_profile_arrays(width: int) -> ProfileArrays:
     """A one-tone sine sum with zero weights on ``width`` channels: exactly 0.0 everywhere,
     what the loop commands without a command profile, and what a profile without
     components gives (numba cannot iterate over an empty tuple)."""
-    return ((np.zeros((1, 2, 3 * width)),), (np.zeros(1),), (np.arange(width),))
+    return ((np.zeros((1, 2, 3 * width)), np.zeros(1), np.arange(width)),)
 
 
 def _sensor_constants(model: _InertialSensorModel) -> dict[str, np.ndarray | float]:
@@ -347,7 +350,7 @@ class FusedTick:
             self._age_range,
             time,
             applied,
-            *self._carrier.get(),
+            self._carrier.get(),
             plant._ff_velocity,
             plant._ff_acceleration,
             plant._ff_offset,
@@ -442,7 +445,7 @@ class FusedTick:
             filt.layout._select,
             filt.layout._blank,
             self._no_offset if offset is None else offset,
-            *(self._zero_command if self._command is None else self._command.get()),
+            self._zero_command if self._command is None else self._command.get(),
             controller._kp,
             controller._ki,
             controller._kt,

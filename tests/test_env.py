@@ -96,6 +96,14 @@ def test_the_observation_does_not_see_the_truth():
             lambda k: np.array([[0, 0.3], [0.2, -1], [1, 1]], dtype=np.float32),
             450,
         ),
+        # the same through the fused tick (numba): each row is computed alone, so the
+        # vector env equals single ones bit for bit across partial resets too
+        (
+            "gimbal_sim/TorqueStabilize-v0",
+            {"max_episode_steps": 400, "fused": True},
+            lambda k: np.array([[0, 0.3], [0.2, -1], [1, 1]], dtype=np.float32),
+            450,
+        ),
     ],
 )
 def test_vector_env_equals_sync_vector_env(env_id, kwargs, actions, steps):

@@ -84,9 +84,10 @@ CASES = {
 }
 """Sway and variants: stage options the kernels take different branches for."""
 
-SCENARIOS = ("vibration", "paper-dynamic")
+SCENARIOS = ("vibration", "paper-dynamic", "torque-stabilize")
 """Shipped scenarios the kernels support beside Sway: a random-vibration carrier; a rate
-command profile with the paper's sensors."""
+command profile with the paper's sensors; sines and a random vibration in one carrier
+(component weights of different memory layouts)."""
 
 
 def _scenario(case: str):
