@@ -116,8 +116,9 @@ class _ProfileArrays:
         self._seen = [c._weights for c in self._random]
 
     def get(self) -> ProfileArrays:
-        if self.arrays is None or any(
-            c._weights is not w for c, w in zip(self._random, self._seen, strict=True)
+        if self.arrays is None or (
+            self._random
+            and any(c._weights is not w for c, w in zip(self._random, self._seen, strict=True))
         ):
             self._refresh()
         return self.arrays
@@ -153,10 +154,9 @@ def _noise(stream: NoiseStream | None, rows: int) -> tuple[np.ndarray, int]:
     return stream._buffer, stream._position
 
 
-def _refill(stream: NoiseStream | None) -> None:
-    """Draw the stream's next block if this tick's sample is not ready (as ``take`` would)."""
-    if stream is not None and stream._position + 1 > stream._ready:
-        stream._refill(stream._position + 1)
+def _refill(stream: NoiseStream) -> None:
+    """Draw the stream's next block: this tick's sample is not ready (as ``take`` would)."""
+    stream._refill(stream._position + 1)
 
 
 class FusedTick:
@@ -290,23 +290,27 @@ class FusedTick:
         """What is fixed between full resets, refreshed when a reset replaced it."""
         loop = self.loop
         suite, filt = loop.sensors, loop.filter
+        constants = self._constants
         # arrays every full reset replaces: a changed one means the constants may have too
-        key = (suite.gyro._zi, suite.accelerometers._zi, filt._at)
-        if self._constants is None or any(
-            a is not b for a, b in zip(key, self._constants[0], strict=True)
+        if (
+            constants is not None
+            and constants[0][0] is suite.gyro._zi
+            and constants[0][1] is suite.accelerometers._zi
+            and constants[0][2] is filt._at
         ):
-            layout = filt.layout
-            z_columns = np.array(
-                [CANDIDATE_ROW[row] for row in filt.model.measurements], dtype=np.int64
-            )
-            geometry = np.array([*layout.geometry.pair_distance, layout.geometry.gravity])
-            self._constants = (
-                key,
-                _sensor_constants(suite.gyro),
-                _sensor_constants(suite.accelerometers),
-                z_columns,
-                geometry,
-            )
+            return constants
+        layout = filt.layout
+        z_columns = np.array(
+            [CANDIDATE_ROW[row] for row in filt.model.measurements], dtype=np.int64
+        )
+        geometry = np.array([*layout.geometry.pair_distance, layout.geometry.gravity])
+        self._constants = (
+            (suite.gyro._zi, suite.accelerometers._zi, filt._at),
+            _sensor_constants(suite.gyro),
+            _sensor_constants(suite.accelerometers),
+            z_columns,
+            geometry,
+        )
         return self._constants
 
     def _outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -338,8 +342,10 @@ class FusedTick:
         gyro_model, accel_model = suite.gyro, suite.accelerometers
         gyro_noise, accel_noise = gyro_model._rate_noise, accel_model._rate_noise
         # in the general path's order: the gyro's sample, then the accelerometers'
-        _refill(gyro_noise)
-        _refill(accel_noise)
+        if gyro_noise is not None and gyro_noise._position >= gyro_noise._ready:
+            _refill(gyro_noise)
+        if accel_noise is not None and accel_noise._position >= accel_noise._ready:
+            _refill(accel_noise)
         applied = loop._torque if torque is None else loop._checked("torque", torque)
         offset = None if rate_offset is None else loop._checked("rate_offset", rate_offset)
         k = self._k
@@ -365,7 +371,7 @@ class FusedTick:
         _, gyro_constants, accel_constants, z_columns, geometry = self._stage_constants()
         schedule = filt.schedule
         frozen = filt._frozen
-        if not frozen:
+        if not frozen and schedule.built_through < self._age_range[1]:
             schedule.ensure(int(self._age_range[1]))
         frozen_age = -1 if schedule.frozen_age is None else schedule.frozen_age
         batch = loop.batch
@@ -473,7 +479,7 @@ class FusedTick:
             loop.check_divergence(truth)
             measurement = suite.step(truth)
             return loop.finish_tick(truth, measurement, filt.step(measurement), offset)
-        plant._time = time + plant.model.opt.timestep
+        plant._time = time + plant.timestep
         gyro_model._any_fresh = accel_model._any_fresh = False
         truth = plant._assemble_truth(rows, accelerations, time, angular_acceleration, los_angles)
         # the sensors have run: each stream's sample of this tick is taken

@@ -101,6 +101,8 @@ class GimbalPlant:
         if physics_rate is not None:
             require_range("physics_rate", physics_rate, 0.0, MAX_RATE_HZ, low_open=True)
             self.model.opt.timestep = 1.0 / physics_rate
+        # read once: MuJoCo's option struct costs microseconds per attribute read
+        self._timestep = float(self.model.opt.timestep)
         self._layout = _resolve(self.model, self.model_file)
         self._columns = self._sensor_columns()
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
@@ -230,7 +232,7 @@ class GimbalPlant:
     @property
     def timestep(self) -> float:
         """Physics step (s)."""
-        return float(self.model.opt.timestep)
+        return self._timestep
 
     @property
     def geometry(self) -> SensorGeometry:
@@ -444,7 +446,7 @@ class GimbalPlant:
         if not np.isfinite(rows.sum()):
             unstable |= ~np.isfinite(rows).all(axis=1)
         # MuJoCo's own update of d.time (mj_advance); a reset data restarted its clock
-        self._time = time + self.model.opt.timestep
+        self._time = time + self._timestep
         if unstable.any():
             self.diverged |= unstable
             for i in np.flatnonzero(unstable):
