@@ -187,6 +187,17 @@ class FusionKalmanFilter(FilterBase):
         self._x = np.zeros((batch, model.A.shape[0]))
         self._age = np.zeros(batch, dtype=np.int64)
         self._frozen = False
+        self._frozen_stack: tuple[np.ndarray | None, np.ndarray] = (None, np.zeros((0, 0, 0)))
+
+    def _frozen_gains(self, batch: int) -> np.ndarray:
+        """K∞ for every row, (B, n, m), contiguous as :func:`apply_gains` makes it: built
+        once per schedule and batch, not every tick."""
+        gain = self.schedule.frozen_gain
+        source, stack = self._frozen_stack
+        if source is not gain or len(stack) != batch:
+            stack = np.ascontiguousarray(np.broadcast_to(gain, (batch, *gain.shape)))
+            self._frozen_stack = (gain, stack)
+        return stack
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:
         rows = slice(None) if indices is None else indices
@@ -205,7 +216,7 @@ class FusionKalmanFilter(FilterBase):
         batch = len(x)
         schedule = self.schedule
         if self._frozen:
-            gains = np.broadcast_to(schedule.frozen_gain, (batch, *schedule.frozen_gain.shape))
+            gains = self._frozen_gains(batch)
         else:
             youngest, oldest = int(self._age.min()), int(self._age.max())
             schedule.ensure(oldest)
