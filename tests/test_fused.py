@@ -358,3 +358,26 @@ def test_fused_step_with_torque_and_rate_offset(kernel_arithmetic):
         expected, got = _arrays(general.step(**kind)), _arrays(loop.step(**kind))
         for name, value in expected.items():
             assert np.array_equal(got[name], value, equal_nan=True), (k, name)
+
+
+def test_a_fused_run_records_what_the_general_run_records():
+    """``ClosedLoop.run`` (what ``gimbal-sim run --fused`` calls) through the fused tick:
+    every recorded array, to rounding."""
+    general, fused_loop = _both(load_scenario("envs/sway.toml"))
+    expected, got = (
+        each.run(0.5, 2, np.random.default_rng(8)).arrays for each in (general, fused_loop)
+    )
+    assert got.keys() == expected.keys()
+    for name, value in expected.items():
+        if value.dtype == bool:
+            assert np.array_equal(got[name], value), name
+            continue
+        scale = np.abs(value).max(initial=0.0)
+        assert np.abs(got[name] - value).max(initial=0.0) <= 1e-10 * scale, name
+
+
+def test_fused_must_be_a_boolean_where_a_user_gives_it():
+    with pytest.raises(SpecError, match=r"fused = 'yes' is not a boolean; allowed: true, false"):
+        replace(load_scenario("sway"), fused="yes")
+    with pytest.raises(SpecError, match=r"fused = 1 is not a boolean"):
+        LoopSpec(fused=1)
