@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim.env.setup import make_task
-from gimbal_sim.env.task import INFO_KEYS, GimbalTask
+from gimbal_sim.env.task import GimbalTask, info_row
 from gimbal_sim.validation import SpecError, require_batch
 
 
@@ -143,13 +143,13 @@ class SameStepBatch:
         terminated = np.empty(self.num_envs, dtype=bool)
         info: list[dict[str, Any]] = [{}] * self.num_envs
         for cohort, (action, clipped) in zip(self._cohorts, checked, strict=True):
-            tick = cohort.task.tick(action, np.zeros(cohort.task.batch, dtype=bool))
+            tick = cohort.task.tick(action)
             o, r, t, i = cohort.task.outcome(tick, clipped)
             rows = np.flatnonzero(cohort.alive)
             gimbals = cohort.gimbals[rows]
             obs[gimbals], reward[gimbals], terminated[gimbals] = o[rows], r[rows], t[rows]
             for row, gimbal in zip(rows, gimbals, strict=True):
-                info[gimbal] = _row(i, row)
+                info[gimbal] = info_row(i, row)
         self._steps += 1
         truncated = self._steps >= self.max_episode_steps
         ended = np.flatnonzero(terminated | truncated)
@@ -180,22 +180,11 @@ class SameStepBatch:
         if task is None:
             task = GimbalTask(self.scenario, self._spec, gimbals.size)
         task.reset([self.rngs[i] for i in gimbals])
-        fresh = np.ones(gimbals.size, dtype=bool)
-        tick = task.tick(np.zeros((gimbals.size, 2)), fresh)
+        tick = task.tick(np.zeros((gimbals.size, 2)))
         obs, _, _, info = task.outcome(tick, np.zeros(gimbals.size, dtype=bool))
         cohort = _Cohort(task, gimbals.copy())
         self._cohorts.append(cohort)
         for row, gimbal in enumerate(gimbals):
             self._home[int(gimbal)] = (cohort, row)
         self._steps[gimbals] = 0
-        return {int(g): (obs[row], _row(info, row)) for row, g in enumerate(gimbals)}
-
-
-def _row(info: dict[str, np.ndarray], row: int) -> dict[str, Any]:
-    """Row ``row`` of batched info arrays as a single environment's info: scalars as Python
-    values, vectors as arrays."""
-    out: dict[str, Any] = {}
-    for key in INFO_KEYS:
-        value = info[key][row]
-        out[key] = value.item() if np.ndim(value) == 0 else value.copy()
-    return out
+        return {int(g): (obs[row], info_row(info, row)) for row, g in enumerate(gimbals)}

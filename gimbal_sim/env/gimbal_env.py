@@ -11,7 +11,7 @@ from gymnasium import spaces
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import has_display
 from gimbal_sim.env.setup import make_task
-from gimbal_sim.env.task import INFO_KEYS, GimbalTask
+from gimbal_sim.env.task import GimbalTask, info_row
 from gimbal_sim.validation import SpecError
 
 
@@ -174,17 +174,17 @@ class GimbalEnv(gym.Env):
         parameters = self._task.reset_parameters(options)
         super().reset(seed=seed)
         self._task.reset([self.np_random], parameters=parameters)
-        tick = self._task.tick(np.zeros((1, 2)), np.ones(1, dtype=bool))
+        tick = self._task.tick(np.zeros((1, 2)))
         obs, _, _, info = self._task.outcome(tick, np.zeros(1, dtype=bool))
         self._render_frame()
-        return obs[0], _single(info)
+        return obs[0], info_row(info, 0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         clipped_action, clipped = self._task.check_action(action)
-        tick = self._task.tick(clipped_action, np.zeros(1, dtype=bool))
+        tick = self._task.tick(clipped_action)
         obs, reward, terminated, info = self._task.outcome(tick, clipped)
         self._render_frame()
-        return obs[0], float(reward[0]), bool(terminated[0]), False, _single(info)
+        return obs[0], reward.item(), terminated.item(), False, info_row(info, 0)
 
     # -- rendering ----------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
@@ -214,12 +214,3 @@ class GimbalEnv(gym.Env):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
-
-
-def _single(info: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Row 0 of batched info arrays: scalars as Python values, vectors as arrays."""
-    out: dict[str, Any] = {}
-    for key in INFO_KEYS:
-        value = info[key][0]
-        out[key] = value.item() if np.ndim(value) == 0 else value.copy()
-    return out

@@ -91,9 +91,10 @@ def observation_space(high: np.ndarray) -> spaces.Box:
 
 
 def observe(
-    tick, previous_action: np.ndarray, geometry: SensorGeometry, high: np.ndarray
+    tick, previous_action: np.ndarray, geometry: SensorGeometry, low: np.ndarray, high: np.ndarray
 ) -> np.ndarray:
-    """The observations (B, 15) of a loop tick (:class:`gimbal_sim.loop.Tick`)."""
+    """The observations (B, 15) of a loop tick (:class:`gimbal_sim.loop.Tick`), within the
+    bounds ``low`` and ``high`` (15,)."""
     m, est = tick.measurement, tick.estimate
     angle, alpha = pair_angle_and_acceleration(m.accel_pairs, geometry)
     drift = est.gyro_drift if est.gyro_drift is not None else np.zeros_like(est.rate)
@@ -110,6 +111,8 @@ def observe(
         ],
         axis=1,
     )
-    # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower
-    obs = np.minimum(np.maximum(np.where(np.isfinite(obs), obs, 0.0), -high), high)
-    return obs.astype(np.float32)
+    # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower; one
+    # reduction on the happy path (a non-finite element makes the sum non-finite)
+    if not math.isfinite(obs.sum()):
+        obs = np.where(np.isfinite(obs), obs, 0.0)
+    return np.minimum(np.maximum(obs, low), high).astype(np.float32)

@@ -48,6 +48,9 @@ INFO_KEYS = (
 )
 """The truth an environment reports in ``info`` (never in the observation)."""
 
+SCALAR_INFO_KEYS = frozenset({"time", "diverged", "at_stop", "action_clipped", "clipped_steps"})
+""":data:`INFO_KEYS` with one number per gimbal (a Python scalar in a single gimbal's info)."""
+
 
 class GimbalTask:
     """B gimbals of one scenario as a reinforcement-learning task (batch-first).
@@ -75,9 +78,19 @@ class GimbalTask:
         gyro_range = getattr(getattr(sensors, "gyro", None), "range", 0.0)
         accel_range = getattr(getattr(sensors, "accelerometer", None), "range", 0.0)
         self.high = observation_bounds(gyro_range, accel_range, self.geometry, self.elevation_stop)
+        self.low = -self.high
+        self._stop_angle = self.elevation_stop - STOP_MARGIN
+        # the reward's normalised terms side by side: rate error, pointing error, effort
+        self._reward_scales = np.array(
+            [task.rate_scale] * 2 + [task.angle_scale] * 2 + list(self.torque_limit)
+        )
+        self._reward_weights = np.array([task.rate_weight, task.angle_weight, task.effort_weight])
+        self._gyro = getattr(self.loop.sensors, "gyro", None)
         self.pointing_error = np.zeros((batch, 2))
         self.previous_action = np.zeros((batch, 2))
         self.clipped_steps = np.zeros(batch, dtype=np.int64)
+        # rad/s (B, 2): what the last tick's action added to the rate command (0: torque mode)
+        self._rate_offset: np.ndarray | float = 0.0
         self.dt = self.loop.dt
         self.last_tick: Tick | None = None
         """The tick just run (truth beside measurement), for metrics over a whole run."""
@@ -147,7 +160,7 @@ class GimbalTask:
     ) -> tuple[np.ndarray, np.ndarray]:
         """The action (B, 2) clipped to [−1, 1], and which rows were clipped; refuses NaN.
 
-        Rows in ``ignore`` (gimbals being reset, which act with zero) are not checked.
+        Rows in ``ignore`` (gimbals being reset) are not checked: they act with zero.
         """
         try:
             arr = np.array(action, dtype=float).reshape(self.batch, 2)
@@ -157,20 +170,22 @@ class GimbalTask:
             ) from None
         if ignore is not None and ignore.any():
             arr[ignore] = 0.0
+        # one reduction on the happy path: NaN fails the comparison too
+        if np.abs(arr).max() <= 1.0:
+            return arr, np.zeros(self.batch, dtype=bool)
         if not np.isfinite(arr).all():
             raise SpecError(f"action = {arr.tolist()} is not finite; allowed: [-1, 1]")
         clipped = np.minimum(np.maximum(arr, -1.0), 1.0)  # finite here: np.clip's result
         return clipped, (clipped != arr).any(axis=1)
 
-    def tick(self, action: np.ndarray, fresh: np.ndarray) -> Tick:
-        """One control tick with ``action`` (B, 2) in [−1, 1]; ``fresh`` rows act with zero
-        (their reset tick)."""
-        if fresh.any():
-            action = np.where(fresh[:, None], 0.0, action)
+    def tick(self, action: np.ndarray) -> Tick:
+        """One control tick with ``action`` (B, 2) in [−1, 1] (from :meth:`check_action`,
+        whose ``ignore`` rows are zero: a gimbal's reset tick acts with zero)."""
         if self.task.action_mode == "torque":
             tick = self.loop.step(torque=action * self.torque_limit)
         else:
-            tick = self.loop.step(rate_offset=action * self.task.max_rate)
+            self._rate_offset = action * self.task.max_rate
+            tick = self.loop.step(rate_offset=self._rate_offset)
         self.previous_action = action
         self.last_tick = tick
         return tick
@@ -179,24 +194,15 @@ class GimbalTask:
         self, tick: Tick, clipped: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Observation (B, 15) float32, reward (B,), terminated (B,) and info arrays (B, ...)
-        of the tick just run."""
-        task = self.task
+        of the tick just run; every array is new (the caller's to keep), shared with nothing."""
         truth = tick.truth
         los = truth.imu_rate[:, GYRO_COLUMNS]
-        applied = self.previous_action
-        offset = 0.0 if task.action_mode == "torque" else applied * task.max_rate
-        reference = tick.command - offset
+        reference = tick.command - self._rate_offset
         error = los - reference
         self.pointing_error = self.pointing_error + error * self.dt
-        effort = truth.motor_torque / self.torque_limit
-        reward = -(
-            task.rate_weight * ((error / task.rate_scale) ** 2).sum(axis=1)
-            + task.angle_weight * ((self.pointing_error / task.angle_scale) ** 2).sum(axis=1)
-            + task.effort_weight * (effort**2).sum(axis=1)
-        )
         diverged = self.loop.diverged.copy()
-        reward = np.where(diverged, 0.0, reward)
-        at_stop = np.abs(truth.joint_angle[:, 1]) >= self.elevation_stop - STOP_MARGIN
+        reward = np.where(diverged, 0.0, self._reward(error, truth.motor_torque))
+        at_stop = np.abs(truth.joint_angle[:, 1]) >= self._stop_angle
         self.clipped_steps += clipped
         info = {
             "time": truth.time.copy(),
@@ -204,24 +210,50 @@ class GimbalTask:
             "reference": reference,
             "los_rate_error": error,
             "pointing_error": self.pointing_error.copy(),
-            "carrier_position": truth.carrier_position,
-            "carrier_velocity": truth.carrier_velocity,
-            "motor_torque": truth.motor_torque,
+            "carrier_position": truth.carrier_position.copy(),
+            "carrier_velocity": truth.carrier_velocity.copy(),
+            "motor_torque": truth.motor_torque.copy(),
             "gyro_bias": self._gyro_bias(),
             "diverged": diverged,
             "at_stop": at_stop & ~diverged,
             "action_clipped": clipped.copy(),
             "clipped_steps": self.clipped_steps.copy(),
         }
-        obs = observe(tick, self.previous_action, self.geometry, self.high)
+        obs = observe(tick, self.previous_action, self.geometry, self.low, self.high)
         return obs, reward, diverged | at_stop, info
 
+    def _reward(self, error: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        """The reward (B,) of :class:`~gimbal_sim.task_spec.TaskSpec` before divergence,
+
+        .. math::
+
+            r = -\\Big[ w_\\omega \\sum_a \\big(\\tfrac{e_a}{s_\\omega}\\big)^2
+                + w_\\theta \\sum_a \\big(\\tfrac{\\theta_a}{s_\\theta}\\big)^2
+                + w_u \\sum_a \\big(\\tfrac{\\tau_a}{\\tau_{\\max,a}}\\big)^2 \\Big],
+
+        from the rate error e (B, 2) (rad/s), the pointing error θ (rad) and the delivered
+        torque τ (B, 2) (N·m); the three terms are normalised side by side in one array,
+        summed over the axes, weighted and added in that order.
+        """
+        z = np.concatenate((error, self.pointing_error, torque), axis=1) / self._reward_scales
+        z *= z
+        terms = (z[:, 0::2] + z[:, 1::2]) * self._reward_weights
+        return -(terms[:, 0] + terms[:, 1] + terms[:, 2])
+
     def _gyro_bias(self) -> np.ndarray:
-        """The gyro's true bias (B, 3) (rad/s): its constant plus its turn-on draw."""
-        gyro = getattr(self.loop.sensors, "gyro", None)
-        if gyro is None or not hasattr(gyro, "true_bias"):
-            return np.full((self.batch, 3), np.nan)
-        return gyro.true_bias.copy()
+        """The gyro's true bias (B, 3) (rad/s): its constant plus its turn-on draw (NaN
+        for a sensor stage without a gyro that states it)."""
+        bias = getattr(self._gyro, "true_bias", None)
+        return np.full((self.batch, 3), np.nan) if bias is None else bias.copy()
 
 
 _MOTORS = ("azimuth_motor", "elevation_motor")
+
+
+def info_row(info: Mapping[str, np.ndarray], row: int) -> dict[str, Any]:
+    """Gimbal ``row`` of :meth:`GimbalTask.outcome`'s info arrays as a single environment's
+    info: scalars as Python values, vectors as that row of their (new) arrays."""
+    return {
+        key: info[key].item(row) if key in SCALAR_INFO_KEYS else info[key][row]
+        for key in INFO_KEYS
+    }

@@ -113,8 +113,7 @@ class GimbalVectorEnv(VectorEnv):
         parameters = self._task.reset_parameters(options)
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._task.reset(self._rngs, parameters=parameters)
-        fresh = np.ones(self.num_envs, dtype=bool)
-        tick = self._task.tick(np.zeros((self.num_envs, 2)), fresh)
+        tick = self._task.tick(np.zeros((self.num_envs, 2)))
         obs, _, _, info = self._task.outcome(tick, np.zeros(self.num_envs, dtype=bool))
         self._steps[:] = 0
         self._autoreset[:] = False
@@ -131,7 +130,7 @@ class GimbalVectorEnv(VectorEnv):
             rows = np.flatnonzero(fresh)
             self._task.reset([self._rngs[i] for i in rows], rows)
             self._steps[rows] = 0
-        tick = self._task.tick(action, fresh)
+        tick = self._task.tick(action)
         obs, reward, terminated, info = self._task.outcome(tick, clipped & ~fresh)
         self._steps += ~fresh
         truncated = self._steps >= self.max_episode_steps
