@@ -111,8 +111,6 @@ def observe(
         ],
         axis=1,
     )
-    # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower; one
-    # reduction on the happy path (a non-finite element makes the sum non-finite)
-    if not math.isfinite(obs.sum()):
-        obs = np.where(np.isfinite(obs), obs, 0.0)
-    return np.minimum(np.maximum(obs, low), high).astype(np.float32)
+    # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower
+    obs = np.minimum(np.maximum(np.where(np.isfinite(obs), obs, 0.0), low), high)
+    return obs.astype(np.float32)
