@@ -4,6 +4,7 @@ environment against SyncVectorEnv, and bad input."""
 
 from __future__ import annotations
 
+import copy
 import warnings
 
 import gymnasium
@@ -12,6 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gimbal_sim
+from gimbal_sim.env import GimbalVectorEnv
 from gimbal_sim.env.registration import shipped_envs
 from gimbal_sim.env.task import INFO_KEYS
 from gimbal_sim.testing import ContractViolation, check_vector_env
@@ -150,6 +152,41 @@ def test_out_of_range_actions_are_clipped_and_counted():
     obs, *_, info = env.step(np.array([0.5, -0.5], dtype=np.float32))
     assert info["action_clipped"] is False and info["clipped_steps"] == 1
     np.testing.assert_array_equal(obs[13:], [0.5, -0.5])  # the previous action, observed
+
+
+def assert_same_tree(a, b):
+    if isinstance(a, dict):
+        assert list(a) == list(b)
+        for key in a:
+            assert_same_tree(a[key], b[key])
+    elif isinstance(a, tuple | list):
+        for x, y in zip(a, b, strict=True):
+            assert_same_tree(x, y)
+    else:
+        np.testing.assert_array_equal(a, b)
+
+
+def test_what_a_step_returns_is_the_callers_to_keep():
+    """Observations and info arrays are new at every step: later steps and resets (which
+    zero some of the task's state in place) leave the ones a caller kept unchanged."""
+    single = gymnasium.make("gimbal_sim/Sway-v0")
+    vector = GimbalVectorEnv(num_envs=2, max_episode_steps=3, scenario="sway")
+    kept = []
+
+    def keep(out):
+        kept.append((out, copy.deepcopy(out)))
+
+    keep(single.reset(seed=0))
+    keep(vector.reset(seed=0))
+    for k in range(12):
+        keep(single.step(np.array([0.2, -0.1], dtype=np.float32)))
+        keep(vector.step(np.full((2, 2), 0.2)))
+        if k % 4 == 3:
+            keep(single.reset(seed=k))
+    single.reset(seed=1)
+    vector.reset(seed=1)
+    for out, then in kept:
+        assert_same_tree(out, then)
 
 
 @pytest.mark.parametrize(
