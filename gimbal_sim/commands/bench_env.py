@@ -189,6 +189,17 @@ def calls_per_step(env, steps: int) -> float:
     return pstats.Stats(profile).total_calls / steps
 
 
+def loop_step(loop, ticks: int, repeat: int) -> float:
+    """Seconds per ``loop.step()``, each tick dropped as the next comes (kept, 2000 ticks'
+    arrays would time the allocator)."""
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            loop.step()
+
+    return _per_tick(run, ticks, repeat)
+
+
 def env_step(env, ticks: int, repeat: int) -> float:
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=np.float32)
@@ -294,13 +305,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         scenario = load_scenario(DEFAULT_SCENARIO)
         loop = dataclasses.replace(scenario, fused=fused).build()
         loop.reset(1, np.random.default_rng(0))
-        rows.append(
-            _row(
-                f"ClosedLoop.step{suffix}",
-                1,
-                _per_tick(lambda n, loop=loop: [loop.step() for _ in range(n)], ticks, repeat),
-            )
-        )
+        rows.append(_row(f"ClosedLoop.step{suffix}", 1, loop_step(loop, ticks, repeat)))
         # the fused tick takes the shipped Kalman filter only
         for name in ("kalman",) if quick or fused else FILTERS:
             env = env_for(name, fused)
