@@ -51,7 +51,7 @@ from gimbal_sim.profiles.random_vibration import _RandomVibration
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel, _InertialSensorModel
 from gimbal_sim.sensors.noise import NoiseStream
 from gimbal_sim.sensors.suite import PAIR_MEMBERS, SensorSuite
-from gimbal_sim.signals import Estimate, Measurement
+from gimbal_sim.signals import GYRO_COLUMNS, Estimate, Measurement, SensorGeometry
 from gimbal_sim.validation import SpecError
 
 _SINE_COMPONENTS = (_FixedSines, _RandomVibration)
@@ -527,3 +527,70 @@ class FusedTick:
         if self._fields is None or self._fields[0] is not fields:
             self._fields = (fields, [(n, slice(2 * f, 2 * f + 2)) for f, n in enumerate(fields)])
         return self._fields[1]
+
+
+class FusedOutcome:
+    """The environment's observation and reward of a fused loop's tick in one kernel call
+    (:func:`gimbal_sim._fused_kernels.observe_and_reward`): what
+    :func:`~gimbal_sim.env.observation.observe` and the task's reward compute, to rounding
+    (libm's asin for the pair angle, as the fused filter uses).
+
+    Parameters
+    ----------
+    geometry : SensorGeometry
+    low, high : ndarray, shape (15,)
+        The observation's bounds.
+    scales : ndarray, shape (6,)
+        The reward's normalising scales: rate error, pointing error, torque, per axis.
+    weights : ndarray, shape (3,)
+        The reward's weights of the three terms.
+    """
+
+    def __init__(
+        self,
+        geometry: SensorGeometry,
+        low: np.ndarray,
+        high: np.ndarray,
+        scales: np.ndarray,
+        weights: np.ndarray,
+    ) -> None:
+        self._k = _load_kernels()
+        self._geometry = np.array([*geometry.pair_distance, geometry.gravity])
+        self._low, self._high = low, high
+        self._scales, self._weights = scales, weights
+        self._no_drift = np.empty((0, 2))
+
+    def __call__(
+        self,
+        tick: Tick,
+        previous_action: np.ndarray,
+        error: np.ndarray,
+        pointing_error: np.ndarray,
+        torque: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Observation (B, 15) float32 and reward (B,) before divergence, both new arrays."""
+        m, est = tick.measurement, tick.estimate
+        batch = len(error)
+        obs = np.empty((batch, 15), dtype=np.float32)
+        reward = np.empty(batch)
+        self._k.observe_and_reward(
+            est.rate,
+            m.gyro,
+            GYRO_COLUMNS,
+            m.accel_pairs,
+            m.encoder,
+            tick.command,
+            self._no_drift if est.gyro_drift is None else est.gyro_drift,
+            previous_action,
+            self._geometry,
+            self._low,
+            self._high,
+            error,
+            pointing_error,
+            torque,
+            self._scales,
+            self._weights,
+            obs,
+            reward,
+        )
+        return obs, reward

@@ -34,6 +34,9 @@ import pytest
 
 pytest.importorskip("numba", reason="the fused tick needs numba (optional)")
 
+import gymnasium
+
+import gimbal_sim.env.observation as observation
 import gimbal_sim.filters.kalman.filter as kalman_filter
 import gimbal_sim.fused as fused
 from gimbal_sim.fused import FusedTick
@@ -172,6 +175,7 @@ def kernel_arithmetic(monkeypatch):
     monkeypatch.setattr(random_vibration, "sine_sum", _libm_sine_sum)
 
     monkeypatch.setattr(kalman_filter, "pair_angle_and_acceleration", _libm_pair_angle)
+    monkeypatch.setattr(observation, "pair_angle_and_acceleration", _libm_pair_angle)
     monkeypatch.setattr(kalman_filter, "rowwise", _sequential)
     monkeypatch.setattr(
         kalman_filter,
@@ -381,3 +385,30 @@ def test_fused_must_be_a_boolean_where_a_user_gives_it():
         replace(load_scenario("sway"), fused="yes")
     with pytest.raises(SpecError, match=r"fused = 1 is not a boolean"):
         LoopSpec(fused=1)
+
+
+@pytest.mark.parametrize("env_id", ["gimbal_sim/Sway-v0", "gimbal_sim/TorqueStabilize-v0"])
+def test_a_fused_env_steps_as_the_general_env_bit_for_bit_with_the_same_operations(
+    kernel_arithmetic, env_id
+):
+    """``gymnasium.make(id, fused=True)``: the observation and reward come from a kernel
+    too; with the general path's asin, sin, cos and sums swapped for the kernels', every
+    observation, reward, termination and info entry equals the general environment's,
+    across its resets (TorqueStabilize drives a gimbal into the stop)."""
+    envs = [gymnasium.make(env_id, fused=fused, max_episode_steps=300) for fused in (False, True)]
+    results = [env.reset(seed=3) for env in envs]
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    actions = np.random.default_rng(2).uniform(-1, 1, (900, 2)).astype(np.float32)
+    resets = 0
+    for action in actions:
+        general, fast = (env.step(action) for env in envs)
+        for got, expected in zip(fast[:4], general[:4], strict=True):
+            np.testing.assert_array_equal(got, expected)
+        assert fast[4].keys() == general[4].keys()
+        for key, value in general[4].items():
+            np.testing.assert_array_equal(fast[4][key], value, err_msg=key)
+        if general[2] or general[3]:
+            resets += 1
+            for env in envs:
+                env.reset()
+    assert resets >= 2

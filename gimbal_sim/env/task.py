@@ -86,6 +86,13 @@ class GimbalTask:
         )
         self._reward_weights = np.array([task.rate_weight, task.angle_weight, task.effort_weight])
         self._gyro = getattr(self.loop.sensors, "gyro", None)
+        self._fused_outcome = None
+        if self.loop.spec.fused:
+            from gimbal_sim.fused import FusedOutcome
+
+            self._fused_outcome = FusedOutcome(
+                self.geometry, self.low, self.high, self._reward_scales, self._reward_weights
+            )
         self.pointing_error = np.zeros((batch, 2))
         self.previous_action = np.zeros((batch, 2))
         self.clipped_steps = np.zeros(batch, dtype=np.int64)
@@ -201,7 +208,14 @@ class GimbalTask:
         error = los - reference
         self.pointing_error = self.pointing_error + error * self.dt
         diverged = self.loop.diverged.copy()
-        reward = np.where(diverged, 0.0, self._reward(error, truth.motor_torque))
+        if self._fused_outcome is None:
+            obs = observe(tick, self.previous_action, self.geometry, self.low, self.high)
+            raw = self._reward(error, truth.motor_torque)
+        else:
+            obs, raw = self._fused_outcome(
+                tick, self.previous_action, error, self.pointing_error, truth.motor_torque
+            )
+        reward = np.where(diverged, 0.0, raw)
         at_stop = np.abs(truth.joint_angle[:, 1]) >= self._stop_angle
         self.clipped_steps += clipped
         info = {
@@ -219,7 +233,6 @@ class GimbalTask:
             "action_clipped": clipped.copy(),
             "clipped_steps": self.clipped_steps.copy(),
         }
-        obs = observe(tick, self.previous_action, self.geometry, self.low, self.high)
         return obs, reward, diverged | at_stop, info
 
     def _reward(self, error: np.ndarray, torque: np.ndarray) -> np.ndarray:
