@@ -7,9 +7,14 @@ numba kernels (:mod:`gimbal_sim._fused_kernels`) around the plant's
 
 1. before the physics: carrier reference and servo controls into the plant's
    control buffer;
-2. ``mj_step`` of every gimbal (the plant's own Python, which also marks
-   divergence) and the truth (the plant's own ``_truth``);
-3. after the physics: sensors → Kalman filter → rate controller.
+2. ``mj_step`` of every gimbal (the plant's own Python loop);
+3. after the physics: divergence check, truth, sensors → Kalman filter →
+   rate controller.
+
+A loop built with ``LoopSpec(fused=True)`` (a scenario's ``fused = true``,
+``gymnasium.make(id, fused=True)``, ``gimbal-sim run --fused``) steps
+through it; an environment over such a loop also takes its observation and
+reward from one kernel call (:class:`FusedOutcome`).
 
 The kernels read and write the stages' own arrays in place (sensor filter
 states and tick counters, noise-stream buffers, filter state and ages,
@@ -26,6 +31,19 @@ not implement is refused when the loop is built (:meth:`FusedTick.refusal`).
 Every row is computed alone, in the same order, whatever the batch and
 whichever rows were reset: gimbal i of a batch equals a batch-1 loop of it
 bit for bit, as on the general path.
+
+The kernels compute what the stages compute, in the same order; where they
+differ is in the last bit: libm's sin, cos, asin and atan2 against NumPy's
+SIMD ones, and sequential sums against BLAS's small products.
+``tests/test_fused.py`` holds them bit for bit to the general path with
+those operations swapped, and to 1e-10 relative as shipped.
+
+What it costs and gains (``gimbal-sim bench``): the first fused tick in a
+process compiles the kernels, about 10 s, or loads numba's cache of them
+(``cache=True``; next to this module, or in numba's user-wide cache where
+that is read-only), about 0.3 s. A tick at batch 1 is then about 6× faster
+than the general path; at 16 gimbals about 1.7×; from 256 on, none (the
+plant's Python loop over ``MjData`` costs as much as the stages there).
 
 numba is imported on first use only.
 """

@@ -350,42 +350,39 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     }
     vector.close()
     memory["long_over_short"] = memory["peak_bytes_long"] / memory["peak_bytes_short"]
-    fused = {}
-    if numba_available():
-        fused = {
-            "fused_env_step_over_mj_step": us("env.step (kalman), fused") / us("mj_step loop"),
-            "fused_closed_loop_step_over_mj_step": us("ClosedLoop.step, fused")
+
+    def loop_ratios(suffix: str) -> dict:
+        """The loop's and the environments' ratios to their floors, for one path."""
+        prefix = "fused_" if suffix else ""
+        return {
+            f"{prefix}env_step_over_mj_step": us(f"env.step (kalman){suffix}")
+            / us("mj_step loop"),
+            f"{prefix}closed_loop_step_over_mj_step": us(f"ClosedLoop.step{suffix}")
             / us("mj_step loop"),
             **{
-                f"fused_vector_env_{n}_over_rollout_{n}": us("GimbalVectorEnv, fused", n)
+                f"{prefix}vector_env_{n}_over_rollout_{n}": us(f"GimbalVectorEnv{suffix}", n)
                 / us("mujoco.rollout 2 threads", n)
                 for n in batches[1:]
             },
-            "fused_real_time_factor_env_step": 1e3 / us("env.step (kalman), fused"),
-            "fused_start": fused_start(),
+            f"{prefix}real_time_factor_env_step": 1e3 / us(f"env.step (kalman){suffix}"),
         }
+
     summary = {
-        "env_step_over_mj_step": us("env.step (kalman)") / us("mj_step loop"),
+        **loop_ratios(""),
         "inverted_pendulum_env_over_mj_step": us("InvertedPendulum-v5 env.step")
         / us("InvertedPendulum-v5 mj_step loop"),
-        **{
-            f"vector_env_{n}_over_rollout_{n}": us("GimbalVectorEnv", n)
-            / us("mujoco.rollout 2 threads", n)
-            for n in batches[1:]
-        },
         **{
             f"sync_{n}_over_vector_env_{n}": us("SyncVectorEnv", n) / us("GimbalVectorEnv", n)
             for n in sync_batches
         },
-        "closed_loop_step_over_mj_step": us("ClosedLoop.step") / us("mj_step loop"),
         "gymnasium_wrappers_over_mj_step": us("Gymnasium wrappers, empty env")
         / us("mj_step loop"),
         "calls_per_env_step": calls_per_step(env_for("kalman"), 20 if quick else 200),
-        "real_time_factor_env_step": 1e3 / us("env.step (kalman)"),
         "memory": memory,
         "gain_schedule": {"ages_built_ahead": schedule_ages, "us_per_age": 1e6 * schedule_seconds},
-        **fused,
     }
+    if numba_available():
+        summary.update(loop_ratios(", fused"), fused_start=fused_start())
     return rows, summary
 
 
