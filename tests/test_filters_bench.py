@@ -79,6 +79,7 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
     rows = {(r["row"], r["batch"]) for r in env["results"]}
     for row in (
         ("mj_step loop", 1),
+        ("mj_step loop", 4),
         ("Gymnasium wrappers, empty env", 1),
         ("ClosedLoop.step", 1),
         ("env.step (kalman)", 1),
@@ -104,6 +105,7 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
         "calls_per_env_step",
         "vector_env_4_over_rollout_4",
         "sync_4_over_vector_env_4",
+        "mj_step_loop_4_over_rollout_4",
         "fused_env_step_over_mj_step",
         "fused_closed_loop_step_over_mj_step",
         "fused_vector_env_4_over_rollout_4",

@@ -7,7 +7,9 @@ row                                what is timed, per control tick
 =================================  ===================================================
 ``mj_step loop``                   a bare Python loop of ``mujoco.mj_step`` (setting
                                    ``ctrl``) replaying the default scenario's own
-                                   physics: the floor at one gimbal
+                                   physics: the floor at one gimbal; at N, gimbal
+                                   after gimbal (one thread: MuJoCo's step holds
+                                   the GIL), per gimbal-tick
 ``mujoco.rollout 2 threads``       a persistent ``mujoco.rollout.Rollout`` replaying
                                    the same physics of N gimbals one tick per call,
                                    per gimbal-tick: the floor at N
@@ -119,15 +121,19 @@ def resting_physics(env: gymnasium.Env, steps: int) -> Physics:
 
 
 def bare_mj_step(physics: Physics, ticks: int, repeat: int) -> float:
-    """A Python loop of ``mj_step`` (with its ``ctrl``) replaying :func:`scenario_physics`."""
+    """A Python loop of ``mj_step`` (with its ``ctrl``) replaying :func:`scenario_physics`,
+    gimbal after gimbal each tick: seconds per tick of the whole batch. MuJoCo's Python
+    step holds the GIL, so this is the best a single thread can do."""
     model, start, controls = physics
-    data = mujoco.MjData(model)
+    datas = [mujoco.MjData(model) for _ in start]
 
     def run(n: int) -> None:
-        mujoco.mj_setState(model, data, start[0], _STATE)
-        for control in controls[0, :n]:
-            data.ctrl[:] = control
-            mujoco.mj_step(model, data)
+        for data, state in zip(datas, start, strict=True):
+            mujoco.mj_setState(model, data, state, _STATE)
+        for k in range(n):
+            for data, control in zip(datas, controls[:, k], strict=True):
+                data.ctrl[:] = control
+                mujoco.mj_step(model, data)
 
     return _per_tick(run, ticks, repeat)
 
@@ -293,6 +299,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     floor_ticks = max(10, ticks // 10)
     for batch in batches[1:]:
         physics = scenario_physics(batch, floor_ticks)
+        rows.append(_row("mj_step loop", batch, bare_mj_step(physics, floor_ticks, repeat)))
         rows.append(
             _row("mujoco.rollout 2 threads", batch, rollout_floor(physics, floor_ticks, repeat))
         )
@@ -374,6 +381,12 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         **{
             f"sync_{n}_over_vector_env_{n}": us("SyncVectorEnv", n) / us("GimbalVectorEnv", n)
             for n in sync_batches
+        },
+        # the physics alone on one thread, against the two-thread floor
+        **{
+            f"mj_step_loop_{n}_over_rollout_{n}": us("mj_step loop", n)
+            / us("mujoco.rollout 2 threads", n)
+            for n in batches[1:]
         },
         "gymnasium_wrappers_over_mj_step": us("Gymnasium wrappers, empty env")
         / us("mj_step loop"),
