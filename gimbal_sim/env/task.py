@@ -246,12 +246,13 @@ class GimbalTask:
 
         from the rate error e (B, 2) (rad/s), the pointing error θ (rad) and the delivered
         torque τ (B, 2) (N·m): the three terms normalised side by side in one array, each
-        summed over the axes, weighted, and added in that order (a sum of two or three
-        numbers runs left to right).
+        summed over the axes, weighted, and added in that order, left to right.
         """
         z = np.concatenate((error, self.pointing_error, torque), axis=1) / self._reward_scales
-        terms = (z * z).reshape(-1, 3, 2).sum(axis=2) * self._reward_weights
-        return -terms.sum(axis=1)
+        z *= z
+        # adds over columns, not reductions over axes of 2 and 3 (slow at large batches)
+        terms = (z[:, 0::2] + z[:, 1::2]) * self._reward_weights
+        return -(terms[:, 0] + terms[:, 1] + terms[:, 2])
 
     def _gyro_bias(self) -> np.ndarray:
         """The gyro's true bias (B, 3) (rad/s): its constant plus its turn-on draw (NaN

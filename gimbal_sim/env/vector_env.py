@@ -17,6 +17,9 @@ from gimbal_sim.env.task import INFO_KEYS, GimbalTask
 from gimbal_sim.loop import Tick
 from gimbal_sim.validation import SpecError, require_batch
 
+_MASK_KEYS = tuple(f"_{key}" for key in INFO_KEYS)
+"""The ``_key`` of each info key, as ``SyncVectorEnv`` names its masks."""
+
 
 class GimbalVectorEnv(VectorEnv):
     """N independent :class:`~gimbal_sim.env.GimbalEnv` in one batch, for speed.
@@ -159,8 +162,9 @@ class GimbalVectorEnv(VectorEnv):
 def _with_masks(info: dict[str, np.ndarray]) -> dict[str, Any]:
     """Batched info as ``SyncVectorEnv`` builds it: each key with its ``_key`` mask."""
     out: dict[str, Any] = {}
-    n = len(info["time"])
-    for key in INFO_KEYS:
+    # one allocation for every mask: each key's is a row of its own
+    masks = np.ones((len(INFO_KEYS), len(info["time"])), dtype=bool)
+    for key, mask_key, mask in zip(INFO_KEYS, _MASK_KEYS, masks, strict=True):
         out[key] = info[key]
-        out[f"_{key}"] = np.ones(n, dtype=bool)
+        out[mask_key] = mask
     return out
