@@ -172,11 +172,6 @@ def _noise(stream: NoiseStream | None, rows: int) -> tuple[np.ndarray, int]:
     return stream._buffer, stream._position
 
 
-def _refill(stream: NoiseStream) -> None:
-    """Draw the stream's next block: this tick's sample is not ready (as ``take`` would)."""
-    stream._refill(stream._position + 1)
-
-
 class FusedTick:
     """One control tick of a :class:`~gimbal_sim.loop.ClosedLoop` through compiled kernels.
 
@@ -359,11 +354,11 @@ class FusedTick:
             self._refuse_replaced()
         gyro_model, accel_model = suite.gyro, suite.accelerometers
         gyro_noise, accel_noise = gyro_model._rate_noise, accel_model._rate_noise
-        # in the general path's order: the gyro's sample, then the accelerometers'
-        if gyro_noise is not None and gyro_noise._position >= gyro_noise._ready:
-            _refill(gyro_noise)
-        if accel_noise is not None and accel_noise._position >= accel_noise._ready:
-            _refill(accel_noise)
+        # a stream whose sample of this tick is not ready draws its next block, as its
+        # take() would, in the general path's order: the gyro's, then the accelerometers'
+        for stream in (gyro_noise, accel_noise):
+            if stream is not None and stream._position >= stream._ready:
+                stream._refill(stream._position + 1)
         applied = loop._torque if torque is None else loop._checked("torque", torque)
         offset = None if rate_offset is None else loop._checked("rate_offset", rate_offset)
         k = self._k
