@@ -123,17 +123,26 @@ def resting_physics(env: gymnasium.Env, steps: int) -> Physics:
 def bare_mj_step(physics: Physics, ticks: int, repeat: int) -> float:
     """A Python loop of ``mj_step`` (with its ``ctrl``) replaying :func:`scenario_physics`,
     gimbal after gimbal each tick: seconds per tick of the whole batch. MuJoCo's Python
-    step holds the GIL, so this is the best a single thread can do."""
+    step holds the GIL, so this is the best a single thread can do; the ``ctrl`` views
+    are made once, as the plant makes them."""
     model, start, controls = physics
     datas = [mujoco.MjData(model) for _ in start]
+    gimbals = [(data, data.ctrl, rows) for data, rows in zip(datas, controls, strict=True)]
+    step = mujoco.mj_step
 
     def run(n: int) -> None:
         for data, state in zip(datas, start, strict=True):
             mujoco.mj_setState(model, data, state, _STATE)
+        if len(gimbals) == 1:
+            data, ctrl, rows = gimbals[0]
+            for control in rows[:n]:
+                ctrl[:] = control
+                step(model, data)
+            return
         for k in range(n):
-            for data, control in zip(datas, controls[:, k], strict=True):
-                data.ctrl[:] = control
-                mujoco.mj_step(model, data)
+            for data, ctrl, rows in gimbals:
+                ctrl[:] = rows[k]
+                step(model, data)
 
     return _per_tick(run, ticks, repeat)
 
