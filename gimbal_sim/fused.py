@@ -41,9 +41,10 @@ those operations swapped, and to 1e-10 relative as shipped.
 What it costs and gains (``gimbal-sim bench``): the first fused tick in a
 process compiles the kernels, about 10 s, or loads numba's cache of them
 (``cache=True``; next to this module, or in numba's user-wide cache where
-that is read-only), about 0.3 s. A tick at batch 1 is then about 6× faster
-than the general path; at 16 gimbals about 1.7×; from 256 on, none (the
-plant's Python loop over ``MjData`` costs as much as the stages there).
+that is read-only), about 0.3 s. A tick at batch 1 is then about 5× faster
+than the general path; at 16 gimbals about 1.5×; from 256 on, none (the
+physics, one gimbal after another, sets the pace, and NumPy's vectorized
+stages cost no more per gimbal than the kernels' rows).
 
 numba is imported on first use only.
 """
