@@ -81,6 +81,7 @@ from gimbal_sim.validation import (
     as_float,
     require_bool,
     require_range,
+    require_table,
     spec_from_mapping,
 )
 
@@ -368,13 +369,6 @@ def _model_file(value: Any, base_dir: Path | None) -> Path | None:
     )
 
 
-def _table(data: Mapping[str, Any], key: str, context: str) -> Mapping[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, Mapping):
-        raise SpecError(f"{context} {key} = {value!r} is not a table ([{key}])")
-    return value
-
-
 def scenario_from_mapping(
     data: Mapping[str, Any], name: str, source: Path | None = None
 ) -> Scenario:
@@ -390,7 +384,7 @@ def scenario_from_mapping(
         raise SpecError(
             f"{context} unknown key(s) {', '.join(unknown)}; allowed: {', '.join(TOP_KEYS)}"
         )
-    plant = _table(data, "plant", context)
+    plant = require_table(data, "plant", f"{context} ")
     bad = sorted(set(plant) - set(PLANT_KEYS))
     if bad:
         raise SpecError(
@@ -415,7 +409,7 @@ def scenario_from_mapping(
             GimbalParameters,
             {
                 k: tuple(v) if isinstance(v, list) else v
-                for k, v in _table(plant, "parameters", "[plant]").items()
+                for k, v in require_table(plant, "parameters", "[plant] ").items()
             },
         ),
     )

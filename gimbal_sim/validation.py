@@ -112,6 +112,17 @@ def require_bool(key: str, value: Any) -> None:
         raise SpecError(f"{key} = {value!r} is not a boolean; allowed: true, false")
 
 
+def require_table(mapping: Mapping[str, Any], key: str, prefix: str = "") -> Mapping[str, Any]:
+    """``mapping[key]``, an empty table when absent; raise unless it is a table.
+
+    ``prefix`` (e.g. ``"[plant] "``) says where ``mapping`` was read.
+    """
+    value = mapping.get(key, {})
+    if not isinstance(value, Mapping):
+        raise SpecError(f"{prefix}{key} = {value!r} is not a table ([{key}])")
+    return value
+
+
 def require_choice(key: str, value: Any, choices: Iterable[Any]) -> None:
     """Raise unless ``value`` is one of ``choices``."""
     options = list(choices)

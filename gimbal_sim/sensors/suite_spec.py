@@ -24,6 +24,7 @@ from gimbal_sim.validation import (
     require_finite,
     require_nonnegative,
     require_positive,
+    require_table,
 )
 
 
@@ -109,8 +110,8 @@ class SensorSuiteSpec:
                 f"{where}unknown key(s) {', '.join(unknown)} for a sensor preset; "
                 f"allowed: {', '.join(sorted(allowed))}"
             )
-        accel_table = dict(_table(mapping, "accelerometer", where))
-        pairs = _table(mapping, "pairs", where)
+        accel_table = dict(require_table(mapping, "accelerometer", where))
+        pairs = require_table(mapping, "pairs", where)
         pair_bias, pair_distance = 0.0, None
         if pairs:
             pair_bias = _pairs_into_accelerometer(pairs, accel_table, f"{where}[pairs]")
@@ -121,7 +122,7 @@ class SensorSuiteSpec:
         resolution = as_float(
             f"{where}encoder_resolution_deg", mapping.get("encoder_resolution_deg", 0.0)
         )
-        gyro = GyroSpec.from_datasheet(_table(mapping, "gyro", where), f"{where}[gyro]")
+        gyro = GyroSpec.from_datasheet(require_table(mapping, "gyro", where), f"{where}[gyro]")
         accelerometer = AccelerometerSpec.from_datasheet(accel_table, f"{where}[accelerometer]")
         try:
             return cls(
@@ -147,13 +148,6 @@ class SensorSuiteSpec:
     def preset(cls, name: str) -> SensorSuiteSpec:
         """A shipped preset by name (see :func:`available_presets`)."""
         return load_preset(name)
-
-
-def _table(mapping: Mapping[str, Any], name: str, where: str) -> Mapping[str, Any]:
-    table = mapping.get(name, {})
-    if not isinstance(table, Mapping):
-        raise SpecError(f"{where}{name} must be a table, got {table!r}")
-    return table
 
 
 def _pairs_into_accelerometer(
