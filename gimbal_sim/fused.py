@@ -69,7 +69,7 @@ from gimbal_sim.profiles.periodic import _FixedSines
 from gimbal_sim.profiles.random_vibration import _RandomVibration
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel, _InertialSensorModel
 from gimbal_sim.sensors.noise import NoiseStream
-from gimbal_sim.sensors.suite import PAIR_MEMBERS, SensorSuite
+from gimbal_sim.sensors.suite import SensorSuite
 from gimbal_sim.signals import GYRO_COLUMNS, Estimate, Measurement, SensorGeometry
 from gimbal_sim.validation import SpecError
 
@@ -163,13 +163,16 @@ def _sensor_constants(model: _InertialSensorModel) -> dict[str, np.ndarray | flo
         "a": a,
         "zi_unit": lfilter_zi(b, a) if b.size else np.empty(0),
         "limits": np.array([full_scale, lsb, code], dtype=float),
+        # the noise of a model without noise terms (it has no stream)
+        "silent": np.zeros((len(model.tick), 1, 3)),
     }
 
 
-def _noise(stream: NoiseStream | None, rows: int) -> tuple[np.ndarray, int]:
-    """A stream's buffer and the index of this tick's sample (zeros when it has no terms)."""
+def _noise(stream: NoiseStream | None, silent: np.ndarray) -> tuple[np.ndarray, int]:
+    """A stream's buffer and the index of this tick's sample (``silent``, zeros, when the
+    model has no noise terms)."""
     if stream is None:
-        return np.zeros((rows, 1, 3)), 0
+        return silent, 0
     return stream._buffer, stream._position
 
 
@@ -331,9 +334,10 @@ class FusedTick:
         """The plant's sensordata, qacc and warning counters, (B, n) each: at batch 1 views
         of the live MjData arrays (made once per allocation, MjData never reallocates
         them), else a stack."""
-        outputs = self.loop.plant._outputs
+        plant = self.loop.plant
+        outputs = plant._outputs
         if len(outputs[0]) > 1:
-            return tuple(np.array(views) for views in outputs)
+            return plant._stacked_outputs()
         if self._live is None or self._live[0] is not outputs[0]:
             self._live = (outputs[0], *(views[0][None] for views in outputs))
         return self._live[1:]
@@ -401,8 +405,8 @@ class FusedTick:
         rejected = np.empty(batch, dtype=bool)
         command = np.empty((batch, 2))
         torque_out = np.empty((batch, 2))
-        gyro_buffer, gyro_position = _noise(gyro_noise, batch)
-        accel_buffer, accel_position = _noise(accel_noise, PAIR_MEMBERS * batch)
+        gyro_buffer, gyro_position = _noise(gyro_noise, gyro_constants["silent"])
+        accel_buffer, accel_position = _noise(accel_noise, accel_constants["silent"])
         status = k.after_physics(
             sensordata,
             qacc,

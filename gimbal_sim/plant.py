@@ -438,7 +438,7 @@ class GimbalPlant:
         Returns the ``sensordata`` rows (B, nsensordata) and the accelerations
         of the carrier and gimbal dofs (B, 8), NaN for a diverged gimbal.
         """
-        rows, qacc, warnings = (np.array(views) for views in self._outputs)
+        rows, qacc, warnings = self._stacked_outputs()
         # MuJoCo answers an unstable state by resetting the data with only a
         # warning; a non-finite signal means the same.
         unstable = (warnings[:, _INSTABILITY] > self._warnings[:, _INSTABILITY]).any(axis=1)
@@ -455,6 +455,11 @@ class GimbalPlant:
             rows[self.diverged] = np.nan
             qacc[self.diverged] = np.nan
         return rows, qacc[:, self._acc_dofs]
+
+    def _stacked_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every gimbal's ``sensordata``, ``qacc`` and warning counters, (B, n) each (new
+        arrays, stacked from the live views); shared with the fused tick."""
+        return tuple(np.array(views) for views in self._outputs)
 
     def _refuse_servo(
         self, servo: np.ndarray, carrier_reference: tuple[np.ndarray, np.ndarray, np.ndarray]
