@@ -133,12 +133,6 @@ def bare_mj_step(physics: Physics, ticks: int, repeat: int) -> float:
     def run(n: int) -> None:
         for data, state in zip(datas, start, strict=True):
             mujoco.mj_setState(model, data, state, _STATE)
-        if len(gimbals) == 1:
-            data, ctrl, rows = gimbals[0]
-            for control in rows[:n]:
-                ctrl[:] = control
-                step(model, data)
-            return
         for k in range(n):
             for data, ctrl, rows in gimbals:
                 ctrl[:] = rows[k]
