@@ -24,7 +24,6 @@ import numpy as np
 from gimbal_sim.indexing import as_slice
 from gimbal_sim.limits import MAX_RATE_HZ
 from gimbal_sim.plant_model import (
-    _PAIR_SITES,
     GimbalParameters,
     PlantVariation,
     _apply_parameters,
@@ -32,6 +31,7 @@ from gimbal_sim.plant_model import (
     check_model,
     load_model,
 )
+from gimbal_sim.plant_truth import plant_truth, sensor_columns
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
 from gimbal_sim.validation import (
     SpecError,
@@ -104,7 +104,7 @@ class GimbalPlant:
         # read once: MuJoCo's option struct costs microseconds per attribute read
         self._timestep = float(self.model.opt.timestep)
         self._layout = _resolve(self.model, self.model_file)
-        self._columns = self._sensor_columns()
+        self._columns = sensor_columns(self._layout.sensor)
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
         self._servo_columns = as_slice(self._layout.carrier_actuator)
         self._motor_columns = as_slice(self._layout.motor_actuator)
@@ -132,27 +132,6 @@ class GimbalPlant:
         self._warnings = np.zeros((0, 0), dtype=int)
 
     # -- model set-up -------------------------------------------------------
-
-    def _sensor_columns(self) -> dict[str, slice | np.ndarray]:
-        """Column indices of each truth field in a row of ``sensordata``."""
-        s = self._layout.sensor
-
-        def cols(*names: str) -> slice | np.ndarray:
-            return as_slice(np.concatenate([np.arange(s[n].start, s[n].stop) for n in names]))
-
-        return {
-            "imu_gyro": cols("imu_gyro"),
-            "imu_accelerometer": cols("imu_accelerometer"),
-            "payload_quat": cols("payload_quat"),
-            "angacc": cols("payload_angacc"),
-            "axes": cols("payload_xaxis", "payload_yaxis", "payload_zaxis"),
-            "pairs": cols(*(name for pair in _PAIR_SITES for name in pair)),
-            "joint_angle": cols("azimuth_angle", "elevation_angle"),
-            "joint_rate": cols("azimuth_rate", "elevation_rate"),
-            "motor_torque": cols("azimuth_torque", "elevation_torque"),
-            "carrier_position": cols(*(f"carrier_{c}_pos" for c in CARRIER_CHANNELS)),
-            "carrier_velocity": cols(*(f"carrier_{c}_vel" for c in CARRIER_CHANNELS)),
-        }
 
     def _zero_pose_dynamics(self) -> tuple[np.ndarray, np.ndarray]:
         """Diagonal of the joint-space inertia and the bias force at qpos0, at rest."""
@@ -419,7 +398,7 @@ class GimbalPlant:
         self._ctrl[:, self._motor_columns] = cmd
         time = self._time
         self._step_gimbals()
-        return self._truth(*self._collect(time), time)
+        return plant_truth(self._columns, *self._collect(time), time)
 
     def _step_gimbals(self) -> None:
         """``mj_step`` of every gimbal on the controls in ``_ctrl``.
@@ -472,44 +451,4 @@ class GimbalPlant:
             f"velocity {velocity:.3g}, acceleration {acceleration:.3g}, SI) needs a servo "
             f"control {servo[row, column]:.3g}, beyond MuJoCo's bound {_MAX_CONTROL:g}: "
             "the carrier profile is non-finite or far outside gimbal_sim.limits"
-        )
-
-    def _truth(self, rows: np.ndarray, qacc: np.ndarray, time: np.ndarray) -> PlantTruth:
-        axes = rows[:, self._columns["axes"]].reshape(-1, 3, 3)  # payload x, y, z in world
-        los = axes[:, 0]
-        los_angles = np.empty((rows.shape[0], 2))
-        np.arctan2(los[:, 1], los[:, 0], out=los_angles[:, 0])
-        # minimum/maximum: np.clip's dispatch costs more than the asin at batch 1
-        np.arcsin(np.minimum(np.maximum(los[:, 2], -1.0), 1.0), out=los_angles[:, 1])
-        np.negative(los_angles[:, 1], out=los_angles[:, 1])
-        angular_acceleration = (axes @ rows[:, self._columns["angacc"], None])[..., 0]
-        return self._assemble_truth(rows, qacc, time, angular_acceleration, los_angles)
-
-    def _assemble_truth(
-        self,
-        rows: np.ndarray,
-        qacc: np.ndarray,
-        time: np.ndarray,
-        angular_acceleration: np.ndarray,
-        los_angles: np.ndarray,
-    ) -> PlantTruth:
-        """The truth from the step's outputs (see :meth:`_collect`) and the two derived
-        fields: the IMU-frame angular acceleration (B, 3) and the line of sight (B, 2)."""
-        c = self._columns
-        return PlantTruth(
-            time=time,
-            imu_rate=rows[:, c["imu_gyro"]],
-            imu_specific_force=rows[:, c["imu_accelerometer"]],
-            imu_angular_acceleration=angular_acceleration,
-            accel_specific_force=rows[:, c["pairs"]].reshape(-1, 2, 2, 3),
-            joint_angle=rows[:, c["joint_angle"]],
-            joint_rate=rows[:, c["joint_rate"]],
-            joint_acceleration=qacc[:, 6:],
-            payload_quat=rows[:, c["payload_quat"]],
-            payload_rotation=rows[:, c["axes"]].reshape(-1, 3, 3).transpose(0, 2, 1),
-            los_angles=los_angles,
-            carrier_position=rows[:, c["carrier_position"]],
-            carrier_velocity=rows[:, c["carrier_velocity"]],
-            carrier_acceleration=qacc[:, :6],
-            motor_torque=rows[:, c["motor_torque"]],
         )

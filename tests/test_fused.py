@@ -41,6 +41,7 @@ import gimbal_sim.filters.kalman.filter as kalman_filter
 import gimbal_sim.fused as fused
 from gimbal_sim.fused import FusedTick
 from gimbal_sim.loop import ClosedLoop, LoopSpec, Tick
+from gimbal_sim.plant_truth import assemble_truth
 from gimbal_sim.scenario import load_scenario
 from gimbal_sim.sensors.suite import SensorSuite
 from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
@@ -141,16 +142,16 @@ def _libm_pair_angle(accel_pairs: np.ndarray, geometry: SensorGeometry):
     return angle, alpha
 
 
-def _libm_truth(self, rows: np.ndarray, qacc: np.ndarray, time: np.ndarray):
-    axes = rows[:, self._columns["axes"]].reshape(-1, 3, 3)
-    angacc = rows[:, self._columns["angacc"]]
+def _libm_truth(columns, rows: np.ndarray, qacc: np.ndarray, time: np.ndarray):
+    axes = rows[:, columns["axes"]].reshape(-1, 3, 3)
+    angacc = rows[:, columns["angacc"]]
     angular_acceleration = np.stack(
         [_sequential(axes[i], angacc[i, :, None])[:, 0] for i in range(rows.shape[0])]
     )
     los = np.array(
         [[math.atan2(a[0, 1], a[0, 0]), -math.asin(min(max(a[0, 2], -1.0), 1.0))] for a in axes]
     )
-    return self._assemble_truth(rows, qacc, time, angular_acceleration, los.reshape(-1, 2))
+    return assemble_truth(columns, rows, qacc, time, angular_acceleration, los.reshape(-1, 2))
 
 
 def _libm_sine_sum(t: np.ndarray, weights: np.ndarray, omega: np.ndarray):
@@ -168,7 +169,7 @@ def _libm_sine_sum(t: np.ndarray, weights: np.ndarray, omega: np.ndarray):
 def kernel_arithmetic(monkeypatch):
     """The general path with libm's asin, atan2, sin, cos and sequential sums, as the
     kernels compute."""
-    from gimbal_sim.plant import GimbalPlant
+    import gimbal_sim.plant as plant
     from gimbal_sim.profiles import periodic, random_vibration
 
     monkeypatch.setattr(periodic, "sine_sum", _libm_sine_sum)
@@ -184,7 +185,7 @@ def kernel_arithmetic(monkeypatch):
             [_sequential(v[i : i + 1], gains[i].T)[0] for i in range(len(v))]
         ),
     )
-    monkeypatch.setattr(GimbalPlant, "_truth", _libm_truth)
+    monkeypatch.setattr(plant, "plant_truth", _libm_truth)
 
 
 @pytest.mark.parametrize(
@@ -341,7 +342,7 @@ def test_supports_refuses_what_the_kernels_do_not_implement(make, reason):
 
 
 def test_without_numba_a_fused_loop_is_refused_with_the_extra_to_install(monkeypatch):
-    monkeypatch.setattr(fused, "numba_available", lambda: False)
+    monkeypatch.setattr(fused._numba, "numba_available", lambda: False)
     with pytest.raises(
         SpecError, match=r"numba is not installed \(pip install 'gimbal_sim\[fast\]'"
     ):

@@ -1,179 +1,31 @@
-"""A compiled fast path for one control tick of the shipped stages (optional, numba).
-
-At batch 1 a :meth:`ClosedLoop.step <gimbal_sim.loop.ClosedLoop.step>` is a
-few hundred small NumPy calls. :class:`FusedTick` runs the same tick as two
-numba kernels (:mod:`gimbal_sim._fused_kernels`) around the plant's
-``mj_step`` loop:
-
-1. before the physics: carrier reference and servo controls into the plant's
-   control buffer;
-2. ``mj_step`` of every gimbal (the plant's own Python loop);
-3. after the physics: divergence check, truth, sensors → Kalman filter →
-   rate controller.
-
-A loop built with ``LoopSpec(fused=True)`` (a scenario's ``fused = true``,
-``gymnasium.make(id, fused=True)``, ``gimbal-sim run --fused``) steps
-through it; an environment over such a loop also takes its observation and
-reward from one kernel call (:class:`FusedOutcome`).
-
-The kernels read and write the stages' own arrays in place (sensor filter
-states and tick counters, noise-stream buffers, filter state and ages,
-controller integral, derivative and previous signal, the loop's torque), so
-a general-path tick may follow a fused one, or precede it, at any time.
-A noise buffer that needs a refill is refilled first, by the stream itself,
-so the draws are those of the general path. What the kernels do not handle
-goes to the stages' Python code (:meth:`ClosedLoop.general_step
-<gimbal_sim.loop.ClosedLoop.general_step>`, or the rest of the tick after
-the physics): a control beyond MuJoCo's bound, a diverged gimbal, a
-non-finite measurement or controller input. A stage or option the kernels do
-not implement is refused when the loop is built (:meth:`FusedTick.refusal`).
-
-Every row is computed alone, in the same order, whatever the batch and
-whichever rows were reset: gimbal i of a batch equals a batch-1 loop of it
-bit for bit, as on the general path.
-
-The kernels compute what the stages compute, in the same order; where they
-differ is in the last bit: libm's sin, cos, asin and atan2 against NumPy's
-SIMD ones, and sequential sums against BLAS's small products.
-``tests/test_fused.py`` holds them bit for bit to the general path with
-those operations swapped, and to 1e-10 relative as shipped.
-
-What it costs and gains (``gimbal-sim bench``): the first fused tick in a
-process compiles the kernels, about 10 s, or loads numba's cache of them
-(``cache=True``; next to this module, or in numba's user-wide cache where
-that is read-only), about 0.3 s. A tick at batch 1 is then about 5× faster
-than the general path; at 16 gimbals about 1.5×; from 256 on, none (the
-physics, one gimbal after another, sets the pace, and NumPy's vectorized
-stages cost no more per gimbal than the kernels' rows).
-
-numba is imported on first use only.
-"""
+"""One control tick of the shipped stages through compiled kernels (:mod:`gimbal_sim.fused`)."""
 
 from __future__ import annotations
 
-import importlib.util
-import math
-from types import ModuleType
-
 import numpy as np
-from scipy.signal import lfilter_zi
 
 from gimbal_sim.control.rate import RateController
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.filters.kalman.model import CANDIDATE_ROW
 from gimbal_sim.filters.kalman.schedule import GainSchedule
+from gimbal_sim.fused import _numba
+from gimbal_sim.fused.stage_arrays import (
+    SINE_COMPONENTS,
+    LiveProfileArrays,
+    noise_buffer,
+    sensor_constants,
+    zero_profile_arrays,
+)
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant import _INSTABILITY, GimbalPlant
+from gimbal_sim.plant_truth import assemble_truth, plant_truth
 from gimbal_sim.profiles.base import Profile
-from gimbal_sim.profiles.periodic import _FixedSines
-from gimbal_sim.profiles.random_vibration import _RandomVibration
-from gimbal_sim.sensors.models import AccelerometerModel, GyroModel, _InertialSensorModel
-from gimbal_sim.sensors.noise import NoiseStream
+from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
 from gimbal_sim.sensors.suite import SensorSuite
-from gimbal_sim.signals import GYRO_COLUMNS, Estimate, Measurement, SensorGeometry
+from gimbal_sim.signals import Estimate, Measurement
 from gimbal_sim.validation import SpecError
 
-_SINE_COMPONENTS = (_FixedSines, _RandomVibration)
-"""Profile components that are sums of sines (``sine_sum``): the ones the kernels evaluate."""
-
 _STAGE_NAMES = ("plant", "sensors", "filter", "controller", "carrier", "command")
-
-_kernels: ModuleType | None = None
-
-
-def numba_available() -> bool:
-    """True if numba can be imported (checked without importing it)."""
-    return importlib.util.find_spec("numba") is not None
-
-
-def _load_kernels() -> ModuleType:
-    """The kernel module, imported (and its cached machine code loaded) on first use."""
-    global _kernels
-    if _kernels is None:
-        from gimbal_sim import _fused_kernels
-
-        _kernels = _fused_kernels
-    return _kernels
-
-
-ProfileArrays = tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
-"""A profile as the kernels take it: per component, its sine weights, ωₖ (rad/s) and
-profile channel indices."""
-
-
-def _sine_profile_arrays(profile: Profile) -> ProfileArrays:
-    """Each component's sine weights, ωₖ (rad/s) and profile channel indices.
-
-    The weights are the components' own arrays (a partial reset writes into
-    them in place); a full reset of a random vibration replaces them, which
-    :class:`_ProfileArrays` watches for.
-    """
-    if not profile._components:
-        return _zero_profile_arrays(len(profile.channels))
-    return tuple(
-        (
-            component._weights,
-            component._omega if isinstance(component, _FixedSines) else component.omega,
-            np.arange(len(profile.channels))[index],
-        )
-        for component, index in profile._components
-    )
-
-
-class _ProfileArrays:
-    """:func:`_sine_profile_arrays` of a profile, rebuilt only when a component's weights
-    were replaced (fixed sines never replace theirs, so a Sway tick checks nothing)."""
-
-    def __init__(self, profile: Profile) -> None:
-        self.profile = profile
-        self._random = [c for c, _ in profile._components if isinstance(c, _RandomVibration)]
-        self._seen: list[np.ndarray] = []
-        self.arrays: tuple | None = None
-
-    def _refresh(self) -> None:
-        self.arrays = _sine_profile_arrays(self.profile)
-        self._seen = [c._weights for c in self._random]
-
-    def get(self) -> ProfileArrays:
-        if self.arrays is None or (
-            self._random
-            and any(c._weights is not w for c, w in zip(self._random, self._seen, strict=True))
-        ):
-            self._refresh()
-        return self.arrays
-
-
-def _zero_profile_arrays(width: int) -> ProfileArrays:
-    """A one-tone sine sum with zero weights on ``width`` channels: exactly 0.0 everywhere,
-    what the loop commands without a command profile, and what a profile without
-    components gives (numba cannot iterate over an empty tuple)."""
-    return ((np.zeros((1, 2, 3 * width)), np.zeros(1), np.arange(width)),)
-
-
-def _sensor_constants(model: _InertialSensorModel) -> dict[str, np.ndarray | float]:
-    """The kernel's view of a sensor model's configuration (fixed between full resets)."""
-    spec = model.spec
-    full_scale, lsb = spec.range, spec.lsb
-    code = math.floor(full_scale / lsb) if 0 < full_scale < math.inf and lsb > 0 else math.inf
-    b, a = model._filter if model._filter is not None else (np.empty(0), np.empty(0))
-    return {
-        "matrix": np.empty((0, 0)) if model._matrix is None else model._matrix,
-        "ramp": model._ramp / model.fs if model._ramp > 0 else 0.0,
-        "b": b,
-        "a": a,
-        "zi_unit": lfilter_zi(b, a) if b.size else np.empty(0),
-        "limits": np.array([full_scale, lsb, code], dtype=float),
-        # the noise of a model without noise terms (it has no stream)
-        "silent": np.zeros((len(model.tick), 1, 3)),
-    }
-
-
-def _noise(stream: NoiseStream | None, silent: np.ndarray) -> tuple[np.ndarray, int]:
-    """A stream's buffer and the index of this tick's sample (``silent``, zeros, when the
-    model has no noise terms)."""
-    if stream is None:
-        return silent, 0
-    return stream._buffer, stream._position
 
 
 class FusedTick:
@@ -203,7 +55,7 @@ class FusedTick:
             )
         self.loop = loop
         self._stages = tuple(getattr(loop, name) for name in _STAGE_NAMES)
-        self._k = _load_kernels()
+        self._k = _numba.kernels("_kernels")
         plant = loop.plant
         columns = plant._columns
         self._servo_columns = np.arange(plant.model.nu)[plant._servo_columns]
@@ -224,9 +76,9 @@ class FusedTick:
         )
         self._truth_columns = np.array([columns["axes"].start, columns["angacc"].start])
         self._derivative_on_error = spec.derivative_on == "error"
-        self._zero_command = _zero_profile_arrays(2)
-        self._carrier = _ProfileArrays(loop.carrier)
-        self._command = None if loop.command is None else _ProfileArrays(loop.command)
+        self._zero_command = zero_profile_arrays(2)
+        self._carrier = LiveProfileArrays(loop.carrier)
+        self._command = None if loop.command is None else LiveProfileArrays(loop.command)
         self._no_offset = np.empty((0, 2))
         self._no_gain = np.empty((0, 0))
         self._age_range = np.zeros(2, dtype=np.int64)
@@ -241,7 +93,7 @@ class FusedTick:
     @staticmethod
     def refusal(loop: ClosedLoop) -> str | None:
         """Why :meth:`supports` refuses ``loop`` (None when it accepts it)."""
-        if not numba_available():
+        if not _numba.numba_available():
             return "numba is not installed (pip install 'gimbal_sim[fast]')"
         if loop.substeps != 1:
             return f"{loop.substeps} physics steps per control tick (the kernels do 1)"
@@ -265,7 +117,7 @@ class FusedTick:
             if type(profile) is not Profile or len(profile.channels) != width:
                 return f"{name} {type(profile).__name__} (a Profile of sine components needed)"
             for component, _ in profile._components:
-                if type(component) not in _SINE_COMPONENTS:
+                if type(component) not in SINE_COMPONENTS:
                     return f"{name} component {type(component).__name__} (not a sine sum)"
         suite = loop.sensors
         if type(suite) is not SensorSuite:
@@ -323,8 +175,8 @@ class FusedTick:
         geometry = np.array([*layout.geometry.pair_distance, layout.geometry.gravity])
         self._constants = (
             (suite.gyro._zi, suite.accelerometers._zi, filt._at),
-            _sensor_constants(suite.gyro),
-            _sensor_constants(suite.accelerometers),
+            sensor_constants(suite.gyro),
+            sensor_constants(suite.accelerometers),
             z_columns,
             geometry,
         )
@@ -405,8 +257,8 @@ class FusedTick:
         rejected = np.empty(batch, dtype=bool)
         command = np.empty((batch, 2))
         torque_out = np.empty((batch, 2))
-        gyro_buffer, gyro_position = _noise(gyro_noise, gyro_constants["silent"])
-        accel_buffer, accel_position = _noise(accel_noise, accel_constants["silent"])
+        gyro_buffer, gyro_position = noise_buffer(gyro_noise, gyro_constants["silent"])
+        accel_buffer, accel_position = noise_buffer(accel_noise, accel_constants["silent"])
         status = k.after_physics(
             sensordata,
             qacc,
@@ -493,13 +345,15 @@ class FusedTick:
         )
         if status == k.UNSTABLE:
             # the plant's own bookkeeping marks the divergence; the rest as the general path
-            truth = plant._truth(*plant._collect(time), time)
+            truth = plant_truth(plant._columns, *plant._collect(time), time)
             loop.check_divergence(truth)
             measurement = suite.step(truth)
             return loop.finish_tick(truth, measurement, filt.step(measurement), offset)
         plant._time = time + plant.timestep
         gyro_model._any_fresh = accel_model._any_fresh = False
-        truth = plant._assemble_truth(rows, accelerations, time, angular_acceleration, los_angles)
+        truth = assemble_truth(
+            plant._columns, rows, accelerations, time, angular_acceleration, los_angles
+        )
         # the sensors have run: each stream's sample of this tick is taken
         for stream in (gyro_noise, accel_noise):
             if stream is not None:
@@ -545,70 +399,3 @@ class FusedTick:
         if self._fields is None or self._fields[0] is not fields:
             self._fields = (fields, [(n, slice(2 * f, 2 * f + 2)) for f, n in enumerate(fields)])
         return self._fields[1]
-
-
-class FusedOutcome:
-    """The environment's observation and reward of a fused loop's tick in one kernel call
-    (:func:`gimbal_sim._fused_kernels.observe_and_reward`): what
-    :func:`~gimbal_sim.env.observation.observe` and the task's reward compute, to rounding
-    (libm's asin for the pair angle, as the fused filter uses).
-
-    Parameters
-    ----------
-    geometry : SensorGeometry
-    low, high : ndarray, shape (15,)
-        The observation's bounds.
-    scales : ndarray, shape (6,)
-        The reward's normalising scales: rate error, pointing error, torque, per axis.
-    weights : ndarray, shape (3,)
-        The reward's weights of the three terms.
-    """
-
-    def __init__(
-        self,
-        geometry: SensorGeometry,
-        low: np.ndarray,
-        high: np.ndarray,
-        scales: np.ndarray,
-        weights: np.ndarray,
-    ) -> None:
-        self._k = _load_kernels()
-        self._geometry = np.array([*geometry.pair_distance, geometry.gravity])
-        self._low, self._high = low, high
-        self._scales, self._weights = scales, weights
-        self._no_drift = np.empty((0, 2))
-
-    def __call__(
-        self,
-        tick: Tick,
-        previous_action: np.ndarray,
-        error: np.ndarray,
-        pointing_error: np.ndarray,
-        torque: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Observation (B, 15) float32 and reward (B,) before divergence, both new arrays."""
-        m, est = tick.measurement, tick.estimate
-        batch = len(error)
-        obs = np.empty((batch, 15), dtype=np.float32)
-        reward = np.empty(batch)
-        self._k.observe_and_reward(
-            est.rate,
-            m.gyro,
-            GYRO_COLUMNS,
-            m.accel_pairs,
-            m.encoder,
-            tick.command,
-            self._no_drift if est.gyro_drift is None else est.gyro_drift,
-            previous_action,
-            self._geometry,
-            self._low,
-            self._high,
-            error,
-            pointing_error,
-            torque,
-            self._scales,
-            self._weights,
-            obs,
-            reward,
-        )
-        return obs, reward
