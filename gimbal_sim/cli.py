@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 from collections.abc import Sequence
 
@@ -40,8 +41,50 @@ EXPECTED = (SpecError, SimulationDiverged, OSError, UnicodeDecodeError, MemoryEr
 BUG_REPORT = "this is a bug in gimbal_sim; please report it with the command line"
 
 
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`~?([^`<]*?)\s*(?:<[^`>]*>)?`")
+_LITERAL = re.compile(r"``([^`]+)``|`([^`]+)`")
+
+
+def plain_text(text: str) -> str:
+    """``text`` without reStructuredText markup: roles (``:func:`~a.b``` → ``b``, or the
+    title of ``:ref:`title <target>```) and literals (````x```` and ```x``` → ``x``).
+
+    Descriptions taken from module docstrings are written for Sphinx; a terminal
+    shows --help verbatim, so the markup goes here, in one place for every command.
+    """
+    text = _ROLE.sub(
+        lambda m: m.group(1).rsplit(".", 1)[-1] if "~" in m.group(0) else m.group(1), text
+    )
+    return _LITERAL.sub(lambda m: m.group(1) or m.group(2), text)
+
+
+class PlainHelpFormatter(argparse.HelpFormatter):
+    """Help in plain text (:func:`plain_text`), each option's default shown the same way.
+
+    An option's help gets "(default: VALUE)" unless it already says its default
+    in words, or has none to show (None, an empty list, a flag).
+    """
+
+    def _format_text(self, text: str) -> str:
+        return super()._format_text(plain_text(text))
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = plain_text(action.help or "")
+        default = action.default
+        # a flag (nargs 0: store_true, ...) has no value to show
+        shown = default is not None and default is not argparse.SUPPRESS and default != []
+        if shown and action.nargs != 0 and action.option_strings and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line and exit status 2, as the others."""
+    """An argument parser whose usage errors are one line and exit status 2, as the others;
+    its help is plain text with every default shown (:class:`PlainHelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", PlainHelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")

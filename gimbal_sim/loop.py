@@ -392,8 +392,11 @@ class ClosedLoop:
         with tqdm(
             total=ticks,
             disable=not progress or None,
-            unit="tick",
+            # counted in simulated seconds: "2.00/5.00 s simulated [..., 1.7 sim-s/s]"
+            unit=" sim-s",
             unit_scale=self.dt,
+            bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated "
+            "[{elapsed}<{remaining}, {rate_fmt}]",
             desc="simulating",
             leave=False,
         ) as bar:

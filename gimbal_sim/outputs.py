@@ -3,11 +3,18 @@
 A command writes into a hidden temporary folder beside the target and renames
 it onto the target when every file is written. A failure or an interrupt
 (Ctrl-C) on the way removes the temporary folder and any parent folder it had
-to create, so no half set of results (or an empty folder) is ever left behind.
+to create, so no half set of results (or an empty folder) is ever left behind. The
+folder gets the permissions of any folder the user makes (0o777 less the
+umask), not the private 0o700 of a temporary folder.
+
+Without ``--out`` every command writes to a new folder of its own,
+``runs/<command>-<date>-<time>`` (:func:`output_dir`), so a second run never
+collides with the first.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
 import os
 import shutil
 import tempfile
@@ -16,6 +23,37 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from gimbal_sim.validation import SpecError
+
+RUNS = Path("runs")
+"""Where a command's results go when no ``--out`` names a folder (relative to the cwd)."""
+
+
+def new_output_dir(command: str) -> Path:
+    """``runs/<command>-YYYYmmdd-HHMMSS`` (``-2``, ``-3``, ... after it if taken): a new folder.
+
+    Only the path is chosen; the folder is made when the results are written
+    (:func:`atomic_output_dir`).
+    """
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = RUNS / f"{command}-{stamp}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+def output_dir(given: str | os.PathLike[str] | None, command: str, key: str = "--out") -> Path:
+    """The folder ``command`` writes to: ``given`` if set (checked by :func:`check_output_dir`),
+    else a new one from :func:`new_output_dir`. Every subcommand's default goes through here."""
+    return new_output_dir(command) if given is None else check_output_dir(given, key)
+
+
+def user_folder_mode() -> int:
+    """0o777 less the process's umask: the mode ``mkdir`` gives a new folder."""
+    umask = os.umask(0o022)  # reading the umask means setting it; put it straight back
+    os.umask(umask)
+    return 0o777 & ~umask
 
 
 def check_output_dir(path: str | os.PathLike[str], key: str = "--out") -> Path:
@@ -71,6 +109,8 @@ def atomic_output_dir(path: str | os.PathLike[str], key: str = "--out") -> Itera
         work = Path(
             tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
         )
+        # mkdtemp makes the folder private (0o700); the results are an ordinary folder
+        os.chmod(work, user_folder_mode())
     except OSError as err:
         _remove_empty(created)
         raise SpecError(f"{key} = {str(target)!r} cannot be written: {err.strerror}") from None

@@ -48,7 +48,7 @@ from gimbal_sim.allan import (
 )
 from gimbal_sim.allan.calibration import OUTLIER_ACTIONS, calibrate
 from gimbal_sim.allan.plot import plot_calibration
-from gimbal_sim.outputs import atomic_output_dir, check_output_dir
+from gimbal_sim.outputs import atomic_output_dir, output_dir
 from gimbal_sim.sensors import DATASHEET_OUTPUT_KEYS, load_preset, simulate_static, to_datasheet
 from gimbal_sim.units import factor, parse_unit
 from gimbal_sim.validation import SpecError, require_positive
@@ -75,7 +75,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--preset", help="simulate this shipped sensor preset (e.g. mpu6050)")
     source.add_argument("--input", type=Path, help="a static log: .csv, .npy or .npz")
-    parser.add_argument("--sensor", choices=sorted(SENSORS), default="gyro")
+    parser.add_argument(
+        "--sensor",
+        choices=sorted(SENSORS),
+        default="gyro",
+        help="which sensor of the preset to simulate, or what the log holds",
+    )
     parser.add_argument("--duration", type=float, default=7200.0, help="s (with --preset)")
     parser.add_argument(
         "--fs",
@@ -87,7 +92,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--column", help="column of the log: CSV header name or index, ...")
     units = "; ".join(f"{kind}: {', '.join(table)}" for kind, table in UNITS.items())
     parser.add_argument("--units", help=f"unit of the log ({units}; or deg/s, m/s^2, ...)")
-    parser.add_argument("--taus", choices=TAU_SPACINGS, default="octave")
+    parser.add_argument(
+        "--taus",
+        choices=TAU_SPACINGS,
+        default="octave",
+        help="averaging times τ = m/fs: octave (m = 1, 2, 4, ...), decade (1, 2, 4, 10, 20, "
+        "40, ...) or all (every m)",
+    )
     parser.add_argument(
         "--terms",
         help="terms to fit: 'auto' (the five plus the Gauss–Markov terms, sinusoids and "
@@ -99,7 +110,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=OUTLIER_ACTIONS,
         default="keep",
         help="with --input: samples beyond 10 robust scales are always reported; 'remove' "
-        "replaces them by interpolation before the analysis (default %(default)s)",
+        "replaces them by interpolation before the analysis",
     )
     parser.add_argument(
         "--fit-tau-min",
@@ -112,9 +123,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--confidence",
         type=float,
         default=COEFFICIENT_CONFIDENCE,
-        help="level of the coefficient intervals (default %(default)s)",
+        help="level of the coefficient intervals",
     )
-    parser.add_argument("--out", type=Path, default=Path("allan"), help="output folder")
+    parser.add_argument(
+        "--out", type=Path, help="output folder (default: a new runs/allan-... one)"
+    )
     parser.set_defaults(handler=run)
 
 
@@ -122,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     """Analyse, then write allan.json and allan.png (and sensor.toml for a log)."""
     if not 0 < args.confidence < 1:
         raise SpecError(f"--confidence {args.confidence!r} is outside the allowed range (0, 1)")
-    check_output_dir(args.out)
+    args.out = output_dir(args.out, "allan")
     if args.preset is not None:
         samples, fs, source, injected, tau_min = _simulate(args)
         names = AXES

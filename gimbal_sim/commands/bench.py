@@ -73,7 +73,7 @@ from gimbal_sim.filters import (
     fusion_model,
     make_filter,
 )
-from gimbal_sim.outputs import atomic_output_dir
+from gimbal_sim.outputs import atomic_output_dir, output_dir
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
 from gimbal_sim.signals import NOMINAL_GEOMETRY, Measurement
 from gimbal_sim.units import DEG, STANDARD_GRAVITY
@@ -107,9 +107,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
         help="time each filter and the closed loop per tick at batch 1 and 256",
-        description=__doc__.split("\n", 1)[0] + " Writes bench.json into --out.",
+        description=__doc__.split("\n", 1)[0] + " Writes bench.json into --out (default: a new "
+        "runs/bench-... folder).",
     )
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--out", type=Path, help="output folder (default: a new runs/bench-... one)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 256], help="batch sizes")
     p.add_argument("--filters", nargs="+", default=list(FILTERS), help="filter names")
     p.add_argument("--ticks", type=int, default=2000, help="ticks per timed block")
@@ -120,7 +121,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="filterpy predict+update calls per timed block (ticks = this / batch)",
     )
     p.add_argument("--repeat", type=int, default=3, help="timed blocks per entry (median)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the timed inputs: the random measurements and the loop noise",
+    )
     p.add_argument(
         "--no-loop",
         dest="loop",
@@ -319,6 +325,7 @@ def main(args: argparse.Namespace) -> int:
     for name in args.filters:
         if name not in FILTERS:
             raise SpecError(f"--filters: {name!r} is not known; allowed: {', '.join(FILTERS)}")
+    args.out = output_dir(args.out, "bench")
     if args.quick:
         args.ticks, args.repeat = min(args.ticks, 50), 1
         args.batch, args.filterpy_gimbal_ticks = [1, 16], min(args.filterpy_gimbal_ticks, 200)

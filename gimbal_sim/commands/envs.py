@@ -11,7 +11,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "envs",
         help="list the Gymnasium environment ids",
-        description="List the environment ids that `import gimbal_sim` registers (one per "
+        description="List the environment ids that importing gimbal_sim registers (one per "
         "scenario in envs/), with their episode length and description.",
     )
     p.set_defaults(handler=main)

@@ -18,13 +18,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gimbal_sim.outputs import check_output_dir
+from gimbal_sim.outputs import output_dir
 from gimbal_sim.reproduce import STUDIES, parse_parameter, reproduce
 
 
 def add_arguments(parser: argparse.ArgumentParser, *, only: bool = True) -> None:
     """The options shared by the subcommand and the experiment scripts."""
-    parser.add_argument("--out", type=Path, default=Path("reproduce"), help="output folder")
+    parser.add_argument(
+        "--out", type=Path, help="output folder (default: a new runs/reproduce-... one)"
+    )
     parser.add_argument("--quick", action="store_true", help="short records (CI, a first look)")
     parser.add_argument("--seed", type=int, default=0, help="random seed")
     if only:
@@ -55,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_output_dir(args.out)
+    args.out = output_dir(args.out, "reproduce")
     parameters: dict[str, dict] = {}
     for text in args.set:
         name, key, value = parse_parameter(text)
@@ -84,7 +86,8 @@ def study_main(name: str, argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=f"gimbal-sim reproduce --only {name}")
     add_arguments(parser, only=False)
     args = parser.parse_args(argv)
-    forwarded = ["reproduce", "--only", name, "--out", str(args.out), "--seed", str(args.seed)]
+    forwarded = ["reproduce", "--only", name, "--seed", str(args.seed)]
+    forwarded += ["--out", str(args.out)] * (args.out is not None)
     forwarded += ["--quick"] * args.quick
     for text in args.set:
         forwarded += ["--set", text]

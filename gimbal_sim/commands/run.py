@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as _dt
 import json
 import sys
 from pathlib import Path
@@ -15,7 +14,7 @@ from gimbal_sim.env.gimbal_env import GimbalEnv
 from gimbal_sim.limits import MAX_DURATION, run_ticks
 from gimbal_sim.loop import Record
 from gimbal_sim.metrics import loop_metrics
-from gimbal_sim.outputs import atomic_output_dir, check_output_dir
+from gimbal_sim.outputs import atomic_output_dir, output_dir
 from gimbal_sim.plots import plot_run
 from gimbal_sim.scenario import DEFAULT_SCENARIO, Scenario, describe_stage, load_scenario
 from gimbal_sim.validation import SpecError, require_int, require_range
@@ -43,8 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensors", help="sensor preset name (replaces the scenario's)")
     p.add_argument("--filter", help="filter name (replaces the scenario's)")
     p.add_argument("--controller", help="controller name (replaces the scenario's)")
-    p.add_argument("--batch", type=int, default=1, help="gimbals side by side (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--batch", type=int, default=1, help="gimbals side by side")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics")
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/run-... folder)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -64,23 +63,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=main)
 
 
-def new_output_dir(prefix: str) -> Path:
-    """A folder under ./runs that did not exist before."""
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{prefix}-{stamp}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
-
-
 def main(args: argparse.Namespace) -> int:
     # everything that can be checked is checked before any folder is made
     batch = require_int("--batch", args.batch, 1, MAX_BATCH)
     seed = require_int("--seed", args.seed, 0, 2**63 - 1)
     require_range("--settle", args.settle, 0.0, MAX_DURATION)
-    out = check_output_dir(args.out) if args.out is not None else new_output_dir("run")
+    out = output_dir(args.out, "run")
     scenario = load_scenario(args.scenario)
     if args.disturbance is not None:
         scenario = scenario.with_stages(carrier=load_scenario(args.disturbance).carrier)

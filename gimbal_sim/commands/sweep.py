@@ -8,7 +8,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.outputs import output_dir
 from gimbal_sim.validation import SpecError
 
 
@@ -38,9 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="uniform random values of a key, --samples of them; repeatable",
     )
     p.add_argument("--samples", type=int, default=0, help="random draws (with --random)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random draws (0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random draws")
     p.add_argument("--steps", type=int, help="run length in steps (the scenario's)")
-    p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics (0.5)")
+    p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics")
     p.add_argument("--ray", metavar="ADDRESS", help="run batches on Ray: auto, or HOST:PORT")
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/sweep-... one)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -91,7 +91,7 @@ def main(args: argparse.Namespace) -> int:
             raise SpecError(f"--random {entry!r}; allowed: KEY=LOW:HIGH (numbers)")
         random[key] = value
     points = sweep_points(grid, random, args.samples, args.seed)
-    out = args.out if args.out is not None else new_output_dir("sweep")
+    out = output_dir(args.out, "sweep")
     result = run_sweep(
         args.scenario, points, args.steps, args.settle, out, args.ray, progress=not args.quiet
     )

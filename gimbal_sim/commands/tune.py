@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.outputs import output_dir
 from gimbal_sim.tuning.methods import METHODS
 from gimbal_sim.tuning.optuna_method import SAMPLERS
 from gimbal_sim.validation import SpecError
@@ -31,12 +31,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", help="controller name or dotted path (replaces the scenario's)")
     p.add_argument("--filter", help="filter name (replaces the scenario's)")
     p.add_argument("--sensors", help="sensor preset name (replaces the scenario's)")
-    p.add_argument("--method", default="cma", choices=METHODS, help="search method (cma)")
-    p.add_argument("--sampler", default="tpe", choices=SAMPLERS, help="Optuna's sampler (tpe)")
-    p.add_argument("--budget", type=int, default=200, help="candidate evaluations (200)")
-    p.add_argument("--seeds", type=int, default=2, help="evaluation seeds 0..N-1 (2)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the method's draws (0)")
-    p.add_argument("--population", type=int, help="candidates per batch (4 + 3 ln P)")
+    p.add_argument("--method", default="cma", choices=METHODS, help="search method")
+    p.add_argument("--sampler", default="tpe", choices=SAMPLERS, help="Optuna's sampler")
+    p.add_argument("--budget", type=int, default=200, help="candidate evaluations")
+    p.add_argument("--seeds", type=int, default=2, help="evaluation seeds 0..N-1")
+    p.add_argument("--seed", type=int, default=0, help="seed of the method's draws")
+    p.add_argument(
+        "--population", type=int, help="candidates per batch (default: 4 + 3 ln P, P parameters)"
+    )
     p.add_argument("--steps", type=int, help="episode length in steps (the scenario's)")
     p.add_argument(
         "--space",
@@ -101,7 +103,7 @@ def main(args: argparse.Namespace) -> int:
             budget=args.budget,
             seeds=args.seeds,
             seed=args.seed,
-            out=args.out if args.out is not None else new_output_dir("tune"),
+            out=output_dir(args.out, "tune"),
             population=args.population,
             sampler=args.sampler,
             max_episode_steps=args.steps,
