@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from gimbal_sim.env.setup import STAGE_ARGUMENTS, TASK_ARGUMENTS
-from gimbal_sim.scenario import Scenario
+from gimbal_sim.scenario import Scenario, scenario_from_mapping
 from gimbal_sim.validation import SpecError
 
 
@@ -74,6 +74,28 @@ def with_controller(
     else:
         base.update(table)
     return out
+
+
+def tuned_description(data: Mapping[str, Any], scenario: Scenario, method: str) -> str:
+    """The description of a tuned scenario file, made from what ``data`` holds.
+
+    The source's own description names the stages it ran (".., Kalman, PI"),
+    which the tuning may have replaced; this one is read off the parsed
+    mapping instead: its carrier components, sensors, filter and controller.
+    """
+    tuned = scenario_from_mapping(data, scenario.name, scenario.source)
+    names = tuned.stage_names()
+    carrier = data.get("carrier", [])
+    motion = " + ".join(
+        " ".join(str(c[k]) for k in ("type", "channel") if k in c)
+        for c in (carrier if isinstance(carrier, list) else [carrier])
+        if isinstance(c, Mapping)
+    )
+    return (
+        f"{scenario.name} tuned by gimbal-sim tune ({method}): carrier {motion or 'still'}; "
+        f"sensors {names['sensors']}, filter {names['filter']}, "
+        f"controller {names['controller']}"
+    )
 
 
 def set_dotted(data: Mapping[str, Any], key: str, value: Any) -> dict[str, Any]:

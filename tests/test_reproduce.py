@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -66,6 +67,15 @@ def test_every_figure_and_both_summaries_are_written(quick_run):
     assert "| sim.static.kalman_variance |" in (out / "summary.md").read_text()
     assert doc["configuration"]["quick"] is True and doc["configuration"]["seed"] == 0
     assert "numpy" in doc["configuration"]["versions"]
+
+
+def test_summary_states_results_not_how_the_code_came_to_be(quick_run):
+    """summary.md and summary.json speak of the studies, never of the project's history."""
+    out, _ = quick_run
+    history = re.compile(r"\b(main|merged?|branch|landed|commit|not yet|left for later)\b", re.I)
+    for name in ("summary.md", "summary.json"):
+        found = history.findall((out / name).read_text())
+        assert not found, (name, found)
 
 
 def test_summary_has_every_number_of_the_paper(quick_run):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import time
+import tomllib
 
 import numpy as np
 import pytest
@@ -114,6 +115,34 @@ def test_tuned_toml_keeps_the_scenario_s_per_filter_tables(tmp_path):
     best = json.loads((out / "best.json").read_text())["parameters"]["kp_elevation"]
     assert scenario.active_controller.kp[1] == best
     assert load_scenario(out / "tuned.toml").controller.kp == (1.74, 0.454)
+
+
+def test_the_whole_budget_is_spent_and_the_file_says_what_it_holds(tmp_path, capsys):
+    """A budget of 10 with generations of 4: two whole CMA-ES generations and a partial one
+    of 2, said before the run and in best.json; tuned.toml's description names the
+    controller it holds (pi_dob), not the source's "…, Kalman, PI"."""
+    out = tmp_path / "tuned"
+    result = tune(
+        "Sway",
+        space=["kp_elevation", "dob_bandwidth_hz_elevation"],
+        method="cma",
+        budget=10,
+        population=4,
+        out=out,
+        max_episode_steps=100,
+        seeds=1,
+        controller="pi_dob",
+    )
+    assert result.evaluations == 10
+    lines = (out / "history.jsonl").read_text().splitlines()
+    assert len(lines) == 1 + 1 + 10  # header, the untuned candidate, the budget
+    best = json.loads((out / "best.json").read_text())
+    assert best["evaluations"] == best["budget"] == 10 and "stopped_early" not in best
+    assert "2 CMA-ES generations of 4, then a last partial one of 2" in best["budget_plan"]
+    assert best["budget_plan"] in capsys.readouterr().err
+    description = tomllib.loads((out / "tuned.toml").read_text())["description"]
+    assert "controller pi_dob" in description and "filter kalman" in description
+    assert not description.endswith("PI"), description
 
 
 class _Killed(Exception):

@@ -9,17 +9,17 @@ pass-through) and the Kalman's rate ("filtered").
    (what the paper looked at), the true rate's, and the angular acceleration
    as the accelerometer pair measures it, α_acc, with its Welch spectrum read
    at 250 Hz (and the true one's, from the differenced true rate).
-2. Gains retuned for each system. ``gimbal_sim.tuning`` reached main only at
-   this branch's last merge, so a small search of our own: crossovers f_c on a grid (6 values,
-   10–90 Hz), kp = J·2πf_c, ki = kp·2πf_c/5, all six evaluated as one batch
-   (per-gimbal gains) on the ``track`` scenario (5 °/s, 1 Hz square-wave
-   command). The paper's reason to retune is the noise (§2.2: with a noisy
-   gyro "the controller parameters are often not further optimized"), so the
-   criterion is the tracking mean-square rate error after the first 0.5 s,
-   subject to the noise-driven jitter (true rate rms more than 0.2 s after an
-   edge) staying within that of the unfiltered loop at the default 25 Hz; a
-   diverged gimbal is out. The chosen gimbal's step response gives rise time
-   (10–90 %), overshoot and 5 % settling time, averaged over its edges.
+2. Gains retuned for each system (the paper's are lost), by a small search:
+   crossovers f_c on a grid (6 values, 10–90 Hz), kp = J·2πf_c, ki =
+   kp·2πf_c/5, all six evaluated as one batch (per-gimbal gains) on the
+   ``track`` scenario (5 °/s, 1 Hz square-wave command). The paper's reason to
+   retune is the noise (§2.2: with a noisy gyro "the controller parameters are
+   often not further optimized"), so the criterion is the tracking mean-square
+   rate error after the first 0.5 s, subject to the noise-driven jitter (true
+   rate rms more than 0.2 s after an edge) staying within that of the
+   unfiltered loop at the default 25 Hz; a diverged gimbal is out. The chosen
+   gimbal's step response gives rise time (10–90 %), overshoot and 5 %
+   settling time, averaged over its edges.
 """
 
 from __future__ import annotations
@@ -116,8 +116,9 @@ def run(ctx: StudyContext) -> StudyResult:
     result.chosen = {
         "same gains": "the paper's are lost: the shipped defaults, crossover 25 Hz",
         "retuned gains": (
-            "a 6-point crossover grid of our own (gimbal_sim.tuning reached main only at the "
-            "final merge; using it here is left)"
+            "the paper's are lost: the crossover f_c of a 6-point grid (10–90 Hz; kp = J·2πf_c, "
+            "ki = kp·2πf_c/5) with the least tracking error whose jitter stays within the "
+            "unfiltered 25 Hz loop's"
         ),
     }
     for record in (same, tuned):

@@ -13,9 +13,8 @@
    Kalman's noise levels those of paper-experiment, σ_θ the moving-base one), for each
    filter, beside
    :func:`gimbal_sim.linear.isolation` (the model of ``tests/test_loop.py``
-   with the loop's delay, hold, motor lag and filter, now in
-   ``gimbal_sim/linear.py``; the FLP at each gimbal's final weights). No DOB
-   controller has landed on main, so PI only.
+   with the loop's delay, hold, motor lag and filter; the FLP at each
+   gimbal's final weights), for the PI rate loop.
 """
 
 from __future__ import annotations

@@ -13,6 +13,11 @@ whole population as one batch:
             trials at a time, told when the batch is done (see
             :mod:`gimbal_sim.tuning.optuna_method`)
 ==========  ============================================================
+
+Each spends the budget exactly unless its own stopping rule ends it first
+(CMA-ES's ``stop()``, Nelder–Mead's convergence); a runner returns the
+reason then, and :func:`budget_plan` says beforehand how the budget splits
+into batches.
 """
 
 from __future__ import annotations
@@ -41,8 +46,44 @@ def default_population(dimension: int) -> int:
     return 4 + math.floor(3 * math.log(dimension))
 
 
-def run_cma(objective: Objective, population: int, seed: int, folder: Path | None) -> None:
-    """CMA-ES until the budget is spent or the strategy stops."""
+def _de_shape(dimension: int, population: int, budget: int) -> tuple[int, int]:
+    """Differential evolution's generation size (a multiple of P, at least ``population``)
+    and generation count within :data:`DE_SHARE` of ``budget``."""
+    size = max(1, math.ceil(population / dimension)) * dimension
+    return size, int(DE_SHARE * budget) // size
+
+
+def budget_plan(method: str, budget: int, population: int, dimension: int) -> str:
+    """How ``method`` spends ``budget`` evaluations in batches, in one sentence, e.g.
+    "40 evaluations: 4 CMA-ES generations of 9, then a last partial one of 4 (...)"."""
+    full, rest = divmod(budget, population)
+    if method == "cma":
+        text = f"{budget} evaluations: {full} CMA-ES generation{'s' * (full != 1)} of {population}"
+        if rest:
+            text += (
+                f", then a last partial one of {rest} (evaluated; CMA-ES learns from whole "
+                "generations only)"
+            )
+        return text + ", unless CMA-ES stops first"
+    if method == "scipy":
+        size, generations = _de_shape(dimension, population, budget)
+        if generations < 1:
+            return f"{budget} evaluations of Nelder–Mead, one a batch, unless it converges first"
+        return (
+            f"{budget} evaluations: {generations} differential-evolution generation"
+            f"{'s' * (generations != 1)} of {size}, then Nelder–Mead on the other "
+            f"{budget - generations * size}, one a batch, unless it converges first"
+        )
+    last = f", the last of {rest}" if rest else ""
+    return f"{budget} evaluations in batches of {population}{last}"
+
+
+def run_cma(objective: Objective, population: int, seed: int, folder: Path | None) -> str | None:
+    """CMA-ES until the budget is spent or the strategy stops (then: why, else None).
+
+    A budget that is not a whole number of generations ends with a partial
+    generation: the first candidates CMA-ES asked for, evaluated (they can be
+    the best) but not told, since CMA-ES updates from whole generations."""
     import cma
 
     rng = np.random.default_rng(seed)
@@ -56,17 +97,23 @@ def run_cma(objective: Objective, population: int, seed: int, folder: Path | Non
         "verbose": -9,
     }
     es = cma.CMAEvolutionStrategy(objective.space.initial_unit(), CMA_SIGMA, options)
-    while objective.remaining >= population and not es.stop():
+    while objective.remaining > 0 and not es.stop():
         candidates = np.array(es.ask())
+        if objective.remaining < population:
+            objective(candidates[: objective.remaining])
+            return None
         es.tell(list(candidates), objective(candidates).tolist())
+    if objective.remaining > 0:
+        return f"CMA-ES stopped ({', '.join(f'{k} = {v}' for k, v in es.stop().items())})"
+    return None
 
 
-def run_scipy(objective: Objective, population: int, seed: int, folder: Path | None) -> None:
-    """Differential evolution, then a Nelder–Mead polish, within the budget."""
+def run_scipy(objective: Objective, population: int, seed: int, folder: Path | None) -> str | None:
+    """Differential evolution, then a Nelder–Mead polish, within the budget; why Nelder–Mead
+    stopped if it converged before the budget was spent, else None."""
     dimension = objective.space.dimension
-    multiplier = max(1, math.ceil(population / dimension))
-    size = multiplier * dimension
-    generations = int(DE_SHARE * objective.remaining) // size
+    size, generations = _de_shape(dimension, population, objective.remaining)
+    multiplier = size // dimension
     x0 = objective.space.initial_unit()
     if generations >= 1:
 
@@ -89,7 +136,7 @@ def run_scipy(objective: Objective, population: int, seed: int, folder: Path | N
             pass
         x0 = np.array(objective.best()["unit"])
     try:
-        scipy.optimize.minimize(
+        polish = scipy.optimize.minimize(
             lambda u: objective(u[None, :])[0],
             x0,
             method="Nelder-Mead",
@@ -97,10 +144,11 @@ def run_scipy(objective: Objective, population: int, seed: int, folder: Path | N
             options={"maxfev": objective.remaining},
         )
     except BudgetSpent:
-        pass
+        return None
+    return f"Nelder–Mead: {polish.message}" if objective.remaining > 0 else None
 
 
-def method_runner(method: str) -> Callable[[Objective, int, int, Path | None], None]:
+def method_runner(method: str) -> Callable[[Objective, int, int, Path | None], str | None]:
     """The function that runs ``method`` (see the module docstring)."""
     if method == "cma":
         _require("cma", "cma")

@@ -57,7 +57,7 @@ def _batch_seed(seed: int, batch: int) -> int:
 def run_optuna(
     objective: Objective, population: int, seed: int, folder: Path | None, sampler: str = "tpe"
 ) -> None:
-    """Optuna's ``sampler`` over the space until the budget is spent."""
+    """Optuna's ``sampler`` over the space until the budget is spent (always all of it)."""
     import optuna
     from optuna.distributions import FloatDistribution
     from optuna.trial import TrialState

@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,11 +31,16 @@ import numpy as np
 from gimbal_sim.distributed import connect
 from gimbal_sim.outputs import check_output_dir
 from gimbal_sim.scenario import Scenario
-from gimbal_sim.scenario_edit import source_mapping, with_controller, with_overrides
+from gimbal_sim.scenario_edit import (
+    source_mapping,
+    tuned_description,
+    with_controller,
+    with_overrides,
+)
 from gimbal_sim.toml_writer import dumps
 from gimbal_sim.tuning.evaluate import Evaluator, Target
 from gimbal_sim.tuning.journal import Journal
-from gimbal_sim.tuning.methods import METHODS, default_population, method_runner
+from gimbal_sim.tuning.methods import METHODS, budget_plan, default_population, method_runner
 from gimbal_sim.tuning.objective import Objective, progress_bar
 from gimbal_sim.tuning.optuna_method import check_sampler
 from gimbal_sim.tuning.results import write_results
@@ -208,6 +214,17 @@ class _Run:
         if settings["method"] == "optuna":
             self.runner = functools.partial(self.runner, sampler=settings["sampler"])
 
+    def plan(self) -> str:
+        """How the budget splits into batches (:func:`~gimbal_sim.tuning.methods.budget_plan`),
+        and where a default population came from."""
+        s, dimension = self.settings, self.space.dimension
+        text = budget_plan(s["method"], s["budget"], s["population"], dimension)
+        if s["population"] == default_population(dimension):
+            text += (
+                f"; population {s['population']} = 4 + ⌊3 ln P⌋ for the P = {dimension} parameters"
+            )
+        return text
+
     def execute(self, folder: Path | None, journal: Journal | None, progress: bool) -> TuneResult:
         s, space = self.settings, self.space
         controller = self.evaluator.env(1).loop.controller
@@ -217,14 +234,18 @@ class _Run:
             base = with_overrides(source_mapping(scenario), s["env_kwargs"])
 
             def mapping(values: dict[str, float]) -> dict[str, Any]:
-                return with_controller(base, scenario, controller.tuned_table(values))
+                tuned = with_controller(base, scenario, controller.tuned_table(values))
+                return {**tuned, "description": tuned_description(tuned, scenario, s["method"])}
 
             dumps(mapping(space.as_dict(initial)))
+        plan = self.plan()
+        if progress:
+            print(f"tune {s['method']}: {plan}", file=sys.stderr)
         batches = -(-s["budget"] // s["population"]) + 1
         with progress_bar(batches, f"tune {s['method']}", progress) as bar:
             objective = Objective(self.evaluator, space, s["seeds"], s["budget"], journal, bar)
             before = objective(space.initial_unit()[None, :], role="initial")[0]
-            self.runner(objective, s["population"], s["seed"], folder)
+            stopped = self.runner(objective, s["population"], s["seed"], folder)
         best = objective.best()
         searched = [e for e in objective.entries if e["role"] == "search"]
         table = controller.tuned_table(best["parameters"])
@@ -250,6 +271,10 @@ class _Run:
                 "parameters_before_tuning": result.initial_parameters,
                 "improvement": result.improvement,
                 "evaluations": result.evaluations,
+                "budget": s["budget"],
+                "population": s["population"],
+                "budget_plan": plan,
+                **({"stopped_early": stopped} if stopped else {}),
                 "seeds": s["seeds"],
                 "max_episode_steps": s["max_episode_steps"],
                 "controller": table,
