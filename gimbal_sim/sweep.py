@@ -21,7 +21,7 @@ import csv
 import itertools
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,6 +49,12 @@ METRICS = ("los_rate_rms_deg_per_s", "angle_error_variance_deg2", "isolation_db"
 """The per-axis metrics of :func:`~gimbal_sim.metrics.loop_metrics` a sweep tabulates."""
 
 MAX_POINTS = 100_000
+
+LinearCurve = Callable[[np.ndarray], dict[str, np.ndarray]]
+"""Frequencies (Hz) → the linear model's isolation (dB) per axis at them."""
+
+CURVE_POINTS = 200
+"""Frequencies of the linear model's curve on the isolation plot (log-spaced)."""
 
 
 @dataclass(frozen=True)
@@ -182,22 +188,27 @@ def run_sweep(
             measure_batch(*c)
             for c in tqdm(calls, desc="sweep", unit="batch", disable=None if progress else True)
         ]
+    frequency = _frequency_key(keys)
     rows: list[dict[str, Any]] = [{} for _ in points]
+    curves: list[LinearCurve | None] = [None for _ in points]
     for (text, members), results in zip(groups.items(), measured, strict=True):
+        curve = None
+        if frequency is not None:
+            curve = linear_curve(scenario_from_mapping(mappings[text], base.name, base.source))
         for i, result in zip(members, results, strict=True):
             rows[i] = {**points[i], **result}
-            rows[i].update(
-                _linear_prediction(
-                    scenario_from_mapping(mappings[text], base.name, base.source), points[i]
-                )
-            )
+            curves[i] = curve
+            if curve is not None:
+                at = curve(np.array([float(points[i][frequency])]))
+                rows[i].update({f"linear_isolation_db.{a}": float(at[a][0]) for a in AXES})
     result = Sweep(keys, rows)
     if out is not None:
         with atomic_output_dir(out) as work:
             write_table(result, work / "results.csv")
-            frequency = _frequency_key(keys)
             if frequency is not None:
-                plot_isolation(result, frequency, work / "isolation.png", base.name)
+                plot_isolation(
+                    result, frequency, work / "isolation.png", base.name, curves, settle
+                )
             settings = {
                 "scenario": str(target),
                 "points": len(points),
@@ -251,21 +262,29 @@ def _frequency_key(keys: Sequence[str]) -> str | None:
     return next((k for k in keys if k.endswith("frequency_hz")), None)
 
 
-def _linear_prediction(scenario: Scenario, point: Mapping[str, Any]) -> dict[str, Any]:
-    """The linear single-axis model's isolation at the point's frequency, per axis."""
-    frequency = _frequency_key(list(point))
+def linear_curve(scenario: Scenario) -> LinearCurve | None:
+    """The linear single-axis model's isolation of ``scenario``, per axis, as a function of
+    frequency; None unless its controller is a PI/PID (:class:`RateControllerSpec`).
+
+    Per axis, :meth:`gimbal_sim.linear.AxisModel.isolation_db` with the
+    plant's constants and the controller's gains: |ω/ω_c| =
+    |(J_r s² + b s + k)/(J s² + (b + kp) s + k + ki)| at s = j2πf, i.e. rotor
+    inertia, viscous damping and stiffness only (no Coulomb friction, no
+    sensor noise).
+    """
     controller = scenario.active_controller
-    if frequency is None or not isinstance(controller, RateControllerSpec):
-        return {}
+    if not isinstance(controller, RateControllerSpec):
+        return None
     plant = GimbalPlant(scenario.model, scenario.parameters, scenario.physics_rate)
-    return {
-        f"linear_isolation_db.{axis}": float(
-            AxisModel.of_plant(plant, axis).isolation_db(
-                controller.kp[i], controller.ki[i], float(point[frequency])
-            )[0]
-        )
-        for i, axis in enumerate(AXES)
-    }
+    models = [AxisModel.of_plant(plant, axis) for axis in AXES]
+
+    def curve(frequency_hz: np.ndarray) -> dict[str, np.ndarray]:
+        return {
+            axis: model.isolation_db(controller.kp[i], controller.ki[i], frequency_hz)
+            for i, (axis, model) in enumerate(zip(AXES, models, strict=True))
+        }
+
+    return curve
 
 
 def write_table(result: Sweep, path: Path) -> None:
@@ -292,38 +311,102 @@ def _cell(value: Any) -> Any:
     return value
 
 
-def plot_isolation(result: Sweep, frequency: str, path: Path, title: str) -> None:
-    """Isolation (dB) against frequency per axis, one series per combination of the other
-    keys (controller, filter, ...), the seeds' mean as points and the linear model as a line."""
-    others = [k for k in result.keys if k not in (frequency, SEED)]
-    series: dict[str, list[dict[str, Any]]] = {}
-    for row in result.rows:
-        label = ", ".join(f"{k}={_cell(row[k])}" for k in others) or "simulated"
-        series.setdefault(label, []).append(row)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-    for color, (label, rows) in enumerate(series.items()):
-        f = np.array(sorted({float(r[frequency]) for r in rows}))
-        for ax, axis in zip(axes, AXES, strict=True):
-            key = f"isolation_db.{axis}"
-            mean = [_mean(r[key] for r in rows if float(r[frequency]) == x) for x in f]
-            if np.isnan(mean).all():
-                continue  # the carrier does not turn this axis: no isolation to show
-            ax.semilogx(f, mean, "o", color=f"C{color}", label=f"{label} (simulated)")
-            linear = [
-                _mean(r.get(f"linear_{key}") for r in rows if float(r[frequency]) == x) for x in f
-            ]
-            if not np.isnan(linear).all():
-                ax.semilogx(f, linear, "-", color=f"C{color}", lw=1, label=f"{label} (linear)")
-    for ax, axis in zip(axes, AXES, strict=True):
-        ax.set_xlabel(f"{frequency} (Hz)")
-        ax.set_ylabel("isolation (dB)")
-        ax.set_title(f"{axis}")
-        ax.grid(True, which="both", alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
-    fig.suptitle(f"{title}: base-motion isolation")
+def plot_isolation(
+    result: Sweep,
+    frequency: str,
+    path: Path,
+    title: str,
+    curves: Sequence[LinearCurve | None] | None = None,
+    settle: float = 0.5,
+) -> None:
+    """Write :func:`isolation_figure` to ``path`` (PNG)."""
+    fig = isolation_figure(result, frequency, title, curves, settle)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def isolation_figure(
+    result: Sweep,
+    frequency: str,
+    title: str,
+    curves: Sequence[LinearCurve | None] | None = None,
+    settle: float = 0.5,
+) -> plt.Figure:
+    """Isolation (dB) against frequency per axis the carrier turns, one series per combination
+    of the other keys (controller, filter, ...): the simulated RMS ratio (the seeds' mean) as
+    points, the linear model (``curves``, one per row, from :func:`linear_curve`) as a line.
+
+    An axis without any simulated isolation (the carrier does not turn about
+    it, :func:`~gimbal_sim.metrics.loop_metrics`) gets no panel. A caption says
+    what each line measures and what the linear model leaves out.
+    """
+    others = [k for k in result.keys if k not in (frequency, SEED)]
+    series: dict[str, list[int]] = {}
+    for i, row in enumerate(result.rows):
+        label = ", ".join(f"{k}={_cell(row[k])}" for k in others)
+        series.setdefault(label, []).append(i)
+    shown = [
+        axis
+        for axis in AXES
+        if any(row[f"isolation_db.{axis}"] is not None for row in result.rows)
+    ]
+    freqs = [f for f in (float(row[frequency]) for row in result.rows) if f > 0]
+    dense = (
+        np.geomspace(min(freqs) / 1.5, max(freqs) * 1.5, CURVE_POINTS) if freqs else np.zeros(0)
+    )
+    fig, axes = plt.subplots(
+        1, max(1, len(shown)), figsize=(max(8, 6 * len(shown)), 5), squeeze=False
+    )
+    for ax, axis in zip(axes[0], shown, strict=False):
+        key = f"isolation_db.{axis}"
+        for color, (label, members) in enumerate(series.items()):
+            rows = [result.rows[i] for i in members]
+            f = np.array(sorted({float(r[frequency]) for r in rows}))
+            mean = [_mean(r[key] for r in rows if float(r[frequency]) == x) for x in f]
+            prefix = f"{label}: " if label else ""
+            ax.semilogx(f, mean, "o", color=f"C{color}", label=f"{prefix}simulated (RMS ratio)")
+            curve = curves[members[0]] if curves is not None else None
+            if curve is not None:
+                ax.semilogx(
+                    dense,
+                    curve(dense)[axis],
+                    "-",
+                    color=f"C{color}",
+                    lw=1,
+                    label=f"{prefix}linear model |ω/ω_c|",
+                )
+        ax.set_xlabel(f"{frequency} (Hz)")
+        ax.set_ylabel("isolation (dB)")
+        ax.set_title(axis)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    if not shown:
+        axes[0, 0].set_axis_off()
+        axes[0, 0].text(
+            0.5,
+            0.5,
+            "the carrier turns no gimbal axis: no isolation to show",
+            ha="center",
+            va="center",
+        )
+    missing = [axis for axis in AXES if axis not in shown]
+    caption = (
+        f"simulated: 20·log10(RMS line-of-sight rate / RMS carrier rate about the axis) over "
+        f"the run after {settle:g} s, with everything the run has: bearing (Coulomb) "
+        "friction, sensor noise, the loop delay and any other carrier motion.\n"
+        "linear model: 20·log10|ω/ω_c| of the single-axis PI loop, "
+        "(J_r s² + b s + k)/(J s² + (b + kp) s + k + ki): no Coulomb friction and no sensor "
+        "noise, which set the simulated level where they dominate."
+    )
+    if missing:
+        caption += (
+            f"\nNo panel for {', '.join(missing)}: the carrier hardly turns about "
+            f"{'it' if len(missing) == 1 else 'them'} (isolation undefined)."
+        )
+    fig.suptitle(f"{title}: base-motion isolation")
+    fig.text(0.01, 0.01, caption, fontsize=7, ha="left", va="bottom", wrap=True)
+    fig.tight_layout(rect=(0, 0.04 + 0.035 * caption.count("\n"), 1, 1))
+    return fig
 
 
 def _mean(values: Any) -> float:

@@ -113,3 +113,57 @@ def test_sweep_command_line_and_bad_keys(linear_sway, tmp_path, capsys):
     assert main(bad) == 2
     assert "not an index" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_isolation_figure_draws_the_model_as_a_curve_and_only_turned_axes(linear_sway):
+    """Pitch swept alone: one panel (elevation; azimuth has no isolation), the legend says
+    what each line is, and the model is a continuous curve equal to |ω/ω_c| evaluated here
+    with NumPy from the plant's constants and the PI gains."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from gimbal_sim.linear import AxisModel
+    from gimbal_sim.plant import GimbalPlant
+    from gimbal_sim.scenario import load_scenario
+    from gimbal_sim.sweep import CURVE_POINTS, Sweep, isolation_figure, linear_curve
+
+    scenario = load_scenario(linear_sway)
+    curve = linear_curve(scenario)
+    rows = [
+        {
+            "seed": 0,
+            "carrier.0.frequency_hz": f,
+            "isolation_db.azimuth": None,
+            "isolation_db.elevation": -50.0 + f,
+        }
+        for f in (0.5, 1.0, 2.0)
+    ]
+    fig = isolation_figure(
+        Sweep(["seed", "carrier.0.frequency_hz"], rows),
+        "carrier.0.frequency_hz",
+        "linear",
+        [curve] * 3,
+    )
+    try:
+        (panel,) = [ax for ax in fig.axes if ax.get_title()]
+        assert panel.get_title() == "elevation"
+        labels = panel.get_legend_handles_labels()[1]
+        assert labels == ["simulated (RMS ratio)", "linear model |ω/ω_c|"]
+        points, line = panel.get_lines()
+        assert len(points.get_xdata()) == 3 and len(line.get_xdata()) == CURVE_POINTS
+        caption = " ".join(t.get_text() for t in fig.texts)
+        assert "Coulomb" in caption and "No panel for azimuth" in caption
+    finally:
+        plt.close(fig)
+
+    f = np.asarray(line.get_xdata())
+    model = AxisModel.of_plant(GimbalPlant(scenario.model, scenario.parameters), "elevation")
+    controller = scenario.active_controller
+    s = 2j * np.pi * f
+    ratio = (model.rotor * s**2 + model.damping * s + model.stiffness) / (
+        model.inertia * s**2
+        + (model.damping + controller.kp[1]) * s
+        + model.stiffness
+        + controller.ki[1]
+    )
+    np.testing.assert_allclose(line.get_ydata(), 20 * np.log10(np.abs(ratio)), atol=1e-9)
