@@ -21,14 +21,28 @@ r the rate command:
                            5 % of the RMS of the carrier's whole angular
                            rate |ω_c|, or below 1e-6 rad/s, where the ratio
                            would measure noise and cross-coupling, not
-                           isolation
+                           isolation (``undefined`` says which and why)
+``pointing_drift``         the least-squares slope of e_a(t): the rate at
+                           which the line of sight walks away
+``rate_estimate_offset``   mean(ω̂_a − ω_a), the filter's rate estimate less
+                           the true rate: a gyro offset the filter does not
+                           remove (bias, g-sensitivity under gravity), which
+                           the rate loop holds at the command as if it were
+                           motion, so that the line of sight turns at −offset
 =========================  ====================================================
+
+Two entries explain numbers rather than give them: ``undefined``, per
+metric and axis, the reason a value is null, and ``notes``, per axis,
+sentences on what dominates it (:data:`DRIFT_DOMINATES`: a pointing error
+that is mostly a ramp, and the offset that makes it).
 
 Values are averaged over the batch; SI and degree forms both appear in the
 JSON, each key naming its unit.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +55,13 @@ ISOLATION_MIN_SHARE = 0.05
 
 ISOLATION_MIN_RATE = 1e-6
 """rad/s (0.2 °/h): below this RMS the carrier counts as still about an axis."""
+
+DRIFT_DOMINATES = 0.5
+"""Share of the pointing-error variance a ramp must take, d²·T²/12 ≥ this·var(e), to be
+noted: a drift at d rad/s over T s alone has the variance d²T²/12."""
+
+ARCSEC = 3600.0
+"""Arc seconds per degree."""
 
 
 def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
@@ -73,7 +94,7 @@ def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
     }
 
 
-def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, float | None]]:
+def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, Any]]:
     """The metrics in the module docstring, per axis, averaged over the batch."""
     s = axis_signals(record, settle)
     rate_rms = np.sqrt(np.mean(s["rate_error"] ** 2, axis=1))  # (B, 2)
@@ -86,6 +107,16 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         carrier_rms < ISOLATION_MIN_RATE
     )
     still = undisturbed.any(axis=0)
+    t = s["time"] - s["time"].mean(axis=1, keepdims=True)  # (B, T)
+    drift = np.einsum("bt,bta->ba", t, s["angle_error"]) / np.sum(t**2, axis=1)[:, None]
+    keep = record.arrays["time"][0] >= settle
+    offset = np.mean(
+        record.arrays["estimated_rate"][:, keep]
+        - record.arrays["true_rate"][:, keep][..., GYRO_COMPONENT],
+        axis=1,
+    )
+    span = s["time"][:, -1] - s["time"][:, 0]  # (B,)
+    ramp_share = (drift * span[:, None]) ** 2 / 12 / np.maximum(angle_var, np.finfo(float).tiny)
 
     def per_axis(values: np.ndarray, scale: float = 1.0, drop: np.ndarray | None = None):
         return {
@@ -94,6 +125,40 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         }
 
     deg = np.rad2deg(1.0)
+    share = carrier_rms / np.maximum(speed_rms[:, None], np.finfo(float).tiny)
+    undefined = {
+        axis: (
+            f"the carrier turns about {axis} at {100 * share[:, i].mean():.2g} % of its "
+            f"angular rate ({deg * carrier_rms[:, i].mean():.3g} of "
+            f"{deg * speed_rms.mean():.3g} °/s RMS), below {100 * ISOLATION_MIN_SHARE:g} %: "
+            "the ratio would measure sensor noise and cross-coupling, not isolation"
+        )
+        for i, axis in enumerate(AXES)
+        if still[i]
+    }
+    notes: dict[str, list[str]] = {axis: [] for axis in AXES}
+    for i, axis in enumerate(AXES):
+        d, b = deg * drift[:, i].mean(), deg * offset[:, i].mean()
+        if ramp_share[:, i].mean() < DRIFT_DOMINATES:
+            continue
+        text = (
+            f"the line of sight drifts at {d:+.3g} °/s ({ARCSEC * d:+.0f}″/s, "
+            f"{ARCSEC * d * span.mean():+.0f}″ over the {span.mean():.3g} s measured), "
+            f"{min(100.0, 100 * ramp_share[:, i].mean()):.0f} % of the pointing-error variance"
+        )
+        if abs(d + b) < 0.5 * abs(d):
+            text += (
+                f": the rate estimate reads {b:+.3g} °/s off the true rate (a gyro offset the "
+                "filter does not remove: bias, or g-sensitivity under gravity), and the rate "
+                "loop holds that estimate at the command"
+            )
+            if axis == "azimuth":
+                text += (
+                    "; gravity gives azimuth no reference, so no filter observes it: a zero-"
+                    "rate calibration at start ([controller.calibration]) removes it when "
+                    "the carrier is still while it averages"
+                )
+        notes[axis].append(text)
     return {
         "los_rate_rms_rad_per_s": per_axis(rate_rms),
         "los_rate_rms_deg_per_s": per_axis(rate_rms, deg),
@@ -101,8 +166,12 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         "angle_error_variance_deg2": per_axis(angle_var, deg**2),
         "carrier_rate_rms_deg_per_s": per_axis(carrier_rms, deg),
         "isolation_db": per_axis(isolation, drop=still),
+        "pointing_drift_deg_per_s": per_axis(drift, deg),
+        "rate_estimate_offset_deg_per_s": per_axis(offset, deg),
         "rejected_measurements": {
             "count": int(record.arrays["rejected"].sum()),
             "fraction": float(record.arrays["rejected"].mean()),
         },
+        "undefined": {"isolation_db": undefined} if undefined else {},
+        "notes": {axis: lines for axis, lines in notes.items() if lines},
     }

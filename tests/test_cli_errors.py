@@ -47,7 +47,7 @@ def _materialize(value: str, tmp: Path) -> str:
     return str(special.get(value, value))
 
 
-def _fast_plot(record, path, title=""):
+def _fast_plot(record, path, title="", notes=()):
     Path(path).write_bytes(b"png")
 
 

@@ -88,3 +88,55 @@ def test_help_is_plain_text_and_says_every_default(name):
             )
     if name == "run":
         assert "(default: sway)" in " ".join(text.split())
+
+
+def test_a_gyro_offset_is_named_as_the_cause_of_the_pointing_drift():
+    """Ideal sensors but for a known constant z-gyro bias b (the azimuth gyro), pitch sway:
+    the metrics find the rate estimate b off the truth and the line of sight drifting at
+    −b (the loop holds the biased estimate at zero), and say so; azimuth isolation is null
+    with its reason (the carrier turns only the elevation axis)."""
+    import dataclasses
+
+    import numpy as np
+
+    from gimbal_sim.metrics import loop_metrics
+    from gimbal_sim.scenario import load_scenario
+    from gimbal_sim.sensors import load_preset
+
+    bias_deg = 0.5
+    ideal = load_preset("ideal")
+    gyro = dataclasses.replace(ideal.gyro, bias=np.deg2rad([0.0, 0.0, bias_deg]))
+    scenario = load_scenario("sway").with_stages(
+        sensors=dataclasses.replace(ideal, gyro=gyro),
+        filter="passthrough",
+        carrier=[{"type": "sine", "channel": "pitch", "amplitude_deg": 2.0, "frequency_hz": 1.0}],
+    )
+    record = scenario.build().run(2.0, 1, np.random.default_rng(0))
+    metrics = loop_metrics(record)
+    assert metrics["rate_estimate_offset_deg_per_s"]["azimuth"] == pytest.approx(
+        bias_deg, rel=0.01
+    )
+    assert metrics["pointing_drift_deg_per_s"]["azimuth"] == pytest.approx(-bias_deg, rel=0.05)
+    (note,) = metrics["notes"]["azimuth"]
+    assert "drifts at -0.5" in note and "zero-rate calibration" in note
+    assert "elevation" not in metrics["notes"]
+    assert metrics["isolation_db"]["azimuth"] is None
+    assert "below 5 %" in metrics["undefined"]["isolation_db"]["azimuth"]
+    assert metrics["isolation_db"]["elevation"] is not None
+    assert "elevation" not in metrics["undefined"]["isolation_db"]
+
+
+def test_run_explains_in_metrics_json_and_on_the_console(tmp_path, capsys):
+    import json
+
+    from gimbal_sim.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "--duration", "1.5", "--out", str(out), "--quiet"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())["metrics"]
+    assert metrics["isolation_db"]["azimuth"] is None
+    reason = metrics["undefined"]["isolation_db"]["azimuth"]
+    printed = capsys.readouterr().out
+    assert "azimuth — (see below)" in printed
+    assert f"note: azimuth isolation_db undefined: {reason}" in printed
+    assert any("drifts" in n for n in metrics["notes"]["azimuth"])

@@ -137,9 +137,22 @@ def write_results(
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     record.save(out / "record.npz")
-    plot_run(record, out / "timeplot.png", title=scenario.summary())
-    for key in ("los_rate_rms_deg_per_s", "angle_error_variance_deg2", "isolation_db"):
+    notes = [
+        f"{axis} {key} undefined: {reason}"
+        for key, reasons in metrics["undefined"].items()
+        for axis, reason in reasons.items()
+    ] + [f"{axis}: {note}" for axis, lines in metrics["notes"].items() for note in lines]
+    plot_run(record, out / "timeplot.png", title=scenario.summary(), notes=notes)
+    for key in (
+        "los_rate_rms_deg_per_s",
+        "angle_error_variance_deg2",
+        "isolation_db",
+        "pointing_drift_deg_per_s",
+    ):
         values = ", ".join(
-            f"{axis} {'—' if v is None else f'{v:.4g}'}" for axis, v in metrics[key].items()
+            f"{axis} {'— (see below)' if v is None else f'{v:.4g}'}"
+            for axis, v in metrics[key].items()
         )
         print(f"{key:28s} {values}")
+    for note in notes:
+        print(f"note: {note}")
