@@ -140,3 +140,34 @@ def test_run_explains_in_metrics_json_and_on_the_console(tmp_path, capsys):
     assert "azimuth — (see below)" in printed
     assert f"note: azimuth isolation_db undefined: {reason}" in printed
     assert any("drifts" in n for n in metrics["notes"]["azimuth"])
+
+
+def test_the_progress_bar_counts_simulated_seconds(monkeypatch):
+    """ClosedLoop.run's bar, rendered by tqdm's own formatter: seconds of simulated time and
+    simulated seconds per wall second, not ticks labelled as seconds."""
+    import numpy as np
+    from tqdm import tqdm
+
+    import gimbal_sim.loop as loop_module
+    from gimbal_sim.scenario import load_scenario
+
+    made = {}
+    real = loop_module.tqdm
+
+    def spy(*args, **kwargs):
+        made.update(kwargs)
+        return real(*args, **{**kwargs, "disable": True})
+
+    monkeypatch.setattr(loop_module, "tqdm", spy)
+    loop = load_scenario("sway").build()
+    loop.run(0.005, 1, np.random.default_rng(0), progress=True)
+    assert made["total"] == 5
+    text = tqdm.format_meter(
+        n=2500,  # ticks of 1 ms
+        total=5000,
+        elapsed=2.0,
+        unit=made["unit"],
+        unit_scale=made["unit_scale"],
+        bar_format=made["bar_format"],
+    )
+    assert "2.50/5.00 s simulated" in text and "1.25 sim-s/s" in text, text
