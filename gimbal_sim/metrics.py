@@ -32,9 +32,10 @@ r the rate command:
 =========================  ====================================================
 
 Two entries explain numbers rather than give them: ``undefined``, per
-metric and axis, the reason a value is null, and ``notes``, per axis,
-sentences on what dominates it (:data:`DRIFT_DOMINATES`: a pointing error
-that is mostly a ramp, and the offset that makes it).
+metric and axis, the reason a value is null, and ``notes``, per axis, a
+sentence where the pointing error is mostly a ramp (:data:`DRIFT_DOMINATES`)
+made by a rate-estimate offset that is no noise (:data:`OFFSET_SIGNIFICANCE`)
+and turns the line of sight at about −offset.
 
 Values are averaged over the batch; SI and degree forms both appear in the
 JSON, each key naming its unit.
@@ -59,6 +60,15 @@ ISOLATION_MIN_RATE = 1e-6
 DRIFT_DOMINATES = 0.5
 """Share of the pointing-error variance a ramp must take, d²·T²/12 ≥ this·var(e), to be
 noted: a drift at d rad/s over T s alone has the variance d²T²/12."""
+
+OFFSET_BLOCKS = 10
+"""Blocks the measured span is cut into to judge whether the rate-estimate offset is real."""
+
+OFFSET_SIGNIFICANCE = 5.0
+"""|mean| / standard error of the OFFSET_BLOCKS block means the offset must reach to be
+named as a drift's cause. A random walk (the integral of the rate noise the loop lets
+through) also looks like a ramp over a short run, but its offset is noise: on the shipped
+scenarios a gyro's constant offset reaches 23–56, elevation's Kalman-filtered noise < 2."""
 
 ARCSEC = 3600.0
 """Arc seconds per degree."""
@@ -110,10 +120,16 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, Any
     t = s["time"] - s["time"].mean(axis=1, keepdims=True)  # (B, T)
     drift = np.einsum("bt,bta->ba", t, s["angle_error"]) / np.sum(t**2, axis=1)[:, None]
     keep = record.arrays["time"][0] >= settle
-    offset = np.mean(
+    difference = (
         record.arrays["estimated_rate"][:, keep]
-        - record.arrays["true_rate"][:, keep][..., GYRO_COMPONENT],
-        axis=1,
+        - record.arrays["true_rate"][:, keep][..., GYRO_COMPONENT]
+    )  # (B, T, 2)
+    offset = difference.mean(axis=1)
+    offset_series = difference.mean(axis=0)  # (T, 2), the batch's mean
+    blocks = np.array_split(offset_series, OFFSET_BLOCKS)
+    block_means = np.array([b.mean(axis=0) for b in blocks])  # (K, 2)
+    significance = np.abs(offset_series.mean(axis=0)) / np.maximum(
+        block_means.std(axis=0, ddof=1) / np.sqrt(OFFSET_BLOCKS), np.finfo(float).tiny
     )
     span = s["time"][:, -1] - s["time"][:, 0]  # (B,)
     ramp_share = (drift * span[:, None]) ** 2 / 12 / np.maximum(angle_var, np.finfo(float).tiny)
@@ -126,39 +142,42 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, Any
 
     deg = np.rad2deg(1.0)
     share = carrier_rms / np.maximum(speed_rms[:, None], np.finfo(float).tiny)
-    undefined = {
-        axis: (
-            f"the carrier turns about {axis} at {100 * share[:, i].mean():.2g} % of its "
+
+    def why_undefined(i: int) -> str:
+        if (carrier_rms[:, i] < ISOLATION_MIN_RATE).any():
+            return (
+                f"the carrier is still about {AXES[i]} (RMS rate below {ISOLATION_MIN_RATE:g} "
+                "rad/s): there is no base motion to isolate"
+            )
+        return (
+            f"the carrier turns about {AXES[i]} at {100 * share[:, i].mean():.2g} % of its "
             f"angular rate ({deg * carrier_rms[:, i].mean():.3g} of "
             f"{deg * speed_rms.mean():.3g} °/s RMS), below {100 * ISOLATION_MIN_SHARE:g} %: "
             "the ratio would measure sensor noise and cross-coupling, not isolation"
         )
-        for i, axis in enumerate(AXES)
-        if still[i]
-    }
-    notes: dict[str, list[str]] = {axis: [] for axis in AXES}
+
+    undefined = {axis: why_undefined(i) for i, axis in enumerate(AXES) if still[i]}
+    notes: dict[str, str] = {}
     for i, axis in enumerate(AXES):
         d, b = deg * drift[:, i].mean(), deg * offset[:, i].mean()
-        if ramp_share[:, i].mean() < DRIFT_DOMINATES:
+        caused = significance[i] >= OFFSET_SIGNIFICANCE and abs(d + b) < 0.5 * abs(d)
+        if ramp_share[:, i].mean() < DRIFT_DOMINATES or not caused:
             continue
         text = (
             f"the line of sight drifts at {d:+.3g} °/s ({ARCSEC * d:+.0f}″/s, "
             f"{ARCSEC * d * span.mean():+.0f}″ over the {span.mean():.3g} s measured), "
             f"{min(100.0, 100 * ramp_share[:, i].mean()):.0f} % of the pointing-error variance"
+            f": the rate estimate reads {b:+.3g} °/s off the true rate (a gyro offset the "
+            "filter does not remove: bias, or g-sensitivity under gravity), and the rate "
+            "loop holds that estimate at the command"
         )
-        if abs(d + b) < 0.5 * abs(d):
+        if axis == "azimuth":
             text += (
-                f": the rate estimate reads {b:+.3g} °/s off the true rate (a gyro offset the "
-                "filter does not remove: bias, or g-sensitivity under gravity), and the rate "
-                "loop holds that estimate at the command"
+                "; gravity gives azimuth no reference, so no filter observes it: a zero-"
+                "rate calibration at start ([controller.calibration]) removes it when "
+                "the carrier is still while it averages"
             )
-            if axis == "azimuth":
-                text += (
-                    "; gravity gives azimuth no reference, so no filter observes it: a zero-"
-                    "rate calibration at start ([controller.calibration]) removes it when "
-                    "the carrier is still while it averages"
-                )
-        notes[axis].append(text)
+        notes[axis] = text
     return {
         "los_rate_rms_rad_per_s": per_axis(rate_rms),
         "los_rate_rms_deg_per_s": per_axis(rate_rms, deg),
@@ -173,5 +192,5 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, Any
             "fraction": float(record.arrays["rejected"].mean()),
         },
         "undefined": {"isolation_db": undefined} if undefined else {},
-        "notes": {axis: lines for axis, lines in notes.items() if lines},
+        "notes": notes,
     }

@@ -117,7 +117,7 @@ def test_a_gyro_offset_is_named_as_the_cause_of_the_pointing_drift():
         bias_deg, rel=0.01
     )
     assert metrics["pointing_drift_deg_per_s"]["azimuth"] == pytest.approx(-bias_deg, rel=0.05)
-    (note,) = metrics["notes"]["azimuth"]
+    note = metrics["notes"]["azimuth"]
     assert "drifts at -0.5" in note and "zero-rate calibration" in note
     assert "elevation" not in metrics["notes"]
     assert metrics["isolation_db"]["azimuth"] is None
@@ -139,7 +139,7 @@ def test_run_explains_in_metrics_json_and_on_the_console(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "azimuth — (see below)" in printed
     assert f"note: azimuth isolation_db undefined: {reason}" in printed
-    assert any("drifts" in n for n in metrics["notes"]["azimuth"])
+    assert "drifts" in metrics["notes"]["azimuth"]
 
 
 def test_the_progress_bar_counts_simulated_seconds(monkeypatch):

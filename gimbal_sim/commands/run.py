@@ -141,7 +141,7 @@ def write_results(
         f"{axis} {key} undefined: {reason}"
         for key, reasons in metrics["undefined"].items()
         for axis, reason in reasons.items()
-    ] + [f"{axis}: {note}" for axis, lines in metrics["notes"].items() for note in lines]
+    ] + [f"{axis}: {note}" for axis, note in metrics["notes"].items()]
     plot_run(record, out / "timeplot.png", title=scenario.summary(), notes=notes)
     for key in (
         "los_rate_rms_deg_per_s",
