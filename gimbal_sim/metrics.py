@@ -21,14 +21,29 @@ r the rate command:
                            5 % of the RMS of the carrier's whole angular
                            rate |ω_c|, or below 1e-6 rad/s, where the ratio
                            would measure noise and cross-coupling, not
-                           isolation
+                           isolation (``undefined`` says which and why)
+``pointing_drift``         the least-squares slope of e_a(t): the rate at
+                           which the line of sight walks away
+``rate_estimate_offset``   mean(ω̂_a − ω_a), the filter's rate estimate less
+                           the true rate: a gyro offset the filter does not
+                           remove (bias, g-sensitivity under gravity), which
+                           the rate loop holds at the command as if it were
+                           motion, so that the line of sight turns at −offset
 =========================  ====================================================
+
+Two entries explain numbers rather than give them: ``undefined``, per
+metric and axis, the reason a value is null, and ``notes``, per axis, a
+sentence where the pointing error is mostly a ramp (:data:`DRIFT_DOMINATES`)
+made by a rate-estimate offset that is no noise (:data:`OFFSET_SIGNIFICANCE`)
+and turns the line of sight at about −offset.
 
 Values are averaged over the batch; SI and degree forms both appear in the
 JSON, each key naming its unit.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +56,22 @@ ISOLATION_MIN_SHARE = 0.05
 
 ISOLATION_MIN_RATE = 1e-6
 """rad/s (0.2 °/h): below this RMS the carrier counts as still about an axis."""
+
+DRIFT_DOMINATES = 0.5
+"""Share of the pointing-error variance a ramp must take, d²·T²/12 ≥ this·var(e), to be
+noted: a drift at d rad/s over T s alone has the variance d²T²/12."""
+
+OFFSET_BLOCKS = 10
+"""Blocks the measured span is cut into to judge whether the rate-estimate offset is real."""
+
+OFFSET_SIGNIFICANCE = 5.0
+"""|mean| / standard error of the OFFSET_BLOCKS block means the offset must reach to be
+named as a drift's cause. A random walk (the integral of the rate noise the loop lets
+through) also looks like a ramp over a short run, but its offset is noise: on the shipped
+scenarios a gyro's constant offset reaches 23–56, elevation's Kalman-filtered noise < 2."""
+
+ARCSEC = 3600.0
+"""Arc seconds per degree."""
 
 
 def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
@@ -73,7 +104,7 @@ def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
     }
 
 
-def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, float | None]]:
+def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, Any]]:
     """The metrics in the module docstring, per axis, averaged over the batch."""
     s = axis_signals(record, settle)
     rate_rms = np.sqrt(np.mean(s["rate_error"] ** 2, axis=1))  # (B, 2)
@@ -86,6 +117,22 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         carrier_rms < ISOLATION_MIN_RATE
     )
     still = undisturbed.any(axis=0)
+    t = s["time"] - s["time"].mean(axis=1, keepdims=True)  # (B, T)
+    drift = np.einsum("bt,bta->ba", t, s["angle_error"]) / np.sum(t**2, axis=1)[:, None]
+    keep = record.arrays["time"][0] >= settle
+    difference = (
+        record.arrays["estimated_rate"][:, keep]
+        - record.arrays["true_rate"][:, keep][..., GYRO_COMPONENT]
+    )  # (B, T, 2)
+    offset = difference.mean(axis=1)
+    offset_series = difference.mean(axis=0)  # (T, 2), the batch's mean
+    blocks = np.array_split(offset_series, OFFSET_BLOCKS)
+    block_means = np.array([b.mean(axis=0) for b in blocks])  # (K, 2)
+    significance = np.abs(offset_series.mean(axis=0)) / np.maximum(
+        block_means.std(axis=0, ddof=1) / np.sqrt(OFFSET_BLOCKS), np.finfo(float).tiny
+    )
+    span = s["time"][:, -1] - s["time"][:, 0]  # (B,)
+    ramp_share = (drift * span[:, None]) ** 2 / 12 / np.maximum(angle_var, np.finfo(float).tiny)
 
     def per_axis(values: np.ndarray, scale: float = 1.0, drop: np.ndarray | None = None):
         return {
@@ -94,6 +141,43 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         }
 
     deg = np.rad2deg(1.0)
+    share = carrier_rms / np.maximum(speed_rms[:, None], np.finfo(float).tiny)
+
+    def why_undefined(i: int) -> str:
+        if (carrier_rms[:, i] < ISOLATION_MIN_RATE).any():
+            return (
+                f"the carrier is still about {AXES[i]} (RMS rate below {ISOLATION_MIN_RATE:g} "
+                "rad/s): there is no base motion to isolate"
+            )
+        return (
+            f"the carrier turns about {AXES[i]} at {100 * share[:, i].mean():.2g} % of its "
+            f"angular rate ({deg * carrier_rms[:, i].mean():.3g} of "
+            f"{deg * speed_rms.mean():.3g} °/s RMS), below {100 * ISOLATION_MIN_SHARE:g} %: "
+            "the ratio would measure sensor noise and cross-coupling, not isolation"
+        )
+
+    undefined = {axis: why_undefined(i) for i, axis in enumerate(AXES) if still[i]}
+    notes: dict[str, str] = {}
+    for i, axis in enumerate(AXES):
+        d, b = deg * drift[:, i].mean(), deg * offset[:, i].mean()
+        caused = significance[i] >= OFFSET_SIGNIFICANCE and abs(d + b) < 0.5 * abs(d)
+        if ramp_share[:, i].mean() < DRIFT_DOMINATES or not caused:
+            continue
+        text = (
+            f"the line of sight drifts at {d:+.3g} °/s ({ARCSEC * d:+.0f}″/s, "
+            f"{ARCSEC * d * span.mean():+.0f}″ over the {span.mean():.3g} s measured), "
+            f"{min(100.0, 100 * ramp_share[:, i].mean()):.0f} % of the pointing-error variance"
+            f": the rate estimate reads {b:+.3g} °/s off the true rate (a gyro offset the "
+            "filter does not remove: bias, or g-sensitivity under gravity), and the rate "
+            "loop holds that estimate at the command"
+        )
+        if axis == "azimuth":
+            text += (
+                "; gravity gives azimuth no reference, so no filter observes it: a zero-"
+                "rate calibration at start ([controller.calibration]) removes it when "
+                "the carrier is still while it averages"
+            )
+        notes[axis] = text
     return {
         "los_rate_rms_rad_per_s": per_axis(rate_rms),
         "los_rate_rms_deg_per_s": per_axis(rate_rms, deg),
@@ -101,8 +185,12 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         "angle_error_variance_deg2": per_axis(angle_var, deg**2),
         "carrier_rate_rms_deg_per_s": per_axis(carrier_rms, deg),
         "isolation_db": per_axis(isolation, drop=still),
+        "pointing_drift_deg_per_s": per_axis(drift, deg),
+        "rate_estimate_offset_deg_per_s": per_axis(offset, deg),
         "rejected_measurements": {
             "count": int(record.arrays["rejected"].sum()),
             "fraction": float(record.arrays["rejected"].mean()),
         },
+        "undefined": {"isolation_db": undefined} if undefined else {},
+        "notes": notes,
     }
