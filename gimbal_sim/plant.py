@@ -23,6 +23,8 @@ import numpy as np
 
 from gimbal_sim.indexing import as_slice
 from gimbal_sim.limits import MAX_RATE_HZ
+from gimbal_sim.plant_drive import DriveSpec, command_scale, drive_edit
+from gimbal_sim.plant_friction import install_friction
 from gimbal_sim.plant_model import (
     GimbalParameters,
     PlantVariation,
@@ -74,6 +76,9 @@ class GimbalPlant:
         Overrides applied to the compiled model.
     physics_rate : float, optional
         Physics steps per second (Hz); the model's ``timestep`` by default.
+    drive : DriveSpec, optional
+        The motor drive (:mod:`gimbal_sim.plant_drive`); the MJCF's ideal
+        lag by default.
 
     Notes
     -----
@@ -95,8 +100,12 @@ class GimbalPlant:
         model: str | os.PathLike[str] | None = None,
         parameters: GimbalParameters | None = None,
         physics_rate: float | None = None,
+        drive: DriveSpec | None = None,
     ) -> None:
-        self.model, self.model_file = load_model(model)
+        self.drive = drive or DriveSpec()
+        parameters = parameters or GimbalParameters()
+        edit = drive_edit(self.drive)
+        self.model, self.model_file = load_model(model, () if edit is None else (edit,))
         check_model(self.model, self.model_file, timestep=physics_rate is None)
         if physics_rate is not None:
             require_range("physics_rate", physics_rate, 0.0, MAX_RATE_HZ, low_open=True)
@@ -108,9 +117,12 @@ class GimbalPlant:
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
         self._servo_columns = as_slice(self._layout.carrier_actuator)
         self._motor_columns = as_slice(self._layout.motor_actuator)
-        _apply_parameters(
-            self.model, self._layout, parameters or GimbalParameters(), self.model_file
+        _apply_parameters(self.model, self._layout, parameters, self.model_file)
+        # the drive and friction features, each a no-op on the ideal plant
+        self._command_scale = command_scale(
+            self.model, self._layout.motor_actuator, self.drive, parameters
         )
+        self._coulomb, self._stribeck = install_friction(self.model, self._layout, parameters)
         self._gimbal_joints = np.array(
             [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
         )
@@ -175,6 +187,8 @@ class GimbalPlant:
             raise SpecError(f"index = {index!r} is outside the batch [0, {len(self._data)})")
         if variation == PlantVariation():
             self._set_model(index, self.model)
+            if self._stribeck is not None:
+                self._stribeck.vary(index, 1.0)
             return
         model = copy.copy(self.model)
         lay = self._layout
@@ -185,6 +199,9 @@ class GimbalPlant:
         model.body_mass[bodies] *= variation.inertia
         model.body_inertia[bodies] *= variation.inertia
         model.body_ipos[self._payload] += np.asarray(variation.imbalance, dtype=float)
+        model.body_ipos[bodies[0]] += np.asarray(variation.outer_imbalance, dtype=float)
+        if self._stribeck is not None:
+            self._stribeck.vary(index, variation.friction)
         self._set_model(index, model)
 
     def _set_model(self, index: int, model: mujoco.MjModel) -> None:
@@ -232,8 +249,11 @@ class GimbalPlant:
 
     @property
     def friction(self) -> np.ndarray:
-        """Coulomb bearing friction (N·m) of each gimbal axis (``frictionloss``), shape (2,)."""
-        return self.model.dof_frictionloss[self._layout.gimbal_dof].copy()
+        """Coulomb bearing friction T_C (N·m) of each gimbal axis, shape (2,).
+
+        ``frictionloss`` itself, unless stiction is on (then that is T_brk).
+        """
+        return self._coulomb.copy()
 
     @property
     def damping(self) -> np.ndarray:
@@ -307,6 +327,8 @@ class GimbalPlant:
             self.diverged = np.zeros(batch, dtype=bool)
             # MuJoCo's own counters' type, so that a stack of them keeps it
             self._warnings = np.zeros((batch, int(mujoco.mjtWarning.mjNWARNING)), np.int32)
+            if self._stribeck is not None:
+                self._stribeck.allocate(self._data)
         lay = self._layout
         for row, i in enumerate(idx):
             d = self._data[i]
@@ -395,7 +417,9 @@ class GimbalPlant:
         if not np.abs(servo).max(initial=0.0) < _MAX_CONTROL:
             self._refuse_servo(servo, carrier_reference)
         self._ctrl[:, self._servo_columns] = servo
-        self._ctrl[:, self._motor_columns] = cmd
+        self._ctrl[:, self._motor_columns] = (
+            cmd if self._command_scale is None else cmd * self._command_scale
+        )
         time = self._time
         self._step_gimbals()
         return plant_truth(self._columns, *self._collect(time), time)
@@ -406,6 +430,8 @@ class GimbalPlant:
         Shared with the fused tick (:mod:`gimbal_sim.fused`), which writes
         ``_ctrl`` and reads the outputs itself.
         """
+        if self._stribeck is not None:
+            self._stribeck.apply()
         step = mujoco.mj_step
         for model, d, c, d_ctrl in self._views:
             d_ctrl[:] = c

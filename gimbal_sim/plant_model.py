@@ -4,21 +4,26 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from gimbal_sim.resources import model_path
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
+from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
+    as_numbers,
     per_axis,
     require_finite,
     require_nonnegative,
     require_positive,
     require_shape,
+    spec_from_mapping,
 )
 
 _MOTORS = ("azimuth_motor", "elevation_motor")
@@ -75,6 +80,23 @@ class GimbalParameters:
         axis, in the payload frame (x along the line of sight).
     pair_distance : float or (2,), m
         Distance d of each accelerometer of a pair from its axis.
+    breakaway_torque : float or (2,), N·m
+        Static (breakaway) friction T_brk ≥ ``friction`` (T_C). Setting it turns
+        on stiction without creep (MuJoCo's noslip solver) and the Stribeck
+        sliding curve, see :mod:`gimbal_sim.plant_friction`. TOML also
+        ``breakaway_torque_mnm`` (mN·m).
+    stribeck_velocity : float or (2,), rad/s
+        ω_s of the Stribeck curve T_C + (T_brk − T_C)·exp(−(ω/ω_s)²) + b·ω,
+        > 0; required where T_brk > T_C. TOML also ``stribeck_velocity_deg_per_s``.
+    outer_imbalance : (3,), m
+        Displacement of the outer frame's centre of mass from its place in the
+        MJCF (on the azimuth axis), outer-frame coordinates; x, y put it off
+        the azimuth axis. TOML also ``outer_imbalance_mm``.
+    payload_inertia : (3, 3), kg·m²
+        The payload's full inertia tensor about its centre of mass, payload
+        frame (products of inertia off the diagonal): symmetric, positive
+        definite, its principal moments obeying the triangle inequality.
+        TOML also ``payload_inertia_g_cm2``.
     """
 
     friction: float | tuple[float, float] | None = None
@@ -85,17 +107,115 @@ class GimbalParameters:
     motor_time_constant: float | tuple[float, float] | None = None
     imbalance: tuple[float, float, float] | None = None
     pair_distance: float | tuple[float, float] | None = None
+    breakaway_torque: float | tuple[float, float] | None = None
+    stribeck_velocity: float | tuple[float, float] | None = None
+    outer_imbalance: tuple[float, float, float] | None = None
+    payload_inertia: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self) -> None:
-        for key in ("friction", "damping", "cable_stiffness", "armature"):
+        for key in ("friction", "damping", "cable_stiffness", "armature", "breakaway_torque"):
             if _axis_pair(key, getattr(self, key)) is not None:
                 require_nonnegative(key, getattr(self, key))
-        for key in ("torque_limit", "motor_time_constant", "pair_distance"):
+        for key in ("torque_limit", "motor_time_constant", "pair_distance", "stribeck_velocity"):
             if _axis_pair(key, getattr(self, key)) is not None:
                 require_positive(key, getattr(self, key))
-        if self.imbalance is not None:
-            require_shape("imbalance", self.imbalance, (3,))
-            require_finite("imbalance", self.imbalance)
+        for key in ("imbalance", "outer_imbalance"):
+            if getattr(self, key) is not None:
+                require_shape(key, getattr(self, key), (3,))
+                require_finite(key, getattr(self, key))
+        if self.stribeck_velocity is not None and self.breakaway_torque is None:
+            raise SpecError(
+                f"stribeck_velocity = {self.stribeck_velocity!r} without breakaway_torque; "
+                "the Stribeck curve needs the breakaway torque T_brk (N·m) it falls from"
+            )
+        if self.breakaway_torque is not None and self.friction is not None:
+            check_breakaway(np.array(per_axis("friction", self.friction)), self)
+        if self.payload_inertia is not None:
+            tensor = require_inertia_tensor("payload_inertia", self.payload_inertia)
+            object.__setattr__(self, "payload_inertia", tuple(map(tuple, tensor.tolist())))
+
+
+def check_breakaway(coulomb: np.ndarray, p: GimbalParameters) -> None:
+    """Refuse T_brk < T_C, or T_brk > T_C without a Stribeck velocity (per axis)."""
+    breakaway = np.array(per_axis("breakaway_torque", p.breakaway_torque))
+    for axis, name in enumerate(AXES):
+        if breakaway[axis] < coulomb[axis]:
+            raise SpecError(
+                f"breakaway_torque = {float(breakaway[axis])!r} N·m on {name} is below its Coulomb "
+                f"friction {float(coulomb[axis])!r} N·m; allowed: breakaway_torque ≥ friction"
+            )
+    if p.stribeck_velocity is None and np.any(breakaway > coulomb):
+        raise SpecError(
+            f"breakaway_torque = {p.breakaway_torque!r} N·m exceeds the Coulomb friction "
+            f"{coulomb.tolist()} N·m but stribeck_velocity is not given; allowed: a "
+            "stribeck_velocity > 0 (rad/s), or breakaway_torque equal to friction"
+        )
+
+
+def require_inertia_tensor(key: str, value: object) -> np.ndarray:
+    """``value`` as a physical 3×3 inertia tensor (kg·m²), or a :class:`SpecError` naming ``key``.
+
+    Physical: symmetric, positive definite, and its principal moments
+    λ₁ ≤ λ₂ ≤ λ₃ obey λ₁ + λ₂ ≥ λ₃ (a body's mass lies somewhere).
+    """
+    tensor = require_shape(key, value, (3, 3)).astype(float)
+    require_finite(key, tensor)
+    scale = float(np.abs(tensor).max())
+    if not np.allclose(tensor, tensor.T, rtol=0.0, atol=1e-9 * scale):
+        raise SpecError(f"{key} = {tensor.tolist()} is not symmetric; a symmetric tensor is required")
+    moments = np.linalg.eigvalsh(tensor)
+    if moments[0] <= 0:
+        raise SpecError(
+            f"{key} = {tensor.tolist()} kg·m² is not positive definite (principal moments "
+            f"{moments.tolist()}); allowed: principal moments > 0"
+        )
+    if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
+        raise SpecError(
+            f"{key} = {tensor.tolist()} kg·m² breaks the triangle inequality (principal "
+            f"moments {moments.tolist()}: {moments[0]:.4g} + {moments[1]:.4g} < "
+            f"{moments[2]:.4g}); no body has such an inertia"
+        )
+    return 0.5 * (tensor + tensor.T)
+
+
+PARAMETER_UNITS = {
+    "breakaway_torque": ("mnm", 1e-3),
+    "stribeck_velocity": ("deg_per_s", DEG),
+    "outer_imbalance": ("mm", 1e-3),
+    "payload_inertia": ("g_cm2", 1e-7),
+}
+"""``[plant.parameters]`` keys that may also be given in a datasheet unit: its name and factor."""
+
+
+def parameters_from_mapping(table: Mapping[str, Any]) -> GimbalParameters:
+    """:class:`GimbalParameters` from a ``[plant.parameters]`` table (datasheet units converted)."""
+    return spec_from_mapping(GimbalParameters, convert_unit_keys(table, PARAMETER_UNITS))
+
+
+def convert_unit_keys(
+    table: Mapping[str, Any], units: Mapping[str, tuple[str, float]]
+) -> dict[str, Any]:
+    """``table`` with each ``NAME_UNIT`` key of ``units`` replaced by ``NAME`` in SI.
+
+    ``units`` maps a field name to its datasheet unit's name and SI factor
+    (``{"stribeck_velocity": ("deg_per_s", π/180)}``: ``stribeck_velocity_deg_per_s
+    = 0.5`` gives ``stribeck_velocity`` in rad/s); a field given in both spellings
+    is refused. TOML arrays become tuples.
+    """
+    items: dict[str, Any] = {}
+    for key, value in table.items():
+        name = next((n for n, (unit, _) in units.items() if key == f"{n}_{unit}"), key)
+        if name in items:
+            raise SpecError(f"{key} gives {name} twice; give {name} or {key}, not both")
+        if name != key:
+            value = (as_numbers(key, value) * units[name][1]).tolist()
+        items[name] = _as_tuples(value)
+    return items
+
+
+def _as_tuples(value: Any) -> Any:
+    """TOML arrays (nested lists) as the tuples a frozen spec holds."""
+    return tuple(_as_tuples(v) for v in value) if isinstance(value, list) else value
 
 
 def _apply_parameters(m: mujoco.MjModel, lay: _Layout, p: GimbalParameters, path: Path) -> None:
@@ -117,9 +237,16 @@ def _apply_parameters(m: mujoco.MjModel, lay: _Layout, p: GimbalParameters, path
     tau = _axis_pair("motor_time_constant", p.motor_time_constant)
     if tau is not None:
         m.actuator_dynprm[lay.motor_actuator, 0] = tau
+    payload = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload")
     if p.imbalance is not None:
-        payload = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload")
         m.body_ipos[payload] = np.asarray(p.imbalance, dtype=float)
+    if p.outer_imbalance is not None:
+        outer = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "outer_frame")
+        m.body_ipos[outer] += np.asarray(p.outer_imbalance, dtype=float)
+    if p.payload_inertia is not None:
+        m.body_inertia[payload], m.body_iquat[payload] = principal_axes(
+            np.asarray(p.payload_inertia, dtype=float)
+        )
     distance = _axis_pair("pair_distance", p.pair_distance)
     if distance is not None:
         for axis, sites in enumerate(lay.pair_site):
@@ -131,6 +258,17 @@ def _apply_parameters(m: mujoco.MjModel, lay: _Layout, p: GimbalParameters, path
                 f"model {path}: {name} motor time constant (actuator dynprm) "
                 f"= {m.actuator_dynprm[i, 0]!r}; allowed: > 0 s"
             )
+
+
+def principal_axes(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo's form of an inertia tensor I (3×3, body frame): principal moments λ and the
+    unit quaternion q of the principal frame, I = R(q)·diag(λ)·R(q)ᵀ."""
+    moments, axes = np.linalg.eigh(tensor)
+    if np.linalg.det(axes) < 0:  # a proper rotation: flip one principal axis
+        axes[:, 0] = -axes[:, 0]
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, axes.reshape(-1))
+    return moments, quat
 
 
 @dataclass(frozen=True)
@@ -238,13 +376,26 @@ def check_model(model: mujoco.MjModel, path: Path, *, timestep: bool = True) -> 
             )
 
 
-def load_model(path: str | os.PathLike[str] | None = None) -> tuple[mujoco.MjModel, Path]:
-    """Compile an MJCF file (the shipped ``gimbal.xml`` by default)."""
+def load_model(
+    path: str | os.PathLike[str] | None = None,
+    edits: Sequence[Callable[[mujoco.MjSpec], None]] = (),
+) -> tuple[mujoco.MjModel, Path]:
+    """Compile an MJCF file (the shipped ``gimbal.xml`` by default).
+
+    ``edits`` change the model specification before it compiles (structural
+    changes such as :func:`gimbal_sim.plant_drive.drive_edit`); without them
+    the file compiles directly, exactly as before.
+    """
     resolved = model_path() if path is None else Path(path)
     if not resolved.is_file():
         raise SpecError(f"model = {str(resolved)!r}: no such file")
     try:
-        return mujoco.MjModel.from_xml_path(str(resolved)), resolved
+        if not edits:
+            return mujoco.MjModel.from_xml_path(str(resolved)), resolved
+        spec = mujoco.MjSpec.from_file(str(resolved))
+        for edit in edits:
+            edit(spec)
+        return spec.compile(), resolved
     except ValueError as err:
         raise SpecError(f"model = {str(resolved)!r} does not compile: {err}") from None
 
@@ -257,10 +408,12 @@ class PlantVariation:
     ----------
     inertia, friction, damping, cable_stiffness : float
         Factors (> 0) on the masses and inertias of the two frames and the
-        payload, on the Coulomb friction, the viscous damping and the cable
-        stiffness of both axes.
+        payload, on the Coulomb (and breakaway) friction, the viscous damping
+        and the cable stiffness of both axes.
     imbalance : (3,) m
         Added to the payload's centre-of-mass offset (payload frame).
+    outer_imbalance : (3,) m
+        Added to the outer frame's centre-of-mass offset (outer-frame coordinates).
     """
 
     inertia: float = 1.0
@@ -268,8 +421,10 @@ class PlantVariation:
     damping: float = 1.0
     cable_stiffness: float = 1.0
     imbalance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    outer_imbalance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for key in ("inertia", "friction", "damping", "cable_stiffness"):
             require_positive(key, getattr(self, key))
-        require_finite("imbalance", require_shape("imbalance", self.imbalance, (3,)))
+        for key in ("imbalance", "outer_imbalance"):
+            require_finite(key, require_shape(key, getattr(self, key), (3,)))
