@@ -141,8 +141,9 @@ def check_breakaway(coulomb: np.ndarray, p: GimbalParameters) -> None:
     for axis, name in enumerate(AXES):
         if breakaway[axis] < coulomb[axis]:
             raise SpecError(
-                f"breakaway_torque = {float(breakaway[axis])!r} N·m on {name} is below its Coulomb "
-                f"friction {float(coulomb[axis])!r} N·m; allowed: breakaway_torque ≥ friction"
+                f"breakaway_torque = {float(breakaway[axis])!r} N·m on {name} is below its "
+                f"Coulomb friction {float(coulomb[axis])!r} N·m; allowed: breakaway_torque ≥ "
+                "friction"
             )
     if p.stribeck_velocity is None and np.any(breakaway > coulomb):
         raise SpecError(
@@ -162,7 +163,9 @@ def require_inertia_tensor(key: str, value: object) -> np.ndarray:
     require_finite(key, tensor)
     scale = float(np.abs(tensor).max())
     if not np.allclose(tensor, tensor.T, rtol=0.0, atol=1e-9 * scale):
-        raise SpecError(f"{key} = {tensor.tolist()} is not symmetric; a symmetric tensor is required")
+        raise SpecError(
+            f"{key} = {tensor.tolist()} is not symmetric; a symmetric tensor is required"
+        )
     moments = np.linalg.eigvalsh(tensor)
     if moments[0] <= 0:
         raise SpecError(
@@ -188,7 +191,8 @@ PARAMETER_UNITS = {
 
 
 def parameters_from_mapping(table: Mapping[str, Any]) -> GimbalParameters:
-    """:class:`GimbalParameters` from a ``[plant.parameters]`` table (datasheet units converted)."""
+    """:class:`GimbalParameters` from a ``[plant.parameters]`` table (datasheet units
+    converted)."""
     return spec_from_mapping(GimbalParameters, convert_unit_keys(table, PARAMETER_UNITS))
 
 

@@ -15,6 +15,7 @@ way. Every table is optional; what is left out takes the default below.
     [plant]
     model = "gimbal.xml"               # a shipped model, or a path (relative: to this file)
     physics_rate = 1000.0              # Hz; the model's timestep when absent
+    drive = "ideal"                    # or a [plant.drive] table, gimbal_sim.plant_drive
     [plant.parameters]                 # gimbal_sim.plant.GimbalParameters
     friction = [0.03, 0.02]            # N·m, (azimuth, elevation)
 
@@ -68,6 +69,8 @@ from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, m
 from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
 from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
+from gimbal_sim.plant_drive import DriveSpec
+from gimbal_sim.plant_model import parameters_from_mapping
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
 from gimbal_sim.profiles import Profile, component_from_mapping
 from gimbal_sim.resources import model_path, shipped_file
@@ -82,7 +85,6 @@ from gimbal_sim.validation import (
     require_bool,
     require_range,
     require_table,
-    spec_from_mapping,
 )
 
 DEFAULT_SCENARIO = "sway"
@@ -100,7 +102,7 @@ TOP_KEYS = (
     "command",
     "env",
 )
-PLANT_KEYS = ("model", "physics_rate", "parameters")
+PLANT_KEYS = ("model", "physics_rate", "parameters", "drive")
 
 SensorsStage = SensorSuiteSpec | StagePlan
 ProfileChoice = tuple[Any, ...] | StagePlan
@@ -233,6 +235,8 @@ class Scenario:
     model: Path | None = None
     physics_rate: float | None = None
     parameters: GimbalParameters = field(default_factory=GimbalParameters)
+    drive: DriveSpec = field(default_factory=DriveSpec)
+    """The motor drive (``[plant] drive`` or ``[plant.drive]``)."""
     sensors: SensorsStage = field(default_factory=SensorSuiteSpec)
     filter: FilterSpec | StagePlan = field(default_factory=lambda: filter_stage("passthrough"))
     controller: ControllerChoice = field(default_factory=lambda: controller_stage("pi"))
@@ -310,9 +314,13 @@ class Scenario:
         name = filt.name if isinstance(filt, StagePlan) else filter_name(filt)
         return self.controller_per_filter.get(name, self.controller)
 
+    def build_plant(self) -> GimbalPlant:
+        """The plant this scenario describes (model, parameters, physics rate, drive)."""
+        return GimbalPlant(self.model, self.parameters, self.physics_rate, self.drive)
+
     def build(self, on_divergence: str = "raise") -> ClosedLoop:
         """The closed loop this scenario describes (new stages each call)."""
-        plant = GimbalPlant(self.model, self.parameters, self.physics_rate)
+        plant = self.build_plant()
         check_pair_distance(self.sensors, plant.geometry)
         physics_rate = 1.0 / plant.timestep
         if isinstance(self.sensors, StagePlan):
@@ -405,14 +413,9 @@ def scenario_from_mapping(
 
     parameters = parse(
         "plant.parameters",
-        lambda: spec_from_mapping(
-            GimbalParameters,
-            {
-                k: tuple(v) if isinstance(v, list) else v
-                for k, v in require_table(plant, "parameters", "[plant] ").items()
-            },
-        ),
+        lambda: parameters_from_mapping(require_table(plant, "parameters", "[plant] ")),
     )
+    drive = parse("plant", lambda: DriveSpec.from_value(plant.get("drive", "ideal")))
     description = data.get("description", "")
     if not isinstance(description, str):
         raise SpecError(f"{context} description = {description!r} is not a string")
@@ -448,6 +451,7 @@ def scenario_from_mapping(
             model=_model_file(plant.get("model"), base_dir),
             physics_rate=plant.get("physics_rate"),
             parameters=parameters,
+            drive=drive,
             task=parse("env", TaskSpec.from_mapping, data.get("env", {})),
             source=source,
             **stages,

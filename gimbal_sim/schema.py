@@ -17,6 +17,8 @@ from typing import Any
 from gimbal_sim.control import CONTROLLER_TYPES, RateControllerSpec, controller_tables
 from gimbal_sim.filters import FILTERS
 from gimbal_sim.plant import GimbalParameters
+from gimbal_sim.plant_drive import DRIVE_TYPES, DRIVE_UNITS, DriveSpec
+from gimbal_sim.plant_model import PARAMETER_UNITS
 from gimbal_sim.profiles import CHANNEL_KINDS, COMPONENT_TYPES
 from gimbal_sim.sensors import DATASHEET_KEYS, AccelerometerSpec, GyroSpec, available_presets
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
@@ -84,6 +86,12 @@ def spec_properties(cls: type) -> dict[str, Any]:
         doc = f.metadata.get("doc") if f.metadata else None
         out[f.name] = {**prop, **({"description": doc} if doc else {})}
     return out
+
+
+def _with_units(cls: type, units: dict[str, tuple[str, float]]) -> dict[str, Any]:
+    """``spec_properties(cls)`` plus each field's datasheet-unit spelling (``NAME_UNIT``)."""
+    props = spec_properties(cls)
+    return props | {f"{name}_{unit}": props[name] for name, (unit, _) in units.items()}
 
 
 def _table(properties: dict[str, Any], required: tuple[str, ...] = ()) -> dict[str, Any]:
@@ -211,7 +219,19 @@ def scenario_schema() -> dict[str, Any]:
             {
                 "model": {"type": "string"},
                 "physics_rate": {"type": "number", "exclusiveMinimum": 0},
-                "parameters": _table(spec_properties(GimbalParameters)),
+                "parameters": _table(_with_units(GimbalParameters, PARAMETER_UNITS)),
+                "drive": {
+                    "anyOf": [
+                        {"type": "string", "enum": list(DRIVE_TYPES)},
+                        _table(
+                            {
+                                **_with_units(DriveSpec, DRIVE_UNITS),
+                                "type": {"enum": list(DRIVE_TYPES)},
+                                "current_loop": {"type": "boolean"},
+                            }
+                        ),
+                    ]
+                },
             }
         ),
         "sensors": _sensors(),
@@ -241,6 +261,8 @@ def scenario_schema() -> dict[str, Any]:
                         },
                         "imbalance": {"type": "number"},
                         "imbalance_m": {"type": "number"},
+                        "outer_imbalance": {"type": "number"},
+                        "outer_imbalance_m": {"type": "number"},
                     }
                 ),
             }

@@ -38,7 +38,6 @@ from gimbal_sim.linear import AxisModel
 from gimbal_sim.loop import Record
 from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
-from gimbal_sim.plant import GimbalPlant
 from gimbal_sim.scenario import Scenario, scenario_from_mapping
 from gimbal_sim.scenario_edit import set_dotted, source_mapping
 from gimbal_sim.signals import AXES
@@ -257,7 +256,7 @@ def _linear_prediction(scenario: Scenario, point: Mapping[str, Any]) -> dict[str
     controller = scenario.active_controller
     if frequency is None or not isinstance(controller, RateControllerSpec):
         return {}
-    plant = GimbalPlant(scenario.model, scenario.parameters, scenario.physics_rate)
+    plant = scenario.build_plant()
     return {
         f"linear_isolation_db.{axis}": float(
             AxisModel.of_plant(plant, axis).isolation_db(

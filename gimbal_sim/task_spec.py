@@ -16,6 +16,7 @@ A scenario's ``[env]`` table (or the environment's constructor) sets it:
     inertia = [0.9, 1.1]           # factors on the nominal model
     friction = [0.5, 1.5]
     imbalance_m = 0.0005           # ± m, per payload axis
+    outer_imbalance_m = 0.001      # ± m, per outer-frame axis
 """
 
 from __future__ import annotations
@@ -51,8 +52,12 @@ class Randomization:
     imbalance : float
         Half-width (m) of a uniform offset of the payload's centre of mass,
         per payload axis.
+    outer_imbalance : float
+        Half-width (m) of a uniform offset of the outer frame's centre of
+        mass, per outer-frame axis.
 
-    TOML (``[env.randomize]``): the same keys, ``imbalance_m`` for the offset.
+    TOML (``[env.randomize]``): the same keys, ``imbalance_m`` and
+    ``outer_imbalance_m`` for the offsets.
     """
 
     inertia: tuple[float, float] | None = None
@@ -60,6 +65,7 @@ class Randomization:
     damping: tuple[float, float] | None = None
     cable_stiffness: tuple[float, float] | None = None
     imbalance: float = 0.0
+    outer_imbalance: float = 0.0
 
     def __post_init__(self) -> None:
         for key in FACTORS:
@@ -72,16 +78,21 @@ class Randomization:
             if not 0 < low <= high:
                 raise SpecError(f"{key} = {list(value)}; allowed: 0 < low ≤ high")
             object.__setattr__(self, key, (low, high))
-        object.__setattr__(self, "imbalance", as_float("imbalance", self.imbalance))
-        require_nonnegative("imbalance", self.imbalance)
+        for key in ("imbalance", "outer_imbalance"):
+            object.__setattr__(self, key, as_float(key, getattr(self, key)))
+            require_nonnegative(key, getattr(self, key))
 
     @property
     def active(self) -> bool:
-        return self.imbalance > 0 or any(getattr(self, k) is not None for k in FACTORS)
+        return (
+            self.imbalance > 0
+            or self.outer_imbalance > 0
+            or any(getattr(self, k) is not None for k in FACTORS)
+        )
 
     def draw(self, rng: Any) -> dict[str, Any]:
         """One gimbal's variation: the keyword arguments of ``PlantVariation``, drawn from
-        ``rng`` in a fixed order (the factors as listed, then the offset)."""
+        ``rng`` in a fixed order (the factors as listed, then the two offsets)."""
         out: dict[str, Any] = {}
         for key in FACTORS:
             value = getattr(self, key)
@@ -89,13 +100,17 @@ class Randomization:
                 out[key] = float(rng.uniform(*value))
         if self.imbalance > 0:
             out["imbalance"] = tuple(rng.uniform(-self.imbalance, self.imbalance, 3).tolist())
+        if self.outer_imbalance > 0:
+            half = self.outer_imbalance
+            out["outer_imbalance"] = tuple(rng.uniform(-half, half, 3).tolist())
         return out
 
     @classmethod
     def from_mapping(cls, table: Mapping[str, Any], context: str) -> Randomization:
         items = dict(table)
-        if "imbalance_m" in items:
-            items["imbalance"] = items.pop("imbalance_m")
+        for key in ("imbalance", "outer_imbalance"):
+            if f"{key}_m" in items:
+                items[key] = items.pop(f"{key}_m")
         return spec_from_mapping(cls, items, context)
 
 

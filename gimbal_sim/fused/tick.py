@@ -99,6 +99,9 @@ class FusedTick:
             return f"{loop.substeps} physics steps per control tick (the kernels do 1)"
         if type(loop.plant) is not GimbalPlant:
             return f"plant {type(loop.plant).__name__}"
+        if loop.plant.drive.is_dcmotor:
+            # its voltage-mode command scaling and motor state are not in the kernels
+            return "[plant] drive 'dcmotor'"
         columns = loop.plant._columns
         for name, width in (
             ("imu_gyro", 3),
