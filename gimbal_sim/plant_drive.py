@@ -178,6 +178,7 @@ class DriveSpec:
         if isinstance(value, DriveSpec):
             return value
         if isinstance(value, str):
+            require_choice("drive", value, DRIVE_TYPES)
             return cls(type=value)
         if not isinstance(value, Mapping):
             raise SpecError(
