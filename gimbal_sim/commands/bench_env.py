@@ -23,6 +23,9 @@ row                                what is timed, per control tick
 ``InvertedPendulum-v5``            Gymnasium's own, and its bare ``mj_step`` loop
 ``…, fused``                       the same rows with ``fused = True``: the compiled
                                    tick (:mod:`gimbal_sim.fused`; when numba is there)
+``… (field-sway)``                 the floor, the loop and the vector env on the
+                                   realistic plant (``FieldSway-v0``: noslip,
+                                   Stribeck torque, dcmotor; not fused)
 =================================  ===================================================
 
 The floors replay states and controls recorded from the closed loop, so they
@@ -67,6 +70,9 @@ from gimbal_sim.fused import numba_available
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
 
 ENV_ID = "gimbal_sim/Sway-v0"
+FIELD_SCENARIO = "field-sway"
+FIELD_ENV_ID = "gimbal_sim/FieldSway-v0"
+"""The realistic plant's rows (``… (field-sway)``)."""
 
 
 def _per_tick(run: Callable[[int], None], ticks: int, repeat: int) -> float:
@@ -89,15 +95,15 @@ Physics = tuple[mujoco.MjModel, np.ndarray, np.ndarray]
 """A model, initial states (B, nstate) and controls (B, steps, nu) to replay."""
 
 
-def scenario_physics(batch: int, ticks: int) -> Physics:
-    """The default scenario's own physics: its model, the initial states (B, nstate) of
-    ``batch`` gimbals after a reset and their controls (B, ticks, nu) over ``ticks`` loop
-    ticks, recorded from the closed loop (untimed).
+def scenario_physics(batch: int, ticks: int, scenario: str = DEFAULT_SCENARIO) -> Physics:
+    """A scenario's own physics (the default one's unless named): its model, the initial
+    states (B, nstate) of ``batch`` gimbals after a reset and their controls (B, ticks, nu)
+    over ``ticks`` loop ticks, recorded from the closed loop (untimed).
 
     The floors replay these, so they step what the environment steps (the
     same states, the same constraint work) without any of the simulator.
     """
-    loop = load_scenario(DEFAULT_SCENARIO).build()
+    loop = load_scenario(scenario).build()
     loop.reset(batch, np.random.default_rng(0))
     model = loop.plant.model
     start = np.empty((batch, mujoco.mj_stateSize(model, _STATE)))
@@ -287,6 +293,29 @@ def build_gain_schedule(ages: int) -> float:
     return seconds / max(1.0, min(schedule.built_through, ages) - before)
 
 
+def field_rows(ticks: int, batches: tuple[int, ...], repeat: int) -> list[dict]:
+    """The floor, ``ClosedLoop.step`` and the vector env on the realistic plant."""
+    suffix = f" ({FIELD_SCENARIO})"
+    floor_ticks = max(10, ticks // 10)
+    rows = []
+    for batch in (batches[0], batches[-1]):
+        physics = scenario_physics(batch, floor_ticks, FIELD_SCENARIO)
+        rows.append(
+            _row(f"mj_step loop{suffix}", batch, bare_mj_step(physics, floor_ticks, repeat))
+        )
+    loop = load_scenario(FIELD_SCENARIO).build()
+    loop.reset(1, np.random.default_rng(0))
+    rows.append(_row(f"ClosedLoop.step{suffix}", 1, loop_step(loop, ticks, repeat)))
+    for batch in (batches[0], batches[-1]):
+        vector = gymnasium.make_vec(
+            FIELD_ENV_ID, num_envs=batch, vectorization_mode="vector_entry_point"
+        )
+        n = max(10, ticks // batch)
+        rows.append(_row(f"GimbalVectorEnv{suffix}", batch, env_step(vector, n, repeat)))
+        vector.close()
+    return rows
+
+
 def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     """The table's rows and the summary ratios and memory figures."""
     ticks = 50 if quick else 2000
@@ -328,6 +357,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
             n = max(10, ticks // batch)
             rows.append(_row(f"GimbalVectorEnv{suffix}", batch, env_step(vector, n, repeat)))
             vector.close()
+    rows.extend(field_rows(ticks, batches, repeat))
     for batch in sync_batches:
         sync = gymnasium.make_vec(ENV_ID, num_envs=batch, vectorization_mode="sync")
         rows.append(_row("SyncVectorEnv", batch, env_step(sync, max(5, ticks // batch), repeat)))
