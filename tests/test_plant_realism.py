@@ -282,3 +282,16 @@ def test_fused_path_refuses_the_dcmotor_by_name():
 
     loop = load_scenario("field-sway").build()
     assert "dcmotor" in FusedTick.refusal(loop)
+
+
+def test_fused_path_runs_stiction_stribeck_and_mass_properties():
+    """The compiled tick steps through the plant's own physics step, Stribeck torque
+    included: the same run as the general path (to rounding)."""
+    pytest.importorskip("numba")
+    scenario = dataclasses.replace(load_scenario("field-sway"), drive=DriveSpec())
+    runs = [
+        dataclasses.replace(scenario, fused=fused).build().run(0.2, 2, np.random.default_rng(1))
+        for fused in (False, True)
+    ]
+    general, fused = (run.arrays["true_rate"] for run in runs)
+    assert np.abs(general - fused).max() < 1e-12
