@@ -295,3 +295,20 @@ def test_fused_path_runs_stiction_stribeck_and_mass_properties():
     ]
     general, fused = (run.arrays["true_rate"] for run in runs)
     assert np.abs(general - fused).max() < 1e-12
+
+
+def test_randomization_draws_the_outer_imbalance_and_scales_the_stribeck_drop():
+    import gymnasium
+
+    randomize = {"outer_imbalance_m": 1e-3, "friction": [0.5, 1.5]}
+    env = gymnasium.make("gimbal_sim/FieldSway-v0", randomize=randomize).unwrapped
+    plant = env.loop.plant
+    env.reset(seed=0)
+    outer = plant.model.body("outer_frame").id
+    offset = plant.models[0].body_ipos[outer] - plant.model.body_ipos[outer]
+    assert np.all(np.abs(offset) <= 1e-3) and np.any(offset != 0.0)
+    factor = plant.models[0].dof_frictionloss[6] / plant.model.dof_frictionloss[6]
+    # the Stribeck torque of a sliding joint scales with the friction factor too
+    sliding = np.array([[1.0, 1.0]])
+    nominal = plant.model.dof_frictionloss[6:8] - plant.friction  # T_brk − T_C
+    assert plant._stribeck.torque(sliding)[0] == pytest.approx(factor * nominal, rel=1e-6)
