@@ -45,7 +45,6 @@ import numpy as np
 
 from gimbal_sim.plant_model import GimbalParameters, convert_unit_keys
 from gimbal_sim.signals import AXES
-from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
     as_float,
@@ -61,12 +60,9 @@ DRIVE_TYPES = ("ideal", "dcmotor")
 MOTORS = ("azimuth_motor", "elevation_motor")
 """The MJCF actuators the drive replaces (azimuth, elevation)."""
 
-DRIVE_UNITS = {
-    "inductance": ("mh", 1e-3),
-    "cogging_torque": ("mnm", 1e-3),
-    "cogging_phase": ("deg", DEG),
-}
-"""``[plant.drive]`` keys that may also be given in a datasheet unit: its name and factor."""
+DRIVE_UNITS = {"inductance": "mh", "cogging_torque": "mnm", "cogging_phase": "deg"}
+"""``[plant.drive]`` keys that may also be given in a datasheet unit
+(a name of :data:`gimbal_sim.units.UNITS`)."""
 
 _DCMOTOR_KEYS = (
     "torque_constant",

@@ -12,9 +12,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from gimbal_sim import units
 from gimbal_sim.resources import model_path
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
-from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
     as_numbers,
@@ -182,12 +182,13 @@ def require_inertia_tensor(key: str, value: object) -> np.ndarray:
 
 
 PARAMETER_UNITS = {
-    "breakaway_torque": ("mnm", 1e-3),
-    "stribeck_velocity": ("deg_per_s", DEG),
-    "outer_imbalance": ("mm", 1e-3),
-    "payload_inertia": ("g_cm2", 1e-7),
+    "breakaway_torque": "mnm",
+    "stribeck_velocity": "deg_per_s",
+    "outer_imbalance": "mm",
+    "payload_inertia": "g_cm2",
 }
-"""``[plant.parameters]`` keys that may also be given in a datasheet unit: its name and factor."""
+"""``[plant.parameters]`` keys that may also be given in a datasheet unit
+(a name of :data:`gimbal_sim.units.UNITS`)."""
 
 
 def parameters_from_mapping(table: Mapping[str, Any]) -> GimbalParameters:
@@ -196,23 +197,21 @@ def parameters_from_mapping(table: Mapping[str, Any]) -> GimbalParameters:
     return spec_from_mapping(GimbalParameters, convert_unit_keys(table, PARAMETER_UNITS))
 
 
-def convert_unit_keys(
-    table: Mapping[str, Any], units: Mapping[str, tuple[str, float]]
-) -> dict[str, Any]:
-    """``table`` with each ``NAME_UNIT`` key of ``units`` replaced by ``NAME`` in SI.
+def convert_unit_keys(table: Mapping[str, Any], unit_of: Mapping[str, str]) -> dict[str, Any]:
+    """``table`` with each ``NAME_UNIT`` key of ``unit_of`` replaced by ``NAME`` in SI.
 
-    ``units`` maps a field name to its datasheet unit's name and SI factor
-    (``{"stribeck_velocity": ("deg_per_s", π/180)}``: ``stribeck_velocity_deg_per_s
-    = 0.5`` gives ``stribeck_velocity`` in rad/s); a field given in both spellings
-    is refused. TOML arrays become tuples.
+    ``unit_of`` maps a field name to its datasheet unit (``{"stribeck_velocity":
+    "deg_per_s"}``: ``stribeck_velocity_deg_per_s = 0.5`` gives
+    ``stribeck_velocity`` in rad/s); a field given in both spellings is refused.
+    TOML arrays become tuples.
     """
     items: dict[str, Any] = {}
     for key, value in table.items():
-        name = next((n for n, (unit, _) in units.items() if key == f"{n}_{unit}"), key)
+        name = next((n for n, unit in unit_of.items() if key == f"{n}_{unit}"), key)
         if name in items:
             raise SpecError(f"{key} gives {name} twice; give {name} or {key}, not both")
         if name != key:
-            value = (as_numbers(key, value) * units[name][1]).tolist()
+            value = (as_numbers(key, value) * units.factor(unit_of[name])).tolist()
         items[name] = _as_tuples(value)
     return items
 

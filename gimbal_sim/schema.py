@@ -88,10 +88,10 @@ def spec_properties(cls: type) -> dict[str, Any]:
     return out
 
 
-def _with_units(cls: type, units: dict[str, tuple[str, float]]) -> dict[str, Any]:
+def _with_units(cls: type, unit_of: dict[str, str]) -> dict[str, Any]:
     """``spec_properties(cls)`` plus each field's datasheet-unit spelling (``NAME_UNIT``)."""
     props = spec_properties(cls)
-    return props | {f"{name}_{unit}": props[name] for name, (unit, _) in units.items()}
+    return props | {f"{name}_{unit}": props[name] for name, unit in unit_of.items()}
 
 
 def _table(properties: dict[str, Any], required: tuple[str, ...] = ()) -> dict[str, Any]:

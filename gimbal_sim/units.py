@@ -67,6 +67,10 @@ UNITS: dict[str, Unit] = {
     "hz": Unit(1.0, "Hz", "Hz"),
     # length
     "mm": Unit(1e-3, "mm", "m"),
+    # torque, inertia and inductance (motor and bearing datasheets)
+    "mnm": Unit(1e-3, "mN·m", "N·m"),
+    "g_cm2": Unit(1e-7, "g·cm²", "kg·m²"),
+    "mh": Unit(1e-3, "mH", "H"),
     # time
     "ms": Unit(1e-3, "ms", "s"),
     "h": Unit(HOUR, "h", "s"),
