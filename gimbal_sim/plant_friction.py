@@ -69,7 +69,7 @@ class StribeckFriction:
         self._dofs = as_slice(dofs)
         self._drop = np.asarray(drop, dtype=float)
         self._inverse_velocity = 1.0 / np.asarray(stribeck_velocity, dtype=float)
-        self._scale = np.ones((0, 1))
+        self._amplitude = np.zeros((0, 2))  # each gimbal's T_brk − T_C (B, 2)
         self._qvel: list[np.ndarray] = []
         self._qfrc: list[np.ndarray] = []
 
@@ -77,16 +77,17 @@ class StribeckFriction:
         """Hold live views on the velocities and applied forces of these ``MjData``."""
         self._qvel = [d.qvel for d in data]
         self._qfrc = [d.qfrc_applied for d in data]
-        self._scale = np.ones((len(data), 1))
+        self._amplitude = np.tile(self._drop, (len(data), 1))
 
     def vary(self, index: int, friction_factor: float) -> None:
         """Scale gimbal ``index``'s drop with its friction factor (as its T_brk and T_C)."""
-        self._scale[index] = friction_factor
+        self._amplitude[index] = friction_factor * self._drop
 
     def torque(self, omega: np.ndarray) -> np.ndarray:
         """τ_a (N·m) at joint rates ``omega`` (B, 2) rad/s."""
         x = omega * self._inverse_velocity
-        return np.sign(omega) * (self._scale * self._drop) * -np.expm1(-x * x)
+        # |τ_a| is 0 at ω = 0, so copysign's ±0 there is the sign function's 0
+        return np.copysign(self._amplitude * -np.expm1(-x * x), omega)
 
     def apply(self) -> None:
         """Write τ_a of every gimbal's present joint rates into its ``qfrc_applied``."""
