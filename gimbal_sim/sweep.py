@@ -38,7 +38,6 @@ from gimbal_sim.linear import AxisModel
 from gimbal_sim.loop import Record
 from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
-from gimbal_sim.plant import GimbalPlant
 from gimbal_sim.scenario import Scenario, scenario_from_mapping
 from gimbal_sim.scenario_edit import set_dotted, source_mapping
 from gimbal_sim.signals import AXES
@@ -275,7 +274,7 @@ def linear_curve(scenario: Scenario) -> LinearCurve | None:
     controller = scenario.active_controller
     if not isinstance(controller, RateControllerSpec):
         return None
-    plant = GimbalPlant(scenario.model, scenario.parameters, scenario.physics_rate)
+    plant = scenario.build_plant()
     models = [AxisModel.of_plant(plant, axis) for axis in AXES]
 
     def curve(frequency_hz: np.ndarray) -> dict[str, np.ndarray]:
