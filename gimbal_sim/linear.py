@@ -55,6 +55,28 @@ Two responses are given, both as complex arrays over frequency:
 
 :func:`kalman_row`, :func:`lowpass_row` and :func:`fir_row` give the H rows of
 the shipped filters as linear time-invariant filters.
+
+Both responses and :func:`open_loop` take an optional torque-shaping response
+S (the controller's notch/low-pass/lead-lag chain,
+:meth:`gimbal_sim.control.shaping.TorqueShaping.response`), which multiplies C.
+
+**Structural mode.** With a compliant joint between the motor side (J_m, the
+rotor and the frame the axis's joint moves, where the bearing b and the cable
+k act) and the load side (J_l, carrying the payload and its sensors), stiffness
+k_s and damping c_s (:mod:`gimbal_sim.plant_compliance`), the torque reaches
+the load-side (gyro) angle through
+
+.. math::
+
+    G(s) = \\frac{\\theta_l}{\\tau} = \\frac{Z}{D},\\quad Z = c_s s + k_s,\\quad
+    D = (J_m s^2 + b s + k + Z)(J_l s^2 + Z) - Z^2,
+
+and the motor side (encoder) through (J_l s² + Z)/D. A rigid axis is the
+limit Z → ∞, G = 1/(J s² + b s + k), J = J_m + J_l. The carrier reaches the
+load through the motor side, θ_l/θ_c = (a s² + b s + k)·G/(1 + s L G), which is
+the isolation above for a rigid axis. :meth:`AxisModel.plant` gives G's
+polynomials; every response above uses them, so the loop models include the
+mode whenever :meth:`AxisModel.of_plant` finds one.
 """
 
 from __future__ import annotations
@@ -72,6 +94,7 @@ from gimbal_sim.filters import (
 )
 from gimbal_sim.filters.kalman import FusionModel, steady_state_gain
 from gimbal_sim.plant import GimbalPlant
+from gimbal_sim.plant_compliance import mode_dofs, two_inertias
 
 AXIS_INDEX = {"azimuth": 0, "elevation": 1}
 _JOINTS = ("azimuth", "elevation")
@@ -96,6 +119,11 @@ class AxisModel:
         τ_m (s), the motor's electrical lag (used by the sampled-loop responses).
     dt : float
         T (s), the control period (used by the sampled-loop responses).
+    load_inertia : float
+        J_l (kg·m²), the load side of a structural mode (part of J); 0 for a
+        rigid axis.
+    mode_stiffness, mode_damping : float
+        k_s (N·m/rad) and c_s (N·m·s/rad) of the mode's compliant joint.
     """
 
     inertia: float
@@ -104,6 +132,9 @@ class AxisModel:
     stiffness: float
     motor_time_constant: float = 0.0
     dt: float = 1e-3
+    load_inertia: float = 0.0
+    mode_stiffness: float = 0.0
+    mode_damping: float = 0.0
 
     @classmethod
     def of_plant(cls, plant: GimbalPlant, axis: str = "elevation", dt: float = 1e-3) -> AxisModel:
@@ -112,6 +143,14 @@ class AxisModel:
         index = AXIS_INDEX[axis]
         joint = model.joint(_JOINTS[index])
         dof = joint.dofadr[0]
+        mode = {}
+        mode_dof = mode_dofs(model)[index]
+        if mode_dof >= 0:
+            mode = {
+                "load_inertia": two_inertias(model, index)[1],
+                "mode_stiffness": float(model.jnt_stiffness[model.dof_jntid[mode_dof]]),
+                "mode_damping": float(model.dof_damping[mode_dof]),
+            }
         return cls(
             inertia=float(plant.effective_inertia[index]),
             rotor=float(model.dof_armature[dof]),
@@ -119,7 +158,50 @@ class AxisModel:
             stiffness=float(model.jnt_stiffness[joint.id]),
             motor_time_constant=float(model.actuator(_MOTORS[index]).dynprm[0]),
             dt=dt,
+            **mode,
         )
+
+    @property
+    def compliant(self) -> bool:
+        """Whether the axis has a structural mode (a load side and a compliant joint)."""
+        return self.load_inertia > 0 and self.mode_stiffness > 0
+
+    def plant(self, side: str = "load") -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator (descending powers of s) of torque → angle.
+
+        ``side`` ``"load"``: the load-side (payload, gyro) angle, G = Z/D of
+        the module docstring; ``"motor"``: the motor-side (encoder) angle,
+        (J_l s² + Z)/D. A rigid axis has one side: 1/(J s² + b s + k).
+        """
+        rigid = np.array([self.inertia, self.damping, self.stiffness])
+        if not self.compliant:
+            return np.array([1.0]), rigid
+        jl = self.load_inertia
+        coupling = np.array([self.mode_damping, self.mode_stiffness])
+        load = np.polyadd([jl, 0.0, 0.0], coupling)
+        motor = np.polyadd([self.inertia - jl, self.damping, self.stiffness], coupling)
+        den = np.polysub(np.polymul(motor, load), np.polymul(coupling, coupling))
+        if side == "load":
+            return coupling, den
+        if side == "motor":
+            return load, den
+        raise ValueError(f"side = {side!r}; allowed: 'load', 'motor'")
+
+    def torque_to_rate(self, frequency: np.ndarray, side: str = "load") -> np.ndarray:
+        """The continuous response torque → rate (rad/s per N·m) of ``side`` at ``frequency``
+        (Hz): s·num/den of :meth:`plant`, without the motor lag."""
+        s = 2j * np.pi * np.asarray(frequency, dtype=float)
+        num, den = self.plant(side)
+        return s * np.polyval(num, s) / np.polyval(den, s)
+
+    def resonance_hz(self) -> tuple[float, float]:
+        """(anti-resonance, resonance) in Hz of the undamped two-inertia mode:
+        √(k_s/J_l)/2π and √(k_s J/(J_m J_l))/2π."""
+        if not self.compliant:
+            raise ValueError("a rigid axis has no structural mode")
+        jl, jm = self.load_inertia, self.inertia - self.load_inertia
+        anti = np.sqrt(self.mode_stiffness / jl)
+        return anti / (2 * np.pi), anti * np.sqrt(self.inertia / jm) / (2 * np.pi)
 
     def isolation(self, kp: float, ki: float) -> signal.TransferFunction:
         """The ideal ω/ω_c with PI gains ``kp`` (N·m·s/rad) and ``ki`` (N·m/rad)."""
@@ -142,13 +224,15 @@ class AxisModel:
         """G_θ, G_ω, G_α (3, F): held torque → angle, rate, angular acceleration at t_k.
 
         ZOH discretization (``scipy.signal.cont2discrete``) of the motor lag
-        times s^i/(J s² + b s + k), i = 0, 1, 2.
+        times s^i·G(s), i = 0, 1, 2, G the load side's :meth:`plant`
+        (1/(J s² + b s + k) for a rigid axis).
         """
-        j, b, k, tau = self.inertia, self.damping, self.stiffness, self.motor_time_constant
-        den = np.polymul([tau, 1.0], [j, b, k])
+        num, den = self.plant()
+        den = np.polymul([self.motor_time_constant, 1.0], den)
         out = []
-        for num in ([1.0], [1.0, 0.0], [1.0, 0.0, 0.0]):
-            numd, dend, _ = signal.cont2discrete((num, den), self.dt, method="zoh")
+        for power in range(3):
+            numerator = np.polymul(num, [1.0] + [0.0] * power)
+            numd, dend, _ = signal.cont2discrete((numerator, den), self.dt, method="zoh")
             _, h = signal.freqz(np.ravel(numd), dend, worN=2 * np.pi * frequency * self.dt)
             out.append(h)
         return np.array(out)
@@ -210,17 +294,51 @@ def filter_row(filt, axis: int, frequency: np.ndarray, dt: float) -> np.ndarray:
     raise TypeError(f"no linear model of the filter {filt!r}")
 
 
+def _shaped(
+    axis: AxisModel, kp: float, ki: float, frequency: np.ndarray, shaping: np.ndarray | None
+) -> np.ndarray:
+    """C(z)·S(z)·z⁻¹: the controller, the torque shaping (1 when None) and the sample delay."""
+    loop = axis.controller(kp, ki, frequency) / axis.z(frequency)
+    return loop if shaping is None else loop * shaping
+
+
+def open_loop(
+    axis: AxisModel,
+    kp: float,
+    ki: float,
+    row: np.ndarray,
+    frequency: np.ndarray,
+    shaping: np.ndarray | None = None,
+) -> np.ndarray:
+    """The discrete loop gain C S z⁻¹ (H_θ G_θ + H_ω G_ω + H_α G_α) at ``frequency`` (Hz).
+
+    Its return difference 1 + L is the denominator of :func:`noise_to_output`;
+    gain and phase margins are read from it (−1 crossing).
+    """
+    return _shaped(axis, kp, ki, frequency, shaping) * np.sum(row * axis.sampled(frequency), 0)
+
+
 def noise_to_output(
-    axis: AxisModel, kp: float, ki: float, row: np.ndarray, frequency: np.ndarray
+    axis: AxisModel,
+    kp: float,
+    ki: float,
+    row: np.ndarray,
+    frequency: np.ndarray,
+    shaping: np.ndarray | None = None,
 ) -> np.ndarray:
     """ω/n of the discrete loop (module docstring) at ``frequency`` (Hz)."""
     g = axis.sampled(frequency)
-    loop = axis.controller(kp, ki, frequency) / axis.z(frequency)
+    loop = _shaped(axis, kp, ki, frequency, shaping)
     return -g[1] * loop * row[1] / (1.0 + loop * np.sum(row * g, axis=0))
 
 
 def isolation(
-    axis: AxisModel, kp: float, ki: float, row: np.ndarray, frequency: np.ndarray
+    axis: AxisModel,
+    kp: float,
+    ki: float,
+    row: np.ndarray,
+    frequency: np.ndarray,
+    shaping: np.ndarray | None = None,
 ) -> np.ndarray:
     """ω/ω_c, line-of-sight over carrier rate (module docstring), at ``frequency`` (Hz)."""
     s = 2j * np.pi * np.asarray(frequency)
@@ -228,9 +346,12 @@ def isolation(
     hold = (1.0 - np.exp(-s * t)) / (s * t)
     motor = 1.0 / (axis.motor_time_constant * s + 1.0)
     seen = row[0] / s + row[1] + s * row[2]
-    loop = axis.controller(kp, ki, frequency) / axis.z(frequency) * hold * motor * seen
-    j, a, b, k = axis.inertia, axis.rotor, axis.damping, axis.stiffness
-    return (a * s**2 + b * s + k) / (j * s**2 + b * s + k + s * loop)
+    loop = _shaped(axis, kp, ki, frequency, shaping) * hold * motor * seen
+    a, b, k = axis.rotor, axis.damping, axis.stiffness
+    num, den = axis.plant()
+    # (a s² + b s + k)·G/(1 + s L G) as (a s² + b s + k)/(1/G + s L): a rigid axis's 1/G
+    # is J s² + b s + k, the isolation of the module docstring
+    return (a * s**2 + b * s + k) / (np.polyval(den, s) / np.polyval(num, s) + s * loop)
 
 
 def output_variance(frequency: np.ndarray, psd: np.ndarray, response: np.ndarray) -> float:

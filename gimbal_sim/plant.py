@@ -23,6 +23,7 @@ import numpy as np
 
 from gimbal_sim.indexing import as_slice
 from gimbal_sim.limits import MAX_RATE_HZ
+from gimbal_sim.plant_compliance import check_physics_rate
 from gimbal_sim.plant_model import (
     GimbalParameters,
     PlantVariation,
@@ -35,6 +36,7 @@ from gimbal_sim.plant_truth import plant_truth, sensor_columns
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
 from gimbal_sim.validation import (
     SpecError,
+    per_axis,
     require_batch,
     require_finite_array,
     require_range,
@@ -96,11 +98,16 @@ class GimbalPlant:
         parameters: GimbalParameters | None = None,
         physics_rate: float | None = None,
     ) -> None:
-        self.model, self.model_file = load_model(model)
+        parameters = parameters or GimbalParameters()
+        self.model, self.model_file = load_model(model, parameters)
         check_model(self.model, self.model_file, timestep=physics_rate is None)
         if physics_rate is not None:
             require_range("physics_rate", physics_rate, 0.0, MAX_RATE_HZ, low_open=True)
             self.model.opt.timestep = 1.0 / physics_rate
+        if parameters.resonance_hz is not None:
+            check_physics_rate(
+                per_axis("resonance_hz", parameters.resonance_hz), self.model.opt.timestep
+            )
         # read once: MuJoCo's option struct costs microseconds per attribute read
         self._timestep = float(self.model.opt.timestep)
         self._layout = _resolve(self.model, self.model_file)
@@ -108,9 +115,7 @@ class GimbalPlant:
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
         self._servo_columns = as_slice(self._layout.carrier_actuator)
         self._motor_columns = as_slice(self._layout.motor_actuator)
-        _apply_parameters(
-            self.model, self._layout, parameters or GimbalParameters(), self.model_file
-        )
+        _apply_parameters(self.model, self._layout, parameters, self.model_file)
         self._gimbal_joints = np.array(
             [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
         )

@@ -10,6 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from gimbal_sim.plant_compliance import add_mode_joints, set_mode
 from gimbal_sim.resources import model_path
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
 from gimbal_sim.validation import (
@@ -75,6 +76,13 @@ class GimbalParameters:
         axis, in the payload frame (x along the line of sight).
     pair_distance : float or (2,), m
         Distance d of each accelerometer of a pair from its axis.
+    resonance_hz : float or (2,), Hz
+        First structural resonance ω_r/2π of each axis: a compliant joint
+        between the motor side and the load side (a two-inertia system, see
+        :mod:`gimbal_sim.plant_compliance`). 0 on an axis: no mode there;
+        ``None`` (the default): rigid axes, the model unchanged.
+    resonance_damping : float or (2,)
+        Damping ratio ζ > 0 of that resonance; required with ``resonance_hz``.
     """
 
     friction: float | tuple[float, float] | None = None
@@ -85,6 +93,8 @@ class GimbalParameters:
     motor_time_constant: float | tuple[float, float] | None = None
     imbalance: tuple[float, float, float] | None = None
     pair_distance: float | tuple[float, float] | None = None
+    resonance_hz: float | tuple[float, float] | None = None
+    resonance_damping: float | tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for key in ("friction", "damping", "cable_stiffness", "armature"):
@@ -96,6 +106,26 @@ class GimbalParameters:
         if self.imbalance is not None:
             require_shape("imbalance", self.imbalance, (3,))
             require_finite("imbalance", self.imbalance)
+        if self.resonance_hz is not None:
+            require_nonnegative("resonance_hz", self.resonance_hz)
+            if self.resonance_damping is None:
+                raise SpecError(
+                    f"resonance_hz = {self.resonance_hz!r} needs resonance_damping "
+                    "(damping ratio ζ > 0, e.g. 0.02–0.05 for a bolted aluminium structure)"
+                )
+        if self.resonance_damping is not None:
+            if self.resonance_hz is None:
+                raise SpecError(
+                    f"resonance_damping = {self.resonance_damping!r} without resonance_hz; "
+                    "give the mode's frequency (Hz) too"
+                )
+            require_positive("resonance_damping", self.resonance_damping)
+
+    @property
+    def mode_axes(self) -> tuple[bool, bool]:
+        """Whether each axis (azimuth, elevation) has a structural mode."""
+        frequency = _axis_pair("resonance_hz", self.resonance_hz)
+        return (False, False) if frequency is None else (bool(frequency[0]), bool(frequency[1]))
 
 
 def _apply_parameters(m: mujoco.MjModel, lay: _Layout, p: GimbalParameters, path: Path) -> None:
@@ -131,6 +161,13 @@ def _apply_parameters(m: mujoco.MjModel, lay: _Layout, p: GimbalParameters, path
                 f"model {path}: {name} motor time constant (actuator dynprm) "
                 f"= {m.actuator_dynprm[i, 0]!r}; allowed: > 0 s"
             )
+    if any(p.mode_axes):
+        # last: k and c follow from the inertias every override above has set
+        set_mode(
+            m,
+            _axis_pair("resonance_hz", p.resonance_hz),
+            _axis_pair("resonance_damping", p.resonance_damping),
+        )
 
 
 @dataclass(frozen=True)
@@ -238,13 +275,25 @@ def check_model(model: mujoco.MjModel, path: Path, *, timestep: bool = True) -> 
             )
 
 
-def load_model(path: str | os.PathLike[str] | None = None) -> tuple[mujoco.MjModel, Path]:
-    """Compile an MJCF file (the shipped ``gimbal.xml`` by default)."""
+def load_model(
+    path: str | os.PathLike[str] | None = None, parameters: GimbalParameters | None = None
+) -> tuple[mujoco.MjModel, Path]:
+    """Compile an MJCF file (the shipped ``gimbal.xml`` by default).
+
+    ``parameters`` that change the model's structure (a structural mode's
+    joints) are edited into its :class:`mujoco.MjSpec` before compiling;
+    without them the file compiles as it is.
+    """
     resolved = model_path() if path is None else Path(path)
     if not resolved.is_file():
         raise SpecError(f"model = {str(resolved)!r}: no such file")
+    modes = (False, False) if parameters is None else parameters.mode_axes
     try:
-        return mujoco.MjModel.from_xml_path(str(resolved)), resolved
+        if not any(modes):
+            return mujoco.MjModel.from_xml_path(str(resolved)), resolved
+        spec = mujoco.MjSpec.from_file(str(resolved))
+        add_mode_joints(spec, modes, resolved)
+        return spec.compile(), resolved
     except ValueError as err:
         raise SpecError(f"model = {str(resolved)!r} does not compile: {err}") from None
 
