@@ -14,7 +14,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from gimbal_sim.control import CONTROLLER_TYPES, RateControllerSpec, controller_tables
+from gimbal_sim.control import (
+    CONTROLLER_TYPES,
+    RateControllerSpec,
+    ShapingSection,
+    controller_tables,
+)
 from gimbal_sim.filters import FILTERS
 from gimbal_sim.plant import GimbalParameters
 from gimbal_sim.profiles import CHANNEL_KINDS, COMPONENT_TYPES
@@ -196,6 +201,7 @@ def scenario_schema() -> dict[str, Any]:
         props = {
             **rate_props,
             **{key: _table(spec_properties(cls)) for key, cls in controller_tables(name).items()},
+            "shaping": {"type": "array", "items": _table(spec_properties(ShapingSection))},
         }
         props["per_filter"] = _table({f: _table(dict(props)) for f in FILTERS})
         controller_props[name] = props

@@ -13,6 +13,7 @@ friction feed-forward      :class:`FrictionFeedforward` (``_ff``)      :mod:`~.f
 rate loop + both           :class:`CompensatedRateController`          :mod:`~.compensated`
 pointing (angle) loop      :class:`PointingController`                 :mod:`~.pointing`
 zero-rate calibration      :class:`ZeroRateCalibration`                :mod:`~.calibration`
+torque shaping (biquads)   :class:`TorqueShaping`                      :mod:`~.shaping`
 =========================  ==========================================  ===========================
 
 Every shipped controller offers the tuning contract of :mod:`gimbal_sim.tunable`.
@@ -43,11 +44,18 @@ from gimbal_sim.control.rate import (
     RateController,
     RateControllerSpec,
 )
+from gimbal_sim.control.shaping import (
+    SECTION_TYPES,
+    ShapingSection,
+    TorqueShaping,
+    shaping_response,
+)
 
 __all__ = [
     "ANTI_WINDUP",
     "CONTROLLER_TYPES",
     "DERIVATIVE_ON",
+    "SECTION_TYPES",
     "SHIPPED_AXES",
     "CompensatedRateController",
     "ControllerBase",
@@ -62,6 +70,8 @@ __all__ = [
     "PointingSpec",
     "RateController",
     "RateControllerSpec",
+    "ShapingSection",
+    "TorqueShaping",
     "ZeroRateCalibration",
     "ZeroRateCalibrationSpec",
     "checked_input",
@@ -69,4 +79,5 @@ __all__ = [
     "controller_tables",
     "make_controller",
     "observer_coefficients",
+    "shaping_response",
 ]

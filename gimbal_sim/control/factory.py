@@ -14,6 +14,10 @@ a wrapper around any of them::
     kp = 31.4
     [controller.calibration]      # ZeroRateCalibrationSpec: a zero-rate calibration first
     duration = 0.5
+    [[controller.shaping]]        # ShapingSection: torque shaping, one entry per section
+    type = "notch"                # notch | lowpass | leadlag (gimbal_sim.control.shaping)
+    frequency_hz = 150.0
+    width_hz = 60.0
 
 Why types for the compensation and tables for the wrappers: the observer and
 the feed-forward live inside the rate loop's saturation (one controller,
@@ -34,6 +38,7 @@ from gimbal_sim.control.dob import DisturbanceObserverSpec
 from gimbal_sim.control.friction import FrictionFeedforwardSpec
 from gimbal_sim.control.pointing import PointingController, PointingSpec
 from gimbal_sim.control.rate import RateController, RateControllerSpec
+from gimbal_sim.control.shaping import ShapingSection, TorqueShaping, shaping_sections
 from gimbal_sim.plugins import StagePlan, plan_of
 from gimbal_sim.stages import Controller
 from gimbal_sim.units import DEG
@@ -56,6 +61,8 @@ class ControllerSpec:
         A pointing loop over the rate loop.
     calibration : ZeroRateCalibrationSpec or None
         A zero-rate calibration before the loop closes.
+    shaping : tuple of ShapingSection
+        Torque-command shaping between the rate loop and the motor (empty: none).
     """
 
     rate: RateControllerSpec
@@ -63,6 +70,10 @@ class ControllerSpec:
     friction: FrictionFeedforwardSpec | None = None
     pointing: PointingSpec | None = None
     calibration: ZeroRateCalibrationSpec | None = None
+    shaping: tuple[ShapingSection, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shaping", shaping_sections(self.shaping))
 
     @property
     def type(self) -> str:
@@ -160,10 +171,11 @@ def _from_table(value: Mapping[str, Any]) -> RateControllerSpec | ControllerSpec
             raise SpecError(f"{key} = {table!r} is not a table ([controller.{key}])")
         merged = {**(asdict(default) if default is not None else {}), **table}
         parts[key] = spec_from_mapping(cls, merged, f"controller {name!r} {key}")
+    shaping = shaping_sections(items.pop("shaping", ()))
     rate = _rate_spec(name, items)
-    if not any(parts.values()):
+    if not any(parts.values()) and not shaping:
         return rate
-    return ControllerSpec(rate=rate, **parts)
+    return ControllerSpec(rate=rate, shaping=shaping, **parts)
 
 
 def controller_stage(value: Any) -> ControllerChoice:
@@ -218,6 +230,8 @@ def make_controller(value: Any, **context: Any) -> Controller:
             stage.friction,
             **{k: context.get(k) for k in ("inertia", "friction", "damping")},
         )
+    if stage.shaping:
+        controller = TorqueShaping(controller, stage.shaping)
     if stage.pointing is not None:
         controller = PointingController(controller, stage.pointing)
     if stage.calibration is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gimbal_sim.control.rate import RateController
+from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.filters.kalman.model import CANDIDATE_ROW
 from gimbal_sim.filters.kalman.schedule import GainSchedule
@@ -18,11 +19,12 @@ from gimbal_sim.fused.stage_arrays import (
 )
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant import _INSTABILITY, GimbalPlant
+from gimbal_sim.plant_compliance import mode_dofs
 from gimbal_sim.plant_truth import assemble_truth, plant_truth
 from gimbal_sim.profiles.base import Profile
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
 from gimbal_sim.sensors.suite import SensorSuite
-from gimbal_sim.signals import Estimate, Measurement
+from gimbal_sim.signals import AXES, Estimate, Measurement
 from gimbal_sim.validation import SpecError
 
 _STAGE_NAMES = ("plant", "sensors", "filter", "controller", "carrier", "command")
@@ -99,6 +101,10 @@ class FusedTick:
             return f"{loop.substeps} physics steps per control tick (the kernels do 1)"
         if type(loop.plant) is not GimbalPlant:
             return f"plant {type(loop.plant).__name__}"
+        modes = [AXES[i] for i, dof in enumerate(mode_dofs(loop.plant.model)) if dof >= 0]
+        if modes:
+            # the kernels were checked on the rigid model only
+            return f"structural mode (resonance_hz) on {', '.join(modes)}"
         columns = loop.plant._columns
         for name, width in (
             ("imu_gyro", 3),
@@ -134,6 +140,8 @@ class FusedTick:
                 return f"{kind.__name__} angle quantization {spec.quantization}"
         if type(loop.filter) is not FusionKalmanFilter:
             return f"filter {type(loop.filter).__name__}"
+        if isinstance(loop.controller, TorqueShaping):
+            return "torque shaping ([[controller.shaping]])"
         if type(loop.controller) is not RateController:
             return f"controller {type(loop.controller).__name__}"
         return None
