@@ -187,13 +187,17 @@ def prewarped_bilinear(
 
     s = K (z − 1)/(z + 1), K = ω₀/tan(ω₀T/2): for (b₀s² + b₁s + b₂) the
     numerator becomes (b₀K² + b₁K + b₂) + 2(b₂ − b₀K²) z⁻¹ + (b₀K² − b₁K + b₂) z⁻².
+    A first-order section (b₀ = a₀ = 0) maps to (b₁K + b₂) + (b₂ − b₁K) z⁻¹ instead
+    (the second-order form would carry a cancelled pole at z = −1).
     """
     w0 = 2.0 * np.pi * np.asarray(frequency, dtype=float)
     k = (w0 / np.tan(w0 * dt / 2.0))[..., None]
+    first = ((b[..., 0] == 0) & (a[..., 0] == 0))[..., None]
 
     def transform(c: np.ndarray) -> np.ndarray:
         c0, c1, c2 = c[..., 0:1] * k**2, c[..., 1:2] * k, c[..., 2:3]
-        return np.concatenate([c0 + c1 + c2, 2 * (c2 - c0), c0 - c1 + c2], -1)
+        second = np.concatenate([c0 + c1 + c2, 2 * (c2 - c0), c0 - c1 + c2], -1)
+        return np.where(first, np.concatenate([c1 + c2, c2 - c1, 0 * c2], -1), second)
 
     bz, az = transform(b), transform(a)
     return bz / az[..., :1], az / az[..., :1]
