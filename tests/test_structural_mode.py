@@ -10,6 +10,7 @@ the closed loop's behaviour.
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 
 import numpy as np
 import pytest
@@ -25,7 +26,7 @@ from gimbal_sim.control import (
 )
 from gimbal_sim.control.shaping import analog_coefficients, prewarped_bilinear
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
-from gimbal_sim.scenario import Scenario
+from gimbal_sim.scenario import Scenario, scenario_from_mapping
 from gimbal_sim.signals import AXES, GYRO_COMPONENT, Estimate, Measurement
 from gimbal_sim.validation import SpecError
 
@@ -80,7 +81,7 @@ def test_mode_frequencies_and_response_match_the_two_inertia_model():
         jm = model.inertia - model.load_inertia
         assert res == pytest.approx(resonance, rel=1e-9)
         assert anti == pytest.approx(resonance * np.sqrt(jm / model.inertia), rel=1e-9)
-        near = [np.arange(round(0.93 * f), round(1.07 * f) + 1.0) for f in (anti, res)]
+        near = [np.arange(round(0.96 * f), round(1.04 * f) + 1.0) for f in (anti, res)]
         grids.append((near[0], near[1]))
         for part in (band, *near):
             freqs.append(part)
@@ -328,3 +329,28 @@ def test_fused_path_refuses_shaping_and_mode_by_name():
     assert "structural mode (resonance_hz) on azimuth, elevation" in FusedTick.refusal(
         moded.build()
     )
+
+
+def test_scenario_tables_reach_the_plant_and_the_controller():
+    text = """
+    [plant]
+    physics_rate = 3000.0
+    [plant.parameters]
+    resonance_hz = [0.0, 150.0]
+    resonance_damping = 0.03
+    [controller]
+    type = "pi"
+    [[controller.shaping]]
+    type = "notch"
+    frequency_hz = 150.0
+    width_hz = 60.0
+    """
+    scenario = scenario_from_mapping(tomllib.loads(text), "mode")
+    loop = scenario.build()
+    assert isinstance(loop.controller, TorqueShaping)
+    model = linear.AxisModel.of_plant(loop.plant, "elevation")
+    assert model.resonance_hz()[1] == pytest.approx(150.0, rel=1e-9)
+    assert np.isfinite(loop.run(0.01, 2, np.random.default_rng(1)).arrays["true_rate"]).all()
+    slow = tomllib.loads(text.replace("3000.0", "1000.0"))
+    with pytest.raises(SpecError, match="needs physics_rate ≥ 3000 Hz"):
+        scenario_from_mapping(slow, "mode").build()
