@@ -86,6 +86,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.filters import (
     ForwardLinearPredictor,
     FusionKalmanFilter,
@@ -292,6 +293,16 @@ def filter_row(filt, axis: int, frequency: np.ndarray, dt: float) -> np.ndarray:
     if isinstance(filt, PassThrough):
         return gyro_row(np.ones(np.size(frequency), complex))
     raise TypeError(f"no linear model of the filter {filt!r}")
+
+
+def shaping_of(controller: object, frequency: np.ndarray, dt: float) -> np.ndarray | None:
+    """The torque-shaping response (2, F) inside a controller (through its wrappers'
+    ``inner``), at ``frequency`` (Hz) and control period ``dt``; None without shaping."""
+    while controller is not None:
+        if isinstance(controller, TorqueShaping):
+            return controller.response(frequency, dt)
+        controller = getattr(controller, "inner", None)
+    return None
 
 
 def _shaped(

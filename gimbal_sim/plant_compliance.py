@@ -40,7 +40,15 @@ explicitly (semi-implicit Euler), whose oscillation at step h has the
 frequency ω_d = (2/h)·asin(ωh/2): a relative error ≈ (ωh)²/24, stable only for
 ωh < 2. :data:`STEPS_PER_PERIOD` = 20 physics steps per period of the mode
 (ωh = 0.31) keeps the error at 0.4 %; a plant refuses a coarser physics rate
-and names the rate the mode needs.
+and names the rate the mode needs. At exactly that rate (3 kHz for a 150 Hz
+mode, ζ = 0.02) the simulated torque → gyro response stays within 0.7 dB and
+2.5° of the exact ZOH model from 1 to 400 Hz (``tests/test_structural_mode.py``).
+
+k and c are fixed when the plant is built: :meth:`GimbalPlant.vary`'s inertia
+factor f moves a varied gimbal's mode to ω_r/√f, as it would on hardware.
+The mode joints start undeflected at a reset; under gravity and imbalance
+their equilibrium is a few µrad away, a transient that the mode's own
+damping removes.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from gimbal_sim.scenario import Scenario, scenario_from_mapping
 from gimbal_sim.signals import AXES, GYRO_COMPONENT, Estimate, Measurement
 from gimbal_sim.validation import SpecError
 
-PHYSICS_RATE = 4000.0
+PHYSICS_RATE = 3000.0
 CONTROL_DT = 1e-3
 # friction and imbalance off (nonlinear paths); a bearing damping that lets the
 # rigid-body transient die within the settling time (J/b < 0.25 s); cable kept
@@ -348,6 +348,12 @@ def test_scenario_tables_reach_the_plant_and_the_controller():
     scenario = scenario_from_mapping(tomllib.loads(text), "mode")
     loop = scenario.build()
     assert isinstance(loop.controller, TorqueShaping)
+    f = np.array([50.0, 150.0])
+    np.testing.assert_allclose(
+        linear.shaping_of(loop.controller, f, loop.dt),
+        shaping_response(scenario.controller.shaping, f, loop.dt),
+    )
+    assert linear.shaping_of(make_controller("pi"), f, loop.dt) is None
     model = linear.AxisModel.of_plant(loop.plant, "elevation")
     assert model.resonance_hz()[1] == pytest.approx(150.0, rel=1e-9)
     assert np.isfinite(loop.run(0.01, 2, np.random.default_rng(1)).arrays["true_rate"]).all()
