@@ -63,11 +63,18 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_sim.control import ControllerChoice, controller_stage, make_controller
+from gimbal_sim.control import (
+    ControllerChoice,
+    ControllerSpec,
+    controller_stage,
+    make_controller,
+    shaping_response,
+)
 from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
 from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
+from gimbal_sim.plant_compliance import check_physics_rate
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
 from gimbal_sim.profiles import Profile, component_from_mapping
 from gimbal_sim.resources import model_path, shipped_file
@@ -79,6 +86,7 @@ from gimbal_sim.task_spec import TaskSpec
 from gimbal_sim.validation import (
     SpecError,
     as_float,
+    per_axis,
     require_bool,
     require_range,
     require_table,
@@ -254,7 +262,16 @@ class Scenario:
         if self.physics_rate is not None:
             rate = as_float("[plant] physics_rate", self.physics_rate)
             require_range("[plant] physics_rate", rate, 0.0, MAX_RATE_HZ, low_open=True)
+            if self.parameters.resonance_hz is not None:
+                # the plant checks it again against the model's own step when there is no rate
+                check_physics_rate(
+                    per_axis("resonance_hz", self.parameters.resonance_hz), 1 / rate
+                )
         run_ticks(duration, 1.0 / control_rate, 1)
+        # a torque-shaping section at or above Nyquist fails here, not at the first reset
+        for choice in (self.controller, *self.controller_per_filter.values()):
+            if isinstance(choice, ControllerSpec) and choice.shaping:
+                shaping_response(choice.shaping, np.zeros(1), 1.0 / control_rate)
 
     def with_stages(self, **stages: Any) -> Scenario:
         """A copy with some stages replaced; None leaves a stage as it is.

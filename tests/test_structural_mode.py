@@ -359,4 +359,7 @@ def test_scenario_tables_reach_the_plant_and_the_controller():
     assert np.isfinite(loop.run(0.01, 2, np.random.default_rng(1)).arrays["true_rate"]).all()
     slow = tomllib.loads(text.replace("3000.0", "1000.0"))
     with pytest.raises(SpecError, match="needs physics_rate ≥ 3000 Hz"):
-        scenario_from_mapping(slow, "mode").build()
+        scenario_from_mapping(slow, "mode")
+    above = tomllib.loads(text.replace("frequency_hz = 150.0", "frequency_hz = 600.0"))
+    with pytest.raises(SpecError, match="not below the Nyquist frequency 500 Hz"):
+        scenario_from_mapping(above, "mode")
