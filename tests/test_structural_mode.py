@@ -280,12 +280,10 @@ def oscillation(mode_hz: float, controller) -> tuple[np.ndarray, float]:
 
 
 def test_notch_restores_the_margins_a_mode_takes():
-    # a 120 Hz mode (ζ = 0.02): at 150 Hz this plant keeps GM ≈ 5.9 dB with today's
-    # PI (the mode's peak points away from −1), at 120 Hz it sits at the phase crossover
-    mode, notch = (
-        120.0,
-        {"type": "notch", "frequency_hz": 120.0, "width_hz": 80.0, "depth_db": 20.0},
-    )
+    # the issue's case: a 150 Hz mode (ζ = 0.02) under today's 25 Hz PI, 1 kHz control
+    # on 3 kHz physics; the loop measures at its last physics step (sample_offset)
+    mode = 150.0
+    notch = {"type": "notch", "frequency_hz": mode, "width_hz": 80.0, "depth_db": 20.0}
     plant = GimbalPlant(
         parameters=GimbalParameters(resonance_hz=mode, resonance_damping=0.02),
         physics_rate=PHYSICS_RATE,
@@ -363,3 +361,29 @@ def test_scenario_tables_reach_the_plant_and_the_controller():
     above = tomllib.loads(text.replace("frequency_hz = 150.0", "frequency_hz = 600.0"))
     with pytest.raises(SpecError, match="not below the Nyquist frequency 500 Hz"):
         scenario_from_mapping(above, "mode")
+
+
+def test_offset_sampling_is_the_modified_z_transform():
+    """δ = 0 is scipy's ZOH discretization, δ = T the next sample (z times it)."""
+    model = linear.AxisModel(
+        inertia=2.89e-3,
+        rotor=1e-4,
+        damping=3e-3,
+        stiffness=0.03,
+        motor_time_constant=5e-4,
+        load_inertia=1.29e-3,
+        mode_stiffness=634.0,
+        mode_damping=0.027,
+    )
+    f = np.geomspace(1.0, 499.0, 30)
+    zoh = model.sampled(f)
+    num, den = model.plant()
+    den = np.polymul([model.motor_time_constant, 1.0], den)
+    for power in range(3):
+        numerator = np.polymul(num, [1.0] + [0.0] * power)
+        now = model.offset_sampled(numerator, den, f, 0.0)
+        np.testing.assert_allclose(now, zoh[power], rtol=1e-7)
+        later = model.offset_sampled(numerator, den, f, model.dt)
+        np.testing.assert_allclose(later, model.z(f) * zoh[power], rtol=1e-7)
+    plant = GimbalPlant(physics_rate=3000.0)
+    assert linear.AxisModel.of_plant(plant, "elevation").sample_offset == pytest.approx(2e-3 / 3)
