@@ -387,3 +387,39 @@ def test_offset_sampling_is_the_modified_z_transform():
         np.testing.assert_allclose(later, model.z(f) * zoh[power], rtol=1e-7)
     plant = GimbalPlant(physics_rate=3000.0)
     assert linear.AxisModel.of_plant(plant, "elevation").sample_offset == pytest.approx(2e-3 / 3)
+
+
+def test_isolation_with_a_mode_and_substeps_matches_the_linear_model():
+    """The carrier → LOS isolation of a closed loop on a 200 Hz mode (4 physics steps per
+    tick) against :func:`gimbal_sim.linear.isolation` with the two-inertia plant and the
+    loop's sample offset, at 40 Hz (lock-in over the last 0.5 s)."""
+    frequency = 40.0
+    scenario = Scenario(
+        name="isolation",
+        duration=1.0,
+        physics_rate=4000.0,
+        parameters=GimbalParameters(
+            friction=0.0, imbalance=(0.0, 0.0, 0.0), resonance_hz=200.0, resonance_damping=0.03
+        ),
+    ).with_stages(
+        carrier=[
+            {"type": "sine", "channel": "pitch", "amplitude_deg": 0.2, "frequency_hz": frequency}
+        ]
+    )
+    loop = scenario.build()
+    arrays = loop.run(1.0, 1, np.random.default_rng(0)).arrays
+    keep = arrays["time"][0] >= 0.5
+    reference = np.exp(-2j * np.pi * frequency * arrays["time"][0, keep])
+    los = np.sum(arrays["true_rate"][0, keep, 1] * reference)
+    base = np.sum(arrays["carrier_velocity"][0, keep, 4] * reference)
+    model = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
+    pi = controller_stage("pi")
+    row = linear.gyro_row(np.ones(1, complex))
+    predicted = linear.isolation(model, pi.kp[1], pi.ki[1], row, np.array([frequency]))[0]
+    ratio = (los / base) / predicted
+    print(
+        f"isolation at {frequency} Hz: {20 * np.log10(abs(los / base)):.2f} dB simulated, "
+        f"{20 * np.log10(abs(predicted)):.2f} dB linear"
+    )
+    assert abs(20 * np.log10(abs(ratio))) < 1.0
+    assert abs(np.degrees(np.angle(ratio))) < 5.0
