@@ -132,7 +132,7 @@ def test_rigid_limit_and_bad_modes():
         GimbalParameters(resonance_hz=150)
     # an axis at 0 Hz has no mode: only the elevation joint is added
     plant = GimbalPlant(
-        parameters=GimbalParameters(resonance_hz=(0, 200), resonance_damping=0.03),
+        parameters=GimbalParameters(resonance_hz=(0, 150), resonance_damping=0.03),
         physics_rate=PHYSICS_RATE,
     )
     assert plant.model.njnt == GimbalPlant().model.njnt + 1
