@@ -180,7 +180,7 @@ def test_sections_match_scipy_prewarped_bilinear():
     assert np.degrees(np.angle(lag[0, 0])) == pytest.approx(-20.0, abs=1e-9)
 
 
-class Constant:
+class Replay:
     """A controller that outputs a given torque sequence (for the shaping's filter check)."""
 
     def __init__(self, torque: np.ndarray) -> None:
@@ -199,7 +199,7 @@ def test_shaping_filters_as_scipy_sosfilt_with_partial_reset():
     rng = np.random.default_rng(3)
     torque = rng.normal(size=(3, 200, 2))
     sections = [ShapingSection(**s) for s in SECTIONS]
-    shaping = TorqueShaping(Constant(torque), sections)
+    shaping = TorqueShaping(Replay(torque), sections)
     shaping.reset(3, CONTROL_DT)
     dummy = Estimate(rate=np.zeros((3, 2)))
     measurement = Measurement(
