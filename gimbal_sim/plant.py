@@ -23,6 +23,7 @@ import numpy as np
 
 from gimbal_sim.indexing import as_slice
 from gimbal_sim.limits import MAX_RATE_HZ
+from gimbal_sim.plant_compliance import check_physics_rate, mode_edit
 from gimbal_sim.plant_drive import DriveSpec, command_scale, drive_edit
 from gimbal_sim.plant_friction import install_friction
 from gimbal_sim.plant_model import (
@@ -37,6 +38,7 @@ from gimbal_sim.plant_truth import plant_truth, sensor_columns
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
 from gimbal_sim.validation import (
     SpecError,
+    per_axis,
     require_batch,
     require_finite_array,
     require_range,
@@ -104,12 +106,16 @@ class GimbalPlant:
     ) -> None:
         self.drive = drive or DriveSpec()
         parameters = parameters or GimbalParameters()
-        edit = drive_edit(self.drive)
-        self.model, self.model_file = load_model(model, () if edit is None else (edit,))
+        edits = (drive_edit(self.drive), mode_edit(parameters.mode_axes))
+        self.model, self.model_file = load_model(model, [e for e in edits if e is not None])
         check_model(self.model, self.model_file, timestep=physics_rate is None)
         if physics_rate is not None:
             require_range("physics_rate", physics_rate, 0.0, MAX_RATE_HZ, low_open=True)
             self.model.opt.timestep = 1.0 / physics_rate
+        if parameters.resonance_hz is not None:
+            check_physics_rate(
+                per_axis("resonance_hz", parameters.resonance_hz), self.model.opt.timestep
+            )
         # read once: MuJoCo's option struct costs microseconds per attribute read
         self._timestep = float(self.model.opt.timestep)
         self._layout = _resolve(self.model, self.model_file)

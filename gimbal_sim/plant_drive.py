@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -187,16 +188,18 @@ class DriveSpec:
 _DEFAULTS = {k: DriveSpec.__dataclass_fields__[k].default for k in _DCMOTOR_KEYS}
 
 
-def drive_edit(drive: DriveSpec) -> Callable[[mujoco.MjSpec], None] | None:
+def drive_edit(drive: DriveSpec) -> Callable[[mujoco.MjSpec, Path], None] | None:
     """The edit of the model specification that ``drive`` needs (None for the ideal drive)."""
     if not drive.is_dcmotor:
         return None
 
-    def edit(spec: mujoco.MjSpec) -> None:
+    def edit(spec: mujoco.MjSpec, path: Path) -> None:
         for axis, name in enumerate(MOTORS):
             actuator = spec.actuator(name)
             if actuator is None:
-                raise SpecError(f"drive dcmotor: the model has no actuator {name!r} to replace")
+                raise SpecError(
+                    f"model {path}: drive dcmotor: the model has no actuator {name!r} to replace"
+                )
             k = drive.torque_constant[axis]
             limit = np.array(actuator.forcerange, dtype=float)
             loop = drive.current_loop

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from gimbal_sim import units
+from gimbal_sim.plant_compliance import set_mode
 from gimbal_sim.resources import model_path
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
 from gimbal_sim.validation import (
@@ -97,6 +98,13 @@ class GimbalParameters:
         frame (products of inertia off the diagonal): symmetric, positive
         definite, its principal moments obeying the triangle inequality.
         TOML also ``payload_inertia_g_cm2``.
+    resonance_hz : float or (2,), Hz
+        First structural resonance ω_r/2π of each axis: a compliant joint
+        between the motor side and the load side (a two-inertia system, see
+        :mod:`gimbal_sim.plant_compliance`). 0 on an axis: no mode there;
+        ``None`` (the default): rigid axes, the model unchanged.
+    resonance_damping : float or (2,)
+        Damping ratio ζ > 0 of that resonance; required with ``resonance_hz``.
     """
 
     friction: float | tuple[float, float] | None = None
@@ -111,6 +119,8 @@ class GimbalParameters:
     stribeck_velocity: float | tuple[float, float] | None = None
     outer_imbalance: tuple[float, float, float] | None = None
     payload_inertia: tuple[tuple[float, ...], ...] | None = None
+    resonance_hz: float | tuple[float, float] | None = None
+    resonance_damping: float | tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for key in ("friction", "damping", "cable_stiffness", "armature", "breakaway_torque"):
@@ -133,6 +143,26 @@ class GimbalParameters:
         if self.payload_inertia is not None:
             tensor = require_inertia_tensor("payload_inertia", self.payload_inertia)
             object.__setattr__(self, "payload_inertia", tuple(map(tuple, tensor.tolist())))
+        if self.resonance_hz is not None:
+            require_nonnegative("resonance_hz", self.resonance_hz)
+            if self.resonance_damping is None:
+                raise SpecError(
+                    f"resonance_hz = {self.resonance_hz!r} needs resonance_damping "
+                    "(damping ratio ζ > 0, e.g. 0.02–0.05 for a bolted aluminium structure)"
+                )
+        if self.resonance_damping is not None:
+            if self.resonance_hz is None:
+                raise SpecError(
+                    f"resonance_damping = {self.resonance_damping!r} without resonance_hz; "
+                    "give the mode's frequency (Hz) too"
+                )
+            require_positive("resonance_damping", self.resonance_damping)
+
+    @property
+    def mode_axes(self) -> tuple[bool, bool]:
+        """Whether each axis (azimuth, elevation) has a structural mode."""
+        frequency = _axis_pair("resonance_hz", self.resonance_hz)
+        return (False, False) if frequency is None else (bool(frequency[0]), bool(frequency[1]))
 
 
 def check_breakaway(coulomb: np.ndarray, p: GimbalParameters) -> None:
@@ -261,6 +291,13 @@ def _apply_parameters(m: mujoco.MjModel, lay: _Layout, p: GimbalParameters, path
                 f"model {path}: {name} motor time constant (actuator dynprm) "
                 f"= {m.actuator_dynprm[i, 0]!r}; allowed: > 0 s"
             )
+    if any(p.mode_axes):
+        # last: k and c follow from the inertias every override above has set
+        set_mode(
+            m,
+            _axis_pair("resonance_hz", p.resonance_hz),
+            _axis_pair("resonance_damping", p.resonance_damping),
+        )
 
 
 def principal_axes(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -381,12 +418,14 @@ def check_model(model: mujoco.MjModel, path: Path, *, timestep: bool = True) -> 
 
 def load_model(
     path: str | os.PathLike[str] | None = None,
-    edits: Sequence[Callable[[mujoco.MjSpec], None]] = (),
+    edits: Sequence[Callable[[mujoco.MjSpec, Path], None]] = (),
 ) -> tuple[mujoco.MjModel, Path]:
     """Compile an MJCF file (the shipped ``gimbal.xml`` by default).
 
     ``edits`` change the model specification before it compiles (structural
-    changes such as :func:`gimbal_sim.plant_drive.drive_edit`); without them
+    changes: :func:`gimbal_sim.plant_drive.drive_edit`,
+    :func:`gimbal_sim.plant_compliance.mode_edit`); each is called with the
+    specification and the file's path (for its error messages). Without them
     the file compiles directly, exactly as before.
     """
     resolved = model_path() if path is None else Path(path)
@@ -397,7 +436,7 @@ def load_model(
             return mujoco.MjModel.from_xml_path(str(resolved)), resolved
         spec = mujoco.MjSpec.from_file(str(resolved))
         for edit in edits:
-            edit(spec)
+            edit(spec, resolved)
         return spec.compile(), resolved
     except ValueError as err:
         raise SpecError(f"model = {str(resolved)!r} does not compile: {err}") from None
