@@ -11,15 +11,12 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium.envs.registration import registry
 
 from gimbal_sim.loop import Record
-from gimbal_sim.scenario import Scenario, load_scenario, shipped_scenarios
-from gimbal_sim.validation import SpecError
+from gimbal_sim.scenario import Scenario, load_scenario
 
 EARLY_END_COST = 1e3
 """Cost charged per step an episode did not run because it ended early.
@@ -34,28 +31,12 @@ an error below ~30 scales (see :class:`~gimbal_sim.task_spec.TaskSpec`).
 
 
 def resolve_scenario(target: str | os.PathLike[str] | Scenario) -> Scenario:
-    """The scenario behind an environment id, a short id, a scenario name or a TOML path.
+    """``target`` if a Scenario, else :func:`~gimbal_sim.scenario.load_scenario` of it.
 
     ``"gimbal_sim/Sway-v0"``, ``"Sway"``, ``"sway"`` and ``"envs/sway.toml"``
-    all give the shipped sway scenario.
+    all give the shipped sway scenario (:mod:`gimbal_sim.scenario_names`).
     """
-    if isinstance(target, Scenario):
-        return target
-    text = str(target)
-    if Path(text).is_file() or text.endswith(".toml"):
-        return load_scenario(text)
-    import gimbal_sim  # noqa: F401  (registers the ids)
-
-    for env_id in (text, f"gimbal_sim/{text}-v0"):
-        if env_id in registry and env_id.startswith("gimbal_sim/"):
-            return load_scenario(registry[env_id].kwargs["scenario"])
-    if text in shipped_scenarios():
-        return load_scenario(text)
-    ids = sorted(k.split("/", 1)[1].removesuffix("-v0") for k in registry if "gimbal_sim/" in k)
-    raise SpecError(
-        f"scenario {text!r} is not an environment id, a shipped scenario or a TOML file; "
-        f"ids: {', '.join(ids)}; scenarios: {', '.join(shipped_scenarios())}"
-    )
+    return target if isinstance(target, Scenario) else load_scenario(target)
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,6 @@ import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +70,8 @@ from gimbal_sim.plant import GimbalParameters, GimbalPlant
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
 from gimbal_sim.profiles import Profile, component_from_mapping
 from gimbal_sim.resources import model_path, shipped_file
+from gimbal_sim.scenario_names import shipped_scenarios as shipped_scenarios  # re-exported
+from gimbal_sim.scenario_names import shipped_stem, unknown_scenario
 from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.stages import Profile as ProfileStage
@@ -455,24 +456,22 @@ def scenario_from_mapping(
     )
 
 
-def shipped_scenarios() -> list[str]:
-    """Names of the shipped scenarios (``envs/*.toml``)."""
-    root = resources.files("gimbal_sim.envs")
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
-
-
 def load_scenario(name_or_path: str | os.PathLike[str] = DEFAULT_SCENARIO) -> Scenario:
-    """Read a scenario: a TOML file path, or the name of a shipped one (``envs/NAME.toml``)."""
+    """Read a scenario: a TOML file path, or a shipped one by any of its names.
+
+    A shipped scenario is named by its file stem (``sway-dob``), its id's name
+    part (``SwayDob``) or its Gymnasium id (``gimbal_sim/SwayDob-v0``); see
+    :mod:`gimbal_sim.scenario_names`. An existing file of that name wins.
+    """
     path = Path(name_or_path)
     if not path.is_file():
-        if path.suffix == ".toml" or path.parent != Path("."):
+        stem = shipped_stem(str(name_or_path))
+        if stem is not None:
+            path = shipped_file("gimbal_sim.envs", f"{stem}.toml", "scenario")
+        elif path.suffix == ".toml":
             raise SpecError(f"scenario {str(name_or_path)!r}: no such file")
-        if str(name_or_path) not in shipped_scenarios():
-            raise SpecError(
-                f"scenario {str(name_or_path)!r} is neither a file nor a shipped scenario; "
-                f"shipped: {', '.join(shipped_scenarios())}"
-            )
-        path = shipped_file("gimbal_sim.envs", f"{name_or_path}.toml", "scenario")
+        else:
+            raise unknown_scenario(str(name_or_path))
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as err:

@@ -13,21 +13,16 @@ it stays cheap, and the environments are built only by ``make``.
 
 from __future__ import annotations
 
-import re
 import tomllib
 from importlib import resources
 
 from gymnasium.envs.registration import register, registry
 
-NAMESPACE = "gimbal_sim"
+from gimbal_sim.scenario_names import NAMESPACE, VERSION, env_id
+
 ENTRY_POINT = "gimbal_sim.env.gimbal_env:GimbalEnv"
 VECTOR_ENTRY_POINT = "gimbal_sim.env.vector_env:GimbalVectorEnv"
 GENERIC = "Gimbal"
-
-
-def env_name(stem: str) -> str:
-    """``paper-static`` → ``PaperStatic`` (CamelCase of a scenario file's name)."""
-    return "".join(part.capitalize() for part in re.split(r"[-_\s]+", stem) if part)
 
 
 def shipped_envs() -> dict[str, dict]:
@@ -40,7 +35,7 @@ def shipped_envs() -> dict[str, dict]:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
         stem = path.name[: -len(".toml")]
         steps = round(float(data.get("duration", 5.0)) * float(data.get("control_rate", 1000.0)))
-        out[f"{NAMESPACE}/{env_name(stem)}-v0"] = {
+        out[env_id(stem)] = {
             "scenario": stem,
             "description": str(data.get("description", "")),
             "max_episode_steps": steps,
@@ -51,13 +46,13 @@ def shipped_envs() -> dict[str, dict]:
 def register_envs() -> None:
     """Register the shipped scenarios and the generic id (once per process)."""
     envs = shipped_envs()
-    generic = f"{NAMESPACE}/{GENERIC}-v0"
-    envs[generic] = {**envs[f"{NAMESPACE}/Sway-v0"], "description": "any scenario"}
-    for env_id, entry in envs.items():
-        if env_id in registry:
+    generic = f"{NAMESPACE}/{GENERIC}-{VERSION}"
+    envs[generic] = {**envs[env_id("sway")], "description": "any scenario"}
+    for name, entry in envs.items():
+        if name in registry:
             continue
         register(
-            id=env_id,
+            id=name,
             entry_point=ENTRY_POINT,
             vector_entry_point=VECTOR_ENTRY_POINT,
             max_episode_steps=entry["max_episode_steps"],
