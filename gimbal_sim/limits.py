@@ -14,6 +14,10 @@ limit                      why
 :data:`MAX_DISPLACEMENT`   10 m of carrier translation amplitude
 :data:`MAX_RATE_HZ`        100 kHz, the fastest physics or control rate accepted
 :data:`MAX_RECORD_BYTES`   2 GiB, the most memory a run's record may take
+:data:`MAX_BATCH`          100 000 gimbals side by side (each is its own MjData)
+:data:`MAX_STEPS`          10⁹ steps of an episode or a timed block
+:data:`MAX_SEED`           2⁶³ − 1: a gimbal's index is added to a seed within int64
+:data:`MAX_POINTS`         100 000 points of one sweep
 =========================  ===========================================================
 """
 
@@ -49,6 +53,18 @@ AMPLITUDE_LIMITS = {
 MAX_RECORD_BYTES = 2 * 2**30
 """Most memory (bytes) the record of one run may take."""
 
+MAX_BATCH = 100_000
+"""Most gimbals one run simulates side by side (each is its own MjData)."""
+
+MAX_STEPS = 10**9
+"""Most steps of an episode or a timed block: beyond it a count is a typo, not a study."""
+
+MAX_SEED = 2**63 - 1
+"""Largest seed: batches seed gimbal i with seed + i, which must stay within int64."""
+
+MAX_POINTS = 100_000
+"""Most points of one sweep (:func:`gimbal_sim.sweep.sweep_points`)."""
+
 RECORD_BYTES_PER_TICK = 46 * 8 + 1
 """Bytes the loop records per gimbal and control tick: 46 floats (time 1, command,
 torque command, motor torque, encoder, estimated rate, joint angle and line-of-sight
@@ -58,7 +74,12 @@ carrier position and velocity 6 each) and the filter's rejected flag, one byte (
 
 
 def run_ticks(
-    duration: float, dt: float, batch: int, settle: float = 0.0, prefix: str = ""
+    duration: float,
+    dt: float,
+    batch: int,
+    settle: float = 0.0,
+    prefix: str = "",
+    settle_key: str | None = None,
 ) -> int:
     """The control ticks of a run, refusing one too short to measure or too large to hold.
 
@@ -74,6 +95,9 @@ def run_ticks(
         Time (s) the metrics leave out; at least two samples must follow it.
     prefix : str
         Put in front of the names in messages: ``"--"`` names the command-line flags.
+    settle_key : str, optional
+        The name of ``settle`` in messages (default ``prefix + "settle"``), e.g. one
+        that says the user never gave it.
 
     Returns
     -------
@@ -97,8 +121,9 @@ def run_ticks(
     # the record's time of tick k is at least k·dt: this many ticks lie at or after settle
     kept = ticks - math.ceil(settle / dt - 1e-9)
     if settle > 0 and kept < 2:
+        key = settle_key or f"{prefix}settle"
         raise SpecError(
-            f"{prefix}settle = {settle!r} s leaves {max(kept, 0)} sample(s) of a "
+            f"{key} = {settle!r} s leaves {max(kept, 0)} sample(s) of a "
             f"{duration!r} s run ({ticks} ticks of {dt:g} s); at least 2 are required after it"
         )
     needed = ticks * batch * RECORD_BYTES_PER_TICK

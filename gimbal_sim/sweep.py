@@ -34,6 +34,7 @@ from gimbal_sim.control import RateControllerSpec
 from gimbal_sim.distributed import connect, ray_map
 from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.episodes import resolve_scenario, run_episodes
+from gimbal_sim.limits import MAX_POINTS, MAX_SEED, MAX_STEPS
 from gimbal_sim.linear import AxisModel
 from gimbal_sim.loop import Record
 from gimbal_sim.metrics import loop_metrics
@@ -47,8 +48,6 @@ from gimbal_sim.validation import SpecError, require_int
 SEED = "seed"
 METRICS = ("los_rate_rms_deg_per_s", "angle_error_variance_deg2", "isolation_db")
 """The per-axis metrics of :func:`~gimbal_sim.metrics.loop_metrics` a sweep tabulates."""
-
-MAX_POINTS = 100_000
 
 
 @dataclass(frozen=True)
@@ -163,7 +162,7 @@ def run_sweep(
                 )
             mappings[text] = mapping
         groups.setdefault(text, []).append(i)
-    seeds = [require_int(SEED, p.get(SEED, 0), 0, 2**63 - 1) for p in points]
+    seeds = [require_int(SEED, p.get(SEED, 0), 0, MAX_SEED) for p in points]
     calls = [
         (
             mappings[text],
@@ -212,7 +211,7 @@ def run_sweep(
 def _steps(scenario: Scenario, max_episode_steps: int | None) -> int:
     if max_episode_steps is None:
         return round(scenario.duration * scenario.control_rate)
-    return require_int("max_episode_steps", max_episode_steps, 2, 10**9)
+    return require_int("max_episode_steps", max_episode_steps, 2, MAX_STEPS)
 
 
 def measure_batch(

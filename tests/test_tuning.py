@@ -186,7 +186,7 @@ def test_tune_command_line(tmp_path, capsys):
         (["--space", "kq_azimuth"], "unknown parameter(s) 'kq_azimuth'"),
         (["--space", "kp_azimuth=5:1"], "low < high"),
         (["--space", "kp_azimuth=nan:1"], "not a finite number"),
-        (["--budget", "0"], "budget = 0"),
+        (["--budget", "0"], "argument --budget: '0' is outside the allowed range"),
         (["--ray", "127.0.0.1:9"], "no Ray cluster answers"),
         (["--method", "optuna", "--sampler", "gp"], None),
     ],
@@ -194,7 +194,10 @@ def test_tune_command_line(tmp_path, capsys):
 def test_bad_tuning_input_is_one_line_before_any_work(tmp_path, capsys, argv, message):
     out = tmp_path / "bad"
     start = time.perf_counter()
-    code = main(["tune", "Sway", "--steps", "50", "--out", str(out), "--quiet", *argv])
+    try:
+        code = main(["tune", "Sway", "--steps", "50", "--out", str(out), "--quiet", *argv])
+    except SystemExit as stop:  # refused by the parser (gimbal_sim.commands.arguments)
+        code = stop.code
     if message is None:  # the GP sampler: refused only where torch is missing
         if importlib.util.find_spec("torch") is not None:
             pytest.skip("torch is installed: the GP sampler runs")

@@ -48,6 +48,7 @@ from gimbal_sim.allan import (
 )
 from gimbal_sim.allan.calibration import OUTLIER_ACTIONS, calibrate
 from gimbal_sim.allan.plot import plot_calibration
+from gimbal_sim.commands.arguments import seed
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.sensors import DATASHEET_OUTPUT_KEYS, load_preset, simulate_static, to_datasheet
 from gimbal_sim.units import factor, parse_unit
@@ -83,7 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Hz: the input (physics) rate with --preset (default: the "
         "part's output rate, else 1000), the log's sample rate with --input (required)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (with --preset)")
+    parser.add_argument("--seed", type=seed(), default=0, help="random seed (with --preset)")
     parser.add_argument("--column", help="column of the log: CSV header name or index, ...")
     units = "; ".join(f"{kind}: {', '.join(table)}" for kind, table in UNITS.items())
     parser.add_argument("--units", help=f"unit of the log ({units}; or deg/s, m/s^2, ...)")

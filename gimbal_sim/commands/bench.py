@@ -59,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_sim.commands.arguments import count, seed
 from gimbal_sim.commands.bench_env import env_rows, env_text
 from gimbal_sim.commands.bench_stages import bench_stages
 from gimbal_sim.commands.bench_timing import entry, text_table, timed
@@ -73,6 +74,7 @@ from gimbal_sim.filters import (
     fusion_model,
     make_filter,
 )
+from gimbal_sim.limits import MAX_BATCH, MAX_STEPS
 from gimbal_sim.outputs import atomic_output_dir
 from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
 from gimbal_sim.signals import NOMINAL_GEOMETRY, Measurement
@@ -110,17 +112,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n", 1)[0] + " Writes bench.json into --out.",
     )
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--batch", type=int, nargs="+", default=[1, 256], help="batch sizes")
+    p.add_argument(
+        "--batch", type=count(1, MAX_BATCH), nargs="+", default=[1, 256], help="batch sizes"
+    )
     p.add_argument("--filters", nargs="+", default=list(FILTERS), help="filter names")
-    p.add_argument("--ticks", type=int, default=2000, help="ticks per timed block")
+    p.add_argument("--ticks", type=count(1, MAX_STEPS), default=2000, help="ticks per timed block")
     p.add_argument(
         "--filterpy-gimbal-ticks",
-        type=int,
+        type=count(1, MAX_STEPS),
         default=20000,
         help="filterpy predict+update calls per timed block (ticks = this / batch)",
     )
-    p.add_argument("--repeat", type=int, default=3, help="timed blocks per entry (median)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--repeat", type=count(1, MAX_STEPS), default=3, help="timed blocks per entry (median)"
+    )
+    p.add_argument("--seed", type=seed(), default=0)
     p.add_argument(
         "--no-loop",
         dest="loop",
@@ -311,11 +317,6 @@ def bench_loop(batch: int, args: argparse.Namespace) -> list[dict]:
 
 
 def main(args: argparse.Namespace) -> int:
-    for key in ("ticks", "repeat", "filterpy_gimbal_ticks"):
-        if getattr(args, key) < 1:
-            raise SpecError(f"--{key.replace('_', '-')} = {getattr(args, key)}; ≥ 1 is required")
-    if any(b < 1 for b in args.batch):
-        raise SpecError(f"--batch {args.batch}; whole numbers ≥ 1 are required")
     for name in args.filters:
         if name not in FILTERS:
             raise SpecError(f"--filters: {name!r} is not known; allowed: {', '.join(FILTERS)}")

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gimbal_sim.commands.arguments import seed
 from gimbal_sim.outputs import check_output_dir
 from gimbal_sim.reproduce import STUDIES, parse_parameter, reproduce
 
@@ -26,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser, *, only: bool = True) -> None
     """The options shared by the subcommand and the experiment scripts."""
     parser.add_argument("--out", type=Path, default=Path("reproduce"), help="output folder")
     parser.add_argument("--quick", action="store_true", help="short records (CI, a first look)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--seed", type=seed(), default=0, help="random seed")
     if only:
         parser.add_argument(
             "--only",

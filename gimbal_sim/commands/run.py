@@ -11,19 +11,20 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_sim.commands.arguments import count, seed
 from gimbal_sim.env.gimbal_env import GimbalEnv
-from gimbal_sim.limits import MAX_DURATION, run_ticks
+from gimbal_sim.limits import MAX_BATCH, MAX_DURATION, run_ticks
 from gimbal_sim.loop import Record
 from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.plots import plot_run
 from gimbal_sim.scenario import DEFAULT_SCENARIO, Scenario, describe_stage, load_scenario
-from gimbal_sim.validation import SpecError, require_int, require_range
+from gimbal_sim.validation import SpecError, require_range
 from gimbal_sim.video import check_video_path
 from gimbal_sim.video import record as record_video
 
-MAX_BATCH = 100_000
-"""Most gimbals one run simulates side by side (each is its own MjData)."""
+DEFAULT_SETTLE = 0.5
+"""Seconds at the start of a run that the metrics leave out, unless --settle says otherwise."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,9 +44,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensors", help="sensor preset name (replaces the scenario's)")
     p.add_argument("--filter", help="filter name (replaces the scenario's)")
     p.add_argument("--controller", help="controller name (replaces the scenario's)")
-    p.add_argument("--batch", type=int, default=1, help="gimbals side by side (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics")
+    p.add_argument(
+        "--batch", type=count(1, MAX_BATCH), default=1, help="gimbals side by side (default 1)"
+    )
+    p.add_argument("--seed", type=seed(), default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--settle", type=float, help=f"s excluded from metrics (default {DEFAULT_SETTLE})"
+    )
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/run-... folder)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -77,9 +82,11 @@ def new_output_dir(prefix: str) -> Path:
 
 def main(args: argparse.Namespace) -> int:
     # everything that can be checked is checked before any folder is made
-    batch = require_int("--batch", args.batch, 1, MAX_BATCH)
-    seed = require_int("--seed", args.seed, 0, 2**63 - 1)
-    require_range("--settle", args.settle, 0.0, MAX_DURATION)
+    batch, seed = args.batch, args.seed
+    # a default the user never typed is named as one in any message about it
+    settle = DEFAULT_SETTLE if args.settle is None else args.settle
+    settle_key = "--settle" if args.settle is not None else "--settle (default)"
+    require_range("--settle", settle, 0.0, MAX_DURATION)
     out = check_output_dir(args.out) if args.out is not None else new_output_dir("run")
     scenario = load_scenario(args.scenario)
     if args.disturbance is not None:
@@ -91,18 +98,23 @@ def main(args: argparse.Namespace) -> int:
         scenario = dataclasses.replace(scenario, fused=True)
     duration = scenario.duration if args.duration is None else args.duration
     require_range("--duration", duration, 0.0, MAX_DURATION, low_open=True)
-    if args.settle >= duration:
+    if settle >= duration:
+        length = (
+            f"--duration {duration} s"
+            if args.duration is not None
+            else f"the scenario's duration ({duration} s; set it with --duration)"
+        )
         raise SpecError(
-            f"--settle = {args.settle} s is not shorter than the run, --duration = {duration} s"
+            f"{length} must exceed {settle_key} {settle} s, the time the metrics leave out"
         )
     if args.video is not None:
         check_video_path(args.video)  # before the run, not after it
     loop = scenario.build()
-    run_ticks(duration, loop.dt, batch, settle=args.settle, prefix="--")
+    run_ticks(duration, loop.dt, batch, settle=settle, prefix="--", settle_key=settle_key)
     with atomic_output_dir(out) as work:
         record = loop.run(duration, batch, np.random.default_rng(seed), progress=not args.quiet)
         write_results(
-            work, scenario, record, duration=duration, batch=batch, seed=seed, settle=args.settle
+            work, scenario, record, duration=duration, batch=batch, seed=seed, settle=settle
         )
         if args.video is not None:
             # the environment's gimbal draws from its own stream: the same

@@ -8,7 +8,9 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from gimbal_sim.commands.arguments import count, seed
 from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.limits import MAX_POINTS, MAX_STEPS
 from gimbal_sim.validation import SpecError
 
 
@@ -37,9 +39,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="KEY=LOW:HIGH",
         help="uniform random values of a key, --samples of them; repeatable",
     )
-    p.add_argument("--samples", type=int, default=0, help="random draws (with --random)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random draws (0)")
-    p.add_argument("--steps", type=int, help="run length in steps (the scenario's)")
+    p.add_argument(
+        "--samples", type=count(1, MAX_POINTS), help="random draws (required with --random)"
+    )
+    p.add_argument("--seed", type=seed(), default=0, help="seed of the random draws (0)")
+    p.add_argument(
+        "--steps", type=count(2, MAX_STEPS), help="run length in steps (the scenario's)"
+    )
     p.add_argument("--settle", type=float, default=0.5, help="s excluded from metrics (0.5)")
     p.add_argument("--ray", metavar="ADDRESS", help="run batches on Ray: auto, or HOST:PORT")
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/sweep-... one)")
@@ -90,7 +96,11 @@ def main(args: argparse.Namespace) -> int:
         if not sep or not all(isinstance(v, int | float) for v in value):
             raise SpecError(f"--random {entry!r}; allowed: KEY=LOW:HIGH (numbers)")
         random[key] = value
-    points = sweep_points(grid, random, args.samples, args.seed)
+    if random and args.samples is None:
+        raise SpecError("--random needs --samples N, the number of random draws (N ≥ 1)")
+    if args.samples is not None and not random:
+        raise SpecError(f"--samples {args.samples} draws only --random keys; none is given")
+    points = sweep_points(grid, random, args.samples or 0, args.seed)
     out = args.out if args.out is not None else new_output_dir("sweep")
     result = run_sweep(
         args.scenario, points, args.steps, args.settle, out, args.ray, progress=not args.quiet

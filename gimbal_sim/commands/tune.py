@@ -7,9 +7,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gimbal_sim.commands.arguments import count, seed
 from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.limits import MAX_STEPS
 from gimbal_sim.tuning.methods import METHODS
 from gimbal_sim.tuning.optuna_method import SAMPLERS
+from gimbal_sim.tuning.tune import MAX_BUDGET, MAX_METHOD_SEED, MAX_POPULATION, MAX_SEEDS
 from gimbal_sim.validation import SpecError
 
 
@@ -33,11 +36,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensors", help="sensor preset name (replaces the scenario's)")
     p.add_argument("--method", default="cma", choices=METHODS, help="search method (cma)")
     p.add_argument("--sampler", default="tpe", choices=SAMPLERS, help="Optuna's sampler (tpe)")
-    p.add_argument("--budget", type=int, default=200, help="candidate evaluations (200)")
-    p.add_argument("--seeds", type=int, default=2, help="evaluation seeds 0..N-1 (2)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the method's draws (0)")
-    p.add_argument("--population", type=int, help="candidates per batch (4 + 3 ln P)")
-    p.add_argument("--steps", type=int, help="episode length in steps (the scenario's)")
+    p.add_argument(
+        "--budget", type=count(1, MAX_BUDGET), default=200, help="candidate evaluations (200)"
+    )
+    p.add_argument(
+        "--seeds", type=count(1, MAX_SEEDS), default=2, help="evaluation seeds 0..N-1 (2)"
+    )
+    p.add_argument(
+        "--seed", type=seed(MAX_METHOD_SEED), default=0, help="seed of the method's draws (0)"
+    )
+    p.add_argument(
+        "--population", type=count(2, MAX_POPULATION), help="candidates per batch (4 + 3 ln P)"
+    )
+    p.add_argument(
+        "--steps", type=count(1, MAX_STEPS), help="episode length in steps (the scenario's)"
+    )
     p.add_argument(
         "--space",
         action="append",

@@ -18,6 +18,7 @@ import numpy as np
 from gimbal_sim.distributed import cluster_cpus, connect, ray_map, split
 from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.episodes import EARLY_END_COST, resolve_scenario, run_episodes
+from gimbal_sim.limits import MAX_STEPS
 from gimbal_sim.scenario import Scenario
 from gimbal_sim.tunable import TunableStage
 from gimbal_sim.validation import SpecError, require_int
@@ -55,7 +56,7 @@ class Evaluator:
         self.max_episode_steps = (
             probe.max_episode_steps
             if max_episode_steps is None
-            else require_int("max_episode_steps", max_episode_steps, 1, 10**9)
+            else require_int("max_episode_steps", max_episode_steps, 1, MAX_STEPS)
         )
         controller = probe.loop.controller
         if not isinstance(controller, TunableStage):

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim.distributed import connect
+from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.outputs import check_output_dir
 from gimbal_sim.scenario import Scenario
 from gimbal_sim.scenario_edit import source_mapping, with_controller, with_overrides
@@ -43,6 +44,9 @@ from gimbal_sim.validation import SpecError, require_choice, require_int
 
 MAX_BUDGET = 1_000_000
 MAX_SEEDS = 10_000
+MAX_POPULATION = 100_000
+MAX_METHOD_SEED = 2**32 - 1
+"""Largest seed of the method's draws (CMA-ES and Optuna take a 32-bit seed)."""
 
 
 @dataclass(frozen=True)
@@ -139,7 +143,7 @@ def tune(
     if method == "optuna":
         check_sampler(sampler)
     budget = require_int("budget", budget, 1, MAX_BUDGET)
-    seed = require_int("seed", seed, 0, 2**32 - 1)
+    seed = require_int("seed", seed, 0, MAX_METHOD_SEED)
     seed_list = _seed_list(seeds)
     settings = {
         "target": _target_text(target, out is not None),
@@ -188,7 +192,7 @@ class _Run:
         population = (
             default_population(self.space.dimension)
             if population is None
-            else require_int("population", population, 2, 100_000)
+            else require_int("population", population, 2, MAX_POPULATION)
         )
         if settings["method"] == "cma" and settings["budget"] < population:
             raise SpecError(
@@ -263,7 +267,7 @@ def _seed_list(seeds: int | Sequence[int]) -> list[int]:
     if isinstance(seeds, int | np.integer):
         count = require_int("seeds", seeds, 1, MAX_SEEDS)
         return list(range(count))
-    values = [require_int("seeds", s, 0, 2**63 - 1) for s in seeds]
+    values = [require_int("seeds", s, 0, MAX_SEED) for s in seeds]
     if not values:
         raise SpecError("seeds = []; at least one evaluation seed is required")
     return values
