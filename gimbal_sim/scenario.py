@@ -325,7 +325,7 @@ class Scenario:
         # what the filter and controller know of the hardware: the design values
         # of the scenario's model, not anything measured from the simulation
         geometry = plant.geometry
-        return ClosedLoop(
+        parts = (
             plant,
             sensors,
             make_filter(self.filter, gyro=gyro, accelerometer=accelerometer, geometry=geometry),
@@ -342,6 +342,14 @@ class Scenario:
                 control_rate=self.control_rate, on_divergence=on_divergence, fused=self.fused
             ),
         )
+        if not self.fused:
+            return ClosedLoop(*parts)
+        from gimbal_sim.fused.tick import FusedRefusal  # numba's side only when asked for
+
+        try:
+            return ClosedLoop(*parts)
+        except FusedRefusal as refusal:
+            raise refusal.naming(self.stage_names()) from None
 
 
 def _profile(choice: ProfileChoice, channels: tuple[str, ...]) -> ProfileStage:

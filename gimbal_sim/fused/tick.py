@@ -28,6 +28,29 @@ from gimbal_sim.validation import SpecError
 _STAGE_NAMES = ("plant", "sensors", "filter", "controller", "carrier", "command")
 
 
+class FusedRefusal(SpecError):
+    """``fused = True`` with a loop the kernels do not implement; ``reason`` says what.
+
+    :meth:`naming` rewords it with the stage names the user wrote (a scenario
+    knows them; the loop has only the built classes).
+    """
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(
+            f"fused = True is refused: {reason}. The fused tick takes only the shipped "
+            "stages and options its kernels implement (gimbal_sim.fused.FusedTick."
+            "supports); allowed: fused = false, the general path, for anything else"
+        )
+
+    def naming(self, names: dict[str, str]) -> FusedRefusal:
+        """The same refusal naming the stage as given: ``controller 'pi_dob' (class ...)``."""
+        kind, _, built = self.reason.partition(" ")
+        if kind not in names or not built:
+            return self
+        return FusedRefusal(f"{kind} {names[kind]!r} (class {built})")
+
+
 class FusedTick:
     """One control tick of a :class:`~gimbal_sim.loop.ClosedLoop` through compiled kernels.
 
@@ -48,11 +71,7 @@ class FusedTick:
     def __init__(self, loop: ClosedLoop) -> None:
         reason = self.refusal(loop)
         if reason is not None:
-            raise SpecError(
-                f"fused = True is refused: {reason}. The fused tick takes only the shipped "
-                "stages and options its kernels implement (gimbal_sim.fused.FusedTick."
-                "supports); allowed: fused = false, the general path, for anything else"
-            )
+            raise FusedRefusal(reason)
         self.loop = loop
         self._stages = tuple(getattr(loop, name) for name in _STAGE_NAMES)
         self._k = _numba.kernels("_kernels")
