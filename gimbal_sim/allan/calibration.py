@@ -185,18 +185,34 @@ class Calibration:
             out["bandwidth_hz_interval"] = list(bounds["bandwidth"])
         return out
 
-    def preset_toml(self, source: dict) -> str:
-        """The selected model (or the five-term fit) as a sensor preset, datasheet units."""
+    def preset_five(self) -> AllanCoefficients:
+        """The five coefficients the preset holds (SI): the selected model's (or the
+        five-term fit's), each one 0 whose Allan variance stays below :data:`NEGLIGIBLE`
+        of the model's at every τ of the analysis."""
         a = self.analysis
-        cls = SENSORS[self.sensor]
         model = self.selected.model if self.selected is not None else None
         five = model.five if model is not None else a.fit
         parts = five.term_variances(a.taus)
         total = model.avar(a.taus) if model is not None else parts.sum(axis=1)
         share = parts / total[:, None]
-        five = AllanCoefficients(
+        return AllanCoefficients(
             *(c if share[:, j].max() >= NEGLIGIBLE else 0.0 for j, c in enumerate(five.as_tuple()))
         )
+
+    def preset_terms(self) -> list[str]:
+        """The terms the preset holds, as :meth:`preset_toml` writes them: the five-term
+        letters with a nonzero value, then GM1, ..., S1, ... of the selected model."""
+        kept = [n for n, c in zip(ALLAN_TERMS, self.preset_five().as_tuple(), strict=True) if c]
+        if self.selected is None:
+            return kept
+        return [*kept, *self.selected.model.term_names()[len(ALLAN_TERMS) :]]
+
+    def preset_toml(self, source: dict) -> str:
+        """The selected model (or the five-term fit) as a sensor preset, datasheet units."""
+        a = self.analysis
+        cls = SENSORS[self.sensor]
+        model = self.selected.model if self.selected is not None else None
+        five = self.preset_five()
         what = "selected terms" if model is not None else "five-term fit"
         lines = [
             f"# Sensor preset calibrated by gimbal-sim allan from {source['input']}",

@@ -20,10 +20,20 @@ A user's log::
     gimbal-sim allan --input log.csv --fs 1000 --column gx --units deg/s --out DIR
 
 analyses one column of a CSV (header row of names), NPY (1-D, or 2-D with an
-integer ``--column``) or NPZ (``--column NAME`` or ``NAME:INDEX``) file, and
-also writes ``DIR/sensor.toml``, a sensor preset with the fitted terms (their
-intervals in comments) that :meth:`gimbal_sim.sensors.SensorSuiteSpec.from_toml`
-reads.
+integer ``--column``) or NPZ (``--column NAME`` or ``NAME:INDEX``; without
+``--column`` its only array) file, and also writes ``DIR/sensor.toml``, a
+sensor preset with the fitted terms (their intervals in comments) that
+:meth:`gimbal_sim.sensors.SensorSuiteSpec.from_toml` reads; the printed table
+is what sensor.toml holds.
+
+Nothing about a log is assumed. Its unit is ``--units``, or the one its
+column's name states as a suffix: ``gyro_deg_per_s``, ``gx_rad_per_s``,
+``accel_g``, ``az_m_per_s2`` (a CSV header name or an NPZ array name; the
+suffixes are the units listed under ``--units``); a log whose column states
+no unit needs ``--units``, and one that contradicts ``--units`` is refused.
+Its sample rate is ``--fs``, or the scalar ``fs_hz`` an NPZ stores (Hz);
+with both, they must agree. allan.json's ``source`` says where each came
+from.
 """
 
 from __future__ import annotations
@@ -46,11 +56,13 @@ from gimbal_sim.allan import (
     analyse,
     plot_allan,
 )
-from gimbal_sim.allan.calibration import OUTLIER_ACTIONS, calibrate
+from gimbal_sim.allan.calibration import OUTLIER_ACTIONS, Calibration, calibrate
 from gimbal_sim.allan.plot import plot_calibration
 from gimbal_sim.commands.arguments import seed
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.sensors import DATASHEET_OUTPUT_KEYS, load_preset, simulate_static, to_datasheet
+from gimbal_sim.sensors.datasheet import datasheet_values
+from gimbal_sim.sensors.spec import ALLAN_TERMS
 from gimbal_sim.units import factor, parse_unit
 from gimbal_sim.validation import SpecError, require_positive
 
@@ -58,10 +70,14 @@ UNITS = {
     "gyro": ("rad_per_s", "deg_per_s", "dps", "deg_per_h"),
     "accelerometer": ("m_per_s2", "g", "mg"),
 }
-"""Units (names of :data:`gimbal_sim.units.UNITS`) a log may be in, per sensor kind; the
-first is the default. :func:`gimbal_sim.units.parse_unit` also takes the slash spellings."""
+"""Units (names of :data:`gimbal_sim.units.UNITS`) a log may be in, per sensor kind; none is
+assumed (see the module docstring). :func:`gimbal_sim.units.parse_unit` also takes the slash
+spellings."""
 
 AXES = ("x", "y", "z")
+
+RATE_KEY = "fs_hz"
+"""The scalar an NPZ log may store its sample rate (Hz) under; --fs is then optional."""
 
 FILTER_SETTLE = 40.0
 """Fit a part with a low-pass from τ = FILTER_SETTLE / bandwidth on (s·Hz)."""
@@ -82,12 +98,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--fs",
         type=float,
         help="Hz: the input (physics) rate with --preset (default: the "
-        "part's output rate, else 1000), the log's sample rate with --input (required)",
+        "part's output rate, else 1000), the log's sample rate with --input (required "
+        "unless an NPZ stores fs_hz)",
     )
     parser.add_argument("--seed", type=seed(), default=0, help="random seed (with --preset)")
     parser.add_argument("--column", help="column of the log: CSV header name or index, ...")
     units = "; ".join(f"{kind}: {', '.join(table)}" for kind, table in UNITS.items())
-    parser.add_argument("--units", help=f"unit of the log ({units}; or deg/s, m/s^2, ...)")
+    parser.add_argument(
+        "--units",
+        help=f"unit of the log ({units}; or deg/s, m/s^2, ...); required unless the "
+        "column's name ends in one (gyro_deg_per_s)",
+    )
     parser.add_argument("--taus", choices=TAU_SPACINGS, default="octave")
     parser.add_argument(
         "--terms",
@@ -172,6 +193,7 @@ def _tau_range(args: argparse.Namespace, tau_min: float | None):
 
 def _calibrate(args: argparse.Namespace) -> int:
     """A log: outliers, the five-term and the selected fit, allan.json/png and sensor.toml."""
+    tau_range = _tau_range(args, None)
     samples, fs, source = _load_log(args)
     terms = args.terms or "auto"
     calibration = calibrate(
@@ -180,7 +202,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         sensor=args.sensor,
         terms=terms,
         taus=args.taus,
-        tau_range=_tau_range(args, None),
+        tau_range=tau_range,
         confidence=args.confidence,
         outliers=args.outliers,
     )
@@ -190,6 +212,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         "action": args.outliers,
         **calibration.outliers.report(fs),
     }
+    report["preset_terms"] = calibration.preset_terms()  # what sensor.toml holds
     report["checked_tau_max_s"] = float(calibration.analysis.taus[calibration.checked][-1])
     report["model_over_measured"] = {"five": calibration.worst("five")}
     if calibration.selected is not None:
@@ -217,19 +240,13 @@ def _calibrate(args: argparse.Namespace) -> int:
         (work / "allan.json").write_text(text + "\n")
         plot_calibration(calibration, title=title, path=work / "allan.png")
         (work / "sensor.toml").write_text(calibration.preset_toml(source))
-    fit = (
-        "five-term fit"
-        if calibration.selected is None
-        else ("five-term fit; the selected terms' values are in sensor.toml and allan.json")
-    )
-    print(_table(args.sensor, source, None, by_name, fit))
+    print(_preset_table(calibration, source))
     for which, worst in report["model_over_measured"].items():
         print(
             f"{which} fit: model/measured {worst['lowest']:.3f} to {worst['highest']:.3f} "
             f"at octave τ ≤ {report['checked_tau_max_s']:.4g} s"
         )
     if calibration.selected is not None:
-        print("selected terms: " + ", ".join(report["selected"]["terms"]))
         bound = calibration.reproduction.bound
         if bound is not None:
             print(
@@ -269,12 +286,11 @@ def _simulate(args: argparse.Namespace):
 
 
 def _load_log(args: argparse.Namespace):
-    if args.fs is None:
-        raise SpecError("--fs (the log's sample rate, Hz) is required with --input")
-    require_positive("--fs", args.fs)
+    if args.fs is not None:
+        require_positive("--fs", args.fs)
     allowed = UNITS[args.sensor]
-    unit = args.units or allowed[0]
-    size = factor(parse_unit(unit, allowed, key=f"--units (a {args.sensor} unit)"))
+    if args.units is not None:
+        parse_unit(args.units, allowed, key=f"--units (a {args.sensor} unit)")
     path = args.input
     if not path.is_file():
         raise SpecError(f"--input {str(path)!r} does not exist")
@@ -286,8 +302,10 @@ def _load_log(args: argparse.Namespace):
             if suffix == ".npz":
                 with loaded:
                     values, column = _npz_column(loaded, args.column, str(path))
+                    stored_fs = _npz_rate(loaded, str(path))
             else:
                 values, column = _npy_column(loaded, args.column, str(path))
+                stored_fs = None
         except SpecError:
             raise
         except ValueError as err:
@@ -296,6 +314,7 @@ def _load_log(args: argparse.Namespace):
             ) from None
     elif suffix in (".csv", ".txt"):
         values, column = _csv_column(path, args.column)
+        stored_fs = None
     else:
         raise SpecError(f"--input {str(path)!r}: unknown file type; use .csv, .npy or .npz")
     finite = values[np.isfinite(values)]
@@ -311,8 +330,87 @@ def _load_log(args: argparse.Namespace):
             f"{path} column {column!r} has {bad.size} non-finite row(s) of {values.size} "
             f"(data rows, 0-based: {shown}); clean or cut the log, nothing is dropped silently"
         )
-    source = {"input": str(path), "column": column, "units": unit, "sample_rate_hz": args.fs}
-    return values * size, args.fs, source
+    unit, unit_from = _log_unit(args, column, str(path))
+    fs, fs_from = _log_rate(args.fs, stored_fs, str(path))
+    source = {
+        "input": str(path),
+        "column": column,
+        "units": unit,
+        "units_from": unit_from,
+        "sample_rate_hz": fs,
+        "sample_rate_from": fs_from,
+    }
+    return values * factor(unit), fs, source
+
+
+def _stated_unit(column: str, sensor: str) -> str | None:
+    """The unit a column's name states by its suffix (``gyro_deg_per_s:2`` → ``deg_per_s``).
+
+    The suffix is one of :data:`UNITS` for the sensor kind, after an underscore
+    (``accel_g``, ``gx_rad_per_s``); the longest match wins, so ``_mg`` is not read as
+    ``_g``. None when the name states no unit.
+    """
+    name = column.partition(":")[0]
+    stated = [u for u in UNITS[sensor] if name.endswith(f"_{u}")]
+    return max(stated, key=len) if stated else None
+
+
+def _log_unit(args: argparse.Namespace, column: str, where: str) -> tuple[str, str]:
+    """The log's unit and where it came from: --units, the column's name, or both agreeing."""
+    allowed = UNITS[args.sensor]
+    stated = _stated_unit(column, args.sensor)
+    if args.units is None:
+        other = [k for k in UNITS if k != args.sensor and _stated_unit(column, k)]
+        if stated is None and other:
+            raise SpecError(
+                f"{where} column {column!r} states {_stated_unit(column, other[0])}, "
+                f"an {other[0]} unit; add --sensor {other[0]}"
+            )
+        if stated is None:
+            raise SpecError(
+                f"--units is required: {where} column {column!r} does not state its unit "
+                f"(a name ending in _<unit>, e.g. gyro_deg_per_s); allowed: {', '.join(allowed)}"
+            )
+        return stated, "column name"
+    given = parse_unit(args.units, allowed, key=f"--units (a {args.sensor} unit)")
+    if stated is not None and factor(stated) != factor(given):
+        raise SpecError(
+            f"--units {args.units} contradicts {where}: its column {column!r} states {stated}; "
+            "drop --units, or give the unit the column is in"
+        )
+    return given, "--units"
+
+
+def _npz_rate(archive, where: str) -> float | None:
+    """The sample rate an NPZ stores as a scalar ``fs_hz`` (Hz), or None without one."""
+    if RATE_KEY not in archive:
+        return None
+    stored = archive[RATE_KEY]
+    if stored.ndim != 0 or stored.dtype.kind not in "iuf":
+        raise SpecError(
+            f"{where}[{RATE_KEY}] holds {stored.dtype} of shape {stored.shape}; a scalar "
+            "sample rate (Hz) is required"
+        )
+    rate = float(stored)
+    require_positive(f"{where}[{RATE_KEY}]", rate)
+    return rate
+
+
+def _log_rate(given: float | None, stored: float | None, where: str) -> tuple[float, str]:
+    """The log's sample rate (Hz) and where it came from: --fs, the file, or both agreeing."""
+    if given is None:
+        if stored is None:
+            raise SpecError(
+                f"--fs (the log's sample rate, Hz) is required with --input: {where} stores "
+                f"no {RATE_KEY}"
+            )
+        return stored, RATE_KEY
+    if stored is not None and not math.isclose(given, stored, rel_tol=1e-9):
+        raise SpecError(
+            f"--fs {given:g} Hz contradicts {where}, which stores {RATE_KEY} = {stored:g} Hz; "
+            "drop --fs, or fix the file"
+        )
+    return given, "--fs"
 
 
 def _npy_column(data: np.ndarray, column: str | None, where: str):
@@ -334,13 +432,24 @@ def _npy_column(data: np.ndarray, column: str | None, where: str):
 
 
 def _npz_column(archive, column: str | None, where: str):
-    names = list(archive.keys())
+    # a scalar (fs_hz, ...) describes the record; only arrays are columns
+    names = [name for name in archive.keys() if archive[name].ndim > 0]
+    arrays = ", ".join(names)
     key, _, index = (column or "").partition(":")
-    if not key and len(names) == 1:
+    if column is None:
+        if len(names) != 1:
+            raise SpecError(
+                f"{where} holds {len(names)} arrays; choose one with --column NAME "
+                f"(NAME:INDEX for a column of a 2-D one); arrays: {arrays}"
+            )
         key = names[0]
     if key not in names:
-        arrays = ", ".join(names)
         raise SpecError(f"--column {column!r} does not exist in {where}; arrays: {arrays}")
+    if archive[key].ndim == 2 and not index:
+        raise SpecError(
+            f"{where}[{key}] has {archive[key].shape[1]} columns; choose one with "
+            f"--column {key}:INDEX"
+        )
     values, picked = _npy_column(archive[key], index or None, f"{where}[{key}]")
     return values, key if archive[key].ndim == 1 else f"{key}:{picked}"
 
@@ -364,6 +473,8 @@ def _csv_column(path: Path, column: str | None):
         table = np.genfromtxt(path, delimiter=delimiter, skip_header=1, invalid_raise=True)
     except ValueError as err:
         raise SpecError(f"{path}: not a rectangular table of numbers: {err}") from None
+    # one column reads as a 1-D array of rows, one row as a 1-D array of columns
+    table = table.reshape(-1, len(names)) if table.ndim == 1 and len(names) == 1 else table
     table = np.atleast_2d(table)
     if table.shape[1] != len(names):
         raise SpecError(
@@ -429,13 +540,14 @@ def _table(
     source: dict,
     injected: dict | None,
     by_name: dict[str, AllanAnalysis],
-    fit: str = "five-term fit",
 ) -> str:
     """The recovered coefficients and their intervals (and the injected ones), one row each."""
     first = next(iter(by_name.values()))
     level = f"{100 * first.intervals.confidence:.4g} %"
     what = source.get("preset") or source["input"]
-    lines = [f"{sensor} Allan coefficients ({fit}) of {what}, {level} confidence intervals:"]
+    lines = [
+        f"{sensor} Allan coefficients (five-term fit) of {what}, {level} confidence intervals:"
+    ]
     columns = ["axis", "coefficient", *(["injected"] if injected else []), "recovered"]
     columns += ["interval", *(["inside"] if injected else [])]
     rows = []
@@ -452,6 +564,65 @@ def _table(
     for row in [columns, *rows]:
         lines.append("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)))
     return "\n".join(line.rstrip() for line in lines)
+
+
+def _preset_table(calibration: Calibration, source: dict) -> str:
+    """What sensor.toml holds, one row per value in datasheet units, with its interval.
+
+    The intervals are the selected fit's (or the five-term fit's, without one); a
+    coefficient written as 0 says why (not in the model, or negligible: below
+    :data:`~gimbal_sim.allan.calibration.NEGLIGIBLE` of the Allan variance at every τ).
+    """
+    sensor, a, fit = calibration.sensor, calibration.analysis, calibration.selected
+    written = datasheet_values(SENSORS[sensor], calibration.preset_five().as_tuple())
+    level = f"{100 * a.intervals.confidence:.4g} %"
+    what = "selected fit" if fit is not None else "five-term fit"
+    terms = ", ".join(calibration.preset_terms()) or "none"
+    lines = [
+        f"{sensor} preset written to sensor.toml from {source['input']} [{source['column']}] "
+        f"({what}; terms {terms}), {level} confidence intervals:"
+    ]
+    rows = []
+    if fit is None:
+        low, high = a.intervals.low.datasheet(sensor), a.intervals.high.datasheet(sensor)
+        kinds = dict(zip(written, a.intervals.kinds, strict=True))
+        fitted = a.fit.datasheet(sensor)
+        intervals = {k: _interval_text(kinds[k], low[k], high[k]) for k in written}
+    else:
+        table = calibration.model_datasheet()
+        fitted = {k: v["value"] for k, v in table["five"].items()}
+        intervals = {k: f"[{v['low']:.4g}, {v['high']:.4g}]" for k, v in table["five"].items()}
+    for (key, value), letter in zip(written.items(), ALLAN_TERMS, strict=True):
+        if value:
+            rows.append([letter, key, f"{value:.4g}", intervals[key]])
+        else:
+            why = "negligible, written as 0" if fitted[key] else "not in the model"
+            rows.append([letter, key, "0", why])
+    if fit is not None:
+        for i, term in enumerate(table["gauss_markov"]):
+            rows += _extra_rows(f"GM{i + 1}", term)
+        for j, term in enumerate(table["sinusoids"]):
+            rows += _extra_rows(f"S{j + 1}", term)
+        if table["bandwidth_hz"]:
+            low, high = table["bandwidth_hz_interval"]
+            rows.append(
+                ["", "bandwidth_hz", f"{table['bandwidth_hz']:.4g}", f"[{low:.4g}, {high:.4g}]"]
+            )
+    columns = ["term", "key", "value", "interval"]
+    widths = [max(len(r[i]) for r in [columns, *rows]) for i in range(len(columns))]
+    for row in [columns, *rows]:
+        lines.append("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)))
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _extra_rows(name: str, term: dict) -> list[list[str]]:
+    """Rows of a Gauss–Markov or sinusoid term: each value beside its ``*_interval``."""
+    rows = []
+    for key, value in term.items():
+        if not key.endswith("_interval"):
+            low, high = term[f"{key}_interval"]
+            rows.append([name, key, f"{value:.4g}", f"[{low:.4g}, {high:.4g}]"])
+    return rows
 
 
 def _json_safe(value):
