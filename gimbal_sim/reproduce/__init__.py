@@ -21,6 +21,7 @@ studies                    :data:`STUDIES` (name → module with ``run(ctx)``)
 from __future__ import annotations
 
 import importlib
+import inspect
 import time
 from pathlib import Path
 from types import ModuleType
@@ -32,7 +33,7 @@ from gimbal_sim.outputs import atomic_output_dir
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.results import StudyResult
 from gimbal_sim.reproduce.summary import versions, write_summary
-from gimbal_sim.validation import SpecError
+from gimbal_sim.validation import SpecError, as_float, require_int
 
 STUDIES = {
     "allan": "allan_study",
@@ -55,6 +56,51 @@ def study(name: str) -> ModuleType:
     return importlib.import_module(f"gimbal_sim.reproduce.{STUDIES[name]}")
 
 
+def study_parameters(name: str) -> dict[str, type]:
+    """The parameters study ``name`` declares (its ``run``'s keywords after ``ctx``) and types."""
+    signature = inspect.signature(study(name).run, eval_str=True)
+    return {p.name: p.annotation for p in list(signature.parameters.values())[1:]}
+
+
+def check_parameters(
+    parameters: dict[str, dict[str, Any]], names: list[str]
+) -> dict[str, dict[str, Any]]:
+    """``parameters`` (study → keyword → value) checked against what the studies declare.
+
+    Every key must be one its study declares (:func:`study_parameters`), with a
+    value of the declared type (a whole number for an int, a finite number for a
+    float); a study that does not run (not in ``names``) may be given none, so
+    that nothing is ignored silently. Returns the values as the declared types.
+    """
+    checked: dict[str, dict[str, Any]] = {}
+    for name, values in parameters.items():
+        declared = study_parameters(name)
+        for key, value in values.items():
+            where = f"--set {name}.{key}"
+            kind = _declared_type(name, key, declared)
+            if kind is int:
+                value = require_int(where, value, -(2**63), 2**63 - 1)
+            elif kind is float:
+                value = as_float(where, value)
+            checked.setdefault(name, {})[key] = value
+        if values and name not in names:
+            raise SpecError(
+                f"--set {name}.{next(iter(values))}: study {name} does not run (studies: "
+                f"{', '.join(names)}); add it to --only, or drop the --set"
+            )
+    return checked
+
+
+def _declared_type(name: str, key: str, declared: dict[str, type]) -> type:
+    """The declared type of study ``name``'s parameter ``key``; an error listing the keys."""
+    if key not in declared:
+        allowed = ", ".join(declared) or "none (it takes no parameters)"
+        raise SpecError(
+            f"--set {name}.{key}: study {name} has no parameter {key!r}; allowed: {allowed}"
+        )
+    return declared[key]
+
+
 def reproduce(
     out: str | Path,
     *,
@@ -72,7 +118,7 @@ def reproduce(
     """
     names = list(STUDIES) if not only else only
     modules = [study(n) for n in names]
-    parameters = parameters or {}
+    parameters = check_parameters(parameters or {}, names)
     start = time.perf_counter()
     with atomic_output_dir(out) as work:
         results: list[StudyResult] = []
@@ -99,21 +145,29 @@ def reproduce(
 
 
 def parse_parameter(text: str) -> tuple[str, str, Any]:
-    """``STUDY.KEY=VALUE`` → (study, key, value), the value as int, float or str."""
+    """``STUDY.KEY=VALUE`` → (study, key, value), the value read as the declared type."""
     try:
         target, raw = text.split("=", 1)
         name, key = target.split(".", 1)
     except ValueError:
         raise SpecError(f"--set {text!r}; allowed form: STUDY.KEY=VALUE") from None
-    study(name)
-    value: Any = raw
-    for kind in (int, float):
-        try:
-            value = kind(raw)
-            break
-        except ValueError:
-            continue
-    return name, key, value
+    kind = _declared_type(name, key, study_parameters(name))
+    if kind not in (int, float):
+        return name, key, raw
+    try:
+        return name, key, kind(raw)
+    except ValueError:
+        wanted = "a whole number" if kind is int else "a number"
+        raise SpecError(f"--set {text!r}: {raw!r} is not {wanted}, as {name}.{key} is") from None
 
 
-__all__ = ["STUDIES", "StudyContext", "StudyResult", "parse_parameter", "reproduce", "study"]
+__all__ = [
+    "STUDIES",
+    "StudyContext",
+    "StudyResult",
+    "check_parameters",
+    "parse_parameter",
+    "reproduce",
+    "study",
+    "study_parameters",
+]
