@@ -20,7 +20,7 @@ A scenario's ``[env]`` table (or the environment's constructor) sets it:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -66,7 +66,7 @@ class Randomization:
             value = getattr(self, key)
             if value is None:
                 continue
-            if isinstance(value, str) or len(value) != 2:
+            if isinstance(value, str) or not isinstance(value, Sequence) or len(value) != 2:
                 raise SpecError(f"{key} = {value!r}; a range [low, high] of factors is required")
             low, high = (as_float(key, v) for v in value)
             if not 0 < low <= high:

@@ -23,7 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from gimbal_sim.validation import SpecError, as_float
+from gimbal_sim.validation import SpecError, as_float, per_gimbal
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def check_values(
         raise SpecError(f"unknown parameter(s) {', '.join(unknown)}; tunable: {', '.join(space)}")
     out = {}
     for name, value in values.items():
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (batch,))
+        arr = per_gimbal(name, value, batch)
         t = space[name]
         if not np.isfinite(arr).all() or (arr < t.low).any() or (arr > t.high).any():
             raise SpecError(

@@ -232,6 +232,24 @@ def require_batch(batch: Any) -> int:
     return int(batch)
 
 
+def per_gimbal(key: str, value: Any, batch: int) -> np.ndarray:
+    """``value``, a number for every gimbal or one per gimbal, as a float array (batch,).
+
+    Anything else (a list of another length, a nested list, text) is refused
+    with a :class:`SpecError` naming ``key`` and the length expected, where
+    ``np.broadcast_to`` would raise NumPy's broadcast error.
+    """
+    arr = as_numbers(key, value)
+    if arr.ndim == 0:
+        return np.full(batch, float(arr))
+    if arr.shape != (batch,):
+        raise SpecError(
+            f"{key} has shape {arr.shape}; allowed: a number, or one per gimbal "
+            f"({batch} value{'s' if batch != 1 else ''})"
+        )
+    return arr
+
+
 def require_reset_indices(indices: Any, batch: int) -> np.ndarray | None:
     """Validate the ``indices`` argument of a stage's ``reset``; every stage uses this one.
 

@@ -14,8 +14,9 @@ from gymnasium.vector.utils import batch_space
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.setup import make_task
 from gimbal_sim.env.task import INFO_KEYS, GimbalTask
+from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.loop import Tick
-from gimbal_sim.validation import SpecError, require_batch
+from gimbal_sim.validation import SpecError, require_batch, require_int
 
 _MASK_KEYS = tuple(f"_{key}" for key in INFO_KEYS)
 """The ``_key`` of each info key, as ``SyncVectorEnv`` names its masks."""
@@ -104,15 +105,7 @@ class GimbalVectorEnv(VectorEnv):
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        if seed is None or isinstance(seed, int | np.integer):
-            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise SpecError(
-                    f"seed has {len(seeds)} entries; one per environment ({self.num_envs}) "
-                    "or a single int is required"
-                )
+        seeds = self._seeds(seed)
         parameters = self._task.reset_parameters(options)
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._task.reset(self._rngs, parameters=parameters)
@@ -121,6 +114,27 @@ class GimbalVectorEnv(VectorEnv):
         self._steps[:] = 0
         self._autoreset[:] = False
         return obs, _with_masks(info)
+
+    def _seeds(self, seed: Any) -> list[int | None]:
+        """One seed (or None) per gimbal: ``seed + i`` from an int, else the list itself."""
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            # gimbal i gets seed + i, which must stay a seed too
+            first = require_int("seed", seed, 0, MAX_SEED - (n - 1))
+            return [first + i for i in range(n)]
+        if isinstance(seed, str) or not isinstance(seed, Sequence | np.ndarray):
+            raise SpecError(f"seed = {seed!r}; allowed: an int, None, or a list of {n} (one each)")
+        if len(seed) != n:
+            raise SpecError(
+                f"seed has {len(seed)} entries; one per environment ({n}) "
+                "or a single int is required"
+            )
+        return [
+            None if s is None else require_int(f"seed[{i}]", s, 0, MAX_SEED)
+            for i, s in enumerate(seed)
+        ]
 
     def step(
         self, actions: Any
