@@ -20,7 +20,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     envs = shipped_envs()
     width = max(len(k) for k in envs)
+    # the file stem too: --scenario, tune and sweep take either (gimbal_sim.scenario_names)
+    stems = max(len(e["scenario"]) for e in envs.values())
     for env_id, entry in envs.items():
-        print(f"{env_id:<{width}}  {entry['max_episode_steps']:>6} steps  {entry['description']}")
-    print(f"{'gimbal_sim/Gimbal-v0':<{width}}  {'':>6}        any scenario: scenario=NAME_OR_TOML")
+        print(
+            f"{env_id:<{width}}  {entry['scenario']:<{stems}}  "
+            f"{entry['max_episode_steps']:>6} steps  {entry['description']}"
+        )
+    print(
+        f"{'gimbal_sim/Gimbal-v0':<{width}}  {'':<{stems}}  {'':>6}        "
+        "any scenario: scenario=NAME_OR_TOML"
+    )
     return 0
