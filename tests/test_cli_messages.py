@@ -17,7 +17,7 @@ from gimbal_sim.fused import numba_available
             "--random needs --samples N",
         ),
         (["sweep", "Sway", "--grid", "seed=0,1", "--samples", "3"], "--samples 3 draws only"),
-        (["run", "--duration", "0.5"], "--duration 0.5 s must exceed --settle (default) 0.5 s"),
+        (["run", "--duration", "0.5"], "--duration 0.5 s must exceed --settle (default 0.5 s)"),
         (["run", "--settle", "10"], "the scenario's duration (5.0 s; set it with --duration)"),
         (["run", "--duration", "0.5005"], "--settle (default) = 0.5 s leaves"),
         (["run", "--duration", "0.5", "--settle", "0.5"], "must exceed --settle 0.5 s"),

@@ -104,9 +104,10 @@ def main(args: argparse.Namespace) -> int:
             if args.duration is not None
             else f"the scenario's duration ({duration} s; set it with --duration)"
         )
-        raise SpecError(
-            f"{length} must exceed {settle_key} {settle} s, the time the metrics leave out"
+        given = (
+            f"--settle {settle} s" if args.settle is not None else f"--settle (default {settle} s)"
         )
+        raise SpecError(f"{length} must exceed {given}, the time the metrics leave out")
     if args.video is not None:
         check_video_path(args.video)  # before the run, not after it
     loop = scenario.build()
