@@ -36,8 +36,8 @@ class WholeNumber:
             raise argparse.ArgumentTypeError(
                 f"{text!r} is not a whole number; allowed: an integer in [{self.low}, {self.high}]"
             )
-        # int() refuses more than sys.int_info.str_digits_check_threshold digits: such a
-        # number is far outside any range here
+        # int() refuses text of more digits than sys.get_int_max_str_digits() (4300): such
+        # a number is far outside any range here
         digits = text.strip().lstrip("+-").lstrip("0")
         value = int(text) if len(digits) < 100 else self.high + 1
         if not self.low <= value <= self.high:
