@@ -58,7 +58,6 @@ import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +80,8 @@ from gimbal_sim.plant_model import parameters_from_mapping
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
 from gimbal_sim.profiles import Profile, component_from_mapping
 from gimbal_sim.resources import model_path, shipped_file
+from gimbal_sim.scenario_names import shipped_scenarios as shipped_scenarios  # re-exported
+from gimbal_sim.scenario_names import shipped_stem, unknown_scenario
 from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.stages import Profile as ProfileStage
@@ -349,7 +350,7 @@ class Scenario:
         # what the filter and controller know of the hardware: the design values
         # of the scenario's model, not anything measured from the simulation
         geometry = plant.geometry
-        return ClosedLoop(
+        parts = (
             plant,
             sensors,
             make_filter(self.filter, gyro=gyro, accelerometer=accelerometer, geometry=geometry),
@@ -366,6 +367,14 @@ class Scenario:
                 control_rate=self.control_rate, on_divergence=on_divergence, fused=self.fused
             ),
         )
+        if not self.fused:
+            return ClosedLoop(*parts)
+        from gimbal_sim.fused.tick import FusedRefusal  # numba's side only when asked for
+
+        try:
+            return ClosedLoop(*parts)
+        except FusedRefusal as refusal:
+            raise refusal.naming(self.stage_names()) from None
 
 
 def _profile(choice: ProfileChoice, channels: tuple[str, ...]) -> ProfileStage:
@@ -476,24 +485,22 @@ def scenario_from_mapping(
     )
 
 
-def shipped_scenarios() -> list[str]:
-    """Names of the shipped scenarios (``envs/*.toml``)."""
-    root = resources.files("gimbal_sim.envs")
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
-
-
 def load_scenario(name_or_path: str | os.PathLike[str] = DEFAULT_SCENARIO) -> Scenario:
-    """Read a scenario: a TOML file path, or the name of a shipped one (``envs/NAME.toml``)."""
+    """Read a scenario: a TOML file path, or a shipped one by any of its names.
+
+    A shipped scenario is named by its file stem (``sway-dob``), its id's name
+    part (``SwayDob``) or its Gymnasium id (``gimbal_sim/SwayDob-v0``); see
+    :mod:`gimbal_sim.scenario_names`. An existing file of that name wins.
+    """
     path = Path(name_or_path)
     if not path.is_file():
-        if path.suffix == ".toml" or path.parent != Path("."):
+        stem = shipped_stem(str(name_or_path))
+        if stem is not None:
+            path = shipped_file("gimbal_sim.envs", f"{stem}.toml", "scenario")
+        elif path.suffix == ".toml":
             raise SpecError(f"scenario {str(name_or_path)!r}: no such file")
-        if str(name_or_path) not in shipped_scenarios():
-            raise SpecError(
-                f"scenario {str(name_or_path)!r} is neither a file nor a shipped scenario; "
-                f"shipped: {', '.join(shipped_scenarios())}"
-            )
-        path = shipped_file("gimbal_sim.envs", f"{name_or_path}.toml", "scenario")
+        else:
+            raise unknown_scenario(str(name_or_path))
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as err:

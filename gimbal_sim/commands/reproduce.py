@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gimbal_sim.commands.arguments import seed
 from gimbal_sim.outputs import output_dir
 from gimbal_sim.reproduce import STUDIES, parse_parameter, reproduce
 
@@ -28,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser, *, only: bool = True) -> None
         "--out", type=Path, help="output folder (default: a new runs/reproduce-... one)"
     )
     parser.add_argument("--quick", action="store_true", help="short records (CI, a first look)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--seed", type=seed(), default=0, help="random seed")
     if only:
         parser.add_argument(
             "--only",
