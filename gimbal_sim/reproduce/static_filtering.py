@@ -16,27 +16,45 @@ the noise of the pair's angular acceleration, and the pair members then
 carry so little noise that θ_acc is precise to about 0.01°, which the filter
 fuses. A sweep adds white angle noise σ_θ (common to both members, known to
 the filter) and plots the Kalman variance against it.
+
+Every variance has its analytic prediction beside it
+(:mod:`~gimbal_sim.reproduce.predictions`): the Kalman's from its DARE gain
+and the Lyapunov equation of its error on this noise, the FLP's from its
+final weights (σ²·Σw²), the low-pass's from its impulse response. The
+prediction also answers what the paper's values need: the sample time T
+(per-sample noise held, as the paper injects it) and the deliberate mismatch
+of the filter's assumed gyro noise (σ_g scaled) that give the paper's Kalman
+variance, and the order K of an averaging predictor (Σw² = 1/K) that gives
+its FLP ratio. ``sample_time_s`` and ``kalman_gyro_noise_scale`` run the
+simulation itself at such a T or mismatch.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
+from gimbal_sim.filters import FusionKalmanFilter
+from gimbal_sim.filters.kalman import FusionKalmanSpec, noise_levels
 from gimbal_sim.filters.prediction import DEFAULT_ORDER, DEFAULT_STEP_SIZE
+from gimbal_sim.reproduce import predictions
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import (
     ELEVATION,
     error_variance,
     filtered,
+    kalman_for,
     make_filters,
     sensor_record,
     still,
 )
 from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
 from gimbal_sim.reproduce.spectra import largest_reduction_db, welch_db
-from gimbal_sim.sensors import load_preset
+from gimbal_sim.sensors import SensorSuiteSpec, load_preset
 from gimbal_sim.signals import NOMINAL_GEOMETRY
 from gimbal_sim.units import DEG
+from gimbal_sim.validation import require_range
 
 NAME = "static"
 TITLE = "Static filtering (§3.3.1, §4.1.1)"
@@ -46,28 +64,91 @@ SWEEP_DEG = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
 QUICK_SWEEP_DEG = (0.0, 0.1, 1.0)
 DRIFT_CLAIM = 0.02  # deg/s, the paper's mean error
 ACCEL_DRIFT_CLAIM = 0.1  # deg/s², the paper's mean error (unit assumed)
+PAPER = {  # (raw, Kalman, FLP) variances and (Kalman, FLP) largest PSD reductions, dB
+    "sim": ((1.0, 0.0056, 0.0119), (25.0, 15.0)),
+    "exp": ((0.323, 0.061, 0.127), (30.0, 20.0)),
+}
+JERK_SCALES = (0.01, 100.0)  # the span of the jerk-noise tuning the prediction is scanned over
+
+
+def mismatched(spec: FusionKalmanSpec, sensors: SensorSuiteSpec, dt: float, scale: float):
+    """``spec`` with its assumed gyro noise σ_g ``scale`` times the sensors' (a mismatch)."""
+    if scale == 1.0:
+        return spec
+    levels = noise_levels(spec, dt, NOMINAL_GEOMETRY, sensors.gyro, sensors.accelerometer)
+    return replace(spec, gyro_noise=tuple(float(g) * scale for g in levels.gyro))
+
+
+def explain(sensors: SensorSuiteSpec, dt: float, scale: float, paper: tuple) -> dict:
+    """The analytic side of one case (module doc), variances in (deg/s)²."""
+    truth = kalman_for(sensors)
+    spec = mismatched(truth, sensors, dt, scale)
+
+    def kalman(candidate, at=sensors, step=dt, true=truth) -> float:
+        return predictions.kalman_rate_variance(candidate, at, step, truth=true) / DEG**2
+
+    def at_step(step: float) -> float:
+        resampled = predictions.at_sample_time(sensors, step)
+        return kalman(mismatched(truth, resampled, step, scale), resampled, step)
+
+    raw, paper_kalman, paper_flp = paper
+    jerk = [
+        kalman(replace(spec, angular_jerk_noise=spec.angular_jerk_noise * f)) for f in JERK_SCALES
+    ]
+    return {
+        "kalman_dare_deg2_per_s2": kalman(spec),
+        "kalman_matched_dare_deg2_per_s2": kalman(truth),
+        "kalman_over_jerk_noise_scale": dict(zip(map(str, JERK_SCALES), jerk, strict=True)),
+        "sample_time_for_paper_kalman_s": predictions.solve_log(
+            at_step, paper_kalman * _raw(sensors, dt) / raw, 1e-4, 0.05
+        ),
+        "gyro_noise_scale_for_paper_kalman": predictions.solve_log(
+            lambda f: kalman(mismatched(truth, sensors, dt, f)),
+            paper_kalman * _raw(sensors, dt) / raw,
+            1e-3,
+            1.0,
+        ),
+        "averaging_order_for_paper_flp": raw / paper_flp,
+    }
+
+
+def _raw(sensors: SensorSuiteSpec, dt: float) -> float:
+    """Per-sample variance of the preset's white gyro noise, (deg/s)²."""
+    return float(sensors.gyro.angle_random_walk**2 / dt / DEG**2)
 
 
 def _order(raw: float, flp: float, kalman: float) -> bool:
     return kalman < flp < raw
 
 
-def analyse_case(ctx: StudyContext, key: str, flp_order: int, flp_step: float) -> dict:
-    """One preset at rest: variances, drift errors, spectra (SI inside, deg outside)."""
-    sensors = load_preset(CASES[key])
-    ticks = int(ctx.pick(quick=6.0, full=60.0) / DT)
-    motion = still(2, ticks, DT)
+def analyse_case(
+    ctx: StudyContext, key: str, flp_order: int, flp_step: float, dt: float, scale: float
+) -> dict:
+    """One preset at rest: variances and their predictions, drift errors, spectra (deg outside)."""
+    sensors = predictions.at_sample_time(load_preset(CASES[key]), dt)
+    ticks = int(ctx.pick(quick=6.0, full=60.0) / dt)
+    motion = still(2, ticks, dt)
     record = sensor_record(sensors, motion, ctx.rng(key))
-    outputs = filtered(make_filters(sensors, flp_order, flp_step), record, DT)
+    filters = make_filters(sensors, flp_order, flp_step)
+    filters["kalman"] = FusionKalmanFilter(
+        mismatched(kalman_for(sensors), sensors, dt, scale), sensors.gyro, sensors.accelerometer
+    )
+    outputs = filtered(filters, record, dt)
     half = ticks // 2
     truth = motion.rate
     raw = record.gyro[:, :, 1]
-    out: dict = {"preset": CASES[key], "seconds": ticks * DT}
+    out: dict = {"preset": CASES[key], "seconds": ticks * dt}
     out["raw_mean_deg_per_s"] = float(raw[:, half:].mean() / DEG)
     out["variance_deg2_per_s2"] = {"raw": error_variance(raw, truth, half) / DEG**2} | {
         name: error_variance(e.rate[:, :, ELEVATION], truth, half) / DEG**2
         for name, e in outputs.items()
     }
+    white = _raw(sensors, dt)
+    out["predicted_variance_deg2_per_s2"] = {
+        "raw": white,
+        "flp": predictions.fir_variance(filters["flp"].weights[:, ELEVATION].mean(axis=0), white),
+        "lowpass": predictions.sos_variance(filters["lowpass"].sos, white),
+    } | explain(sensors, dt, scale, PAPER[key][0])
     kalman = outputs["kalman"]
     drift = float(np.broadcast_to(np.asarray(sensors.gyro.bias, float), (3,))[1])
     out["gyro_drift_injected_deg_per_s"] = drift / DEG
@@ -88,11 +169,11 @@ def analyse_case(ctx: StudyContext, key: str, flp_order: int, flp_step: float) -
     accel_estimate = kalman.accel_drift[:, half:, ELEVATION]
     out["accel_drift_injected_deg_per_s2"] = accel_drift / DEG
     out["accel_drift_error_deg_per_s2"] = float(np.abs(accel_estimate - accel_drift).mean() / DEG)
-    frequency, raw_db = welch_db((raw[:, half:] - truth[:, half:]) / DEG, 1.0 / DT)
+    frequency, raw_db = welch_db((raw[:, half:] - truth[:, half:]) / DEG, 1.0 / dt)
     spectra = {"raw": raw_db}
     out["psd_reduction_db"] = {}
     for name, e in outputs.items():
-        _, spectra[name] = welch_db((e.rate[:, half:, ELEVATION] - truth[:, half:]) / DEG, 1 / DT)
+        _, spectra[name] = welch_db((e.rate[:, half:, ELEVATION] - truth[:, half:]) / DEG, 1 / dt)
         out["psd_reduction_db"][name] = largest_reduction_db(raw_db, spectra[name], frequency)
     out["_plot"] = {
         "time": motion.time,
@@ -110,7 +191,7 @@ def angle_noise_sweep(ctx: StudyContext, levels_deg, flp_order, flp_step) -> dic
     sensors = load_preset("paper-sim")
     ticks = int(ctx.pick(quick=4.0, full=20.0) / DT)
     motion = still(2, ticks, DT)
-    variance = []
+    variance, predicted = [], []
     for level in levels_deg:
         record = sensor_record(sensors, motion, ctx.rng(f"sweep {level}"), level * DEG)
         kalman = make_filters(sensors, flp_order, flp_step, level * DEG)["kalman"]
@@ -118,19 +199,35 @@ def angle_noise_sweep(ctx: StudyContext, levels_deg, flp_order, flp_step) -> dic
         variance.append(
             error_variance(estimate.rate[:, :, ELEVATION], motion.rate, ticks // 2) / DEG**2
         )
-    return {"angle_noise_deg": list(levels_deg), "kalman_variance_deg2_per_s2": variance}
+        spec = kalman_for(sensors, level * DEG)
+        predicted.append(predictions.kalman_rate_variance(spec, sensors, DT) / DEG**2)
+    return {
+        "angle_noise_deg": list(levels_deg),
+        "kalman_variance_deg2_per_s2": variance,
+        "kalman_dare_deg2_per_s2": predicted,
+    }
 
 
 def run(
-    ctx: StudyContext, flp_order: int = DEFAULT_ORDER, flp_step: float = DEFAULT_STEP_SIZE
+    ctx: StudyContext,
+    flp_order: int = DEFAULT_ORDER,
+    flp_step: float = DEFAULT_STEP_SIZE,
+    sample_time_s: float = DT,
+    kalman_gyro_noise_scale: float = 1.0,
 ) -> StudyResult:
+    """The study; ``sample_time_s`` T (s, per-sample noise held) and the Kalman's
+    assumed-σ_g factor ``kalman_gyro_noise_scale`` (1: matched) are the two
+    knobs that can move our values to the paper's (module doc)."""
+    require_range("static.sample_time_s", sample_time_s, 1e-4, 0.02)
+    require_range("static.kalman_gyro_noise_scale", kalman_gyro_noise_scale, 1e-3, 1e3)
     result = StudyResult(NAME)
     result.parameters = {
         "flp_order": flp_order,
         "flp_step_size": flp_step,
         "flp_variant": "nlms",
         "batch": 2,
-        "sample_time_s": DT,
+        "sample_time_s": sample_time_s,
+        "kalman_gyro_noise_scale": kalman_gyro_noise_scale,
     }
     result.chosen = {
         "flp_order, flp_step_size": (
@@ -138,7 +235,10 @@ def run(
             "defaults chosen by experiments/flp_study.py"
         )
     }
-    cases = {key: analyse_case(ctx, key, flp_order, flp_step) for key in CASES}
+    cases = {
+        key: analyse_case(ctx, key, flp_order, flp_step, sample_time_s, kalman_gyro_noise_scale)
+        for key in CASES
+    }
     sweep = angle_noise_sweep(
         ctx, ctx.pick(quick=QUICK_SWEEP_DEG, full=SWEEP_DEG), flp_order, flp_step
     )
@@ -183,27 +283,78 @@ def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
         ),
     ]
     levels, values = sweep["angle_noise_deg"], sweep["kalman_variance_deg2_per_s2"]
-    plateau = values[-1]
     for key, case in cases.items():
         v, red = case["variance_deg2_per_s2"], case["psd_reduction_db"]
+        p = case["predicted_variance_deg2_per_s2"]
+        (paper_raw, paper_kalman, paper_flp), (paper_kalman_db, paper_flp_db) = PAPER[key]
         holds = _order(v["raw"], v["flp"], v["kalman"])
-        kalman_note = f"20 Hz low-pass {v['lowpass']:.3g}. " + (
-            "paper-sim states no angle noise; its pair members are then so quiet that "
-            "θ_acc is good to ~0.01°, and the filter leans on it. With extra angle noise "
-            f"σ_θ = {levels[-1]:g}° the variance rises {plateau / values[0]:.2g}× to "
-            f"{plateau:.3g} (static_angle_noise_sweep.png), {0.0056 / plateau:.2g}× below "
-            "the paper's 0.0056: the angle noise explains part of the gap, the rest lies in "
-            "the α route (the jerk-noise tuning, the pair noise at the assumed d)."
-            if key == "sim"
-            else "the Kalman is limited by θ_acc, whose noise follows from the pair noise "
-            "176 (deg/s²)² at the assumed d = 5 cm; the paper's d and the members' own "
-            "noise are lost."
+        step = _maybe(p["sample_time_for_paper_kalman_s"], 1e3, "ms")
+        scale = _maybe(p["gyro_noise_scale_for_paper_kalman"], 1.0, "×")
+        jerk = p["kalman_over_jerk_noise_scale"]
+        kalman_note = (
+            f"ratio to raw {v['kalman'] / v['raw']:.3g} vs the paper's "
+            f"{paper_kalman / paper_raw:.3g}. DARE prediction {p['kalman_dare_deg2_per_s2']:.3g} "
+            f"(simulated {v['kalman']:.3g}); the prediction over the jerk-noise tuning "
+            f"×{JERK_SCALES[0]:g}…×{JERK_SCALES[-1]:g}: "
+            + " … ".join(f"{x:.3g}" for x in jerk.values())
+            + (
+                " (the paper's value lies inside: the tuning can explain it). "
+                if min(jerk.values()) <= paper_kalman / paper_raw * v["raw"] <= max(jerk.values())
+                else " (the paper's value lies outside: the tuning cannot explain it). "
+            )
+            + f"The paper's value needs T = {step} at "
+            f"the same per-sample noise, or a filter whose assumed σ_g is {scale} the true; "
+            f"20 Hz low-pass {v['lowpass']:.3g} (predicted {p['lowpass']:.3g})"
+            + (
+                f". With extra angle noise σ_θ = {levels[-1]:g}° it is {values[-1]:.3g} "
+                f"(DARE {sweep['kalman_dare_deg2_per_s2'][-1]:.3g}, "
+                "static_angle_noise_sweep.png)"
+                if key == "sim"
+                else ""
+            )
         )
         flp_note = (
-            "our FLP (K = 64 NLMS) averages far more than the paper's (whose K and μ are "
-            f"lost): ratio to raw {v['flp'] / v['raw']:.3g} vs the paper's "
-            + ("0.0119" if key == "sim" else f"{0.127 / 0.323:.2f}")
+            f"ratio to raw {v['flp'] / v['raw']:.3g} vs the paper's {paper_flp / paper_raw:.3g}; "
+            f"predicted at the final weights σ²Σw² = {p['flp']:.3g} (simulated {v['flp']:.3g}). "
+            f"The paper's ratio is that of an averaging predictor of order "
+            f"K = {p['averaging_order_for_paper_flp']:.3g} (Σw² = 1/K); its K and μ are lost"
         )
+        out.append(
+            Comparison(
+                f"{key}.static.kalman_variance",
+                v["kalman"],
+                "Kalman < FLP < raw",
+                holds,
+                kalman_note,
+            )
+        )
+        out.append(
+            Comparison(
+                f"{key}.static.flp_variance", v["flp"], "Kalman < FLP < raw", holds, flp_note
+            )
+        )
+        for name, paper_db, paper_var in (
+            ("kalman", paper_kalman_db, paper_kalman),
+            ("flp", paper_flp_db, paper_flp),
+        ):
+            needed = -predictions.ratio_db(paper_var / paper_raw)
+            consistent = predictions.psd_claim_consistent(paper_var / paper_raw, paper_db)
+            out.append(
+                Comparison(
+                    f"{key}.static.{name}_psd_reduction",
+                    red[name],
+                    "Kalman reduces the PSD more than FLP",
+                    red["kalman"] > red["flp"],
+                    f"largest Welch-PSD reduction over f ≥ 1 Hz; the paper's variance ratio "
+                    f"{paper_var / paper_raw:.3g} is {needed:.1f} dB on average over frequency, "
+                    + (
+                        f"so its 'up to {paper_db:g} dB' is consistent"
+                        if consistent
+                        else f"so its 'up to {paper_db:g} dB' contradicts it: the paper is "
+                        "inconsistent with itself here"
+                    ),
+                )
+            )
         if key == "exp":
             out.append(
                 Comparison(
@@ -214,32 +365,6 @@ def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
                     "the paper-experiment preset injects the paper's 0.323",
                 )
             )
-        out += [
-            Comparison(
-                f"{key}.static.kalman_variance",
-                v["kalman"],
-                "Kalman < FLP < raw",
-                holds,
-                kalman_note,
-            ),
-            Comparison(
-                f"{key}.static.flp_variance", v["flp"], "Kalman < FLP < raw", holds, flp_note
-            ),
-            Comparison(
-                f"{key}.static.kalman_psd_reduction",
-                red["kalman"],
-                "Kalman reduces the PSD more than FLP",
-                red["kalman"] > red["flp"],
-                "largest Welch-PSD reduction over f ≥ 1 Hz (the Kalman's grows with f)",
-            ),
-            Comparison(
-                f"{key}.static.flp_psd_reduction",
-                red["flp"],
-                "Kalman reduces the PSD more than FLP",
-                red["kalman"] > red["flp"],
-                flp_note,
-            ),
-        ]
     out += [
         Comparison(
             "exp.static.gyro_drift",
@@ -284,6 +409,10 @@ def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
     return out
 
 
+def _maybe(value: float | None, factor: float, unit: str) -> str:
+    return "none in the searched range" if value is None else f"{value * factor:.3g} {unit}"
+
+
 def _plot_case(result: StudyResult, ctx: StudyContext, key: str, p: dict) -> None:
     fig, axes = figure(1, 3, (14.0, 4.0))
     show = p["time"] <= 2.0
@@ -310,6 +439,7 @@ def _plot_sweep(result: StudyResult, ctx: StudyContext, sweep: dict, sim: dict) 
     ax = axes[0, 0]
     levels = np.maximum(sweep["angle_noise_deg"], 1e-3)
     ax.loglog(levels, sweep["kalman_variance_deg2_per_s2"], "o-", label="Kalman (ours)")
+    ax.loglog(levels, sweep["kalman_dare_deg2_per_s2"], "k:", label="Kalman, DARE prediction")
     ax.axhline(0.0056, color="C0", ls="--", label="paper Kalman 0.0056")
     ax.axhline(sim["variance_deg2_per_s2"]["flp"], color="C1", ls=":", label="our FLP")
     ax.axhline(0.0119, color="C1", ls="--", label="paper FLP 0.0119")
