@@ -61,6 +61,12 @@ def test_linear_filter_variances_match_filtered_white_noise():
     assert np.var(signal.lfilter(weights, 1.0, noise)) == pytest.approx(
         predictions.fir_variance(weights, 4.0), rel=0.02
     )
+    # differenced white noise (quantization): variance 2q², lag-1 covariance −q²
+    e = 0.5 * rng.standard_normal(400_001)
+    blue = e[1:] - e[:-1]
+    assert np.var(signal.lfilter(weights, 1.0, blue)) == pytest.approx(
+        predictions.fir_variance(weights, 2 * 0.25, -0.25), rel=0.03
+    )
 
 
 def test_psd_claim_consistency_and_root_search():
@@ -80,3 +86,15 @@ def test_resampled_sensors_keep_the_per_sample_variance():
     assert slow.gyro.angle_random_walk**2 / 4e-3 == pytest.approx(
         sensors.gyro.angle_random_walk**2 / DT, rel=1e-12
     )
+
+
+def test_allan_claim_fails_without_q_or_with_a_third_term():
+    """The §2.1 check reads the fitted coefficients: N alone, or N with a big B, fails it."""
+    from gimbal_sim.allan.model import AllanCoefficients
+    from gimbal_sim.reproduce.allan_study import claim_holds, dominant_terms
+
+    n = 0.0127 * np.pi / 180  # rad/√s
+    q = 2.842e-4 * np.pi / 180  # rad, the paper-experiment preset's
+    assert claim_holds(dominant_terms(AllanCoefficients(Q=q, N=n)))
+    assert not claim_holds(dominant_terms(AllanCoefficients(N=n)))
+    assert not claim_holds(dominant_terms(AllanCoefficients(Q=q, N=n, B=50 * n)))

@@ -7,8 +7,13 @@ analysed (:func:`~gimbal_sim.allan.analyse`: overlapping deviation, five-term
 fit, 95 % intervals) and plotted with the fitted terms. The paper found
 quantization (Q) and angle random walk (N) dominant; a term is counted as
 dominant when it carries ≥ 10 % of the fitted Allan variance somewhere in
-τ ∈ [10 ms, 10 s], the range a 1 kHz rate loop cares about. The MPU-6050's
-bias-instability band is clipped to the record (its preset assumes 2000 s).
+τ ∈ [10 ms, 10 s], the range a 1 kHz rate loop cares about. The claim holds
+when the fitted coefficients make exactly Q and N dominant (:func:`claim_holds`):
+a fit without Q, or with another term as large, fails it. paper-experiment
+carries a stated Q (half the measured per-sample variance, its preset says
+why); the MPU-6050 preset, with no Q and a bias instability, is the record the
+claim should fail on. The MPU-6050's bias-instability band is clipped to the
+record (its preset assumes 2000 s).
 """
 
 from __future__ import annotations
@@ -38,6 +43,11 @@ def dominant_terms(coefficients) -> list[str]:
     parts = _term_shapes(taus) * np.square(coefficients.as_tuple())
     share = parts / parts.sum(axis=1, keepdims=True)
     return [t for j, t in enumerate(ALLAN_TERMS) if share[:, j].max() >= DOMINANT_SHARE]
+
+
+def claim_holds(terms: list[str]) -> bool:
+    """The paper's §2.1 claim on dominant terms: Q and N, and nothing else."""
+    return set(terms) == {"Q", "N"}
 
 
 def run(ctx: StudyContext) -> StudyResult:
@@ -77,7 +87,9 @@ def run(ctx: StudyContext) -> StudyResult:
             title=f"Allan deviation: {preset} gyro, {duration:g} s at 1 kHz",
         )
         result.save(fig, ctx.out, f"allan_{preset}.png")
-    terms = found["paper-experiment"]["dominant_terms"]
+    exp = found["paper-experiment"]
+    terms = exp["dominant_terms"]
+    mpu = found["mpu6050"]["dominant_terms"]
     result.add(
         Comparison(
             "setup.sample_rate",
@@ -90,10 +102,15 @@ def run(ctx: StudyContext) -> StudyResult:
             "allan.dominant_terms",
             " and ".join(terms) or "none",
             "Q and N dominate",
-            set(terms) <= {"Q", "N"} and "N" in terms,
-            "paper-experiment carries only the white noise the paper measured (its Q and "
-            "coefficients are lost), so N alone dominates; mpu6050: "
-            + (" and ".join(found["mpu6050"]["dominant_terms"]) or "none"),
+            claim_holds(terms),
+            f"fitted on paper-experiment: Q = {exp['recovered']['quantization_deg']:.3g} deg "
+            f"(injected {exp['injected']['quantization_deg']:.3g}, assumed: half the "
+            f"measured variance), N = {exp['recovered']['arw_deg_per_sqrt_h']:.3g} deg/√h "
+            f"(injected {exp['injected']['arw_deg_per_sqrt_h']:.3g}); a term dominates with "
+            f"≥ {DOMINANT_SHARE:.0%} of the fitted Allan variance in τ ∈ [{BAND[0]:g}, "
+            f"{BAND[1]:g}] s. The same check on mpu6050 gives "
+            + (" and ".join(mpu) or "none")
+            + (" (it holds there too)" if claim_holds(mpu) else " (it fails there: it can fail)"),
         ),
     )
     result.data = found

@@ -22,11 +22,19 @@ posterior; at rest the truth has no jerk and constant drifts (Q_t = 0), and a
 deliberately mismatched filter (its assumed gyro noise scaled) has R ≠ R_t.
 The rate error variance is Σ[ω, ω] of the elevation block.
 
+A gyro with angle quantization Q reads, on top of its white noise, the
+differenced white angle noise (e_k − e_{k−1})/T: per-sample variance
+r₀ = 2Q²/T² (which R holds, as the filter takes it) and lag-1 covariance
+r₁ = −Q²/T², which R lacks. The filter's gyro response h_k = e_ωᵀF^kK_g
+(K_g the gain's gyro column) turns r₁ into the extra 2 r₁ Σ h_k h_{k+1} =
+2 r₁ e_ωᵀ X Fᵀ e_ω, X = Σ F^k K_g K_gᵀ F^{kᵀ} the Lyapunov solution.
+
 Linear filters on white noise
 -----------------------------
-A fixed linear filter h of the gyro alone turns white noise of variance σ²
-into output noise of variance σ²·Σ h_i² (the low-pass's impulse response; the
-FLP's weights at the end of the run, its weight jitter left out).
+A fixed linear filter h of the gyro alone turns noise of variance σ² and
+lag-1 covariance r₁ into output noise of variance σ²·Σ h_i² + 2 r₁ Σ h_i h_{i+1}
+(the low-pass's impulse response; the FLP's weights at the end of the run,
+its weight jitter left out).
 
 PSD claims
 ----------
@@ -76,15 +84,20 @@ def steady_state_error(
 def at_sample_time(sensors: SensorSuiteSpec, dt: float) -> SensorSuiteSpec:
     """``sensors`` sampled every ``dt`` (s) with the same per-sample white-noise variance.
 
-    The paper injects a noise of a given variance per sample; its random-walk
-    density N (σ² = N²/T) is rescaled to N·√(T_new/T_old), output rates set to 1/dt.
+    The paper injects a noise of a given variance per sample: the random-walk
+    density N (σ² = N²/T) is rescaled to N·√(T_new/T_old) and the quantization
+    Q (σ² = 2Q²/T²) to Q·T_new/T_old; output rates are set to 1/dt.
     """
     fs = 1.0 / dt
 
     def rescaled(spec, white: str):
-        old = spec.output_rate
-        factor = math.sqrt(old / fs) if old > 0 else 1.0
-        return replace(spec, **{white: getattr(spec, white) * factor}, output_rate=fs)
+        ratio = spec.output_rate / fs if spec.output_rate > 0 else 1.0
+        return replace(
+            spec,
+            **{white: getattr(spec, white) * math.sqrt(ratio)},
+            quantization=spec.quantization * ratio,
+            output_rate=fs,
+        )
 
     return replace(
         sensors,
@@ -112,19 +125,36 @@ def kalman_rate_variance(
     )
     sigma = steady_state_error(model, true.R)
     row = model.states.index((ELEVATION, "rate"))
-    return float(sigma[row, row])
+    lag1 = gyro_lag1(sensors, dt)
+    if lag1 == 0.0:
+        return float(sigma[row, row])
+    gain, _ = steady_state_gain(model.A, model.C, model.Q, model.R)
+    k_g = gain[:, model.measurements.index((ELEVATION, "rate"))][:, None]
+    f = (np.eye(model.A.shape[0]) - gain @ model.C) @ model.A
+    x = scipy.linalg.solve_discrete_lyapunov(f, k_g @ k_g.T)
+    return float(sigma[row, row] + 2.0 * lag1 * (x @ f.T)[row, row])
 
 
-def fir_variance(weights: np.ndarray, variance: float) -> float:
-    """σ²·Σwᵢ²: white noise of ``variance`` through the FIR ``weights`` (same unit)."""
-    return float(variance * np.sum(np.square(weights)))
+def gyro_lag1(sensors: SensorSuiteSpec, dt: float) -> float:
+    """r₁ = −Q²f² (rad/s)²: lag-1 covariance of the elevation gyro's quantization noise."""
+    q = float(np.broadcast_to(np.asarray(sensors.gyro.quantization, float), (3,))[1])
+    rate = sensors.gyro.output_rate if sensors.gyro.output_rate > 0 else 1.0 / dt
+    return -((q * rate) ** 2)
 
 
-def sos_variance(sos: np.ndarray, variance: float, length: int = 20000) -> float:
-    """σ²·Σhᵢ² of the second-order sections ``sos`` (impulse response, ``length`` ticks)."""
+def fir_variance(weights: np.ndarray, variance: float, lag1: float = 0.0) -> float:
+    """σ²Σwᵢ² + 2r₁Σwᵢwᵢ₊₁: noise of ``variance`` and lag-1 covariance ``lag1`` through w."""
+    w = np.asarray(weights, dtype=float)
+    return float(variance * np.sum(w * w) + 2.0 * lag1 * np.sum(w[1:] * w[:-1]))
+
+
+def sos_variance(
+    sos: np.ndarray, variance: float, lag1: float = 0.0, length: int = 20000
+) -> float:
+    """:func:`fir_variance` of the second-order sections ``sos`` (``length`` ticks of h)."""
     impulse = np.zeros(length)
     impulse[0] = 1.0
-    return fir_variance(signal.sosfilt(sos, impulse), variance)
+    return fir_variance(signal.sosfilt(sos, impulse), variance, lag1)
 
 
 def ratio_db(ratio: float) -> float:
@@ -158,6 +188,7 @@ def solve_log(function, target: float, low: float, high: float) -> float | None:
 __all__ = [
     "at_sample_time",
     "fir_variance",
+    "gyro_lag1",
     "kalman_rate_variance",
     "psd_claim_consistent",
     "ratio_db",

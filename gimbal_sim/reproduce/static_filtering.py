@@ -113,8 +113,9 @@ def explain(sensors: SensorSuiteSpec, dt: float, scale: float, paper: tuple) -> 
 
 
 def _raw(sensors: SensorSuiteSpec, dt: float) -> float:
-    """Per-sample variance of the preset's white gyro noise, (deg/s)²."""
-    return float(sensors.gyro.angle_random_walk**2 / dt / DEG**2)
+    """Per-sample variance N²/T + 2Q²/T² of the preset's gyro noise, (deg/s)²."""
+    q = float(np.broadcast_to(np.asarray(sensors.gyro.quantization, float), (3,))[1])
+    return float((sensors.gyro.angle_random_walk**2 / dt + 2.0 * (q / dt) ** 2) / DEG**2)
 
 
 def _order(raw: float, flp: float, kalman: float) -> bool:
@@ -144,10 +145,12 @@ def analyse_case(
         for name, e in outputs.items()
     }
     white = _raw(sensors, dt)
+    lag1 = predictions.gyro_lag1(sensors, dt) / DEG**2
+    weights = filters["flp"].weights[:, ELEVATION].mean(axis=0)
     out["predicted_variance_deg2_per_s2"] = {
         "raw": white,
-        "flp": predictions.fir_variance(filters["flp"].weights[:, ELEVATION].mean(axis=0), white),
-        "lowpass": predictions.sos_variance(filters["lowpass"].sos, white),
+        "flp": predictions.fir_variance(weights, white, lag1),
+        "lowpass": predictions.sos_variance(filters["lowpass"].sos, white, lag1),
     } | explain(sensors, dt, scale, PAPER[key][0])
     kalman = outputs["kalman"]
     drift = float(np.broadcast_to(np.asarray(sensors.gyro.bias, float), (3,))[1])
