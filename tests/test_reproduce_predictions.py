@@ -98,3 +98,21 @@ def test_allan_claim_fails_without_q_or_with_a_third_term():
     assert claim_holds(dominant_terms(AllanCoefficients(Q=q, N=n)))
     assert not claim_holds(dominant_terms(AllanCoefficients(N=n)))
     assert not claim_holds(dominant_terms(AllanCoefficients(Q=q, N=n, B=50 * n)))
+
+
+@pytest.mark.parametrize("period", [None, 1.0])
+def test_convergence_time_of_a_first_order_transient(period):
+    """Power σ²(1 + A e^{−t/τ}) (τ = 0.4 s, A = 100) meets 1.5× at τ·ln(2A) = 2.12 s (10 %).
+
+    With a period the steady state is taken phase by phase; a phase-dependent
+    steady power (a 1 Hz cosine of the envelope) must not move the answer.
+    """
+    from gimbal_sim.reproduce.dynamic_filtering import convergence_time
+
+    dt, tau, amplitude = 1e-3, 0.4, 100.0
+    t = np.arange(8000) * dt
+    shape = 1.0 if period is None else 1.0 + 0.8 * np.cos(2 * np.pi * t)
+    envelope = np.sqrt(shape * (1.0 + amplitude * np.exp(-t / tau)))
+    error = envelope * np.random.default_rng(4).standard_normal((32, t.size))
+    expected = tau * np.log(2.0 * amplitude)
+    assert convergence_time(error, dt, period) == pytest.approx(expected, rel=0.10)
