@@ -116,3 +116,17 @@ def test_convergence_time_of_a_first_order_transient(period):
     error = envelope * np.random.default_rng(4).standard_normal((32, t.size))
     expected = tau * np.log(2.0 * amplitude)
     assert convergence_time(error, dt, period) == pytest.approx(expected, rel=0.10)
+
+
+def test_detrending_a_ramp_plus_noise():
+    """A drift ramp b·t plus white noise σ: the slope comes back and the residual is σ²."""
+    from gimbal_sim.reproduce.disturbance import detrend
+
+    t = np.arange(9500) * 1e-3
+    slope = np.array([0.459, -0.2, 0.0])[:, None]
+    noise = 0.01 * np.random.default_rng(5).standard_normal((3, t.size))
+    residual, found = detrend(3.0 + slope * t + noise, t)
+    assert found == pytest.approx(slope[:, 0], abs=1e-4)
+    assert np.var(residual, axis=1) == pytest.approx(np.full(3, 1e-4), rel=0.05)
+    # the undetrended ramp alone has the variance (b·T)²/12 the summary quotes
+    assert np.var(slope[0] * t) == pytest.approx((0.459 * t[-1]) ** 2 / 12, rel=1e-3)

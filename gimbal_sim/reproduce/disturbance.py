@@ -32,9 +32,12 @@ from gimbal_sim.reproduce import loops
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import ELEVATION
 from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
+from gimbal_sim.scenario import Scenario
 from gimbal_sim.sensors import load_preset
 from gimbal_sim.signals import CARRIER_CHANNELS
+from gimbal_sim.tuning import tune
 from gimbal_sim.units import DEG
+from gimbal_sim.validation import require_int
 
 NAME = "disturbance"
 TITLE = "Disturbance rejection (§4.2)"
@@ -63,6 +66,53 @@ class SteppedSines:
         return position, velocity, acceleration
 
 
+def loops_dt(record) -> float:
+    """The record's tick (s)."""
+    return float(record.arrays["time"][0, 1] - record.arrays["time"][0, 0])
+
+
+def detrend(x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` (B, T) minus its least-squares line in ``t`` (T,), and the slopes (B,).
+
+    The pointing error of a loop fed by an uncorrected gyro drift b grows as
+    −b·t; the line holds that drift, the residual what the loop itself leaves.
+    """
+    design = np.stack([t - t.mean(), np.ones_like(t)], axis=1)
+    coefficients, *_ = np.linalg.lstsq(design, x.T, rcond=None)
+    return x - (design @ coefficients).T, coefficients[0]
+
+
+_TUNED: dict[tuple, dict[str, float]] = {}
+
+
+def retuned_gains(scn: Scenario, quick: bool, budget: int, seed: int = 0) -> dict[str, float]:
+    """Elevation kp, ki of ``scn`` found by :func:`gimbal_sim.tuning.tune` (CMA-ES), cached.
+
+    The cost is the environment's with the pointing-angle term off
+    (``angle_weight = 0``): the rate error and the effort, which a constant
+    drift only offsets. Two seeds, episodes of 1 s (quick) or 2 s. Kept per
+    process, keyed by the scenario, so a study asked twice tunes once.
+    """
+    key = (repr(scn), quick, budget, seed)
+    if key not in _TUNED:
+        found = tune(
+            scn,
+            space=["kp_elevation", "ki_elevation"],
+            method="cma",
+            budget=budget,
+            seeds=2,
+            seed=seed,
+            max_episode_steps=1000 if quick else 2000,
+            progress=False,
+            angle_weight=0.0,
+        )
+        _TUNED[key] = {
+            "kp": found.parameters["kp_elevation"],
+            "ki": found.parameters["ki_elevation"],
+        }
+    return dict(_TUNED[key])
+
+
 def lock_in(x: np.ndarray, t: np.ndarray, frequency: float) -> complex:
     """Complex amplitude of x at ``frequency`` over the last whole periods of t."""
     periods = math.floor((t[-1] - t[0]) * frequency)
@@ -75,7 +125,12 @@ def run(
     amplitude_deg: float = 2.0,
     frequency_hz: float = 1.0,
     moving_base_angle_noise_deg: float = 20.0,
+    tuning_budget: int = 30,
 ) -> StudyResult:
+    """The study; ``tuning_budget`` candidates per system for the retuned gains (CMA-ES;
+    a quick run a third of it, at least 12: two CMA generations)."""
+    require_int("disturbance.tuning_budget", tuning_budget, 12, 10_000)
+    tuning_budget = ctx.pick(quick=max(12, tuning_budget // 3), full=tuning_budget)
     sensors = load_preset("paper-experiment")
     result = StudyResult(NAME)
     duration = ctx.pick(quick=3.0, full=10.0)
@@ -90,33 +145,58 @@ def run(
     sway = {}
     fig, axes = figure(1, 2, (11.0, 4.0))
     moving = replace(loops.kalman_for(sensors), angle_noise=moving_base_angle_noise_deg * DEG)
-    systems = {**loops.SYSTEMS, "filtered, still-base angle noise": "kalman"}
-    for system, filt in systems.items():
-        scn = loops.scenario("static", sensors, filt, carrier=carrier)
-        if system == "filtered":
-            scn = scn.with_stages(filter=moving)
+    filters = {"unfiltered": "passthrough", "filtered": moving}
+    scenarios = {
+        name: loops.scenario("static", sensors, "passthrough", carrier=carrier).with_stages(
+            filter=value
+        )
+        for name, value in filters.items()
+    }
+    retuned = {
+        name: retuned_gains(scn, ctx.quick, tuning_budget) for name, scn in scenarios.items()
+    }
+    systems = {
+        "unfiltered": (scenarios["unfiltered"], None),
+        "filtered": (scenarios["filtered"], None),
+        "filtered, still-base angle noise": (
+            loops.scenario("static", sensors, "kalman", carrier=carrier),
+            None,
+        ),
+        "unfiltered, retuned": (scenarios["unfiltered"], retuned["unfiltered"]),
+        "filtered, retuned": (scenarios["filtered"], retuned["filtered"]),
+    }
+    for system, (scn, gains) in systems.items():
+        per_gimbal = {} if gains is None else {k: np.full(2, v) for k, v in gains.items()}
         record = loops.run(
             scn.build(),
             duration,
             2,
-            ctx.rng(system),
+            ctx.rng(system.split(",")[0] if gains else system),
             progress=ctx.progress,
             label=f"{NAME} {system}",
+            **per_gimbal,
         )
         metrics = loop_metrics(record, settle=SETTLE)
         s = axis_signals(record, SETTLE)
         angle = s["angle_error"][:, :, ELEVATION]
         t = s["time"][0]
-        trend = np.array([np.polyval(np.polyfit(t, a, 1), t) for a in angle])
+        residual, slope = detrend(angle, t)
+        keep = record.arrays["time"][0] >= SETTLE
+        estimate_error = (
+            record.arrays["estimated_rate"][:, keep, ELEVATION] - s["rate_error"][:, :, ELEVATION]
+        )
+        believed, _ = detrend(np.cumsum(estimate_error, axis=1) * loops_dt(record), t)
         sway[system] = {
+            "estimate_error_angle_variance_deg2": float(np.var(believed, axis=1).mean() / DEG**2),
             "angle_error_variance_deg2": metrics["angle_error_variance_deg2"]["elevation"],
-            "detrended_variance_deg2": float(np.var(angle - trend, axis=1).mean() / DEG**2),
-            "drift_rate_deg_per_s": float(np.mean(np.polyfit(t, angle.T, 1)[0]) / DEG),
+            "detrended_variance_deg2": float(np.var(residual, axis=1).mean() / DEG**2),
+            "drift_rate_deg_per_s": float(slope.mean() / DEG),
+            "gains": gains or {"kp": loops.gains(scn).kp[1], "ki": loops.gains(scn).ki[1]},
         }
-        axes[0, 0].plot(t, angle[0] / DEG, lw=0.8, label=system)
+        axes[0, 0].plot(t, residual[0] / DEG, lw=0.8, label=system)
     axes[0, 0].set(
         xlabel="t (s)",
-        ylabel="LOS angle error (deg)",
+        ylabel="LOS angle error, detrended (deg)",
         title=f"carrier pitch {amplitude_deg:g}°, {frequency_hz:g} Hz",
     )
     axes[0, 0].legend(fontsize=7)
@@ -127,6 +207,10 @@ def run(
         "frequency_hz": frequency_hz,
         "seconds": duration,
         "isolation_rate_amplitude_deg_per_s": 2.0,
+        "tuning_budget": tuning_budget,
+        "tuning": "gimbal_sim.tuning.tune, CMA-ES over kp_elevation, ki_elevation, 2 seeds, "
+        "angle_weight 0",
+        "verdict_quantity": "detrended LOS angle-error variance, retuned gains",
     }
     result.chosen = {
         "amplitude_deg, frequency_hz": (
@@ -140,33 +224,7 @@ def run(
         ),
     }
     result.data = {"sway": sway, "isolation": isolation}
-    u, f = sway["unfiltered"], sway["filtered"]
-    still_base = sway["filtered, still-base angle noise"]
-    note = (
-        f"detrended: {u['detrended_variance_deg2']:.3g} vs {f['detrended_variance_deg2']:.3g}"
-        f" deg²; the unfiltered platform turns at {u['drift_rate_deg_per_s']:.3g} deg/s "
-        "(the raw gyro's drift, uncorrected); with the still-base angle noise the Kalman "
-        f"gives {still_base['angle_error_variance_deg2']:.3g} deg² (θ_acc corrupted by the "
-        "carrier's acceleration); the paper's disturbance amplitude is lost, so the "
-        "magnitudes are not comparable"
-    )
-    holds = f["angle_error_variance_deg2"] < u["angle_error_variance_deg2"]
-    result.add(
-        Comparison(
-            "exp.disturbance.unfiltered_variance",
-            u["angle_error_variance_deg2"],
-            "filtered < unfiltered",
-            holds,
-            note,
-        ),
-        Comparison(
-            "exp.disturbance.filtered_variance",
-            f["angle_error_variance_deg2"],
-            "filtered < unfiltered",
-            holds,
-            note,
-        ),
-    )
+    result.add(*_sway_comparisons(sway, duration - SETTLE))
     for name, v in isolation.items():
         result.add(
             Comparison(
@@ -178,6 +236,47 @@ def run(
             )
         )
     return result
+
+
+def _sway_comparisons(sway: dict, seconds: float) -> list[Comparison]:
+    """The §4.2 verdict: detrended pointing-error variance with each system's retuned gains."""
+    u, f = sway["unfiltered, retuned"], sway["filtered, retuned"]
+    same_u, same_f = sway["unfiltered"], sway["filtered"]
+    still_base = sway["filtered, still-base angle noise"]
+    ramp = (same_u["drift_rate_deg_per_s"] * seconds) ** 2 / 12.0
+    note = (
+        f"detrended (the uncorrected gyro drift turns the unfiltered platform at "
+        f"{same_u['drift_rate_deg_per_s']:.3g} deg/s: a ramp of variance (b·{seconds:g} s)²/12 "
+        f"= {ramp:.3g} deg², against the undetrended {same_u['angle_error_variance_deg2']:.3g}); "
+        f"retuned by gimbal_sim.tuning: unfiltered kp {u['gains']['kp']:.3g}, ki "
+        f"{u['gains']['ki']:.3g}; filtered kp {f['gains']['kp']:.3g}, ki {f['gains']['ki']:.3g}. "
+        f"Same default gains, detrended: {same_u['detrended_variance_deg2']:.3g} vs "
+        f"{same_f['detrended_variance_deg2']:.3g} deg²; the Kalman with its still-base angle "
+        f"noise {still_base['detrended_variance_deg2']:.3g} deg² (θ_acc corrupted by the "
+        "carrier's acceleration). The loop holds its rate estimate, not the truth: the "
+        "integrated estimate error, detrended, is "
+        f"{u['estimate_error_angle_variance_deg2']:.3g} (unfiltered) and "
+        f"{f['estimate_error_angle_variance_deg2']:.3g} deg² (filtered), beside the pointing "
+        "errors above. The paper's disturbance amplitude is lost, so the "
+        "magnitudes are not comparable"
+    )
+    holds = f["detrended_variance_deg2"] < u["detrended_variance_deg2"]
+    return [
+        Comparison(
+            "exp.disturbance.unfiltered_variance",
+            u["detrended_variance_deg2"],
+            "filtered < unfiltered",
+            holds,
+            note,
+        ),
+        Comparison(
+            "exp.disturbance.filtered_variance",
+            f["detrended_variance_deg2"],
+            "filtered < unfiltered",
+            holds,
+            note,
+        ),
+    ]
 
 
 def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
