@@ -1,5 +1,12 @@
 """Study 3, dynamic filtering (§3.3.2, §4.1.2): a moving platform, error against the true rate.
 
+The verdicts on the sine cases' variances are taken in the closed loop of
+the paper's Fig. 4 (:mod:`~gimbal_sim.reproduce.in_loop`, the
+``paper-dynamic`` scenario: each filter in the rate loop, its output about
+the sine command); the open-loop values below are the named variant
+``beyond.open_loop.*``. The random motion (the paper moved its platform by
+hand) stays open loop.
+
 Cases: the 2 °/s, 1 Hz sine rate on ``paper-sim`` and on ``paper-experiment``,
 and a random motion on ``paper-experiment`` (the paper's hand-driven
 platform; chosen here as white noise through a 4th-order 10 Hz Butterworth,
@@ -26,6 +33,7 @@ from scipy import ndimage
 
 from gimbal_sim.filters import ForwardLinearPredictor
 from gimbal_sim.filters.prediction import DEFAULT_ORDER, DEFAULT_STEP_SIZE
+from gimbal_sim.reproduce import in_loop
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import (
     ELEVATION,
@@ -51,6 +59,7 @@ BATCH = 2
 CONVERGENCE_WINDOW = 0.05  # s
 CONVERGENCE_BAND = 1.5  # × steady state
 MIN_RUNS = 32
+LOOP_SECONDS = (2.0, 10.0)  # quick, full: each filter's closed-loop run
 PAPER_RATIOS = {"sim": (0.02 / 1.0, 0.093 / 1.0), "exp": (0.11 / 0.56, 0.31 / 0.56)}
 
 
@@ -178,6 +187,11 @@ def run(
         axes[row, 1].legend(fontsize=6)
         data[key] = case
     result.save(fig, ctx.out, "dynamic.png")
+    seconds = ctx.pick(quick=LOOP_SECONDS[0], full=LOOP_SECONDS[1])
+    for key in ("sim", "exp"):
+        data[key]["closed_loop"] = in_loop.filters_in_loop(
+            ctx, f"loop {key}", cases[key][0], "paper-dynamic", seconds, flp_order, flp_step
+        )
     ensemble = convergence_ensemble(ctx, runs, flp_order, flp_step)
     _plot_convergence(result, ctx, ensemble)
     data["convergence"] = {k: v for k, v in ensemble.items() if not k.startswith("_")}
@@ -221,8 +235,12 @@ def _comparisons(data: dict) -> list[Comparison]:
     ]
     for key in ("sim", "exp"):
         v = data[key]["variance_deg2_per_s2"]
-        holds = v["kalman"] < v["flp"] < v["raw"]
+        loop = data[key]["closed_loop"]
+        lv = loop["variance"]
+        holds = lv["kalman"] < lv["flp"] < lv["raw"]
+        open_holds = v["kalman"] < v["flp"] < v["raw"]
         paper = PAPER_RATIOS[key]
+        closed = in_loop.summary(loop) + ". Open loop (variant, beyond.open_loop.*): "
         note = (
             f"ratios to raw: Kalman {v['kalman'] / v['raw']:.3g} (paper {paper[0]:.3g}), "
             f"FLP {v['flp'] / v['raw']:.3g} (paper {paper[1]:.3g}); 20 Hz low-pass "
@@ -232,19 +250,32 @@ def _comparisons(data: dict) -> list[Comparison]:
         out += [
             Comparison(
                 f"{key}.dynamic.raw_variance",
-                v["raw"],
+                lv["raw"],
                 "Kalman < FLP < raw",
                 holds,
-                "the raw error is the injected noise; the paper's 0.56 in the experiment "
+                "the unfiltered loop's gyro about the command; the paper's 0.56 in the experiment "
                 "exceeds its static 0.323 (its gyro noise grew in motion; ours does not)"
                 if key == "exp"
-                else "the injected noise",
+                else "the unfiltered loop's gyro about the command",
             ),
-            Comparison(
-                f"{key}.dynamic.kalman_variance", v["kalman"], "Kalman < FLP < raw", holds, note
-            ),
-            Comparison(f"{key}.dynamic.flp_variance", v["flp"], "Kalman < FLP < raw", holds, note),
         ]
+        for name in ("kalman", "flp"):
+            out += [
+                Comparison(
+                    f"{key}.dynamic.{name}_variance",
+                    lv[name],
+                    "Kalman < FLP < raw",
+                    holds,
+                    closed + note,
+                ),
+                Comparison(
+                    f"beyond.open_loop.{key}.dynamic.{name}_variance",
+                    v[name],
+                    "Kalman < FLP < raw (open loop: a prescribed sine)",
+                    open_holds,
+                    f"raw {v['raw']:.3g}; " + note,
+                ),
+            ]
         if key == "sim":
             c = data["convergence"]["convergence_s"]
             out.append(

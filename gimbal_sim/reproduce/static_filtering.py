@@ -26,7 +26,14 @@ prediction also answers what the paper's values need: the sample time T
 of the filter's assumed gyro noise (σ_g scaled) that give the paper's Kalman
 variance, and the order K of an averaging predictor (Σw² = 1/K) that gives
 its FLP ratio. ``sample_time_s`` and ``kalman_gyro_noise_scale`` run the
-simulation itself at such a T or mismatch.
+simulation itself at such a T or mismatch (open loop; the closed loop runs at
+the scenario's 1 kHz).
+
+The verdicts on the variances are taken in the closed loop of the paper's
+Fig. 4 (:mod:`~gimbal_sim.reproduce.in_loop`: each filter in the rate loop of
+the ``paper-static`` scenario, the output's variance about the zero command);
+the open-loop values above are the named variant ``beyond.open_loop.*``. The
+spectra, drift estimates and predictions are those of the open loop.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ import numpy as np
 from gimbal_sim.filters import FusionKalmanFilter
 from gimbal_sim.filters.kalman import FusionKalmanSpec, noise_levels
 from gimbal_sim.filters.prediction import DEFAULT_ORDER, DEFAULT_STEP_SIZE
-from gimbal_sim.reproduce import predictions
+from gimbal_sim.reproduce import in_loop, predictions
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import (
     ELEVATION,
@@ -68,6 +75,7 @@ PAPER = {  # (raw, Kalman, FLP) variances and (Kalman, FLP) largest PSD reductio
     "sim": ((1.0, 0.0056, 0.0119), (25.0, 15.0)),
     "exp": ((0.323, 0.061, 0.127), (30.0, 20.0)),
 }
+LOOP_SECONDS = (2.0, 10.0)  # quick, full: each filter's closed-loop run
 JERK_SCALES = (0.01, 100.0)  # the span of the jerk-noise tuning the prediction is scanned over
 
 
@@ -245,15 +253,22 @@ def run(
     sweep = angle_noise_sweep(
         ctx, ctx.pick(quick=QUICK_SWEEP_DEG, full=SWEEP_DEG), flp_order, flp_step
     )
+    seconds = ctx.pick(quick=LOOP_SECONDS[0], full=LOOP_SECONDS[1])
+    loop = {
+        key: in_loop.filters_in_loop(
+            ctx, f"loop {key}", preset, "paper-static", seconds, flp_order, flp_step
+        )
+        for key, preset in CASES.items()
+    }
     for key, case in cases.items():
         _plot_case(result, ctx, key, case.pop("_plot"))
     _plot_sweep(result, ctx, sweep, cases["sim"])
-    result.data = {"cases": cases, "angle_noise_sweep": sweep}
-    result.add(*_comparisons(cases, sweep))
+    result.data = {"cases": cases, "closed_loop": loop, "angle_noise_sweep": sweep}
+    result.add(*_comparisons(cases, loop, sweep))
     return result
 
 
-def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
+def _comparisons(cases: dict, loop: dict, sweep: dict) -> list[Comparison]:
     sim, exp = cases["sim"], cases["exp"]
     out = [
         Comparison(
@@ -290,7 +305,14 @@ def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
         v, red = case["variance_deg2_per_s2"], case["psd_reduction_db"]
         p = case["predicted_variance_deg2_per_s2"]
         (paper_raw, paper_kalman, paper_flp), (paper_kalman_db, paper_flp_db) = PAPER[key]
-        holds = _order(v["raw"], v["flp"], v["kalman"])
+        lv = loop[key]["variance"]
+        holds = _order(lv["raw"], lv["flp"], lv["kalman"])
+        open_holds = _order(v["raw"], v["flp"], v["kalman"])
+        closed = (
+            in_loop.summary(loop[key])
+            + f"; the paper's ratios Kalman {paper_kalman / paper_raw:.3g}, FLP "
+            f"{paper_flp / paper_raw:.3g}. Open loop (variant, beyond.open_loop.*): "
+        )
         step = _maybe(p["sample_time_for_paper_kalman_s"], 1e3, "ms")
         scale = _maybe(p["gyro_noise_scale_for_paper_kalman"], 1.0, "×")
         jerk = p["kalman_over_jerk_noise_scale"]
@@ -322,20 +344,30 @@ def _comparisons(cases: dict, sweep: dict) -> list[Comparison]:
             f"The paper's ratio is that of an averaging predictor of order "
             f"K = {p['averaging_order_for_paper_flp']:.3g} (Σw² = 1/K); its K and μ are lost"
         )
-        out.append(
-            Comparison(
-                f"{key}.static.kalman_variance",
-                v["kalman"],
-                "Kalman < FLP < raw",
-                holds,
-                kalman_note,
-            )
-        )
-        out.append(
-            Comparison(
-                f"{key}.static.flp_variance", v["flp"], "Kalman < FLP < raw", holds, flp_note
-            )
-        )
+        for name, note in (("kalman", kalman_note), ("flp", flp_note)):
+            out += [
+                Comparison(
+                    f"{key}.static.{name}_variance",
+                    lv[name],
+                    "Kalman < FLP < raw",
+                    holds,
+                    closed + note,
+                ),
+                Comparison(
+                    f"beyond.open_loop.{key}.static.{name}_variance",
+                    v[name],
+                    "Kalman < FLP < raw (open loop: a prescribed still platform)",
+                    open_holds,
+                    f"raw {v['raw']:.3g}; "
+                    + note
+                    + (
+                        ""
+                        if open_holds
+                        else f". Open loop the FLP's σ²Σw² = {p['flp']:.3g} lies below the "
+                        f"Kalman's DARE {p['kalman_dare_deg2_per_s2']:.3g}: the order reverses"
+                    ),
+                ),
+            ]
         for name, paper_db, paper_var in (
             ("kalman", paper_kalman_db, paper_kalman),
             ("flp", paper_flp_db, paper_flp),
