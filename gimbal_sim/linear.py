@@ -72,8 +72,10 @@ from gimbal_sim.filters import (
 )
 from gimbal_sim.filters.kalman import FusionModel, steady_state_gain
 from gimbal_sim.plant import GimbalPlant
+from gimbal_sim.signals import NOMINAL_GEOMETRY
 
 AXIS_INDEX = {"azimuth": 0, "elevation": 1}
+GRAVITY = NOMINAL_GEOMETRY.gravity
 _JOINTS = ("azimuth", "elevation")
 _MOTORS = ("azimuth_motor", "elevation_motor")
 
@@ -176,13 +178,23 @@ def fir_row(weights: np.ndarray, frequency: np.ndarray, dt: float) -> np.ndarray
     return gyro_row(h)
 
 
-def kalman_row(model: FusionModel, axis: int, frequency: np.ndarray, dt: float) -> np.ndarray:
-    """H row (3, F) of the fusion Kalman filter at its steady-state gain K∞.
+def kalman_row(
+    model: FusionModel,
+    axis: int,
+    frequency: np.ndarray,
+    dt: float,
+    gain: np.ndarray | None = None,
+) -> np.ndarray:
+    """H row (3, F) of the fusion Kalman filter at its steady-state gain K∞ (or ``gain``).
 
     x̂_k = F x̂_{k−1} + K∞ z_k with F = (I − K∞C)A, so the rate estimate is
     e_ωᵀ z(zI − F)⁻¹K∞ Z(z). Columns of the measurements the axis lacks are 0.
+    A filter whose drift states are nearly constants reaches K∞ only after
+    many ticks (its drift gains fall like 1/k): a run of a few seconds is
+    described by the gain of its age, passed as ``gain`` (n×m).
     """
-    gain, _ = steady_state_gain(model.A, model.C, model.Q, model.R)
+    if gain is None:
+        gain, _ = steady_state_gain(model.A, model.C, model.Q, model.R)
     n = model.A.shape[0]
     f = (np.eye(n) - gain @ model.C) @ model.A
     out_row = model.states.index((axis, "rate"))
@@ -220,17 +232,29 @@ def noise_to_output(
 
 
 def isolation(
-    axis: AxisModel, kp: float, ki: float, row: np.ndarray, frequency: np.ndarray
+    axis: AxisModel,
+    kp: float,
+    ki: float,
+    row: np.ndarray,
+    frequency: np.ndarray,
+    angle_lever: float = 0.0,
 ) -> np.ndarray:
-    """ω/ω_c, line-of-sight over carrier rate (module docstring), at ``frequency`` (Hz)."""
+    """ω/ω_c, line-of-sight over carrier rate (module docstring), at ``frequency`` (Hz).
+
+    ``angle_lever`` ℓ (m): the pair's common mode also reads the carrier's
+    tangential acceleration ℓ·α_c, so θ_acc = θ − (ℓ/g)·s·ω_c; through the
+    filter's angle column H_θ and the controller this adds
+    s·C z⁻¹·hold·motor·H_θ·(ℓ/g)·s to the numerator (0: the route left out).
+    """
     s = 2j * np.pi * np.asarray(frequency)
     t = axis.dt
     hold = (1.0 - np.exp(-s * t)) / (s * t)
     motor = 1.0 / (axis.motor_time_constant * s + 1.0)
     seen = row[0] / s + row[1] + s * row[2]
-    loop = axis.controller(kp, ki, frequency) / axis.z(frequency) * hold * motor * seen
+    drive = axis.controller(kp, ki, frequency) / axis.z(frequency) * hold * motor
     j, a, b, k = axis.inertia, axis.rotor, axis.damping, axis.stiffness
-    return (a * s**2 + b * s + k) / (j * s**2 + b * s + k + s * loop)
+    carrier = s * drive * row[0] * (angle_lever / GRAVITY) * s
+    return (a * s**2 + b * s + k + carrier) / (j * s**2 + b * s + k + s * drive * seen)
 
 
 def output_variance(frequency: np.ndarray, psd: np.ndarray, response: np.ndarray) -> float:

@@ -15,7 +15,16 @@
    :func:`gimbal_sim.linear.isolation` (the model of ``tests/test_loop.py``
    with the loop's delay, hold, motor lag and filter, now in
    ``gimbal_sim/linear.py``; the FLP at each gimbal's final weights). No DOB
-   controller has landed on main, so PI only.
+   controller has landed on main, so PI only. The Kalman's linear model
+   takes the gain of the filter's age at the middle of each lock-in window
+   (its drift gains are still far from K∞ in a run of seconds) and the
+   pair's reading of the carrier's acceleration, the lever measured on the
+   record (:func:`carrier_lever`).
+
+The §4.2 verdict is taken on the detrended pointing error (:func:`detrend`)
+with each system's elevation gains retuned by :func:`gimbal_sim.tuning.tune`
+(:func:`retuned_gains`); the default gains and the raw (undetrended) values
+are in the note.
 """
 
 from __future__ import annotations
@@ -111,6 +120,32 @@ def retuned_gains(scn: Scenario, quick: bool, budget: int, seed: int = 0) -> dic
             "ki": found.parameters["ki_elevation"],
         }
     return dict(_TUNED[key])
+
+
+def window_age(t: np.ndarray, frequency: float, dt: float) -> int:
+    """Filter age (ticks since reset) at the middle of :func:`lock_in`'s window at f."""
+    periods = math.floor((t[-1] - t[0]) * frequency)
+    return round((t[-1] - 0.5 * periods / frequency) / dt)
+
+
+def carrier_lever(arrays: dict, keep: np.ndarray, frequency: np.ndarray) -> float:
+    """ℓ (m): the elevation pair's common mode (a₊ + a₋)/2 over the carrier's pitch acceleration.
+
+    Per gimbal i, Re of the lock-in ratio at its frequency f_i ≤ 30 Hz, the
+    acceleration being dω_c/dt of the carrier's realized pitch rate; the median.
+    It is the lever through which θ_acc reads the carrier's motion
+    (:func:`gimbal_sim.linear.isolation`).
+    """
+    t = arrays["time"][0, keep]
+    pairs = arrays["accel_pairs"][:, keep, ELEVATION]
+    common = 0.5 * (pairs[:, :, 0] + pairs[:, :, 1])
+    acceleration = np.gradient(arrays["carrier_velocity"][:, keep, PITCH], t, axis=1)
+    ratios = [
+        (lock_in(common[i], t, f) / lock_in(acceleration[i], t, f)).real
+        for i, f in enumerate(frequency)
+        if f <= 30.0
+    ]
+    return float(np.median(ratios))
 
 
 def lock_in(x: np.ndarray, t: np.ndarray, frequency: float) -> complex:
@@ -232,7 +267,19 @@ def run(
                 v["worst_deviation_db"],
                 "stepped-sine isolation within 2 dB of the linear model (f ≤ 30 Hz)",
                 v["worst_deviation_db"] <= 2.0,
-                "largest |simulated − linear| (dB)",
+                "largest |simulated − linear| (dB)"
+                + (
+                    f"; the cause: the Kalman's drift gains fall like 1/k (its drifts are "
+                    "near-constants) and are far from K∞ within the run, so its angle column "
+                    "H_θ, which lets θ_acc's reading of the carrier's acceleration (lever "
+                    f"{v['angle_lever_m']:.3g} m, measured on the pair's common mode) into the "
+                    f"loop, is much larger than at K∞. At K∞ the model is "
+                    f"{v['worst_deviation_steady_gain_db']:.3g} dB off; with the gain of the "
+                    "age at the middle of each lock-in window, the value here; the rest is the "
+                    "gain changing across the window"
+                    if name == "kalman"
+                    else ""
+                ),
             )
         )
     return result
@@ -317,6 +364,7 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
                 for i, f in enumerate(frequency)
             ]
         )
+        lever = carrier_lever(a, keep, frequency)
         axis = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
         spec = loops.gains(scn)
         kp, ki = spec.kp[ELEVATION], spec.ki[ELEVATION]
@@ -343,14 +391,45 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
             curve = None
         else:
             row = linear.filter_row(loop.filter, ELEVATION, dense, loop.dt)
-            curve = 20 * np.log10(np.abs(linear.isolation(axis, kp, ki, row, dense)))
+            curve = 20 * np.log10(np.abs(linear.isolation(axis, kp, ki, row, dense, lever)))
             predicted = np.interp(np.log(frequency), np.log(dense), curve)
+            steady = predicted
+            if name == "kalman":
+                # the gain of the age at the middle of each gimbal's lock-in window
+                predicted = np.array(
+                    [
+                        20
+                        * np.log10(
+                            abs(
+                                linear.isolation(
+                                    axis,
+                                    kp,
+                                    ki,
+                                    linear.kalman_row(
+                                        loop.filter.model,
+                                        ELEVATION,
+                                        np.array([f]),
+                                        loop.dt,
+                                        loop.filter.schedule.gain(window_age(t, f, loop.dt)),
+                                    ),
+                                    np.array([f]),
+                                    lever,
+                                )[0]
+                            )
+                        )
+                        for f in frequency
+                    ]
+                )
         low = frequency <= 30.0
         out[name] = {
             "frequency_hz": frequency,
             "simulated_db": simulated,
             "linear_db": predicted,
             "worst_deviation_db": float(np.max(np.abs(simulated - predicted)[low])),
+            "angle_lever_m": lever,
+            "worst_deviation_steady_gain_db": float(
+                np.max(np.abs(simulated - (predicted if name == "flp" else steady))[low])
+            ),
         }
         color = f"C{index}"
         ax.semilogx(frequency, simulated, "o", color=color, label=f"{name} simulated")
