@@ -95,3 +95,30 @@ def test_gyro_error_through_the_loop_matches_equation_7(quick_run):
     _, doc = quick_run
     for name, row in doc["studies"]["gyro_error"]["data"]["filters"].items():
         assert row["ratio"] == pytest.approx(1.0, abs=0.10), name
+
+
+def test_closed_loop_and_convergence_are_reported(quick_run):
+    """The Fig. 4 closed loop is the primary variant, the open loop beside it; ≥ 32 runs."""
+    _, doc = quick_run
+    loop = doc["studies"]["static"]["data"]["closed_loop"]["sim"]["variance"]
+    assert loop["kalman"] < loop["flp"] < loop["raw"]
+    assert doc["paper"]["sim.static.kalman_variance"]["ours"] == loop["kalman"]
+    assert "beyond.open_loop.sim.static.kalman_variance" in doc["beyond"]
+    convergence = doc["studies"]["dynamic"]["data"]["convergence"]
+    assert convergence["runs"] >= 32
+    assert set(convergence["convergence_s"]) >= {"kalman", "flp", "flp (average start)"}
+
+
+def test_readme_table_is_the_committed_full_runs_summary():
+    """The README's table comes from docs/figures/summary.json (experiments/update_docs.py)."""
+    from pathlib import Path
+
+    from gimbal_sim.reproduce.summary import readme_table
+
+    root = Path(__file__).resolve().parents[1]
+    doc = json.loads((root / "docs" / "figures" / "summary.json").read_text())
+    assert doc["configuration"]["quick"] is False
+    assert readme_table(doc) in (root / "README.md").read_text()
+    for study in doc["studies"].values():
+        for name in study["figures"]:
+            assert (root / "docs" / "figures" / name).is_file(), name

@@ -157,6 +157,27 @@ def sos_variance(
     return fir_variance(signal.sosfilt(sos, impulse), variance, lag1)
 
 
+def error_spectra(
+    row: np.ndarray,
+    frequency: np.ndarray,
+    dt: float,
+    gyro: tuple[float, float],
+    angle_variance: float = 0.0,
+    accel_variance: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted error PSDs (per-sample units) of the raw gyro and of a filter's output.
+
+    ``gyro`` = (r₀, r₁): the gyro noise's variance and lag-1 covariance, so its
+    PSD is r₀ + 2r₁cos(2πfT); θ_acc and α_acc carry white noise of the given
+    variances. The filter's H row (3, F) (:func:`gimbal_sim.linear.filter_row`)
+    gives S_out = S_g|H_ω|² + σ_θ²|H_θ|² + σ_α²|H_α|².
+    """
+    r0, r1 = gyro
+    raw = r0 + 2.0 * r1 * np.cos(2.0 * np.pi * np.asarray(frequency) * dt)
+    out = raw * np.abs(row[1]) ** 2 + angle_variance * np.abs(row[0]) ** 2
+    return raw, out + accel_variance * np.abs(row[2]) ** 2
+
+
 def ratio_db(ratio: float) -> float:
     """A variance ratio in dB (10 log₁₀)."""
     return float(10.0 * math.log10(ratio))
@@ -187,6 +208,7 @@ def solve_log(function, target: float, low: float, high: float) -> float | None:
 
 __all__ = [
     "at_sample_time",
+    "error_spectra",
     "fir_variance",
     "gyro_lag1",
     "kalman_rate_variance",

@@ -42,6 +42,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from gimbal_sim import linear
 from gimbal_sim.filters import FusionKalmanFilter
 from gimbal_sim.filters.kalman import FusionKalmanSpec, noise_levels
 from gimbal_sim.filters.prediction import DEFAULT_ORDER, DEFAULT_STEP_SIZE
@@ -183,9 +184,24 @@ def analyse_case(
     frequency, raw_db = welch_db((raw[:, half:] - truth[:, half:]) / DEG, 1.0 / dt)
     spectra = {"raw": raw_db}
     out["psd_reduction_db"] = {}
+    out["predicted_psd_reduction_db"] = {}
+    levels = noise_levels(
+        kalman_for(sensors), dt, NOMINAL_GEOMETRY, sensors.gyro, sensors.accelerometer
+    )
     for name, e in outputs.items():
         _, spectra[name] = welch_db((e.rate[:, half:, ELEVATION] - truth[:, half:]) / DEG, 1 / dt)
         out["psd_reduction_db"][name] = largest_reduction_db(raw_db, spectra[name], frequency)
+        raw_psd, out_psd = predictions.error_spectra(
+            linear.filter_row(filters[name], ELEVATION, frequency, dt),
+            frequency,
+            dt,
+            (white * DEG**2, lag1 * DEG**2),
+            float(levels.angle[ELEVATION]) ** 2,
+            float(levels.angular_acceleration[ELEVATION]) ** 2,
+        )
+        out["predicted_psd_reduction_db"][name] = largest_reduction_db(
+            10 * np.log10(raw_psd), 10 * np.log10(out_psd), frequency
+        )
     out["_plot"] = {
         "time": motion.time,
         "raw": raw[0] / DEG,
@@ -303,6 +319,7 @@ def _comparisons(cases: dict, loop: dict, sweep: dict) -> list[Comparison]:
     levels, values = sweep["angle_noise_deg"], sweep["kalman_variance_deg2_per_s2"]
     for key, case in cases.items():
         v, red = case["variance_deg2_per_s2"], case["psd_reduction_db"]
+        predicted_db = case["predicted_psd_reduction_db"]
         p = case["predicted_variance_deg2_per_s2"]
         (paper_raw, paper_kalman, paper_flp), (paper_kalman_db, paper_flp_db) = PAPER[key]
         lv = loop[key]["variance"]
@@ -380,7 +397,17 @@ def _comparisons(cases: dict, loop: dict, sweep: dict) -> list[Comparison]:
                     red[name],
                     "Kalman reduces the PSD more than FLP",
                     red["kalman"] > red["flp"],
-                    f"largest Welch-PSD reduction over f ≥ 1 Hz; the paper's variance ratio "
+                    f"largest Welch-PSD reduction over f ≥ 1 Hz (open loop), predicted from the "
+                    f"filters' responses: Kalman {predicted_db['kalman']:.3g}, FLP "
+                    f"{predicted_db['flp']:.3g} dB"
+                    + (
+                        f" (a tie: {abs(red['kalman'] - red['flp']):.2g} dB apart, both at the "
+                        "spectra's high-frequency floor, so the direction is not resolved)"
+                        if abs(red["kalman"] - red["flp"]) < 1.0
+                        else ""
+                    )
+                    + "; the paper's "
+                    "variance ratio "
                     f"{paper_var / paper_raw:.3g} is {needed:.1f} dB on average over frequency, "
                     + (
                         f"so its 'up to {paper_db:g} dB' is consistent"

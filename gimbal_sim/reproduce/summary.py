@@ -11,6 +11,37 @@ from typing import Any
 from gimbal_sim.reproduce.paper import PAPER_NUMBERS
 from gimbal_sim.reproduce.results import Comparison, StudyResult, jsonable
 
+README_ROWS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("Q and N dominate the Allan variance (§2.1)", ("allan.dominant_terms",)),
+    (
+        "static noise variance, Kalman / FLP (§3.3.1, (°/s)², closed loop)",
+        ("sim.static.kalman_variance", "sim.static.flp_variance"),
+    ),
+    (
+        "largest PSD reduction, Kalman / FLP (§3.3.1, dB)",
+        ("sim.static.kalman_psd_reduction", "sim.static.flp_psd_reduction"),
+    ),
+    (
+        "dynamic noise variance, Kalman / FLP (§3.3.2, closed loop)",
+        ("sim.dynamic.kalman_variance", "sim.dynamic.flp_variance"),
+    ),
+    (
+        "Kalman converges faster (§3.3.2, 32-run ensemble)",
+        ("sim.dynamic.kalman_converges_faster",),
+    ),
+    (
+        "experiment, static variance Kalman / FLP (§4.1.1, closed loop)",
+        ("exp.static.kalman_variance", "exp.static.flp_variance"),
+    ),
+    ("gyro drift estimate, mean error (§4.1.1, °/s)", ("exp.static.drift_error",)),
+    ("Kalman and FLP lead the 20 Hz low-pass (§4.1.2, s)", ("exp.response.lead",)),
+    (
+        "disturbance angle-error variance, no filter / filter (§4.2, deg², detrended, retuned)",
+        ("exp.disturbance.unfiltered_variance", "exp.disturbance.filtered_variance"),
+    ),
+)
+"""The README's excerpt of a full run: a label and the ids of its row (:func:`readme_table`)."""
+
 PACKAGES = ("gimbal-sim", "numpy", "scipy", "mujoco", "matplotlib", "filterpy", "gymnasium")
 
 
@@ -25,12 +56,25 @@ def versions() -> dict[str, str]:
     return out
 
 
-def _fmt(value: Any) -> str:
+def _fmt(value: Any, digits: int = 4) -> str:
     if value is None:
         return "—"
     if isinstance(value, float):
-        return f"{value:.4g}"
+        return f"{value:.{digits}g}"
     return str(value)
+
+
+def readme_table(doc: dict[str, Any]) -> str:
+    """The README's table of :data:`README_ROWS` from a ``summary.json`` document."""
+    lines = ["| claim (paper section) | paper | ours | agrees |", "|---|---|---|---|"]
+    for label, ids in README_ROWS:
+        rows = [doc["paper"][i] for i in ids]
+        verdicts = [r["agrees"] for r in rows]
+        agrees = "**no**" if False in verdicts else "yes" if all(verdicts) else "—"
+        paper = " / ".join(_fmt(r["paper"], 3) for r in rows)
+        ours = " / ".join(_fmt(r["ours"], 3) for r in rows)
+        lines.append(f"| {label} | {paper} | {ours} | {agrees} |")
+    return "\n".join(lines) + "\n"
 
 
 def write_summary(
