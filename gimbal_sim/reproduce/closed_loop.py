@@ -9,17 +9,15 @@ pass-through) and the Kalman's rate ("filtered").
    (what the paper looked at), the true rate's, and the angular acceleration
    as the accelerometer pair measures it, α_acc, with its Welch spectrum read
    at 250 Hz (and the true one's, from the differenced true rate).
-2. Gains retuned for each system. ``gimbal_sim.tuning`` reached main only at
-   this branch's last merge, so a small search of our own: crossovers f_c on a grid (6 values,
-   10–90 Hz), kp = J·2πf_c, ki = kp·2πf_c/5, all six evaluated as one batch
-   (per-gimbal gains) on the ``track`` scenario (5 °/s, 1 Hz square-wave
-   command). The paper's reason to retune is the noise (§2.2: with a noisy
-   gyro "the controller parameters are often not further optimized"), so the
-   criterion is the tracking mean-square rate error after the first 0.5 s,
-   subject to the noise-driven jitter (true rate rms more than 0.2 s after an
-   edge) staying within that of the unfiltered loop at the default 25 Hz; a
-   diverged gimbal is out. The chosen gimbal's step response gives rise time
-   (10–90 %), overshoot and 5 % settling time, averaged over its edges.
+2. Gains retuned for each system on the ``track`` scenario (5 °/s, 1 Hz
+   square-wave command) by :func:`gimbal_sim.tuning.tune`
+   (:func:`~gimbal_sim.reproduce.loops.retuned_gains`: CMA-ES over the
+   elevation kp and ki, ``tuning_budget`` candidates, the environment's cost
+   of rate error and effort). The paper's reason to retune is the noise
+   (§2.2: with a noisy gyro "the controller parameters are often not further
+   optimized"): the rate-error cost holds both the tracking and the
+   noise-driven jitter. Each system's step response with its gains gives rise
+   time (10–90 %), overshoot and 5 % settling time, averaged over its edges.
 """
 
 from __future__ import annotations
@@ -35,12 +33,10 @@ from gimbal_sim.reproduce.timing import rise_to
 from gimbal_sim.sensors import load_preset
 from gimbal_sim.signals import NOMINAL_GEOMETRY
 from gimbal_sim.units import DEG
+from gimbal_sim.validation import require_int
 
 NAME = "closed_loop"
 TITLE = "Closed loop (§4.2)"
-CROSSOVERS_HZ = (10.0, 15.0, 25.0, 40.0, 60.0, 90.0)
-REFERENCE = 2  # index of 25 Hz, the default crossover: the jitter allowance
-QUIET_AFTER = 0.2  # s after an edge
 SETTLE = 0.5
 BAND = 0.05
 
@@ -71,7 +67,11 @@ def step_metrics(record, gimbal: int) -> dict:
     }
 
 
-def run(ctx: StudyContext) -> StudyResult:
+def run(ctx: StudyContext, tuning_budget: int = 30) -> StudyResult:
+    """The study; ``tuning_budget`` candidates per system for the retuned gains (CMA-ES;
+    a quick run a third of it, at least 12: two CMA generations)."""
+    require_int("closed_loop.tuning_budget", tuning_budget, 12, 10_000)
+    budget = ctx.pick(quick=max(12, tuning_budget // 3), full=tuning_budget)
     sensors = load_preset("paper-experiment")
     result = StudyResult(NAME)
     duration = ctx.pick(quick=2.0, full=10.0)
@@ -103,21 +103,20 @@ def run(ctx: StudyContext) -> StudyResult:
             "gains": {"kp": loops.gains(scn).kp[1], "ki": loops.gains(scn).ki[1]},
             "_plot": (a["time"][0, keep], true[0] / DEG, f, alpha_db, true_alpha_db),
         }
-    tuned = _retune(ctx, sensors)
+    tuned = _retune(ctx, sensors, budget)
     _plot(result, ctx, same, tuned)
     result.parameters = {
         "same_gains_seconds": duration,
-        "crossovers_hz": CROSSOVERS_HZ,
-        "ki_over_kp": "2π·f_c/5",
-        "criterion": "tracking mean-square error "
-        "after 0.5 s, jitter ≤ the unfiltered 25 Hz loop's",
+        "tuning_budget": budget,
+        "tuning": "gimbal_sim.tuning.tune, CMA-ES over kp_elevation, ki_elevation, 2 seeds, "
+        "angle_weight 0",
         "settling_band": BAND,
     }
     result.chosen = {
         "same gains": "the paper's are lost: the shipped defaults, crossover 25 Hz",
         "retuned gains": (
-            "a 6-point crossover grid of our own (gimbal_sim.tuning reached main only at the "
-            "final merge; using it here is left)"
+            "the paper's are lost: found by gimbal_sim.tuning (CMA-ES) on the track scenario's "
+            "rate-error cost"
         ),
     }
     for record in (same, tuned):
@@ -159,8 +158,8 @@ def run(ctx: StudyContext) -> StudyResult:
             f"rise {tf['rise_s'] * 1e3:.3g} ms vs {tu['rise_s'] * 1e3:.3g} ms",
             "retuned filtered system steps faster",
             tf["rise_s"] < tu["rise_s"],
-            f"crossover chosen {tf['crossover_hz']:g} Hz (filtered) vs "
-            f"{tu['crossover_hz']:g} Hz (unfiltered); overshoot {tf['overshoot']:.1%} vs "
+            f"tuned kp/J = 2π·{tf['crossover_hz']:.3g} Hz (filtered) vs "
+            f"2π·{tu['crossover_hz']:.3g} Hz (unfiltered); overshoot {tf['overshoot']:.1%} vs "
             f"{tu['overshoot']:.1%}, settling {tf['settling_s'] * 1e3:.3g} vs "
             f"{tu['settling_s'] * 1e3:.3g} ms",
         ),
@@ -168,52 +167,31 @@ def run(ctx: StudyContext) -> StudyResult:
     return result
 
 
-def _retune(ctx: StudyContext, sensors) -> dict:
+def _retune(ctx: StudyContext, sensors, budget: int) -> dict:
     duration = ctx.pick(quick=1.6, full=4.0)
     out = {}
-    allowance = None
     for system, filt in loops.SYSTEMS.items():
         scn = loops.scenario("track", sensors, filt)
+        gains = loops.retuned_gains(scn, ctx.quick, budget, ctx.seed)
         loop = scn.build(on_divergence="flag")
-        kp, ki = loops.crossover_gains(loop.plant.effective_inertia[ELEVATION], CROSSOVERS_HZ)
         record = loops.run(
             loop,
             duration,
-            len(CROSSOVERS_HZ),
+            1,
             ctx.rng(f"tune {system}"),
-            kp=kp,
-            ki=ki,
+            kp=np.array([gains["kp"]]),
+            ki=np.array([gains["ki"]]),
             progress=ctx.progress,
-            label=f"tune {system}",
+            label=f"tuned {system}",
         )
-        a = record.arrays
-        keep = a["time"][0] >= SETTLE
-        error = a["true_rate"][:, keep, 1] - a["command"][:, keep, ELEVATION]
-        cost = np.where(loop.diverged, np.inf, np.nanmean(error**2, axis=1)) / DEG**2
-        since = _time_since_edge(a["command"][0, keep, ELEVATION], a["time"][0, keep])
-        jitter = np.sqrt(np.nanmean(error[:, since >= QUIET_AFTER] ** 2, axis=1)) / DEG
-        if allowance is None:  # the unfiltered loop runs first: its 25 Hz jitter
-            allowance = float(jitter[REFERENCE])
-        allowed = ~loop.diverged & (jitter <= allowance * (1 + 1e-9))
-        best = int(np.argmin(np.where(allowed, cost, np.inf)))
+        inertia = loop.plant.effective_inertia[ELEVATION]
         out[system] = {
-            "cost_deg2_per_s2": cost.tolist(),
-            "jitter_deg_per_s": jitter.tolist(),
-            "jitter_allowance_deg_per_s": allowance,
-            "crossover_hz": CROSSOVERS_HZ[best],
-            "kp": float(kp[best]),
-            "ki": float(ki[best]),
-            **step_metrics(record, best),
+            **gains,
+            "crossover_hz": gains["kp"] / (2.0 * np.pi * inertia),
+            "diverged": bool(loop.diverged[0]),
+            **step_metrics(record, 0),
         }
     return out
-
-
-def _time_since_edge(command: np.ndarray, time: np.ndarray) -> np.ndarray:
-    """Seconds since the last sign change of ``command`` (since the start before the first)."""
-    edges = np.flatnonzero(np.diff(np.sign(command)) != 0) + 1
-    last = np.zeros(command.size, dtype=int)
-    last[edges] = edges
-    return time - time[np.maximum.accumulate(last)]
 
 
 def _plot(result: StudyResult, ctx: StudyContext, same: dict, tuned: dict) -> None:
@@ -229,31 +207,19 @@ def _plot(result: StudyResult, ctx: StudyContext, same: dict, tuned: dict) -> No
     for ax in axes[0]:
         ax.legend(fontsize=7)
     result.save(fig, ctx.out, "closed_loop_same_gains.png")
-    fig, axes = figure(1, 2, (11.0, 4.0))
+    fig, axes = figure(1, 1, (6.0, 4.0))
     for system, v in tuned.items():
-        axes[0, 0].semilogy(CROSSOVERS_HZ, v["cost_deg2_per_s2"], "o-", label=f"{system}: MSE")
-        axes[0, 0].semilogy(
-            CROSSOVERS_HZ, np.square(v["jitter_deg_per_s"]), "s--", label=f"{system}: jitter²"
-        )
         y = v["_curve"]
-        axes[0, 1].plot(
-            np.arange(y.size) * 1e-3 * 1e3, y, label=f"{system}, f_c = {v['crossover_hz']:g} Hz"
+        axes[0, 0].plot(
+            np.arange(y.size) * 1e-3 * 1e3,
+            y,
+            label=f"{system}: kp {v['kp']:.3g}, ki {v['ki']:.3g}",
         )
-    axes[0, 0].axhline(
-        tuned["unfiltered"]["jitter_allowance_deg_per_s"] ** 2,
-        color="0.5",
-        ls=":",
-        label="jitter allowance²",
-    )
     axes[0, 0].set(
-        xlabel="crossover f_c (Hz)", ylabel="(deg/s)²", title="retuning on the 5 °/s square wave"
-    )
-    axes[0, 1].set(
         xlabel="t after edge (ms)",
         ylabel="normalized true rate",
-        title="step response, retuned gains",
+        title="step response, gains retuned by gimbal_sim.tuning",
         xlim=(0, 100),
     )
-    for ax in axes[0]:
-        ax.legend(fontsize=7)
+    axes[0, 0].legend(fontsize=7)
     result.save(fig, ctx.out, "closed_loop_track.png")

@@ -23,8 +23,8 @@
 
 The §4.2 verdict is taken on the detrended pointing error (:func:`detrend`)
 with each system's elevation gains retuned by :func:`gimbal_sim.tuning.tune`
-(:func:`retuned_gains`); the default gains and the raw (undetrended) values
-are in the note.
+(:func:`~gimbal_sim.reproduce.loops.retuned_gains`); the default gains and
+the raw (undetrended) values are in the note.
 """
 
 from __future__ import annotations
@@ -41,10 +41,8 @@ from gimbal_sim.reproduce import loops
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import ELEVATION
 from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
-from gimbal_sim.scenario import Scenario
 from gimbal_sim.sensors import load_preset
 from gimbal_sim.signals import CARRIER_CHANNELS
-from gimbal_sim.tuning import tune
 from gimbal_sim.units import DEG
 from gimbal_sim.validation import require_int
 
@@ -89,37 +87,6 @@ def detrend(x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     design = np.stack([t - t.mean(), np.ones_like(t)], axis=1)
     coefficients, *_ = np.linalg.lstsq(design, x.T, rcond=None)
     return x - (design @ coefficients).T, coefficients[0]
-
-
-_TUNED: dict[tuple, dict[str, float]] = {}
-
-
-def retuned_gains(scn: Scenario, quick: bool, budget: int, seed: int = 0) -> dict[str, float]:
-    """Elevation kp, ki of ``scn`` found by :func:`gimbal_sim.tuning.tune` (CMA-ES), cached.
-
-    The cost is the environment's with the pointing-angle term off
-    (``angle_weight = 0``): the rate error and the effort, which a constant
-    drift only offsets. Two seeds, episodes of 1 s (quick) or 2 s. Kept per
-    process, keyed by the scenario, so a study asked twice tunes once.
-    """
-    key = (repr(scn), quick, budget, seed)
-    if key not in _TUNED:
-        found = tune(
-            scn,
-            space=["kp_elevation", "ki_elevation"],
-            method="cma",
-            budget=budget,
-            seeds=2,
-            seed=seed,
-            max_episode_steps=1000 if quick else 2000,
-            progress=False,
-            angle_weight=0.0,
-        )
-        _TUNED[key] = {
-            "kp": found.parameters["kp_elevation"],
-            "ki": found.parameters["ki_elevation"],
-        }
-    return dict(_TUNED[key])
 
 
 def window_age(t: np.ndarray, frequency: float, dt: float) -> int:
@@ -188,7 +155,8 @@ def run(
         for name, value in filters.items()
     }
     retuned = {
-        name: retuned_gains(scn, ctx.quick, tuning_budget) for name, scn in scenarios.items()
+        name: loops.retuned_gains(scn, ctx.quick, tuning_budget, ctx.seed)
+        for name, scn in scenarios.items()
     }
     systems = {
         "unfiltered": (scenarios["unfiltered"], None),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -20,6 +19,7 @@ from gimbal_sim.reproduce.records import ELEVATION, kalman_for
 from gimbal_sim.scenario import Scenario, load_scenario
 from gimbal_sim.sensors import SensorSuiteSpec
 from gimbal_sim.signals import NOMINAL_GEOMETRY
+from gimbal_sim.tuning import tune
 
 LINEAR = GimbalParameters(friction=0.0, imbalance=(0.0, 0.0, 0.0))
 """The plant without its nonlinear paths (Coulomb friction, imbalance under gravity)."""
@@ -73,13 +73,6 @@ def with_filter(loop: ClosedLoop, value: Any, noise_of: SensorSuiteSpec) -> Clos
     return loop
 
 
-def crossover_gains(inertia: float, crossover_hz: np.ndarray, ratio: float = 5.0) -> tuple:
-    """kp = J·ωc and ki = kp·ωc/``ratio`` for crossovers ``crossover_hz`` (the spec's rule)."""
-    wc = 2.0 * math.pi * np.asarray(crossover_hz, dtype=float)
-    kp = inertia * wc
-    return kp, kp * wc / ratio
-
-
 def run(
     loop: ClosedLoop,
     duration: float,
@@ -112,3 +105,34 @@ def run(
         if observe is not None:
             observe(k, loop)
     return record
+
+
+_TUNED: dict[tuple, dict[str, float]] = {}
+
+
+def retuned_gains(scn: Scenario, quick: bool, budget: int, seed: int = 0) -> dict[str, float]:
+    """Elevation kp, ki of ``scn`` found by :func:`gimbal_sim.tuning.tune` (CMA-ES), cached.
+
+    The cost is the environment's with the pointing-angle term off
+    (``angle_weight = 0``): the rate error and the effort, which a constant
+    drift only offsets. Two seeds, episodes of 1 s (quick) or 2 s. Kept per
+    process, keyed by the scenario, so a study asked twice tunes once.
+    """
+    key = (repr(scn), quick, budget, seed)
+    if key not in _TUNED:
+        found = tune(
+            scn,
+            space=["kp_elevation", "ki_elevation"],
+            method="cma",
+            budget=budget,
+            seeds=2,
+            seed=seed,
+            max_episode_steps=1000 if quick else 2000,
+            progress=False,
+            angle_weight=0.0,
+        )
+        _TUNED[key] = {
+            "kp": found.parameters["kp_elevation"],
+            "ki": found.parameters["ki_elevation"],
+        }
+    return dict(_TUNED[key])
