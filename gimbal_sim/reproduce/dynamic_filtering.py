@@ -14,9 +14,9 @@ platform; chosen here as white noise through a 4th-order 10 Hz Butterworth,
 variance var(output − true rate) over the second half of the record.
 
 Convergence (§3.3.2, "Kalman converges faster"): an ensemble of
-``convergence_runs`` (≥ 32) runs of the paper-sim sine, each filter from its
-reset. The error power P(t) = ⟨e²⟩ over the ensemble, averaged over a 50 ms
-window, is divided by its steady-state value at the same phase of the sine
+``convergence_runs`` (≥ 32; 64) runs of the paper-sim sine, each filter from
+its reset. The error power P(t) = ⟨e²⟩ over the ensemble, averaged over a
+200 ms window, is divided by its steady-state value at the same phase of the sine
 (the same window over the second half of the record, period by period); the
 convergence time is the first time after which that ratio stays within 1.5
 (:func:`convergence_time`). The FLP starts from zero weights, as the paper's
@@ -56,7 +56,8 @@ SINE = (2.0, 1.0)  # deg/s, Hz: the paper's command
 RANDOM = (2.0, 10.0)  # deg/s rms, Hz bandwidth: chosen
 WINDOW = 0.25  # s, the plotted error power's window
 BATCH = 2
-CONVERGENCE_WINDOW = 0.05  # s
+CONVERGENCE_WINDOW = 0.2  # s: the Kalman's error is correlated over tens of ms, and a
+# 50 ms window of 32 runs left its steady-state ratio crossing 1.5 by chance
 CONVERGENCE_BAND = 1.5  # × steady state
 MIN_RUNS = 32
 LOOP_SECONDS = (2.0, 10.0)  # quick, full: each filter's closed-loop run
@@ -118,9 +119,9 @@ def run(
     ctx: StudyContext,
     flp_order: int = DEFAULT_ORDER,
     flp_step: float = DEFAULT_STEP_SIZE,
-    convergence_runs: int = MIN_RUNS,
+    convergence_runs: int = 2 * MIN_RUNS,
 ) -> StudyResult:
-    """The study; ``convergence_runs`` (≥ 32) is the convergence ensemble's size."""
+    """The study; ``convergence_runs`` (≥ 32, 64 by default) is the convergence ensemble."""
     runs = require_int("dynamic.convergence_runs", convergence_runs, MIN_RUNS, 4096)
     ticks = int(ctx.pick(quick=6.0, full=60.0) / DT)
     cases = {

@@ -328,7 +328,14 @@ def _comparisons(cases: dict, loop: dict, sweep: dict) -> list[Comparison]:
         closed = (
             in_loop.summary(loop[key])
             + f"; the paper's ratios Kalman {paper_kalman / paper_raw:.3g}, FLP "
-            f"{paper_flp / paper_raw:.3g}. Open loop (variant, beyond.open_loop.*): "
+            f"{paper_flp / paper_raw:.3g}"
+            + (
+                ""
+                if holds
+                else f"; the order fails by {abs(lv['flp'] / lv['kalman'] - 1):.1%} "
+                "(Kalman vs FLP)"
+            )
+            + ". Open loop (variant, beyond.open_loop.*): "
         )
         step = _maybe(p["sample_time_for_paper_kalman_s"], 1e3, "ms")
         scale = _maybe(p["gyro_noise_scale_for_paper_kalman"], 1.0, "×")
