@@ -1,6 +1,7 @@
 """Copy a full ``gimbal-sim reproduce`` run into ``docs/figures/`` and refresh the README's table.
 
-Run: ``python experiments/update_docs.py RUN_DIR``. Every figure of the run,
+Run: ``python experiments/update_docs.py RUN_DIR``. Every figure of the run
+(reduced to a 256-colour palette, which keeps the noisy traces' PNGs small),
 its ``summary.json`` and its ``summary.md`` (as ``reproduce-summary-full.md``)
 go to ``docs/figures/``; the README's table between the ``reproduce-table``
 markers is rebuilt from that ``summary.json``
@@ -11,6 +12,8 @@ import json
 import shutil
 import sys
 from pathlib import Path
+
+from PIL import Image
 
 from gimbal_sim.reproduce.summary import readme_table
 
@@ -27,7 +30,9 @@ def main(run: Path) -> None:
     for old in DOCS.glob("*.png"):
         old.unlink()
     for name in figures:
-        shutil.copyfile(run / name, DOCS / name)
+        with Image.open(run / name) as image:
+            palette = image.convert("RGB").convert("P", palette=Image.Palette.ADAPTIVE)
+            palette.save(DOCS / name, optimize=True)
     shutil.copyfile(run / "summary.json", DOCS / "summary.json")
     shutil.copyfile(run / "summary.md", DOCS / "reproduce-summary-full.md")
     readme = (ROOT / "README.md").read_text()
