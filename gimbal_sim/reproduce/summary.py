@@ -26,7 +26,7 @@ README_ROWS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ("sim.dynamic.kalman_variance", "sim.dynamic.flp_variance"),
     ),
     (
-        "Kalman converges faster (§3.3.2, 32-run ensemble)",
+        "Kalman converges faster (§3.3.2, 64-run ensemble)",
         ("sim.dynamic.kalman_converges_faster",),
     ),
     (
