@@ -8,6 +8,8 @@ module                     job
 :mod:`.context`            :class:`StudyContext`: output folder, quick, seeded streams
 :mod:`.records`            sensor records of a prescribed motion; the compared filters
 :mod:`.loops`              closed-loop runs with swapped stages and per-gimbal gains
+:mod:`.in_loop`            the filtering studies in the closed loop of the paper's Fig. 4
+:mod:`.predictions`        DARE/Lyapunov and linear-filter predictions beside the variances
 :mod:`.spectra`            Welch PSD in dB, largest reduction
 :mod:`.timing`             cross-correlation lag, 63 % step time
 :mod:`.summary`            ``summary.json`` and ``summary.md``
