@@ -47,7 +47,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-COMMANDS = ("run", "allan", "bench", "reproduce", "schema", "envs", "tune", "sweep")
+COMMANDS = ("run", "allan", "bench", "reproduce", "schema", "envs", "tune", "sweep", "frf")
 """Subcommand modules in ``gimbal_sim.commands``; each has ``register(subparsers)``."""
 
 

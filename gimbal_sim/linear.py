@@ -61,6 +61,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from scipy import signal
 
@@ -96,6 +97,14 @@ class AxisModel:
         τ_m (s), the motor's electrical lag (used by the sampled-loop responses).
     dt : float
         T (s), the control period (used by the sampled-loop responses).
+    physics_dt : float or None
+        h (s), MuJoCo's time step, a whole fraction T/n of the control period; None: h = T.
+    motor_exact : bool
+        The motor's lag is MuJoCo's ``filterexact`` (pole e^{−h/τ_m}); False: ``filter``,
+        explicit Euler (pole 1 − h/τ_m).
+    motor_early : bool
+        ``actearly``: a step's torque is the lag's state after that step's update (the
+        shipped model); False: before it (one physics step later).
     """
 
     inertia: float
@@ -104,6 +113,9 @@ class AxisModel:
     stiffness: float
     motor_time_constant: float = 0.0
     dt: float = 1e-3
+    physics_dt: float | None = None
+    motor_exact: bool = True
+    motor_early: bool = True
 
     @classmethod
     def of_plant(cls, plant: GimbalPlant, axis: str = "elevation", dt: float = 1e-3) -> AxisModel:
@@ -112,13 +124,17 @@ class AxisModel:
         index = AXIS_INDEX[axis]
         joint = model.joint(_JOINTS[index])
         dof = joint.dofadr[0]
+        motor = model.actuator(_MOTORS[index])
         return cls(
             inertia=float(plant.effective_inertia[index]),
             rotor=float(model.dof_armature[dof]),
             damping=float(model.dof_damping[dof]),
             stiffness=float(model.jnt_stiffness[joint.id]),
-            motor_time_constant=float(model.actuator(_MOTORS[index]).dynprm[0]),
+            motor_time_constant=float(motor.dynprm[0]),
             dt=dt,
+            physics_dt=plant.timestep,
+            motor_exact=int(motor.dyntype[0]) != int(mujoco.mjtDyn.mjDYN_FILTER),
+            motor_early=bool(model.actuator_actearly[motor.id]),
         )
 
     def isolation(self, kp: float, ki: float) -> signal.TransferFunction:
@@ -139,19 +155,39 @@ class AxisModel:
         return np.exp(2j * np.pi * np.asarray(frequency) * self.dt)
 
     def sampled(self, frequency: np.ndarray) -> np.ndarray:
-        """G_θ, G_ω, G_α (3, F): held torque → angle, rate, angular acceleration at t_k.
+        """G_θ, G_ω, G_α (3, F): held torque command → angle, rate, angular acceleration at t_k.
 
-        ZOH discretization (``scipy.signal.cont2discrete``) of the motor lag
-        times s^i/(J s² + b s + k), i = 0, 1, 2.
+        As MuJoCo steps it: the motor's lag is a discrete filter at the physics step h
+        (``filterexact``: a_{n+1} = p a_n + (1 − p) u, p = e^{−h/τ_m}; the step's torque
+        is a_{n+1} with ``actearly``, a_n without), the hinge J θ̈ + b θ̇ + k θ = torque
+        is ZOH-sampled at h (``scipy.signal.cont2discrete``), and the command is held
+        over the n = T/h physics steps of a tick. The angle and rate are the state at
+        t_k; the acceleration is the one the tick's first physics step produces (what
+        the plant reports beside the state it starts from). A continuous lag
+        1/(τ_m s + 1) in place of the discrete one is off by 4 dB and 30° at 300 Hz on
+        the shipped elevation axis (measured, ``tests/test_frf.py``).
         """
         j, b, k, tau = self.inertia, self.damping, self.stiffness, self.motor_time_constant
-        den = np.polymul([tau, 1.0], [j, b, k])
-        out = []
-        for num in ([1.0], [1.0, 0.0], [1.0, 0.0, 0.0]):
-            numd, dend, _ = signal.cont2discrete((num, den), self.dt, method="zoh")
-            _, h = signal.freqz(np.ravel(numd), dend, worN=2 * np.pi * frequency * self.dt)
-            out.append(h)
-        return np.array(out)
+        h = self.dt if self.physics_dt is None else self.physics_dt
+        steps = max(1, round(self.dt / h))
+        hinge = (np.array([[0.0, 1.0], [-k / j, -b / j]]), np.array([[0.0], [1.0 / j]]))
+        ad, bd, *_ = signal.cont2discrete((*hinge, np.eye(2), np.zeros((2, 1))), h, "zoh")
+        pole = 0.0 if tau <= 0 else (np.exp(-h / tau) if self.motor_exact else 1.0 - h / tau)
+        # state [θ, ω, a]: the torque of a step is early·(p a + (1 − p) u) + (1 − early)·a
+        early = float(self.motor_early)
+        torque_a = early * pole + (1.0 - early)
+        torque_u = early * (1.0 - pole)
+        a_step = np.block([[ad, bd * torque_a], [np.zeros((1, 2)), np.array([[pole]])]])
+        b_step = np.vstack([bd * torque_u, [[1.0 - pole]]])
+        a_tick = np.linalg.matrix_power(a_step, steps)
+        b_tick = sum(np.linalg.matrix_power(a_step, i) @ b_step for i in range(steps))
+        c = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-k / j, -b / j, torque_a / j]])
+        d = np.array([0.0, 0.0, torque_u / j])
+        zs = self.z(np.atleast_1d(frequency))
+        out = np.empty((3, zs.size), dtype=complex)
+        for i, zi in enumerate(zs):
+            out[:, i] = c @ np.linalg.solve(zi * np.eye(3) - a_tick, b_tick)[:, 0] + d
+        return out
 
     def controller(self, kp: float, ki: float, frequency: np.ndarray) -> np.ndarray:
         """C(z) = kp + ki·T/(z − 1) at ``frequency``."""
@@ -236,3 +272,30 @@ def isolation(
 def output_variance(frequency: np.ndarray, psd: np.ndarray, response: np.ndarray) -> float:
     """∫ S(f)·|T(f)|² df (trapezoid): the paper's eq. (7), S one-sided over [0, fs/2]."""
     return float(np.trapezoid(psd * np.abs(response) ** 2, frequency))
+
+
+def plant_response(axis: AxisModel, frequency: np.ndarray) -> np.ndarray:
+    """P(z) = G_ω(z)·z⁻¹: the torque command of tick k (N·m) → the rate (rad/s) the loop
+    samples, at ``frequency`` (Hz).
+
+    The command computed at t_k is held over [t_{k+1}, t_{k+2}) (module docstring), hence
+    the delay on top of the ZOH-sampled G_ω of :meth:`AxisModel.sampled`.
+    """
+    return axis.sampled(frequency)[1] / axis.z(frequency)
+
+
+def open_loop(
+    axis: AxisModel, kp: float, ki: float, row: np.ndarray, frequency: np.ndarray
+) -> np.ndarray:
+    """L = C z⁻¹ (H_θ G_θ + H_ω G_ω + H_α G_α), the loop broken at the controller output
+    (the denominator of :func:`noise_to_output` is 1 + L), at ``frequency`` (Hz)."""
+    g = axis.sampled(frequency)
+    return axis.controller(kp, ki, frequency) / axis.z(frequency) * np.sum(row * g, axis=0)
+
+
+def command_response(
+    axis: AxisModel, kp: float, ki: float, row: np.ndarray, frequency: np.ndarray
+) -> np.ndarray:
+    """T = C·P/(1 + L), rate command → rate (the command enters the error unfiltered)."""
+    loop = open_loop(axis, kp, ki, row, frequency)
+    return axis.controller(kp, ki, frequency) * plant_response(axis, frequency) / (1.0 + loop)

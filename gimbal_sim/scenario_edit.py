@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from gimbal_sim.env.setup import STAGE_ARGUMENTS, TASK_ARGUMENTS
-from gimbal_sim.scenario import Scenario
+from gimbal_sim.scenario import Scenario, scenario_from_mapping
 from gimbal_sim.validation import SpecError
 
 
@@ -103,3 +103,14 @@ def _index(items: list, part: str, where: str) -> int:
     if not part.isdigit() or int(part) >= len(items):
         raise SpecError(f"{where}: {part!r} is not an index of an array of {len(items)}")
     return int(part)
+
+
+def with_settings(scenario: Scenario, settings: Mapping[str, Any]) -> Scenario:
+    """``scenario`` re-read with dotted keys set (``plant.parameters.friction = 0``), the
+    overrides ``gimbal-sim sweep`` applies per point; every value is parsed and checked."""
+    if not settings:
+        return scenario
+    data = source_mapping(scenario)
+    for key, value in settings.items():
+        data = set_dotted(data, key, value)
+    return scenario_from_mapping(data, scenario.name, scenario.source)

@@ -1,0 +1,112 @@
+"""``gimbal-sim frf``: a measured frequency response of the loop, its margins and plots."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.commands.sweep import _key_value, toml_value
+from gimbal_sim.validation import SpecError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from gimbal_sim.frf import INJECTIONS, METHODS, OUTPUTS
+
+    p = sub.add_parser(
+        "frf",
+        help="measure a frequency response of the loop (plant, open loop, isolation) and its "
+        "stability margins",
+        description="Inject an excitation into the running loop and estimate the response "
+        "with its coherence; write frf.json (with the gain and phase margins, crossover, peak "
+        "sensitivity and bandwidth, measured and from the linear model), bode.png and, for "
+        "the open loop, nyquist.png. Needs gimbal-sim[control] (python-control).",
+    )
+    p.add_argument("scenario", help="an environment id (Sway), a scenario name or a TOML path")
+    p.add_argument("--axis", default="elevation", choices=("azimuth", "elevation"))
+    p.add_argument(
+        "--injection",
+        default="controller",
+        metavar="POINT",
+        help=f"where the excitation enters: {', '.join(INJECTIONS)} (controller)",
+    )
+    p.add_argument(
+        "--output",
+        metavar="SIGNAL",
+        help=f"the response measured: {', '.join(OUTPUTS)} (the injection's default)",
+    )
+    p.add_argument("--method", default="sine", help=f"{', '.join(METHODS)} (sine)")
+    p.add_argument("--estimator", default="h1", help="h1 or h2 (h1)")
+    p.add_argument("--fmin", type=float, default=1.0, help="lowest frequency, Hz (1)")
+    p.add_argument("--fmax", type=float, default=300.0, help="highest frequency, Hz (300)")
+    p.add_argument("--resolution", type=float, help="bin spacing, Hz (--fmin)")
+    p.add_argument("--points", type=int, default=20, help="stepped-sine frequencies (20)")
+    p.add_argument(
+        "--amplitude", type=float, help="peak excitation, N·m or rad/s (small: see frf.json)"
+    )
+    p.add_argument("--periods", type=int, default=3, help="periods averaged (3)")
+    p.add_argument("--realizations", type=int, default=1, help="excitations averaged (1)")
+    p.add_argument("--settle", type=float, default=0.5, help="s run before analysis (0.5)")
+    p.add_argument("--keep-carrier", action="store_true", help="keep the scenario's carrier")
+    p.add_argument("--sensors", help="sensor preset name (replaces the scenario's)")
+    p.add_argument("--filter", help="filter name (replaces the scenario's)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario key as gimbal-sim sweep takes it (plant.parameters.friction=0); "
+        "repeatable",
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    p.add_argument("--out", type=Path, help="output folder (default: a new runs/frf-... one)")
+    p.set_defaults(handler=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from gimbal_sim.episodes import resolve_scenario
+    from gimbal_sim.frf import FrfSpec, measure_frf, write_frf
+    from gimbal_sim.outputs import check_output_dir
+    from gimbal_sim.scenario_edit import with_settings
+    from gimbal_sim.validation import require_int
+
+    settings = dict(_key_value(entry, "--set") for entry in args.set)
+    if len(settings) != len(args.set):
+        raise SpecError(f"--set names a key twice: {args.set}")
+    spec = FrfSpec(
+        axis=args.axis,
+        injection=args.injection,
+        output=args.output,
+        method=args.method,
+        estimator=args.estimator,
+        min_frequency_hz=args.fmin,
+        max_frequency_hz=args.fmax,
+        resolution_hz=args.resolution,
+        points=args.points,
+        amplitude=args.amplitude,
+        periods=args.periods,
+        realizations=args.realizations,
+        settle=args.settle,
+        keep_carrier=args.keep_carrier,
+    )
+    scenario = with_settings(
+        resolve_scenario(args.scenario), {k: toml_value(v) for k, v in settings.items()}
+    ).with_stages(sensors=args.sensors, filter=args.filter)
+    seed = require_int("--seed", args.seed, 0, 2**63 - 1)
+    out = check_output_dir(args.out if args.out is not None else new_output_dir("frf"))
+    result = measure_frf(scenario, spec, np.random.default_rng(seed))
+    write_frf(result, out)
+    margins = ", ".join(
+        f"{k} {v['measured']:.3g} (linear {v['linear']:.3g})"
+        for k, v in result.margins.items()
+        if v["measured"] is not None and v["linear"] is not None
+    )
+    print(
+        f"{result.frequency_hz.size} frequencies in {result.wall_time_s:.1f} s"
+        f"{'; ' + margins if margins else ''}; wrote {out}/frf.json",
+        file=sys.stderr,
+    )
+    return 0
