@@ -24,13 +24,37 @@ r the rate command:
                            isolation
 =========================  ====================================================
 
+Line-of-sight error in µrad (e_a above, about its mean over the window
+analysed: the integral starts at an arbitrary 0, so its mean is a boresight
+offset, not jitter):
+
+=============================  ================================================
+``los_error_rms_urad``         √mean((e − ē)²)
+``los_error_peak_urad``        max |e − ē|
+``los_error_percentiles_urad`` P50, P95, P99 of the per-gimbal RMS across the
+                               batch (Monte Carlo gimbals), each with a
+                               distribution-free 95 % confidence interval
+                               (:func:`percentiles`)
+``jitter_rms_urad``            over consecutive exposures of ``exposure`` s:
+                               √mean of each window's variance about its own
+                               mean (:func:`jitter_and_smear`)
+``smear_rms_urad``             √mean of the squared motion across each window
+                               (the least-squares line's travel)
+=============================  ================================================
+
+:func:`error_psd` and :func:`cumulative_rms` give the spectrum behind the RMS.
+
 Values are averaged over the batch; SI and degree forms both appear in the
 JSON, each key naming its unit.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
+from scipy import signal, stats
 
 from gimbal_sim.kinematics import carrier_angular_velocity
 from gimbal_sim.loop import Record
@@ -41,6 +65,92 @@ ISOLATION_MIN_SHARE = 0.05
 
 ISOLATION_MIN_RATE = 1e-6
 """rad/s (0.2 °/h): below this RMS the carrier counts as still about an axis."""
+
+EXPOSURE = 0.01
+"""s: the exposure of the jitter and smear in :func:`loop_metrics` (a 10 ms camera frame)."""
+
+PERCENTILES = (50.0, 95.0, 99.0)
+
+URAD = 1e6
+"""µrad per rad."""
+
+
+def error_psd(
+    error: np.ndarray, dt: float, segment: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided PSD S(f) (unit²/Hz) of ``error`` (B, T), mean removed.
+
+    By default one rectangular-window periodogram of the whole record, whose sum
+    Σ S(f)·Δf is the variance exactly (Parseval); ``segment`` samples give a Welch
+    average with a Hann window (smoother; its sum is near the variance for a spectrum
+    flat over each segment's resolution, and well below it for red noise, whose
+    power sits in the lowest bins the window attenuates).
+    Returns f (F,) Hz and S (B, F).
+    """
+    n = np.shape(error)[-1]
+    if segment is None:
+        return signal.periodogram(error, fs=1.0 / dt, window="boxcar", detrend="constant")
+    return signal.welch(error, fs=1.0 / dt, nperseg=min(segment, n), detrend="constant")
+
+
+def cumulative_rms(frequency: np.ndarray, psd: np.ndarray) -> np.ndarray:
+    """√(Σ_{f' ≥ f} S(f') Δf): the RMS from f up, integrated from high to low frequency
+    (B, F), so the value at the lowest frequency is the whole RMS and each point says
+    how much of it lies above."""
+    step = np.diff(frequency).mean()
+    return np.sqrt(np.cumsum(psd[..., ::-1], axis=-1)[..., ::-1] * step)
+
+
+def jitter_and_smear(
+    error: np.ndarray, dt: float, exposure: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Jitter and smear of ``error`` (B, T) over consecutive windows of ``exposure`` s.
+
+    With n = round(exposure/dt) samples per window (a tail shorter than n is left
+    out), per window w: jitter_w = √mean((e − ē_w)²), the RMS about the window's own
+    mean; smear_w = |β_w|·(n − 1)·dt, the travel of the least-squares line e ≈ α + β t
+    across the window (a pure ramp of rate v smears v·(n − 1)·dt). Returns (B, W) each.
+    """
+    n = round(exposure / dt)
+    if n < 2 or n > np.shape(error)[-1]:
+        raise ValueError(
+            f"exposure = {exposure} s is {n} sample(s) of {dt} s; allowed: 2 samples to the "
+            f"record ({np.shape(error)[-1]} samples)"
+        )
+    count = np.shape(error)[-1] // n
+    windows = np.asarray(error)[..., : count * n].reshape(*np.shape(error)[:-1], count, n)
+    centred = windows - windows.mean(axis=-1, keepdims=True)
+    jitter = np.sqrt(np.mean(centred**2, axis=-1))
+    t = (np.arange(n) - (n - 1) / 2) * dt
+    slope = centred @ t / (t @ t)
+    return jitter, np.abs(slope) * (n - 1) * dt
+
+
+def percentiles(
+    values: np.ndarray, levels: Sequence[float] = PERCENTILES, confidence: float = 0.95
+) -> dict[str, dict[str, float | None]]:
+    """Percentiles of ``values`` (n,) with distribution-free confidence intervals.
+
+    The interval of the p-quantile is [x_(l), x_(u)] of the sorted sample, the ranks
+    from the binomial distribution of how many values fall below the quantile:
+    l = B⁻¹(α/2; n, p), u = B⁻¹(1 − α/2; n, p) + 1 (1-based), α = 1 − ``confidence``;
+    a bound beyond the sample (few gimbals, a high percentile) is None. Exact for any
+    continuous distribution, no resampling (so no random draws).
+    """
+    x = np.sort(np.asarray(values, dtype=float))
+    n = x.size
+    alpha = 1.0 - confidence
+    out: dict[str, dict[str, float | None]] = {}
+    for level in levels:
+        p = level / 100.0
+        low = int(stats.binom.ppf(alpha / 2, n, p))
+        high = int(stats.binom.ppf(1 - alpha / 2, n, p)) + 1
+        out[f"P{level:g}"] = {
+            "value": float(np.percentile(x, level)),
+            "low": float(x[low - 1]) if low >= 1 else None,
+            "high": float(x[high - 1]) if high <= n else None,
+        }
+    return out
 
 
 def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
@@ -73,8 +183,11 @@ def axis_signals(record: Record, settle: float) -> dict[str, np.ndarray]:
     }
 
 
-def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, float | None]]:
-    """The metrics in the module docstring, per axis, averaged over the batch."""
+def loop_metrics(
+    record: Record, settle: float = 0.5, exposure: float = EXPOSURE
+) -> dict[str, dict[str, Any]]:
+    """The metrics in the module docstring, per axis, averaged over the batch (the
+    percentiles across it); jitter and smear over ``exposure`` s."""
     s = axis_signals(record, settle)
     rate_rms = np.sqrt(np.mean(s["rate_error"] ** 2, axis=1))  # (B, 2)
     angle_var = np.var(s["angle_error"], axis=1)
@@ -94,7 +207,24 @@ def loop_metrics(record: Record, settle: float = 0.5) -> dict[str, dict[str, flo
         }
 
     deg = np.rad2deg(1.0)
+    los = s["angle_error"] - s["angle_error"].mean(axis=1, keepdims=True)  # (B, T, 2)
+    los_rms = np.sqrt(np.mean(los**2, axis=1))
+    dt = float(np.mean(np.diff(s["time"][0])))
+    if exposure / dt <= los.shape[1]:
+        jitter, smear = jitter_and_smear(np.moveaxis(los, 1, -1), dt, exposure)  # (B, 2, W)
+        jitter_rms = per_axis(np.sqrt(np.mean(jitter**2, axis=-1)), URAD)
+        smear_rms = per_axis(np.sqrt(np.mean(smear**2, axis=-1)), URAD)
+    else:  # the analysed window is shorter than one exposure
+        jitter_rms = smear_rms = dict.fromkeys(AXES)
     return {
+        "los_error_rms_urad": per_axis(los_rms, URAD),
+        "los_error_peak_urad": per_axis(np.abs(los).max(axis=1), URAD),
+        "los_error_percentiles_urad": {
+            axis: percentiles(los_rms[:, i] * URAD) for i, axis in enumerate(AXES)
+        },
+        "jitter_rms_urad": jitter_rms,
+        "smear_rms_urad": smear_rms,
+        "exposure_s": exposure,
         "los_rate_rms_rad_per_s": per_axis(rate_rms),
         "los_rate_rms_deg_per_s": per_axis(rate_rms, deg),
         "angle_error_variance_rad2": per_axis(angle_var),
