@@ -6,7 +6,8 @@ velocity and acceleration that are exactly consistent (analytic derivatives;
 a cubic spline and its derivatives for a replayed recording). The components
 (:data:`COMPONENTS`, by ``type`` :data:`COMPONENT_TYPES`) live by family in
 :mod:`~gimbal_sim.profiles.periodic` (constant, sine, multi-sine, square,
-bumps, chirp), :mod:`~gimbal_sim.profiles.random_vibration` and
+bumps, chirp), :mod:`~gimbal_sim.profiles.random_vibration`,
+:mod:`~gimbal_sim.profiles.standards` (environments after published standards) and
 :mod:`~gimbal_sim.profiles.replay` (CSV); :mod:`~gimbal_sim.profiles.base`
 holds what they share and :class:`Profile`.
 
@@ -92,6 +93,7 @@ from gimbal_sim.profiles.periodic import (
 )
 from gimbal_sim.profiles.random_vibration import RandomVibrationSpec
 from gimbal_sim.profiles.replay import CsvReplaySpec
+from gimbal_sim.profiles.standards import StandardVibrationSpec
 
 COMPONENTS: tuple[type[ComponentSpec], ...] = (
     ConstantSpec,
@@ -102,6 +104,7 @@ COMPONENTS: tuple[type[ComponentSpec], ...] = (
     ChirpSpec,
     RandomVibrationSpec,
     CsvReplaySpec,
+    StandardVibrationSpec,
 )
 """The registry: every component spec class, in the order error messages list them."""
 
