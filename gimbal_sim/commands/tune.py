@@ -44,6 +44,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME[=LOW:HIGH]",
         help="search only this parameter, optionally within these bounds (repeatable)",
     )
+    p.add_argument(
+        "--constraint",
+        action="append",
+        default=[],
+        metavar="QUANTITY[.AXIS]>=BOUND",
+        help="a constraint on the tuned loop: gain_margin_db>=6, phase_margin_deg>=45, "
+        "peak_sensitivity_db<=6, crossover_hz, bandwidth_hz, torque_rms_nm<=0.2, "
+        "torque_peak_nm (repeatable; margins need gimbal-sim[control])",
+    )
     p.add_argument("--ray", metavar="ADDRESS", help="run batches on Ray: auto, or HOST:PORT")
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/tune-... one)")
     p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run journalled in DIR")
@@ -107,6 +116,7 @@ def main(args: argparse.Namespace) -> int:
             max_episode_steps=args.steps,
             ray=args.ray,
             progress=progress,
+            constraints=args.constraint,
             **overrides,
         )
     print(
@@ -115,6 +125,9 @@ def main(args: argparse.Namespace) -> int:
     )
     for name, value in result.parameters.items():
         print(f"  {name:24s} {value:.6g}  (was {result.initial_parameters[name]:.6g})")
+    for row in (result.constraints or {}).get("checks", []):
+        print(f"  {row['constraint']:24s} {row['axis']}: linear {row['linear']}, measured "
+              f"{row.get('measured', '—')}")  # fmt: skip
     print(
         f"wrote {result.folder}/best.json, tuned.toml, convergence.png, history.jsonl",
         file=sys.stderr,

@@ -22,6 +22,8 @@ from gimbal_sim.scenario import Scenario
 from gimbal_sim.tunable import TunableStage
 from gimbal_sim.validation import SpecError, require_int
 
+TORQUE_KEYS = ("torque_rms_nm", "torque_peak_nm")
+
 Target = str | os.PathLike[str] | Scenario
 """An environment id (``gimbal_sim/Sway-v0``, ``Sway``), a scenario name, a TOML path or a
 Scenario."""
@@ -81,9 +83,19 @@ class Evaluator:
         return env
 
     def __call__(
-        self, names: Sequence[str], candidates: np.ndarray, seeds: Sequence[int]
+        self,
+        names: Sequence[str],
+        candidates: np.ndarray,
+        seeds: Sequence[int],
+        measure_torque: bool = False,
     ) -> np.ndarray:
-        """Costs (C, S) of ``candidates`` (C, P), columns named ``names``, on ``seeds``."""
+        """Costs (C, S) of ``candidates`` (C, P), columns named ``names``, on ``seeds``.
+
+        ``measure_torque`` (in-process only) also keeps each candidate's torque-command
+        RMS and peak |·| per axis, the worst over its seeds, in :attr:`torque`
+        (``{"torque_rms_nm": (C, 2), "torque_peak_nm": (C, 2)}``, N·m; inf for a
+        refused candidate).
+        """
         candidates = np.atleast_2d(np.asarray(candidates, dtype=float))
         seeds = [int(s) for s in seeds]
         if candidates.shape[1] != len(names):
@@ -92,6 +104,10 @@ class Evaluator:
             )
         if not seeds:
             raise SpecError("evaluation seeds: at least one is required")
+        if measure_torque:
+            if self.ray is not None:
+                raise SpecError("torque constraints are measured in-process; drop --ray")
+            return self._run(names, candidates, seeds, measure_torque=True)
         if self.ray is not None:
             parts = split(len(candidates), cluster_cpus(connect(self.ray)))
             calls = [
@@ -108,16 +124,31 @@ class Evaluator:
             return np.concatenate(ray_map(self.ray, _evaluate_part, calls), axis=0)
         return self._run(names, candidates, seeds)
 
-    def _run(self, names: Sequence[str], candidates: np.ndarray, seeds: list[int]) -> np.ndarray:
+    def _run(
+        self,
+        names: Sequence[str],
+        candidates: np.ndarray,
+        seeds: list[int],
+        measure_torque: bool = False,
+    ) -> np.ndarray:
         per = len(seeds)
         costs = np.full((len(candidates), per), self.refused_cost)
+        self.torque = {k: np.full((len(candidates), 2), np.inf) for k in TORQUE_KEYS}
         ok = np.array([self._accepted(names, c) for c in candidates], dtype=bool)
         if ok.any():
             run = candidates[ok]
             env = self.env(len(run) * per)
             parameters = {n: np.repeat(run[:, i], per) for i, n in enumerate(names)}
-            batch = run_episodes(env, [s for _ in range(len(run)) for s in seeds], parameters)
+            batch = run_episodes(
+                env, [s for _ in range(len(run)) for s in seeds], parameters, measure_torque
+            )
             costs[ok] = -batch.returns.reshape(len(run), per)
+            if measure_torque:
+                torque = batch.record.arrays["torque_command"]  # (C·S, T, 2)
+                rms = np.sqrt(np.mean(torque**2, axis=1)).reshape(len(run), per, 2)
+                peak = np.abs(torque).max(axis=1).reshape(len(run), per, 2)
+                self.torque["torque_rms_nm"][ok] = rms.max(axis=1)
+                self.torque["torque_peak_nm"][ok] = peak.max(axis=1)
         return costs
 
     @property

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from gimbal_sim.tuning.constraints import PENALTY_FACTOR, ConstraintSet
 from gimbal_sim.tuning.evaluate import Evaluator
 from gimbal_sim.tuning.journal import Journal
 from gimbal_sim.tuning.space import SearchSpace
@@ -38,6 +39,9 @@ class Objective:
     journal : Journal or None
     bar : tqdm or None
         Advanced by one per batch, showing the best cost so far.
+    constraints : ConstraintSet or None
+        Each candidate's margins and torque are checked; an infeasible one's cost is
+        penalized (its entry keeps ``raw_cost``, ``checks`` and ``feasible``).
     """
 
     evaluator: Evaluator
@@ -46,6 +50,10 @@ class Objective:
     budget: int
     journal: Journal | None = None
     bar: Any = None
+    constraints: ConstraintSet | None = None
+    """Penalize infeasible candidates (:mod:`gimbal_sim.tuning.constraints`)."""
+    penalty: float | None = None
+    """P of the penalty, set from the first (initial) candidate's cost."""
     spent: int = 0
     batches: int = 0
     entries: list[dict[str, Any]] = field(default_factory=list)
@@ -72,12 +80,20 @@ class Objective:
         if todo:
             values = self.space.from_unit(unit[todo])
             start = time.perf_counter()
-            costs = self.evaluator(self.space.names, values, self.seeds)
+            torque = self.constraints is not None and self.constraints.needs_torque
+            if torque:
+                costs = self.evaluator(self.space.names, values, self.seeds, measure_torque=True)
+            else:
+                costs = self.evaluator(self.space.names, values, self.seeds)
             wall = time.perf_counter() - start
             fresh = [
                 self._entry(batch, role, unit[i], v, c, wall)
                 for i, v, c in zip(todo, values, costs, strict=True)
             ]
+            if self.constraints is not None:
+                for k, entry in enumerate(fresh):
+                    measured = {n: a[k] for n, a in self.evaluator.torque.items()}
+                    self._constrain(entry, measured if torque else None)
             if self.journal is not None:
                 self.journal.append(fresh)
             for i, entry in zip(todo, fresh, strict=True):
@@ -108,6 +124,16 @@ class Objective:
             "wall_time_s": wall,
             "elapsed_s": time.perf_counter() - self.started,
         }
+
+    def _constrain(self, entry: dict[str, Any], torque: dict[str, np.ndarray] | None) -> None:
+        """Check ``entry``'s candidate and penalize its cost if infeasible (in place)."""
+        assessment = self.constraints.assess(entry["parameters"], torque)
+        if self.penalty is None:
+            self.penalty = PENALTY_FACTOR * max(abs(entry["cost"]), 1.0)
+        entry["raw_cost"] = entry["cost"]
+        entry.update(assessment)
+        if not assessment["feasible"]:
+            entry["cost"] = entry["cost"] + self.penalty * (1.0 + assessment["violation"])
 
     def resumed(self, unit: np.ndarray) -> None:
         """Count a candidate a resumed study already holds (spent), with its journal entry."""

@@ -34,11 +34,13 @@ def write_results(
     scenario_mapping: Mapping[str, Any],
     entries: Sequence[Mapping[str, Any]],
     title: str,
+    header: str = "",
 ) -> None:
-    """``best.json``, ``tuned.toml`` and ``convergence.png`` into ``folder``."""
+    """``best.json``, ``tuned.toml`` (``header``, comment lines, first) and
+    ``convergence.png`` into ``folder``."""
     text = json.dumps(best, indent=2) + "\n"
     write_atomic(folder / "best.json", lambda p: p.write_text(text, encoding="utf-8"))
-    toml = dumps(scenario_mapping)
+    toml = header + dumps(scenario_mapping)
     write_atomic(folder / "tuned.toml", lambda p: p.write_text(toml, encoding="utf-8"))
     write_atomic(folder / "convergence.png", lambda p: plot_convergence(entries, p, title))
 

@@ -31,7 +31,13 @@ from gimbal_sim.distributed import connect
 from gimbal_sim.outputs import check_output_dir
 from gimbal_sim.scenario import Scenario
 from gimbal_sim.scenario_edit import source_mapping, with_controller, with_overrides
+from gimbal_sim.signals import AXES
 from gimbal_sim.toml_writer import dumps
+from gimbal_sim.tuning.constraints import (
+    MARGIN_QUANTITIES,
+    Constraint,
+    ConstraintSet,
+)
 from gimbal_sim.tuning.evaluate import Evaluator, Target
 from gimbal_sim.tuning.journal import Journal
 from gimbal_sim.tuning.methods import METHODS, default_population, method_runner
@@ -42,6 +48,10 @@ from gimbal_sim.tuning.space import SearchSpace, SpaceChoice, resolve_space
 from gimbal_sim.validation import SpecError, require_choice, require_int
 
 MAX_BUDGET = 1_000_000
+VERIFY_AMPLITUDE = 0.3
+"""N·m, the PRBS that measures the tuned loop: ten times the shipped bearings' Coulomb
+friction (0.03 and 0.02 N·m), so the joints slide and the FRF is that of the loop, not of
+a stuck bearing (at 0.02 N·m the measured elevation crossover vanishes)."""
 MAX_SEEDS = 10_000
 
 
@@ -77,6 +87,8 @@ class TuneResult:
     entries: list[dict[str, Any]]
     table: dict[str, Any]
     folder: Path | None
+    constraints: dict[str, Any] | None = None
+    """With constraints: each one's linear and measured value, and the margins."""
 
     @property
     def improvement(self) -> float:
@@ -98,6 +110,7 @@ def tune(
     max_episode_steps: int | None = None,
     ray: str | None = None,
     progress: bool = True,
+    constraints: Sequence[str] = (),
     **env_kwargs: Any,
 ) -> TuneResult:
     """Tune the scenario's controller through its native vector environment.
@@ -132,6 +145,10 @@ def tune(
         Evaluate batches as Ray tasks: ``"auto"`` or a cluster address.
     progress : bool
         A bar over batches (on a terminal).
+    constraints : sequence of str
+        ``"gain_margin_db>=6"``, ... (:mod:`gimbal_sim.tuning.constraints`): checked
+        on the linear model per candidate, infeasible ones penalized; the best one's
+        margins are then measured on the simulated loop (:mod:`gimbal_sim.frf`).
     **env_kwargs
         Stage and task overrides for the environment (``controller="pid"``, ...).
     """
@@ -152,6 +169,7 @@ def tune(
         "seed": seed,
         "population": population,
         "max_episode_steps": max_episode_steps,
+        "constraints": [str(Constraint.parse(c)) for c in constraints],
     }
     folder = None if out is None else check_output_dir(out)
     run = _Run(target, settings, ray)
@@ -204,6 +222,14 @@ class _Run:
             "population": population,
             "max_episode_steps": self.evaluator.max_episode_steps,
         }
+        loop = self.evaluator.env(1).loop
+        self.constraints = None
+        if settings.get("constraints"):
+            self.constraints = ConstraintSet(
+                settings["constraints"], loop, loop.controller.tuned_table
+            )
+            if self.constraints.needs_torque and ray is not None:
+                raise SpecError("torque constraints are measured in-process; drop --ray")
         self.runner = method_runner(settings["method"])
         if settings["method"] == "optuna":
             self.runner = functools.partial(self.runner, sampler=settings["sampler"])
@@ -222,12 +248,17 @@ class _Run:
             dumps(mapping(space.as_dict(initial)))
         batches = -(-s["budget"] // s["population"]) + 1
         with progress_bar(batches, f"tune {s['method']}", progress) as bar:
-            objective = Objective(self.evaluator, space, s["seeds"], s["budget"], journal, bar)
+            objective = Objective(
+                self.evaluator, space, s["seeds"], s["budget"], journal, bar, self.constraints
+            )
             before = objective(space.initial_unit()[None, :], role="initial")[0]
             self.runner(objective, s["population"], s["seed"], folder)
         best = objective.best()
         searched = [e for e in objective.entries if e["role"] == "search"]
         table = controller.tuned_table(best["parameters"])
+        verified = None
+        if self.constraints is not None:
+            verified = verify_margins(self.evaluator.env(1).scenario, self.constraints, best)
         result = TuneResult(
             parameters=dict(best["parameters"]),
             cost=float(best["cost"]),
@@ -237,6 +268,7 @@ class _Run:
             entries=list(objective.entries),
             table=table,
             folder=folder,
+            constraints=verified,
         )
         if folder is not None:
             summary = {
@@ -254,8 +286,14 @@ class _Run:
                 "max_episode_steps": s["max_episode_steps"],
                 "controller": table,
             }
+            header = ""
+            if verified is not None:
+                summary["constraints"] = verified
+                header = margins_comment(verified)
             title = f"{s['target']}: {s['method']}, {len(s['seeds'])} seed(s)"
-            write_results(folder, summary, mapping(result.parameters), objective.entries, title)
+            write_results(
+                folder, summary, mapping(result.parameters), objective.entries, title, header
+            )
         return result
 
 
@@ -279,3 +317,79 @@ def _target_text(target: Target, journalled: bool) -> str:
             )
         return str(target.source) if target.source is not None else target.name
     return str(target)
+
+
+def verify_margins(
+    scenario: Scenario, constraints: ConstraintSet, best: dict[str, Any]
+) -> dict[str, Any]:
+    """The best candidate's constraints on the linear model and, for the margins, on the
+    simulated loop: an open-loop FRF per constrained axis (:func:`gimbal_sim.frf.measure_frf`,
+    PRBS at the controller output, the scenario's sensors, filter and plant)."""
+    from gimbal_sim.frf import FrfSpec, measure_frf
+
+    table = constraints.table(best["parameters"])
+    measured: dict[str, dict[str, float | None]] = {}
+    if constraints.models:
+        tuned = scenario.with_stages(controller=table)
+        for axis in constraints.axes:
+            spec = FrfSpec(
+                axis=axis,
+                injection="controller",
+                method="prbs",
+                min_frequency_hz=2.0,
+                max_frequency_hz=0.98 * 0.5 * tuned.control_rate,
+                periods=4,
+                amplitude=VERIFY_AMPLITUDE,
+            )
+            result = measure_frf(tuned, spec, np.random.default_rng(0))
+            measured[axis] = {m: v["measured"] for m, v in result.margins.items()}
+    linear_checks = constraints.assess(best["parameters"], _torque_of(best))
+    checks = []
+    for check in linear_checks["checks"]:
+        c = Constraint.parse(check["constraint"])
+        row = {**check, "linear": check["value"]}
+        del row["value"]
+        if c.quantity in MARGIN_QUANTITIES:
+            row["measured"] = measured[check["axis"]][c.quantity]
+            row["measured_violation"] = c.violation(row["measured"])
+        checks.append(row)
+    return {
+        "checks": checks,
+        "feasible_linear": linear_checks["feasible"],
+        "feasible_measured": all(r.get("measured_violation", 0.0) == 0 for r in checks),
+        "margins": {
+            axis: {
+                m: {"linear": linear_checks["margins"][axis][m], "measured": measured[axis][m]}
+                for m in MARGIN_QUANTITIES
+            }
+            for axis in measured
+        },
+    }
+
+
+def _torque_of(entry: dict[str, Any]) -> dict[str, np.ndarray] | None:
+    """The torque values a journalled entry's checks hold, as :meth:`ConstraintSet.assess`
+    takes them (per axis), or None."""
+    values: dict[str, np.ndarray] = {}
+    for check in entry.get("checks", []):
+        quantity = Constraint.parse(check["constraint"]).quantity
+        if quantity.startswith("torque") and check["value"] is not None:
+            values.setdefault(quantity, np.full(2, np.inf))[AXES.index(check["axis"])] = check[
+                "value"
+            ]
+    return values or None
+
+
+def margins_comment(verified: dict[str, Any]) -> str:
+    """TOML comment lines recording the tuned loop's constraints (linear, measured)."""
+    lines = ["# tuned under constraints (linear model; measured on the simulated loop):"]
+    for row in verified["checks"]:
+        shown = "—" if row["linear"] is None else f"{row['linear']:.3g}"
+        measured = row.get("measured")
+        extra = (
+            ""
+            if "measured" not in row
+            else f", measured {'—' if measured is None else f'{measured:.3g}'}"
+        )
+        lines.append(f"#   {row['constraint']} on {row['axis']}: linear {shown}{extra}")
+    return "\n".join(lines) + "\n"
