@@ -79,6 +79,7 @@ from gimbal_sim.control import RateController
 from gimbal_sim.loop import ClosedLoop
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.scenario import Scenario
+from gimbal_sim.sensors import SensorSuite
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, GYRO_COMPONENT, Estimate, Measurement
 from gimbal_sim.validation import (
     SpecError,
@@ -104,8 +105,11 @@ METHODS = {"sine": 0.1, "multisine": 0.1, "chirp": 0.3, "prbs": 0.3}
 ideal, friction-free loop over its band (what ``tests/test_frf.py`` checks)."""
 
 ESTIMATORS = ("h1", "h2")
-DEFAULT_AMPLITUDE = {"torque": 0.02, "controller": 0.02, "command": 0.05, "noise": 0.01}
-"""Peak excitation by injection: N·m, or rad/s (a carrier channel: 0.05 rad/s or m/s)."""
+DEFAULT_AMPLITUDE = {"torque": 0.2, "controller": 0.2, "command": 0.05, "noise": 0.01}
+"""Peak excitation by injection: N·m, or rad/s (a carrier channel: 0.05 rad/s or m/s).
+The torque is a fifth of the shipped motors' limit and ten times their bearings' Coulomb
+friction (0.03, 0.02 N·m), so the joints slide: at 0.02 N·m the shipped elevation bearing
+sticks and the measured open loop loses its crossover."""
 
 SATURATION_SHARE = 0.5
 """An excitation may use at most this share of the motor's torque limit (the controller
@@ -431,12 +435,28 @@ def linear_responses(
         return out
     if gains is None:
         return out
+    gyro, accelerometers = _sensor_responses(loop, frequency)
+    row = row * np.array([accelerometers, gyro, accelerometers])
     kp, ki = gains
     out["open_loop"] = linear.open_loop(model, kp, ki, row, frequency)
     out["command"] = linear.command_response(model, kp, ki, row, frequency)
-    out["noise"] = linear.noise_to_output(model, kp, ki, row, frequency)
+    # the injected gyro error enters after the gyro's own filter: take it out of ω/n's path
+    out["noise"] = linear.noise_to_output(model, kp, ki, row, frequency) / gyro
     out["carrier"] = linear.isolation(model, kp, ki, row, frequency)
     return out
+
+
+def _sensor_responses(loop: ClosedLoop, frequency: np.ndarray) -> tuple[Any, Any]:
+    """The gyro's and the accelerometers' own responses (their low-pass and delay) where the
+    loop samples every physics step and the sensors are the shipped suite; 1 otherwise."""
+    sensors = getattr(loop.sensors, "inner", loop.sensors)
+    if not isinstance(sensors, SensorSuite) or loop.substeps != 1:
+        return 1.0, 1.0
+    fs = 1.0 / loop.plant.timestep
+    responses = [
+        m.frequency_response(frequency, fs) for m in (sensors.gyro, sensors.accelerometers)
+    ]
+    return tuple(1.0 if r is None else r for r in responses)
 
 
 def _linear_for(spec: FrfSpec, responses: dict[str, Any]) -> np.ndarray | None:

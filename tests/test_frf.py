@@ -172,3 +172,19 @@ def test_cli_unknown_set_key_fails_before_any_output(tmp_path, capsys):
     out = tmp_path / "frf"
     assert main(["frf", "static", "--set", "plant.parameters.nonsense=1", "--out", str(out)]) == 2
     assert "nonsense" in capsys.readouterr().err and not out.exists()
+
+
+def test_margins_of_the_shipped_kalman_loop_on_mpu6050_sensors_match_the_model():
+    """The gyro's and accelerometers' own low-pass (188/184 Hz) and the Kalman filter's
+    steady-state row are in the linear L: measured and modelled margins agree."""
+    scenario = dataclasses.replace(load_scenario("static"), parameters=LINEAR)
+    result = measure(
+        scenario, method="prbs", min_frequency_hz=4.0, max_frequency_hz=490.0, periods=3
+    )
+    margins = result.margins
+    for key, tolerance in (
+        ("crossover_hz", 1.0),
+        ("phase_margin_deg", 3.0),
+        ("gain_margin_db", 1.0),
+    ):
+        assert margins[key]["measured"] == pytest.approx(margins[key]["linear"], abs=tolerance)

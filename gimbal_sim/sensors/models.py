@@ -210,7 +210,7 @@ class _InertialSensorModel:
         self._angle_noise = NoiseStream([WhiteNoise(q)], batch, CHANNELS, rng) if q > 0 else None
         self._ramp = r
         self._output_rate = fs / self.decimation
-        self._filter = self._design_filter(fs)
+        self._filter = self._design_filter(fs, self.decimation)
         self._delay_ticks = round(self.spec.delay * fs)
         shape = (batch, CHANNELS)
         self.tick = np.zeros(batch, dtype=np.int64)
@@ -230,11 +230,26 @@ class _InertialSensorModel:
         draw of its last reset (truth, for ``info``; never an observation)."""
         return self._bias + self.turn_on_bias
 
-    def _design_filter(self, fs: float) -> tuple[np.ndarray, np.ndarray] | None:
+    def frequency_response(self, frequency: np.ndarray, fs: float) -> np.ndarray | None:
+        """y/u of the part's own dynamics at ``frequency`` (Hz), input rate ``fs``: its
+        low-pass (step 2 of the module docstring) and delay (step 4), as the linear loop
+        models see them; None when it decimates (D > 1: a held output is not a
+        time-invariant filter at the input rate)."""
+        if self.check_rate(fs) > 1:
+            return None
+        inverse = np.exp(-2j * np.pi * np.asarray(frequency, dtype=float) / fs)
+        response = inverse ** round(self.spec.delay * fs)
+        design = self._design_filter(fs, 1)
+        if design is not None:
+            b, a = design
+            response = response * np.polyval(b[::-1], inverse) / np.polyval(a[::-1], inverse)
+        return response
+
+    def _design_filter(self, fs: float, decimation: int) -> tuple[np.ndarray, np.ndarray] | None:
         if 0 < self.spec.bandwidth < math.inf:
             return butter(FILTER_ORDER, self.spec.bandwidth, fs=fs)
-        if self.decimation > 1:
-            return np.full(self.decimation, 1.0 / self.decimation), np.array([1.0])
+        if decimation > 1:
+            return np.full(decimation, 1.0 / decimation), np.array([1.0])
         return None
 
     def _draw_rows(self, rows: np.ndarray, rng: np.random.Generator) -> None:

@@ -48,10 +48,6 @@ from gimbal_sim.tuning.space import SearchSpace, SpaceChoice, resolve_space
 from gimbal_sim.validation import SpecError, require_choice, require_int
 
 MAX_BUDGET = 1_000_000
-VERIFY_AMPLITUDE = 0.3
-"""N·m, the PRBS that measures the tuned loop: ten times the shipped bearings' Coulomb
-friction (0.03 and 0.02 N·m), so the joints slide and the FRF is that of the loop, not of
-a stuck bearing (at 0.02 N·m the measured elevation crossover vanishes)."""
 MAX_SEEDS = 10_000
 
 
@@ -339,7 +335,6 @@ def verify_margins(
                 min_frequency_hz=2.0,
                 max_frequency_hz=0.98 * 0.5 * tuned.control_rate,
                 periods=4,
-                amplitude=VERIFY_AMPLITUDE,
             )
             result = measure_frf(tuned, spec, np.random.default_rng(0))
             measured[axis] = {m: v["measured"] for m, v in result.margins.items()}
