@@ -96,7 +96,7 @@ def test_road_on_iso_8608_class_c_with_a_lever_arm():
     expected = power(lambda x: analytic_psd("road", x, p), 0.5, 50)
     np.testing.assert_allclose(rms(accel), np.sqrt(expected), rtol=0.01)
     # on pitch with a 2 m lever arm: angular acceleration a/r, so rate PSD S_a/(2πf r)²
-    rate = realize("pitch", "road", 200.0, 1 / 200, batch=1, lever_arm_m=2.0)
+    rate = realize("pitch", "road", 200.0, 1 / 200, batch=1, lever_arm=2.0)
     expected = power(lambda x: analytic_psd("road", x, p) / (2 * np.pi * x * 2.0) ** 2, 0.5, 50)
     np.testing.assert_allclose(rms(rate), np.sqrt(expected), rtol=0.01)
 
@@ -107,7 +107,7 @@ def test_road_on_iso_8608_class_c_with_a_lever_arm():
         ({"environment": "tank"}, "environment = 'tank'"),
         ({"environment": "ship", "channel": "z"}, "angle spectrum"),
         ({"environment": "road", "road_class": "Z"}, "road_class = 'Z'"),
-        ({"environment": "truck", "lever_arm_m": 0.0}, "lever_arm = 0.0"),
+        ({"environment": "truck", "lever_arm": 0.0}, "lever_arm = 0.0"),
     ],
 )
 def test_bad_environment_tables_are_refused(kw, match):

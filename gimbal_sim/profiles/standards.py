@@ -36,7 +36,7 @@ environment        source, and what is the standard's and what is chosen
 The truck, helicopter and road environments specify a linear (vertical)
 acceleration. On a length channel (``z``) the component applies it as
 specified. On an angle channel it needs an assumption: the mount is rocked
-about an axis at ``lever_arm`` r (m) from the point where the acceleration is
+about an axis at ``lever_arm`` r (m, the plain TOML key) from the point where the acceleration is
 specified, so that the angular acceleration is a/r and the angular-rate PSD is
 S_a(f)/(r·2πf)². ``lever_arm`` is a parameter (1 m by default: a vibration
 of 1 g rocks the mount by 9.8 rad/s²). The ship environment is an angle
@@ -50,10 +50,8 @@ frequencies and interpolated log-log between them (the component's rule);
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -61,7 +59,7 @@ from gimbal_sim.profiles.base import ChannelComponentSpec, Component
 from gimbal_sim.profiles.periodic import MultiSineSpec
 from gimbal_sim.profiles.random_vibration import RandomVibrationSpec
 from gimbal_sim.stages import Triple
-from gimbal_sim.validation import SpecError, require_choice, require_positive, spec_from_mapping
+from gimbal_sim.validation import SpecError, require_choice, require_positive
 
 G = 9.80665
 """Standard gravity (m/s²): the g of g²/Hz."""
@@ -269,17 +267,6 @@ class StandardVibrationSpec(ChannelComponentSpec):
 
     def build(self) -> Component:
         return _Sum([part.build() for part in self._parts])
-
-    @classmethod
-    def from_mapping(
-        cls, items: Mapping[str, Any], context: str = "", base_dir: str | Path | None = None
-    ) -> Self:
-        given = dict(items)
-        if "channel" in given:
-            given["channels"] = given.pop("channel")
-        if "lever_arm_m" in given:
-            given["lever_arm"] = given.pop("lever_arm_m")
-        return spec_from_mapping(cls, given, context)
 
 
 class _Sum(Component):
