@@ -56,7 +56,11 @@ Margins (:func:`loop_margins`, python-control's ``stability_margins`` on the
 response as ``control.frd``): gain margin, phase margin, the gain crossover,
 the peak sensitivity max|1/(1 + L)| and the closed-loop bandwidth (the first
 frequency where |L/(1 + L)| falls below −3 dB), from the measured L and from
-the linear model (:func:`gimbal_sim.linear.open_loop`) side by side.
+the linear model (:func:`gimbal_sim.linear.open_loop`) side by side. The linear
+model's filter row carries the shipped sensors' own low-pass and delay
+(:meth:`~gimbal_sim.sensors.models.GyroModel.frequency_response`) when the loop
+samples every physics step; it knows no friction, imbalance or saturation,
+which is where a measured FRF departs from it.
 """
 
 from __future__ import annotations

@@ -65,3 +65,14 @@ def test_constrained_tuning_meets_every_constraint_on_the_measured_frf():
 def test_bad_constraints_are_refused_before_any_run(text, match):
     with pytest.raises(SpecError, match=match):
         tune("sway", budget=1, constraints=[text], progress=False)
+
+
+def test_violations_are_relative_and_an_unbounded_margin_meets_only_a_lower_bound():
+    margin = Constraint.parse("gain_margin_db>=6")
+    assert margin.violation(7.0) == 0.0
+    assert margin.violation(3.0) == pytest.approx(0.5)  # 3 dB short of 6
+    assert margin.violation(None) == 0.0  # no phase crossover: an infinite gain margin
+    torque = Constraint.parse("torque_rms_nm.elevation<=0.2")
+    assert torque.axis == "elevation" and str(torque) == "torque_rms_nm.elevation<=0.2"
+    assert torque.violation(0.5) == pytest.approx(0.3)  # relative to max(|bound|, 1)
+    assert torque.violation(None) == 1.0
