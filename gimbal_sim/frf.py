@@ -510,7 +510,8 @@ def _check_saturation(loop: ClosedLoop, spec: FrfSpec, excitation: Excitation) -
         )
 
 
-def _require_control() -> Any:
+def require_control() -> Any:
+    """The python-control module, or a SpecError saying how to install it."""
     try:
         import control
     except ImportError:
@@ -525,7 +526,7 @@ def loop_margins(frequency_hz: np.ndarray, open_loop: np.ndarray) -> dict[str, f
     """Gain margin (dB), phase margin (°), crossover (Hz), peak sensitivity (dB) and
     closed-loop bandwidth (Hz) of the open loop L at ``frequency_hz`` (python-control's
     ``stability_margins`` of ``control.frd``; None where the band holds no crossing)."""
-    control = _require_control()
+    control = require_control()
     order = np.argsort(frequency_hz)
     f, loop = np.asarray(frequency_hz)[order], np.asarray(open_loop)[order]
     gm, pm, sm, _, wgc, _ = control.stability_margins(control.frd(loop, 2 * np.pi * f))
@@ -571,15 +572,13 @@ def _estimate(
     return sxy, sxx, syy
 
 
-def measure_frf(
-    scenario: Scenario, spec: FrfSpec, rng: np.random.Generator, progress: bool = False
-) -> FrequencyResponse:
+def measure_frf(scenario: Scenario, spec: FrfSpec, rng: np.random.Generator) -> FrequencyResponse:
     """Run the loop of ``scenario`` with the excitation of ``spec`` and estimate its FRF.
 
     Every input is checked (injection, output, band against Nyquist, amplitude against
     the motor's limit, python-control present) before the simulation starts.
     """
-    _require_control()
+    require_control()
     still = scenario if spec.keep_carrier else scenario.with_stages(carrier=[])
     loop = dataclasses.replace(still, fused=False).build()
     excitation = design_excitation(spec, loop.dt, rng)
@@ -605,7 +604,12 @@ def measure_frf(
     component = GYRO_COMPONENT[axis]
     x, y, own = (np.empty((batch, ticks - settle)) for _ in range(3))
     offset = np.zeros((batch, 2))
-    output = spec.response_output
+    read = {
+        "rate": lambda t: t.truth.imu_rate[:, component],
+        "measured_rate": lambda t: t.measurement.gyro[:, component],
+        "estimated_rate": lambda t: t.estimate.rate[:, axis],
+        "controller": lambda t: -controller.own[:, axis],
+    }[spec.response_output]
     started = time.perf_counter()
     loop.reset(batch, rng)
     saturated = False
@@ -630,12 +634,7 @@ def measure_frf(
         else:
             x[:, j] = excitation.at(k)
         own[:, j] = -controller.own[:, axis]
-        y[:, j] = {
-            "rate": lambda t: t.truth.imu_rate[:, component],
-            "measured_rate": lambda t: t.measurement.gyro[:, component],
-            "estimated_rate": lambda t: t.estimate.rate[:, axis],
-            "controller": lambda t: -controller.own[:, axis],
-        }[output](tick)
+        y[:, j] = read(tick)
     wall = time.perf_counter() - started
     if saturated:
         warnings.warn(

@@ -32,16 +32,11 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim import linear
+from gimbal_sim.frf import MARGINS, loop_margins, require_control
 from gimbal_sim.signals import AXES
 from gimbal_sim.validation import SpecError
 
-MARGIN_QUANTITIES = (
-    "gain_margin_db",
-    "phase_margin_deg",
-    "crossover_hz",
-    "peak_sensitivity_db",
-    "bandwidth_hz",
-)
+MARGIN_QUANTITIES = MARGINS
 TORQUE_QUANTITIES = ("torque_rms_nm", "torque_peak_nm")
 QUANTITIES = MARGIN_QUANTITIES + TORQUE_QUANTITIES
 
@@ -123,9 +118,7 @@ class ConstraintSet:
         self.frequency = np.geomspace(0.1, 0.98 * 0.5 / loop.dt, MARGIN_POINTS)
         self.models, self.rows = {}, {}
         if any(c.quantity in MARGIN_QUANTITIES for c in self.items):
-            from gimbal_sim.frf import _require_control
-
-            _require_control()  # before any work
+            require_control()  # before any work
             loop.filter.reset(1, loop.dt)  # a filter's coefficients exist from its reset
             for axis in self.axes:
                 i = AXES.index(axis)
@@ -141,8 +134,6 @@ class ConstraintSet:
 
     def margins(self, values: Mapping[str, float]) -> dict[str, dict[str, float | None]]:
         """The linear model's margins per axis for candidate ``values``."""
-        from gimbal_sim.frf import loop_margins
-
         table = self.table(values)
         if table.get("type") != "pi" or any(table.get("kd", [0.0, 0.0])):
             raise SpecError(
