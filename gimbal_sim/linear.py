@@ -83,8 +83,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
-from scipy import linalg, signal
+from scipy import signal
 
 from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.filters import (
@@ -127,11 +128,14 @@ class AxisModel:
         rigid axis.
     mode_stiffness, mode_damping : float
         k_s (N·m/rad) and c_s (N·m·s/rad) of the mode's compliant joint.
-    sample_offset : float
-        δ (s), 0 ≤ δ < T: the loop's measurement of tick k is the state at
-        t_k + δ. A loop of N physics steps (h) per tick measures at its last
-        step, δ = T − h (:meth:`gimbal_sim.loop.ClosedLoop.general_step`), and
-        applies the torque from t_k + T: a delay of h, not T.
+    physics_dt : float or None
+        h (s), MuJoCo's time step, a whole fraction T/n of the control period; None: h = T.
+    motor_exact : bool
+        The motor's lag is MuJoCo's ``filterexact`` (pole e^{−h/τ_m}); False: ``filter``,
+        explicit Euler (pole 1 − h/τ_m).
+    motor_early : bool
+        ``actearly``: a step's torque is the lag's state after that step's update (the
+        shipped model); False: before it (one physics step later).
     """
 
     inertia: float
@@ -143,7 +147,9 @@ class AxisModel:
     load_inertia: float = 0.0
     mode_stiffness: float = 0.0
     mode_damping: float = 0.0
-    sample_offset: float = 0.0
+    physics_dt: float | None = None
+    motor_exact: bool = True
+    motor_early: bool = True
 
     @classmethod
     def of_plant(cls, plant: GimbalPlant, axis: str = "elevation", dt: float = 1e-3) -> AxisModel:
@@ -160,14 +166,17 @@ class AxisModel:
                 "mode_stiffness": float(model.jnt_stiffness[model.dof_jntid[mode_dof]]),
                 "mode_damping": float(model.dof_damping[mode_dof]),
             }
+        motor = model.actuator(_MOTORS[index])
         return cls(
             inertia=float(plant.effective_inertia[index]),
             rotor=float(model.dof_armature[dof]),
             damping=float(model.dof_damping[dof]),
             stiffness=float(model.jnt_stiffness[joint.id]),
-            motor_time_constant=float(model.actuator(_MOTORS[index]).dynprm[0]),
+            motor_time_constant=float(motor.dynprm[0]),
             dt=dt,
-            sample_offset=max(dt - plant.timestep, 0.0),
+            physics_dt=plant.timestep,
+            motor_exact=int(motor.dyntype[0]) != int(mujoco.mjtDyn.mjDYN_FILTER),
+            motor_early=bool(model.actuator_actearly[motor.id]),
             **mode,
         )
 
@@ -231,55 +240,70 @@ class AxisModel:
         return np.exp(2j * np.pi * np.asarray(frequency) * self.dt)
 
     def sampled(self, frequency: np.ndarray) -> np.ndarray:
-        """G_θ, G_ω, G_α (3, F): held torque → angle, rate, angular acceleration at t_k.
+        """G_θ, G_ω, G_α (3, F): held torque command → angle, rate, angular acceleration at t_k.
 
-        ZOH discretization (``scipy.signal.cont2discrete``) of the motor lag
-        times s^i·G(s), i = 0, 1, 2, G the load side's :meth:`plant`
-        (1/(J s² + b s + k) for a rigid axis). With a :attr:`sample_offset`
-        δ > 0, the outputs at t_k + δ instead (:meth:`offset_sampled`).
+        As MuJoCo steps it: the motor's lag is a discrete filter at the physics step h
+        (``filterexact``: a_{n+1} = p a_n + (1 − p) u, p = e^{−h/τ_m}; the step's torque
+        is a_{n+1} with ``actearly``, a_n without), the axis's mechanics (:meth:`mechanics`:
+        the hinge J θ̈ + b θ̇ + k θ = torque, or the two-inertia system of a structural
+        mode, whose load side is sensed) are ZOH-sampled at h
+        (``scipy.signal.cont2discrete``), and the command is held over the n = T/h
+        physics steps of a tick. The angle and rate are the state at t_k; the
+        acceleration is the one the tick's first physics step produces (what the plant
+        reports beside the state it starts from). A continuous lag 1/(τ_m s + 1) in place
+        of the discrete one is off by 4 dB and 30° at 300 Hz on the shipped elevation
+        axis (measured, ``tests/test_frf.py``).
         """
-        num, den = self.plant()
-        den = np.polymul([self.motor_time_constant, 1.0], den)
-        out = []
-        for power in range(3):
-            numerator = np.polymul(num, [1.0] + [0.0] * power)
-            if self.sample_offset > 0:
-                out.append(self.offset_sampled(numerator, den, frequency, self.sample_offset))
-                continue
-            numd, dend, _ = signal.cont2discrete((numerator, den), self.dt, method="zoh")
-            _, h = signal.freqz(np.ravel(numd), dend, worN=2 * np.pi * frequency * self.dt)
-            out.append(h)
-        return np.array(out)
+        tau = self.motor_time_constant
+        h = self.dt if self.physics_dt is None else self.physics_dt
+        steps = max(1, round(self.dt / h))
+        a_c, b_c, (angle, rate) = self.mechanics()
+        n = a_c.shape[0]
+        ad, bd, *_ = signal.cont2discrete((a_c, b_c, np.eye(n), np.zeros((n, 1))), h, "zoh")
+        pole = 0.0 if tau <= 0 else (np.exp(-h / tau) if self.motor_exact else 1.0 - h / tau)
+        # state [x, a]: the torque of a step is early·(p a + (1 − p) u) + (1 − early)·a
+        early = float(self.motor_early)
+        torque_a = early * pole + (1.0 - early)
+        torque_u = early * (1.0 - pole)
+        a_step = np.block([[ad, bd * torque_a], [np.zeros((1, n)), np.array([[pole]])]])
+        b_step = np.vstack([bd * torque_u, [[1.0 - pole]]])
+        a_tick = np.linalg.matrix_power(a_step, steps)
+        b_tick = sum(np.linalg.matrix_power(a_step, i) @ b_step for i in range(steps))
+        c = np.zeros((3, n + 1))
+        c[0, angle] = c[1, rate] = 1.0
+        c[2, :n], c[2, n] = a_c[rate], b_c[rate, 0] * torque_a
+        d = np.array([0.0, 0.0, b_c[rate, 0] * torque_u])
+        zs = self.z(np.atleast_1d(frequency))
+        out = np.empty((3, zs.size), dtype=complex)
+        for i, zi in enumerate(zs):
+            out[:, i] = c @ np.linalg.solve(zi * np.eye(n + 1) - a_tick, b_tick)[:, 0] + d
+        return out
 
-    def offset_sampled(
-        self, num: np.ndarray, den: np.ndarray, frequency: np.ndarray, offset: float
-    ) -> np.ndarray:
-        """Held torque (over [t_k, t_k + T)) → output num/den at t_k + ``offset`` (F,).
+    def mechanics(self, side: str = "load") -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+        """Continuous state space (A, B) of the axis, torque in, and where ``side``'s angle
+        and rate are in its state.
 
-        The modified z-transform: with (A, B, C, D) a realization,
-        Φ = e^{AT}, Γ_t = ∫₀ᵗ e^{Aσ}dσ B (one matrix exponential of
-        [[A, B], [0, 0]]·t each),
-
-        .. math::
-
-            H(z) = C e^{A\\delta} (zI - \\Phi)^{-1} \\Gamma_T + C\\,\\Gamma_\\delta + D.
-
-        δ = 0 is the ZOH discretization; δ = T gives z times it.
+        Rigid: x = [θ, ω]. With a structural mode, x = [θ_m, ω_m, θ_l, ω_l]:
+        J_m θ̈_m + b θ̇_m + k θ_m + c_s(θ̇_m − θ̇_l) + k_s(θ_m − θ_l) = τ and
+        J_l θ̈_l + c_s(θ̇_l − θ̇_m) + k_s(θ_l − θ_m) = 0, J_m = J − J_l (the polynomials
+        of :meth:`plant`); ``side`` ``"load"`` (gyro) or ``"motor"`` (encoder).
         """
-        a, b, c, d = signal.tf2ss(np.trim_zeros(num, "f"), np.trim_zeros(den, "f"))
-        n = a.shape[0]
-
-        def hold(t: float) -> tuple[np.ndarray, np.ndarray]:
-            block = np.zeros((n + 1, n + 1))
-            block[:n, :n], block[:n, n:] = a, b
-            exponential = linalg.expm(block * t)
-            return exponential[:n, :n], exponential[:n, n:]
-
-        phi, gamma = hold(self.dt)
-        ahead, partial = hold(offset)
-        z = self.z(frequency)[:, None, None]
-        resolvent = np.linalg.solve(z * np.eye(n) - phi, np.broadcast_to(gamma, (z.size, n, 1)))
-        return (c @ ahead @ resolvent)[:, 0, 0] + (c @ partial + d)[0, 0]
+        j, b, k = self.inertia, self.damping, self.stiffness
+        if side not in ("load", "motor"):
+            raise ValueError(f"side = {side!r}; allowed: 'load', 'motor'")
+        if not self.compliant:
+            return np.array([[0.0, 1.0], [-k / j, -b / j]]), np.array([[0.0], [1.0 / j]]), (0, 1)
+        jl, ks, cs = self.load_inertia, self.mode_stiffness, self.mode_damping
+        jm = j - jl
+        a = np.array(
+            [
+                [0.0, 1.0, 0.0, 0.0],
+                [-(k + ks) / jm, -(b + cs) / jm, ks / jm, cs / jm],
+                [0.0, 0.0, 0.0, 1.0],
+                [ks / jl, cs / jl, -ks / jl, -cs / jl],
+            ]
+        )
+        return a, np.array([[0.0], [1.0 / jm], [0.0], [0.0]]), (2, 3) if side == "load" else (0, 1)
 
     def controller(self, kp: float, ki: float, frequency: np.ndarray) -> np.ndarray:
         """C(z) = kp + ki·T/(z − 1) at ``frequency``."""
@@ -416,9 +440,7 @@ def isolation(
     t = axis.dt
     hold = (1.0 - np.exp(-s * t)) / (s * t)
     motor = 1.0 / (axis.motor_time_constant * s + 1.0)
-    # the sample at t_k + δ: a lead of e^{sδ} (exactly 1 for δ = 0)
-    lead = np.exp(s * axis.sample_offset)
-    drive = _shaped(axis, kp, ki, frequency, shaping) * hold * motor * lead
+    drive = _shaped(axis, kp, ki, frequency, shaping) * hold * motor
     seen = row[0] / s + row[1] + s * row[2]
     carrier = s * drive * row[0] * (angle_lever / GRAVITY) * s
     a, b, k = axis.rotor, axis.damping, axis.stiffness
@@ -433,3 +455,26 @@ def isolation(
 def output_variance(frequency: np.ndarray, psd: np.ndarray, response: np.ndarray) -> float:
     """∫ S(f)·|T(f)|² df (trapezoid): the paper's eq. (7), S one-sided over [0, fs/2]."""
     return float(np.trapezoid(psd * np.abs(response) ** 2, frequency))
+
+
+def plant_response(axis: AxisModel, frequency: np.ndarray) -> np.ndarray:
+    """P(z) = G_ω(z)·z⁻¹: the torque command of tick k (N·m) → the rate (rad/s) the loop
+    samples, at ``frequency`` (Hz).
+
+    The command computed at t_k is held over [t_{k+1}, t_{k+2}) (module docstring), hence
+    the delay on top of the ZOH-sampled G_ω of :meth:`AxisModel.sampled`.
+    """
+    return axis.sampled(frequency)[1] / axis.z(frequency)
+
+
+def command_response(
+    axis: AxisModel,
+    kp: float,
+    ki: float,
+    row: np.ndarray,
+    frequency: np.ndarray,
+    shaping: np.ndarray | None = None,
+) -> np.ndarray:
+    """T = C·S·P/(1 + L), rate command → rate (the command enters the error unfiltered)."""
+    loop = open_loop(axis, kp, ki, row, frequency, shaping)
+    return _shaped(axis, kp, ki, frequency, shaping) * axis.sampled(frequency)[1] / (1.0 + loop)
