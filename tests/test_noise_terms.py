@@ -117,10 +117,16 @@ def test_existing_terms_draw_what_they_always_drew():
     )
     y = simulate_static(g, 200.0, 40.0, np.random.default_rng(7))
     z = simulate_static(a, 100.0, 40.0, np.random.default_rng(8))
-    assert float(y.sum()) == -4.31299
-    assert float(y[-1, 0]) == -0.007840000000000001
-    assert float(z.sum()) == -0.5617293209784398
-    assert float(z[-1, 2]) == 0.0013693719513270925
+    # Regression values pinning the draw sequence, not the last bits: the flicker
+    # components' weights come from an NNLS fit (BLAS) of Allan curves made with
+    # NumPy's SIMD exp, whose last bits depend on the CPU and the BLAS build (the
+    # sum of z differed in its 12th digit, 8e-12 relative, on an AMD EPYC). rtol =
+    # 1e-9 leaves that 100× room, while a changed, missing or reordered draw moves
+    # these values by far more (one LSB of y[-1, 0] is 1.3e-3 of it).
+    np.testing.assert_allclose(float(y.sum()), -4.31299, rtol=1e-9)
+    np.testing.assert_allclose(float(y[-1, 0]), -0.00784, rtol=1e-9)
+    np.testing.assert_allclose(float(z.sum()), -0.5617293209784398, rtol=1e-9)
+    np.testing.assert_allclose(float(z[-1, 2]), 0.0013693719513270925, rtol=1e-9)
 
 
 def test_terms_read_from_toml_in_datasheet_units():
