@@ -122,15 +122,16 @@ def _run_both(batch: int, case: str = "sway") -> list[tuple[dict, dict]]:
 
 
 def _sequential(x: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """x @ matrix per row (B, n) @ (n, m) as the kernels sum: k = 0, 1, ... from 0.0."""
-    out = np.zeros((x.shape[0], matrix.shape[1]))
-    for i in range(x.shape[0]):
-        for j in range(matrix.shape[1]):
-            total = 0.0
-            for k in range(x.shape[1]):
-                total += x[i, k] * matrix[k, j]
-            out[i, j] = total
-    return out
+    """x @ matrix per row (B, n) @ (n, m) as the kernels sum: k = 0, 1, ... from 0.0.
+
+    Each element is the kernels' chain ((0.0 + x₀m₀) + x₁m₁) + ...: the products are
+    single IEEE multiplications and ``np.add.accumulate`` adds strictly left to right
+    (no pairwise or fused multiply-add), so this gives the bits of the scalar loop
+    without its B·n·m Python steps (the random-vibration carrier sums hundreds of sines).
+    """
+    products = x[:, :, None] * matrix[None, :, :]
+    start = np.zeros((x.shape[0], 1, matrix.shape[1]))
+    return np.add.accumulate(np.concatenate([start, products], axis=1), axis=1)[:, -1]
 
 
 def _libm_pair_angle(accel_pairs: np.ndarray, geometry: SensorGeometry):
