@@ -30,7 +30,7 @@ not depend on the machine).
 
 Grid: the NLMS variant (scale-free step, stable for 0 < μ < 2), average
 initial weights, K ∈ {2, 4, …, 256}, μ ∈ {0.001 … 0.5}. ``--quick`` runs a
-3 × 4 grid on 10 s records (a smoke test, not a basis for the defaults).
+3 × 4 grid on 3 s records (a smoke test, not a basis for the defaults).
 
 Writes ``flp_study.json`` (every configuration's ratios and the choice) and
 ``flp_study.png`` (the two ratios and the score over the grid) into ``--out``.
@@ -113,11 +113,11 @@ def step_cost(order: int, batch: int = 256, ticks: int = 500) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--quick", action="store_true", help="3 × 4 grid, 10 s records")
-    parser.add_argument("--seconds", type=float, help="record length (default 60, quick 10)")
+    parser.add_argument("--quick", action="store_true", help="3 × 4 grid, 3 s records")
+    parser.add_argument("--seconds", type=float, help="record length (default 60, quick 3)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    seconds = args.seconds or (10.0 if args.quick else 60.0)
+    seconds = args.seconds or (3.0 if args.quick else 60.0)
     orders, steps = (QUICK_ORDERS, QUICK_STEPS) if args.quick else (ORDERS, STEPS)
     rng = np.random.default_rng(args.seed)
     t = np.arange(int(seconds * RATE_HZ)) / RATE_HZ
