@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_sim.commands.run import new_output_dir
+from gimbal_sim.commands.arguments import count, seed
 from gimbal_sim.commands.sweep import _key_value, toml_value
+from gimbal_sim.limits import MAX_POINTS
 from gimbal_sim.validation import SpecError
 
 
@@ -31,25 +32,29 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--injection",
         default="controller",
         metavar="POINT",
-        help=f"where the excitation enters: {', '.join(INJECTIONS)} (controller)",
+        help=f"where the excitation enters: {', '.join(INJECTIONS)}",
     )
     p.add_argument(
         "--output",
         metavar="SIGNAL",
         help=f"the response measured: {', '.join(OUTPUTS)} (the injection's default)",
     )
-    p.add_argument("--method", default="sine", help=f"{', '.join(METHODS)} (sine)")
-    p.add_argument("--estimator", default="h1", help="h1 or h2 (h1)")
-    p.add_argument("--fmin", type=float, default=1.0, help="lowest frequency, Hz (1)")
-    p.add_argument("--fmax", type=float, default=300.0, help="highest frequency, Hz (300)")
-    p.add_argument("--resolution", type=float, help="bin spacing, Hz (--fmin)")
-    p.add_argument("--points", type=int, default=20, help="stepped-sine frequencies (20)")
+    p.add_argument("--method", default="sine", help=f"the excitation: {', '.join(METHODS)}")
+    p.add_argument("--estimator", default="h1", help="h1 or h2")
+    p.add_argument("--fmin", type=float, default=1.0, help="lowest frequency, Hz")
+    p.add_argument("--fmax", type=float, default=300.0, help="highest frequency, Hz")
+    p.add_argument("--resolution", type=float, help="bin spacing, Hz (default: --fmin)")
+    p.add_argument(
+        "--points", type=count(1, MAX_POINTS), default=20, help="stepped-sine frequencies"
+    )
     p.add_argument(
         "--amplitude", type=float, help="peak excitation, N·m or rad/s (small: see frf.json)"
     )
-    p.add_argument("--periods", type=int, default=3, help="periods averaged (3)")
-    p.add_argument("--realizations", type=int, default=1, help="excitations averaged (1)")
-    p.add_argument("--settle", type=float, default=0.5, help="s run before analysis (0.5)")
+    p.add_argument("--periods", type=count(1, MAX_POINTS), default=3, help="periods averaged")
+    p.add_argument(
+        "--realizations", type=count(1, MAX_POINTS), default=1, help="excitations averaged"
+    )
+    p.add_argument("--settle", type=float, default=0.5, help="s run before analysis")
     p.add_argument("--keep-carrier", action="store_true", help="keep the scenario's carrier")
     p.add_argument("--sensors", help="sensor preset name (replaces the scenario's)")
     p.add_argument("--filter", help="filter name (replaces the scenario's)")
@@ -61,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a scenario key as gimbal-sim sweep takes it (plant.parameters.friction=0); "
         "repeatable",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    p.add_argument("--seed", type=seed(), default=0, help="random seed")
     p.add_argument("--out", type=Path, help="output folder (default: a new runs/frf-... one)")
     p.set_defaults(handler=main)
 
@@ -69,9 +74,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     from gimbal_sim.episodes import resolve_scenario
     from gimbal_sim.frf import FrfSpec, measure_frf, write_frf
-    from gimbal_sim.outputs import check_output_dir
+    from gimbal_sim.outputs import output_dir
     from gimbal_sim.scenario_edit import with_settings
-    from gimbal_sim.validation import require_int
 
     settings = dict(_key_value(entry, "--set") for entry in args.set)
     if len(settings) != len(args.set):
@@ -95,9 +99,8 @@ def main(args: argparse.Namespace) -> int:
     scenario = with_settings(
         resolve_scenario(args.scenario), {k: toml_value(v) for k, v in settings.items()}
     ).with_stages(sensors=args.sensors, filter=args.filter)
-    seed = require_int("--seed", args.seed, 0, 2**63 - 1)
-    out = check_output_dir(args.out if args.out is not None else new_output_dir("frf"))
-    result = measure_frf(scenario, spec, np.random.default_rng(seed))
+    out = output_dir(args.out, "frf")
+    result = measure_frf(scenario, spec, np.random.default_rng(args.seed))
     write_frf(result, out)
     margins = ", ".join(
         f"{k} {v['measured']:.3g} (linear {v['linear']:.3g})"
