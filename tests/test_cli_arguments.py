@@ -27,6 +27,7 @@ REQUIRED = {
     "allan": ["--preset", "mpu6050"],
     "bench": ["--out", "x"],
     "sweep": ["Sway"],
+    "frf": ["Sway"],
 }
 """Arguments each subcommand needs besides the flag under test, so that only the flag fails."""
 
@@ -47,7 +48,7 @@ def test_every_integer_flag_goes_through_the_one_check():
     ]
     assert plain == []
     flags = {(c, f) for c, f, _ in CHECKED}
-    for command in ("run", "allan", "bench", "reproduce", "tune", "sweep"):
+    for command in ("run", "allan", "bench", "reproduce", "tune", "sweep", "frf"):
         assert (command, "--seed") in flags
     assert {("run", "--batch"), ("bench", "--batch"), ("sweep", "--samples")} <= flags
     assert {("tune", "--budget"), ("tune", "--seeds"), ("tune", "--steps")} <= flags
