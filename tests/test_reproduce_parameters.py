@@ -14,7 +14,12 @@ from gimbal_sim.validation import SpecError
 
 
 def test_the_declared_parameters_are_the_studies_keywords():
-    assert study_parameters("static") == {"flp_order": int, "flp_step": float}
+    assert study_parameters("static") == {
+        "flp_order": int,
+        "flp_step": float,
+        "sample_time_s": float,
+        "kalman_gyro_noise_scale": float,
+    }
     assert study_parameters("allan") == {}
     for name in STUDIES:  # each declared type is one a --set text can be read as
         assert set(study_parameters(name).values()) <= {int, float, str}, name

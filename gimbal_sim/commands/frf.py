@@ -27,7 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the open loop, nyquist.png. Needs gimbal-sim[control] (python-control).",
     )
     p.add_argument("scenario", help="an environment id (Sway), a scenario name or a TOML path")
-    p.add_argument("--axis", default="elevation", choices=("azimuth", "elevation"))
+    p.add_argument(
+        "--axis", default="elevation", choices=("azimuth", "elevation"), help="the axis excited"
+    )
     p.add_argument(
         "--injection",
         default="controller",
