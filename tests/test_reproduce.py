@@ -103,8 +103,10 @@ def test_the_papers_qualitative_claims_hold_on_the_quick_run(quick_run):
 
 def test_gyro_error_through_the_loop_matches_equation_7(quick_run):
     _, doc = quick_run
+    # the quick run's variance of a short record scatters by about 5 % (1σ): over seeds 0-4
+    # every filter's ratio lay within 0.93-1.11, so ±0.15 is about 3σ
     for name, row in doc["studies"]["gyro_error"]["data"]["filters"].items():
-        assert row["ratio"] == pytest.approx(1.0, abs=0.10), name
+        assert row["ratio"] == pytest.approx(1.0, abs=0.15), name
 
 
 def test_closed_loop_and_convergence_are_reported(quick_run):
