@@ -1,26 +1,35 @@
-"""A reinforcement-learning baseline: PPO on ``TorqueStabilize`` against the rate loops.
+"""A reinforcement-learning baseline on ``TorqueStabilize``: PPO against the rate loops.
 
-The agent commands both motor torques itself (torque mode: the rate
-controller is replaced; the Kalman filter still runs and is observed) against
-a 1 Hz carrier sway plus broadband vibration. It trains through
-:class:`gimbal_sim.sb3.GimbalVecEnv` (one batch-first loop, not one process per
-environment) for ``--steps`` environment steps, then is evaluated, beside the
-scenario's PI rate loop and PI+DOB (the same scenario in rate mode with the
-zero action, i.e. the built-in controller), on evaluation seeds that training
-never saw:
+The scenario: a 1 Hz carrier sway plus broadband vibration, MPU-6050 class
+sensors, the Kalman filter. By default (``--action-mode rate``) the policy is
+a *residual* on top of the scenario's PI rate loop: its action, held for
+``--action-repeat`` control ticks (100 Hz at the default 10), adds up to
+± ``--max-rate`` to the PI's rate command, so the zero action is the PI
+itself. ``--action-mode torque`` gives the policy the motor torques instead
+(the PI replaced), the harder case.
 
-* the mean episode return (the environment's reward);
+Training runs N gimbals through :class:`gimbal_sim.sb3.GimbalVecEnv` (one
+batch-first loop, compiled ticks with ``fused=True``) under SB3's
+``VecMonitor`` (episode statistics) and ``VecNormalize`` (observations and
+rewards scaled by running statistics), with one torch thread. The policy is
+then evaluated, beside the scenario's PI and PI + DOB (the same scenario in
+rate mode with the zero action: the built-in controller), on evaluation
+seeds training never saw, every control tick observed (the policy queried
+every ``action_repeat`` ticks and its action held, which is exactly the
+training environment's step):
+
+* the mean reward per control tick (the environment's reward);
 * the line-of-sight rate RMS per axis (°/s), from ``info["los_rate_error"]``;
 * the elevation isolation, 20·log10(LOS rate RMS / carrier pitch-rate RMS), a
   small-angle reading (the carrier's pitch rate stands for its rate about the
   elevation axis, exact at zero gimbal angles).
 
 Writes ``rl.json`` (the settings, the training wall time, every number) and
-``rl.png`` (returns and LOS rate RMS per controller) into ``--out``.
+``rl.png`` (reward and LOS rate RMS per controller) into ``--out``.
 
 Needs the ``rl`` extra (Stable-Baselines3, with torch).
 
-Run: ``python experiments/rl_torque_stabilize.py --out runs/rl [--steps 200000] [--quick]``.
+Run: ``python experiments/rl_torque_stabilize.py --out runs/rl [--steps 2500000] [--quick]``.
 """
 
 from __future__ import annotations
@@ -32,7 +41,6 @@ import sys
 import time
 from pathlib import Path
 
-import gymnasium
 import numpy as np
 
 import gimbal_sim  # noqa: F401  (registers the ids)
@@ -42,32 +50,33 @@ ENV_ID = "gimbal_sim/TorqueStabilize-v0"
 DEG = math.pi / 180.0
 
 
-def evaluate(policy, controller: str | None, seeds: list[int], steps: int) -> dict:
-    """Episodes on ``seeds``: torque mode with ``policy``, or rate mode with ``controller``."""
-    if controller is None:
-        env = gymnasium.make(ENV_ID, max_episode_steps=steps)
-    else:
-        env = gymnasium.make(
-            ENV_ID, max_episode_steps=steps, action_mode="rate", controller=controller
-        )
-    returns, errors, carrier = [], [], []
-    for seed in seeds:
-        obs, info = env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            action = policy(obs) if controller is None else np.zeros(2, dtype=np.float32)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += reward
-            errors.append(info["los_rate_error"])
-            carrier.append(info["carrier_velocity"][4])
-            done = terminated or truncated
-        returns.append(total)
+def evaluate(policy, seeds: list[int], ticks: int, repeat: int, **kwargs) -> dict:
+    """One episode per seed (a batch, every control tick): ``policy`` (batched observations
+    → actions) queried every ``repeat`` ticks and held, or the zero action (None)."""
+    from gimbal_sim.env import GimbalVectorEnv
+
+    env = GimbalVectorEnv(
+        num_envs=len(seeds), max_episode_steps=ticks, scenario="torque-stabilize", **kwargs
+    )
+    obs, _ = env.reset(seed=seeds)
+    action = np.zeros((len(seeds), 2), dtype=np.float32)
+    rewards, errors, carrier = [], [], []
+    for k in range(ticks):
+        if policy is not None and k % repeat == 0:
+            action = policy(obs)
+        obs, reward, terminated, _, info = env.step(action)
+        rewards.append(reward)
+        errors.append(info["los_rate_error"])
+        carrier.append(info["carrier_velocity"][:, 4])
+        if terminated.any():
+            break
     env.close()
-    errors, carrier = np.array(errors), np.array(carrier)
-    rms = np.sqrt(np.mean(errors**2, axis=0))
+    errors, carrier = np.array(errors), np.array(carrier)  # (T, B, 2), (T, B)
+    rms = np.sqrt(np.mean(errors**2, axis=(0, 1)))
     return {
-        "mean_return": float(np.mean(returns)),
-        "returns": [float(r) for r in returns],
+        "mean_reward_per_tick": float(np.mean(rewards)),
+        "ticks": len(rewards),
+        "terminated": bool(terminated.any()),
         "los_rate_rms_deg_per_s": {"azimuth": rms[0] / DEG, "elevation": rms[1] / DEG},
         "isolation_db_elevation": float(20 * np.log10(rms[1] / np.sqrt(np.mean(carrier**2)))),
     }
@@ -76,55 +85,86 @@ def evaluate(policy, controller: str | None, seeds: list[int], steps: int) -> di
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--steps", type=int, default=200_000, help="training env steps")
-    parser.add_argument("--envs", type=int, default=8, help="gimbals trained side by side")
-    parser.add_argument("--episode-steps", type=int, default=1000, help="steps per episode")
-    parser.add_argument("--eval-seeds", type=int, default=4)
+    parser.add_argument("--steps", type=int, default=2_500_000, help="training env steps")
+    parser.add_argument("--envs", type=int, default=32, help="gimbals trained side by side")
+    parser.add_argument("--action-mode", choices=("rate", "torque"), default="rate")
+    parser.add_argument(
+        "--action-repeat", type=int, default=10, help="control ticks each action is held"
+    )
+    parser.add_argument(
+        "--max-rate", type=float, default=2.0, help="rate mode: °/s an action of ±1 adds"
+    )
+    parser.add_argument("--eval-seeds", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--quick", action="store_true", help="a few thousand steps")
+    parser.add_argument("--quick", action="store_true", help="a few thousand steps, short runs")
     args = parser.parse_args(argv)
-    if args.quick:
-        args.steps, args.envs, args.episode_steps, args.eval_seeds = 2048, 4, 200, 2
     check_output_dir(args.out)
+    import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from gimbal_sim.sb3 import GimbalVecEnv
 
-    train = GimbalVecEnv(
-        num_envs=args.envs, scenario="torque-stabilize", max_episode_steps=args.episode_steps
-    )
-    train.seed(args.seed)
+    # the machine's cores are the gimbals' (and other people's): one thread for torch
+    torch.set_num_threads(1)
+    envs, steps, eval_seeds = args.envs, args.steps, args.eval_seeds
+    episode_steps = None  # the scenario's 2 s
+    if args.quick:
+        envs, steps, eval_seeds, episode_steps = 4, 1024, 2, 50
+    task = {"action_mode": args.action_mode, "action_repeat": args.action_repeat}
+    if args.action_mode == "rate":
+        task["max_rate"] = args.max_rate * DEG
+    base = GimbalVecEnv(ENV_ID, num_envs=envs, max_episode_steps=episode_steps, fused=True, **task)
+    base.seed(args.seed)
+    train = VecNormalize(VecMonitor(base), gamma=0.99)
+    n_steps = 128 if not args.quick else 64
     model = PPO(
         "MlpPolicy",
         train,
-        n_steps=max(64, 2048 // args.envs),
-        batch_size=256 if not args.quick else 64,
+        n_steps=n_steps,
+        batch_size=min(512, n_steps * envs),
+        n_epochs=5,
+        gamma=0.99,
+        gae_lambda=0.95,
+        learning_rate=3e-4,
+        # start near the zero action (the PI itself, in rate mode), exploring gently
+        policy_kwargs={"log_std_init": -1.0, "net_arch": [64, 64]},
         seed=args.seed,
         verbose=0,
         device="cpu",
     )
     start = time.perf_counter()
-    model.learn(total_timesteps=args.steps)
+    model.learn(total_timesteps=steps)
     wall = time.perf_counter() - start
+    train.training = False
+    # episodes of the last rollouts, as VecMonitor logged them (SB3's ep_rew_mean)
+    training_return = float(np.mean([e["r"] for e in model.ep_info_buffer] or [np.nan]))
     train.close()
     # evaluation seeds start past every seed training used
-    seeds = [10_000 + i for i in range(args.eval_seeds)]
+    seeds = [10_000 + i for i in range(eval_seeds)]
+    ticks = (episode_steps or base.max_episode_steps) * args.action_repeat
 
     def policy(obs: np.ndarray) -> np.ndarray:
-        return model.predict(obs, deterministic=True)[0]
+        return model.predict(train.normalize_obs(obs), deterministic=True)[0]
 
     results = {
-        "ppo": evaluate(policy, None, seeds, args.episode_steps),
-        "pi": evaluate(None, "pi", seeds, args.episode_steps),
-        "pi_dob": evaluate(None, "pi_dob", seeds, args.episode_steps),
+        "ppo": evaluate(policy, seeds, ticks, args.action_repeat, fused=True, **task),
+        "pi": evaluate(None, seeds, ticks, 1, fused=True, action_mode="rate"),
+        # the fused tick has no disturbance observer: the general path
+        "pi_dob": evaluate(None, seeds, ticks, 1, action_mode="rate", controller="pi_dob"),
     }
     summary = {
         "env_id": ENV_ID,
-        "training_steps": args.steps,
+        "action_mode": args.action_mode,
+        "action_repeat": args.action_repeat,
+        "max_rate_deg_per_s": args.max_rate if args.action_mode == "rate" else None,
+        "training_steps": steps,
+        "training_ticks": steps * args.action_repeat,
         "training_wall_s": wall,
-        "envs": args.envs,
-        "episode_steps": args.episode_steps,
+        "training_ep_rew_mean": training_return,
+        "envs": envs,
         "evaluation_seeds": seeds,
+        "evaluation_ticks": ticks,
         "seed": args.seed,
         "quick": args.quick,
         "results": results,
@@ -136,8 +176,8 @@ def main(argv: list[str] | None = None) -> int:
 
     names = list(results)
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.5), constrained_layout=True)
-    left.bar(names, [results[n]["mean_return"] for n in names], color=["C3", "C0", "C2"])
-    left.set_ylabel("mean episode return")
+    left.bar(names, [results[n]["mean_reward_per_tick"] for n in names], color=["C3", "C0", "C2"])
+    left.set_ylabel("mean reward per control tick")
     for i, axis in enumerate(("azimuth", "elevation")):
         right.bar(
             np.arange(3) + 0.4 * i - 0.2,
@@ -149,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     right.set_ylabel("line-of-sight rate RMS (°/s)")
     right.set_yscale("log")
     right.legend()
-    fig.suptitle(f"TorqueStabilize: PPO after {args.steps} steps ({wall:.0f} s) vs rate loops")
+    what = "residual on the PI" if args.action_mode == "rate" else "torque"
+    fig.suptitle(f"TorqueStabilize: PPO ({what}) after {steps} steps ({wall:.0f} s) vs rate loops")
     with atomic_output_dir(args.out) as work:
         (work / "rl.json").write_text(json.dumps(summary, indent=2) + "\n")
         fig.savefig(work / "rl.png", dpi=100)
@@ -157,8 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     for name, r in results.items():
         rms = r["los_rate_rms_deg_per_s"]
         print(
-            f"{name:7s} return {r['mean_return']:12.1f}  LOS rate RMS az {rms['azimuth']:.3g} "
-            f"el {rms['elevation']:.3g} °/s  isolation el {r['isolation_db_elevation']:.1f} dB"
+            f"{name:7s} reward/tick {r['mean_reward_per_tick']:9.4f}  LOS rate RMS az "
+            f"{rms['azimuth']:.3g} el {rms['elevation']:.3g} °/s  isolation el "
+            f"{r['isolation_db_elevation']:.1f} dB"
         )
     print(f"wrote {args.out}/rl.json, rl.png ({wall:.0f} s of training)", file=sys.stderr)
     return 0

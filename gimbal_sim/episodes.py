@@ -21,7 +21,7 @@ from gimbal_sim.loop import Record
 from gimbal_sim.scenario import Scenario, load_scenario, shipped_scenarios
 from gimbal_sim.validation import SpecError
 
-EARLY_END_COST = 1e3
+EARLY_END_COST = 500.0
 """Cost charged per step an episode did not run because it ended early.
 
 A gimbal that terminates (its elevation reached the stop, or the physics
@@ -29,7 +29,8 @@ diverged) before ``max_episode_steps`` keeps its return so far, minus, for
 every step it missed, this or its own mean cost per step so far, whichever
 is larger: so ending early never scores better than carrying on as it went,
 and a run that ends early scores worse than any that keeps to the end with
-an error below ~30 scales (see :class:`~gimbal_sim.task_spec.TaskSpec`).
+an error below ~30 scales on one axis (30²/2 = 450 a tick; see
+:class:`~gimbal_sim.task_spec.TaskSpec`).
 """
 
 

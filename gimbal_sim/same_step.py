@@ -93,7 +93,7 @@ class SameStepBatch:
         self.num_envs = require_batch(num_envs)
         self.scenario, self._spec = make_task(**kwargs)
         first = GimbalTask(self.scenario, self._spec, self.num_envs)
-        self.dt, self.high = first.dt, first.high
+        self.dt, self.high = first.step_period, first.high
         if max_episode_steps is None:
             max_episode_steps = round(self.scenario.duration / self.dt)
         self.max_episode_steps = require_batch(max_episode_steps)
@@ -143,8 +143,7 @@ class SameStepBatch:
         terminated = np.empty(self.num_envs, dtype=bool)
         info: list[dict[str, Any]] = [{}] * self.num_envs
         for cohort, (action, clipped) in zip(self._cohorts, checked, strict=True):
-            tick = cohort.task.tick(action)
-            o, r, t, i = cohort.task.outcome(tick, clipped)
+            o, r, t, i = cohort.task.step(action, clipped)
             rows = np.flatnonzero(cohort.alive)
             gimbals = cohort.gimbals[rows]
             obs[gimbals], reward[gimbals], terminated[gimbals] = o[rows], r[rows], t[rows]

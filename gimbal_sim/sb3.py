@@ -5,13 +5,16 @@
     from stable_baselines3 import PPO
     from gimbal_sim.sb3 import GimbalVecEnv
 
-    env = GimbalVecEnv(num_envs=8, scenario="sway", action_mode="torque")
+    env = GimbalVecEnv("gimbal_sim/Sway-v0", num_envs=8, action_repeat=10)
     PPO("MlpPolicy", env).learn(100_000)
+
+The arguments are ``gymnasium.make_vec``'s (the id first, then ``num_envs``
+and the environment's keyword arguments); the README's PPO example adds
+SB3's ``VecMonitor`` (episode statistics) and ``VecNormalize``.
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,6 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
+from gimbal_sim.env.registration import env_kwargs
 from gimbal_sim.same_step import SameStepBatch
 from gimbal_sim.validation import SpecError
 
@@ -66,18 +70,23 @@ class GimbalVecEnv(VecEnv):
 
     Parameters
     ----------
+    env_id : str
+        A registered ``gimbal_sim/<Name>-v0`` id (``gimbal_sim/Gimbal-v0`` with a
+        ``scenario`` argument for any scenario), as ``gymnasium.make_vec`` takes it.
     num_envs : int
     max_episode_steps : int, optional
-        Steps before truncation (the scenario's ``duration`` × ``control_rate``).
+        Steps before truncation (the scenario's ``duration`` × ``control_rate`` /
+        ``action_repeat``).
     render_mode : {"rgb_array"}, optional
         ``get_images()`` (and SB3's ``render()``, tiled) then show every gimbal.
     **kwargs
         The arguments of :class:`~gimbal_sim.env.GimbalEnv` (scenario, stages,
-        task settings).
+        task settings), over the id's.
     """
 
     def __init__(
         self,
+        env_id: str = "gimbal_sim/Gimbal-v0",
         num_envs: int = 1,
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
@@ -85,7 +94,7 @@ class GimbalVecEnv(VecEnv):
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise SpecError(f"render_mode = {render_mode!r}; allowed: None, 'rgb_array'")
-        self._batch = SameStepBatch(num_envs, max_episode_steps, **kwargs)
+        self._batch = SameStepBatch(num_envs, max_episode_steps, **env_kwargs(env_id, kwargs))
         # before VecEnv.__init__, which reads it through get_attr
         self.render_mode = render_mode
         self.observation_names = OBSERVATION_NAMES
@@ -104,7 +113,7 @@ class GimbalVecEnv(VecEnv):
 
     @property
     def dt(self) -> float:
-        """Control period (s): simulated time per step."""
+        """Simulated time per step (s): the control period × ``action_repeat``."""
         return self._batch.dt
 
     @property
@@ -175,10 +184,7 @@ class GimbalVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":
-            warnings.warn(
-                f"render_mode = {self.render_mode!r}; get_images needs 'rgb_array'",
-                stacklevel=2,
-            )
+            gym.logger.warn(f"render_mode = {self.render_mode!r}; get_images needs 'rgb_array'")
             return [None] * self.num_envs
         from gimbal_sim.env.rendering import make_renderer, render_rgb
 

@@ -7,6 +7,7 @@ A scenario's ``[env]`` table (or the environment's constructor) sets it:
     [env]
     action_mode = "rate"           # or "torque"
     max_rate_deg_per_s = 20.0      # rate mode: action ±1 ↦ ± this rate offset
+    action_repeat = 1              # control ticks each action is held (one env step)
     rate_weight = 1.0              # reward weights (see TaskSpec)
     angle_weight = 1.0
     effort_weight = 0.01
@@ -29,12 +30,16 @@ from gimbal_sim.validation import (
     SpecError,
     as_float,
     require_choice,
+    require_int,
     require_nonnegative,
     require_positive,
     spec_from_mapping,
 )
 
 ACTION_MODES = ("rate", "torque")
+
+MAX_ACTION_REPEAT = 100_000
+"""The largest ``action_repeat``: a bound that keeps a typo from becoming an endless step."""
 
 FACTORS = ("inertia", "friction", "damping", "cable_stiffness")
 """The plant parameters a randomization scales (see :class:`gimbal_sim.plant.PlantVariation`)."""
@@ -106,16 +111,19 @@ class TaskSpec:
     Per control tick, with e_a the line-of-sight rate error of axis a
     against the scenario's reference rate (rad/s), θ_a the pointing error
     ∫e_a dt since the reset (rad) and u_a the delivered motor torque over the
-    torque limit,
+    torque limit, each term the mean over the two axes,
 
     .. math::
 
-        r = -\\sum_{a} \\Big[ w_\\omega \\big(\\tfrac{e_a}{s_\\omega}\\big)^2
+        r = -\\tfrac{1}{2} \\sum_{a} \\Big[ w_\\omega \\big(\\tfrac{e_a}{s_\\omega}\\big)^2
             + w_\\theta \\big(\\tfrac{\\theta_a}{s_\\theta}\\big)^2
             + w_u u_a^2 \\Big],
 
     so a well-stabilized tick (errors far below the scales, little torque)
-    is worth nearly 0, and an error of one scale costs 1 per axis.
+    is worth nearly 0, and a tick with every error at its scale costs
+    w_ω + w_θ (2 with the default weights). An environment step is
+    ``action_repeat`` ticks with one action; its reward is the mean of
+    theirs, so the reward's scale does not depend on the repeat.
 
     Attributes
     ----------
@@ -127,6 +135,13 @@ class TaskSpec:
         replaces the controller.
     max_rate : float
         rad/s; TOML ``max_rate_deg_per_s``.
+    action_repeat : int
+        Control ticks per environment step (1 to ``MAX_ACTION_REPEAT``): the
+        agent's action is held that many ticks while the sensors, filter and
+        (rate mode) controller keep running at the control rate; the step
+        observes the last tick. A policy then acts at control rate /
+        ``action_repeat`` and an episode has that many times fewer steps,
+        which lengthens the horizon a discount factor sees.
     rate_weight, angle_weight, effort_weight : float
         w_ω, w_θ, w_u, ≥ 0.
     rate_scale : float
@@ -139,6 +154,7 @@ class TaskSpec:
 
     action_mode: str = "rate"
     max_rate: float = 20.0 * DEG
+    action_repeat: int = 1
     rate_weight: float = 1.0
     angle_weight: float = 1.0
     effort_weight: float = 0.01
@@ -148,6 +164,7 @@ class TaskSpec:
 
     def __post_init__(self) -> None:
         require_choice("action_mode", self.action_mode, ACTION_MODES)
+        require_int("action_repeat", self.action_repeat, 1, MAX_ACTION_REPEAT)
         if isinstance(self.randomize, Mapping):
             object.__setattr__(
                 self, "randomize", Randomization.from_mapping(self.randomize, "randomize")

@@ -17,13 +17,13 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
+from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval
 from gimbal_sim.validation import SpecError, require_positive
 
 FORMATS = {".mp4": ("imageio", "imageio_ffmpeg"), ".gif": ("imageio",)}
 """Suffix → the modules its writer needs."""
 
-DEFAULT_FPS = 50
-"""Frames per second: smooth enough for a 1 Hz sway, and a whole GIF delay (20 ms)."""
+DEFAULT_FPS = VIDEO_FPS
 
 Policy = Callable[[np.ndarray], Any]
 
@@ -170,8 +170,8 @@ def _writer(path: Path, fps: int):
 def _steps_per_frame(control_rate: float, fps: int) -> int:
     """Control steps between frames, refusing an ``fps`` that would not play in real time."""
     require_positive("fps", fps)
-    every = round(control_rate / fps)
-    if every < 1 or not np.isclose(every * fps, control_rate):
+    every = frame_interval(control_rate, fps)
+    if not np.isclose(every * fps, control_rate):
         raise SpecError(
             f"fps = {fps!r} does not divide the control rate ({control_rate:g} Hz), so the "
             "video would not play in real time; allowed: a whole divisor of the control rate "

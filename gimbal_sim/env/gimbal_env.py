@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
-from gimbal_sim.env.rendering import has_display
+from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval, has_display
 from gimbal_sim.env.setup import make_task
 from gimbal_sim.env.task import GimbalTask, info_row
 from gimbal_sim.validation import SpecError
@@ -29,7 +29,8 @@ class GimbalEnv(gym.Env):
     The task is to keep the line of sight still in inertial space (or on the
     scenario's rate reference) against the carrier's motion, bearing friction,
     cable stiffness, mass imbalance and sensor noise. MuJoCo integrates the
-    physics at 1 kHz; one ``step`` is one control tick (1 ms by default).
+    physics at 1 kHz; one ``step`` is one control tick (1 ms by default), or
+    ``action_repeat`` ticks with the action held.
 
     ## Action Space
 
@@ -68,12 +69,40 @@ class GimbalEnv(gym.Env):
 
     ## Rewards
 
-    Per tick, minus the weighted squares of the line-of-sight rate error
-    against the reference, the pointing error (its integral since the reset)
-    and the motor effort, each over its scale (see
-    :class:`~gimbal_sim.task_spec.TaskSpec`): a well-stabilized tick is
-    worth nearly 0, an error of one scale costs 1 per axis. A diverged
-    gimbal's last reward is 0.
+    Per control tick, minus the weighted mean squares (over the two axes) of
+    three errors, each over its scale (:class:`~gimbal_sim.task_spec.TaskSpec`,
+    the scenario's ``[env]`` table):
+
+    | term | error | scale (default) | weight (default) |
+    |------|-------|-----------------|------------------|
+    | rate | line-of-sight rate − reference (rad/s) | ``rate_scale`` (1 °/s) | 1 |
+    | pointing | its integral since the reset (rad) | ``angle_scale`` (0.1°) | 1 |
+    | effort | delivered torque (N·m) | the torque limit | 0.01 |
+
+    (weights ``rate_weight``, ``angle_weight``, ``effort_weight``)
+
+    r = −Σ_terms w · ½ Σ_axes (error / scale)²: a well-stabilized tick is
+    worth nearly 0, a tick with every error at its scale −(w_rate + w_pointing)
+    (−2 by default). A step of ``action_repeat`` ticks earns the mean of their
+    rewards, so the scale does not depend on the repeat. A diverged gimbal's
+    last reward is 0. Per tick over whole episodes (seeds 100–103):
+
+    | scenario | policy | reward per tick |
+    |----------|--------|-----------------|
+    | Sway | zero action (the PI) | −4.1 (−3.8 of it pointing, see below) |
+    | Sway | uniform random actions | −35 |
+    | TorqueStabilize (rate mode) | PI; PI + DOB | −1.6; −1.3 |
+    | TorqueStabilize (torque mode) | zero torque; uniform random | −136; −3e4 (to the stop) |
+
+    On ``Sway`` most of the PI's cost is the azimuth pointing error: the
+    gyro's bias, which no rate loop sees, drifts the line of sight.
+    Returns scale with the episode length (5000 ticks for ``Sway``): for
+    reinforcement learning hold each action for several ticks
+    (``action_repeat=10``: a 100 Hz policy over the 1 kHz loop, 500 steps an
+    episode) and wrap the vector environment in SB3's ``VecMonitor`` (episode
+    statistics, ``ep_rew_mean``) and ``VecNormalize`` (running scales of the
+    observations, whose units differ by orders of magnitude, and of the
+    rewards); see the README's PPO example.
 
     ## Starting State
 
@@ -123,10 +152,27 @@ class GimbalEnv(gym.Env):
     | ``control_rate`` | scenario's | Hz, a whole fraction of the physics rate |
     | ``fused`` | scenario's | compiled ticks (:class:`~gimbal_sim.loop.LoopSpec`) |
     | ``action_mode``, ``max_rate`` | ``[env]`` | see Action Space |
+    | ``action_repeat`` | ``[env]`` (1) | control ticks per step, the action held |
     | ``rate_weight``, ``angle_weight``, | ``[env]`` | see Rewards and |
     | ``effort_weight``, ``rate_scale``, | | :class:`~gimbal_sim.task_spec.TaskSpec` |
     | ``angle_scale`` | | |
-    | ``render_mode`` | None | ``"rgb_array"``, or ``"human"`` where a display exists |
+    | ``render_mode`` | None | ``"rgb_array"``, ``"rgb_array_list"``, or ``"human"`` |
+    |                 |      | where a display exists (see Rendering) |
+
+    With ``action_repeat`` > 1 give ``gymnasium.make`` the episode length in
+    steps (``max_episode_steps``): the id's is in control ticks.
+
+    ## Rendering
+
+    ``metadata["render_fps"]`` is a video rate, 50 frames per second at a
+    1 kHz step (a frame every ``render_every`` = 20 steps: frame skipping, as
+    ``gimbal-sim run --video`` records). ``"rgb_array"`` renders the frame of
+    the present step on each ``render()`` call; ``"rgb_array_list"`` keeps a
+    frame at the reset and every ``render_every``-th step, and ``render()``
+    returns those since the last call, so Gymnasium's ``RecordVideo`` writes a
+    video that plays in real time (it warns once about the steps without a
+    new frame); ``"human"`` updates MuJoCo's viewer at that rate. ``render()``
+    without a render mode warns and returns None.
 
     ## Version History
 
@@ -134,11 +180,11 @@ class GimbalEnv(gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "render_modes": ["rgb_array", "human"],
-        "render_fps": 1000,
+        "render_modes": ["rgb_array", "rgb_array_list", "human"],
+        "render_fps": VIDEO_FPS,
     }
-    """Per instance, ``render_fps`` is the control rate (a frame per step), and "human"
-    is offered only where a display exists."""
+    """Per instance, ``render_fps`` is the video rate of a frame every ``render_every``
+    steps (50 at 1 kHz; see Rendering), and "human" is offered only where a display exists."""
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         scenario, task = make_task(**kwargs)
@@ -148,8 +194,11 @@ class GimbalEnv(gym.Env):
         self.observation_space = observation_space(high)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self.observation_names = OBSERVATION_NAMES
-        modes = ["rgb_array", "human"] if has_display() else ["rgb_array"]
-        self.metadata = {"render_modes": modes, "render_fps": round(1.0 / self._task.dt)}
+        modes = ["rgb_array", "rgb_array_list"] + (["human"] if has_display() else [])
+        step_rate = 1.0 / self._task.step_period
+        self.render_every = frame_interval(step_rate)
+        """Steps between the frames of a real-time video (``render_fps`` = step rate / this)."""
+        self.metadata = {"render_modes": modes, "render_fps": step_rate / self.render_every}
         if render_mode is not None and render_mode not in modes:
             raise SpecError(
                 f"render_mode = {render_mode!r} is not available here; allowed: "
@@ -158,6 +207,8 @@ class GimbalEnv(gym.Env):
         self.render_mode = render_mode
         self._renderer = None
         self._viewer = None
+        self._frames: list[np.ndarray] = []
+        self._steps = 0
 
     @property
     def loop(self):
@@ -166,8 +217,8 @@ class GimbalEnv(gym.Env):
 
     @property
     def dt(self) -> float:
-        """Control period (s): simulated time per step."""
-        return self._task.dt
+        """Simulated time per step (s): the control period × ``action_repeat``."""
+        return self._task.step_period
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -177,36 +228,55 @@ class GimbalEnv(gym.Env):
         self._task.reset([self.np_random], parameters=parameters)
         tick = self._task.tick(np.zeros((1, 2)))
         obs, _, _, info = self._task.outcome(tick, np.zeros(1, dtype=bool))
+        self._steps = 0
+        self._frames = []
         self._render_frame()
         return obs[0], info_row(info, 0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         clipped_action, clipped = self._task.check_action(action)
-        tick = self._task.tick(clipped_action)
-        obs, reward, terminated, info = self._task.outcome(tick, clipped)
+        obs, reward, terminated, info = self._task.step(clipped_action, clipped)
+        self._steps += 1
         self._render_frame()
         return obs[0], reward.item(), terminated.item(), False, info_row(info, 0)
 
     # -- rendering ----------------------------------------------------------------------
-    def render(self) -> np.ndarray | None:
+    def render(self) -> np.ndarray | list[np.ndarray] | None:
+        """The frame now (``"rgb_array"``), the frames since the last ``reset`` or
+        ``render`` (``"rgb_array_list"``), or None (``"human"``: the viewer follows the
+        steps by itself; no render mode: warns, as Gymnasium's environments do)."""
         if self.render_mode == "rgb_array":
-            from gimbal_sim.env.rendering import render_rgb
-
-            if self._renderer is None:
-                from gimbal_sim.env.rendering import make_renderer
-
-                self._renderer = make_renderer(self.loop.plant.model)
-            return render_rgb(self._renderer, self.loop.plant, 0)
-        if self.render_mode == "human":
-            self._render_frame()
+            return self._frame()
+        if self.render_mode == "rgb_array_list":
+            frames, self._frames = self._frames, []
+            return frames
+        if self.render_mode is None:
+            name = self.spec.id if self.spec is not None else "gimbal_sim/Sway-v0"
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. You can "
+                f'specify the render_mode at initialization, e.g. gym.make("{name}", '
+                'render_mode="rgb_array")'
+            )
         return None
 
-    def _render_frame(self) -> None:
-        if self.render_mode != "human":
-            return
-        from gimbal_sim.env.rendering import sync_viewer
+    def _frame(self) -> np.ndarray:
+        from gimbal_sim.env.rendering import make_renderer, render_rgb
 
-        self._viewer = sync_viewer(self._viewer, self.loop.plant, 0)
+        if self._renderer is None:
+            self._renderer = make_renderer(self.loop.plant.model)
+        return render_rgb(self._renderer, self.loop.plant, 0)
+
+    def _render_frame(self) -> None:
+        """After the reset and every ``render_every``-th step (frame skipping, for a
+        video rate): keep a frame (``"rgb_array_list"``) or update the viewer."""
+        if self._steps % self.render_every:
+            return
+        if self.render_mode == "rgb_array_list":
+            self._frames.append(self._frame())
+        elif self.render_mode == "human":
+            from gimbal_sim.env.rendering import sync_viewer
+
+            self._viewer = sync_viewer(self._viewer, self.loop.plant, 0)
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -15,9 +15,13 @@ from __future__ import annotations
 
 import re
 import tomllib
+from collections.abc import Mapping
 from importlib import resources
+from typing import Any
 
 from gymnasium.envs.registration import register, registry
+
+from gimbal_sim.validation import SpecError
 
 NAMESPACE = "gimbal_sim"
 ENTRY_POINT = "gimbal_sim.env.gimbal_env:GimbalEnv"
@@ -46,6 +50,18 @@ def shipped_envs() -> dict[str, dict]:
             "max_episode_steps": steps,
         }
     return out
+
+
+def env_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The registered id's constructor arguments updated with ``kwargs``, as
+    ``gymnasium.make`` and ``make_vec`` merge them (for a vector env built outside
+    Gymnasium, such as :class:`gimbal_sim.sb3.GimbalVecEnv`)."""
+    if not (isinstance(env_id, str) and env_id.startswith(f"{NAMESPACE}/") and env_id in registry):
+        ids = sorted(k for k in registry if k.startswith(f"{NAMESPACE}/"))
+        raise SpecError(
+            f"env_id = {env_id!r} is not a gimbal_sim environment id; allowed: {', '.join(ids)}"
+        )
+    return {**registry[env_id].kwargs, **kwargs}
 
 
 def register_envs() -> None:

@@ -20,6 +20,17 @@ CAMERA = "overview"
 WIDTH, HEIGHT = 480, 360
 """Frame size (pixels) of :func:`make_renderer` by default."""
 
+VIDEO_FPS = 50
+"""Frames per second of a video: smooth enough for a 1 Hz sway, and a whole GIF delay
+(20 ms)."""
+
+
+def frame_interval(step_rate: float, fps: float = VIDEO_FPS) -> int:
+    """Steps between video frames, k = round(``step_rate`` / ``fps``) ≥ 1: a frame every
+    k-th step plays in real time at ``step_rate`` / k frames per second (``fps`` exactly
+    when it divides the step rate)."""
+    return max(1, round(step_rate / fps))
+
 
 def has_display() -> bool:
     """Whether an on-screen window can open (the passive viewer needs one)."""

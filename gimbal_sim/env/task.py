@@ -84,7 +84,10 @@ class GimbalTask:
         self._reward_scales = np.array(
             [task.rate_scale] * 2 + [task.angle_scale] * 2 + list(self.torque_limit)
         )
-        self._reward_weights = np.array([task.rate_weight, task.angle_weight, task.effort_weight])
+        # halved: each term is the mean over the two axes (exact, a power of two)
+        self._reward_weights = 0.5 * np.array(
+            [task.rate_weight, task.angle_weight, task.effort_weight]
+        )
         self._gyro = getattr(self.loop.sensors, "gyro", None)
         self._fused_outcome = None
         if self.loop.spec.fused:
@@ -99,6 +102,8 @@ class GimbalTask:
         # rad/s (B, 2): what the last tick's action added to the rate command (0: torque mode)
         self._rate_offset: np.ndarray | float = 0.0
         self.dt = self.loop.dt
+        self.step_period = self.dt * task.action_repeat
+        """s: simulated time per environment step (``action_repeat`` control ticks)."""
         self.last_tick: Tick | None = None
         """The tick just run (truth beside measurement), for metrics over a whole run."""
 
@@ -197,6 +202,29 @@ class GimbalTask:
         self.last_tick = tick
         return tick
 
+    def step(
+        self, action: np.ndarray, clipped: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """One environment step: ``action_repeat`` control ticks with ``action`` (from
+        :meth:`check_action`, which said which rows were ``clipped``), then
+        :meth:`outcome`'s arrays, the last tick's, but with the reward the mean of the
+        ticks' rewards and terminated if any tick ended the episode.
+
+        ``clipped`` counts once per step (given to the last tick's outcome).
+        """
+        repeat = self.task.action_repeat
+        total, ended = 0.0, np.zeros(self.batch, dtype=bool)
+        unclipped = np.zeros(self.batch, dtype=bool)
+        for k in range(repeat):
+            last = k == repeat - 1
+            obs, reward, terminated, info = self.outcome(
+                self.tick(action), clipped if last else unclipped
+            )
+            if repeat == 1:
+                return obs, reward, terminated, info
+            total, ended = total + reward, ended | terminated
+        return obs, total / repeat, ended, info
+
     def outcome(
         self, tick: Tick, clipped: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
@@ -240,13 +268,14 @@ class GimbalTask:
 
         .. math::
 
-            r = -\\Big[ w_\\omega \\sum_a \\big(\\tfrac{e_a}{s_\\omega}\\big)^2
+            r = -\\tfrac{1}{2} \\Big[ w_\\omega \\sum_a \\big(\\tfrac{e_a}{s_\\omega}\\big)^2
                 + w_\\theta \\sum_a \\big(\\tfrac{\\theta_a}{s_\\theta}\\big)^2
                 + w_u \\sum_a \\big(\\tfrac{\\tau_a}{\\tau_{\\max,a}}\\big)^2 \\Big],
 
         from the rate error e (B, 2) (rad/s), the pointing error θ (rad) and the delivered
         torque τ (B, 2) (N·m): the three terms normalised side by side in one array, each
-        summed over the axes, weighted, and added in that order, left to right.
+        summed over the axes, weighted (the weights halved: the ½), and added in that
+        order, left to right.
         """
         z = np.concatenate((error, self.pointing_error, torque), axis=1) / self._reward_scales
         z *= z

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -12,6 +13,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
+from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval
 from gimbal_sim.env.setup import make_task
 from gimbal_sim.env.task import INFO_KEYS, GimbalTask
 from gimbal_sim.loop import Tick
@@ -56,7 +58,7 @@ class GimbalVectorEnv(VectorEnv):
 
     metadata: ClassVar[dict[str, Any]] = {
         "render_modes": ["rgb_array"],
-        "render_fps": 1000,
+        "render_fps": VIDEO_FPS,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
@@ -72,14 +74,16 @@ class GimbalVectorEnv(VectorEnv):
         self._task = GimbalTask(scenario, task, self.num_envs)
         self.scenario = scenario
         if max_episode_steps is None:
-            max_episode_steps = round(scenario.duration / self._task.dt)
+            max_episode_steps = round(scenario.duration / self._task.step_period)
         self.max_episode_steps = require_batch(max_episode_steps)
         self.single_observation_space = observation_space(self._task.high)
         self.single_action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_names = OBSERVATION_NAMES
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self._task.dt)}
+        # the video rate of a frame every k-th step, as GimbalEnv's (see its Rendering)
+        step_rate = 1.0 / self._task.step_period
+        self.metadata = {**self.metadata, "render_fps": step_rate / frame_interval(step_rate)}
         self.render_mode = render_mode
         self._renderer = None
         self._rngs: list[np.random.Generator] = []
@@ -133,8 +137,7 @@ class GimbalVectorEnv(VectorEnv):
             rows = np.flatnonzero(fresh)
             self._task.reset([self._rngs[i] for i in rows], rows)
             self._steps[rows] = 0
-        tick = self._task.tick(action)
-        obs, reward, terminated, info = self._task.outcome(tick, clipped & ~fresh)
+        obs, reward, terminated, info = self._task.step(action, clipped & ~fresh)
         self._steps += ~fresh
         truncated = self._steps >= self.max_episode_steps
         if fresh.any():
@@ -146,6 +149,10 @@ class GimbalVectorEnv(VectorEnv):
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode != "rgb_array":
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. You can "
+                'specify the render_mode at initialization, e.g. render_mode="rgb_array"'
+            )
             return None
         from gimbal_sim.env.rendering import make_renderer, render_rgb
 

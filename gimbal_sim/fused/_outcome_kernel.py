@@ -42,7 +42,8 @@ def observe_and_reward(
     non-finite element reads 0, then each is clamped to [low, high].
 
     reward (B,): −Σₜ wₜ Σₐ (xₜₐ/sₜₐ)² over the rate error, the pointing error
-    and the torque (``scales`` (6,), ``weights`` (3,)), each sum left to right.
+    and the torque (``scales`` (6,), ``weights`` (3,), the task's weights already
+    halved), each sum left to right.
     """
     distance, gravity = geometry[0:2], geometry[2]
     row = np.empty(15)

@@ -3,7 +3,7 @@
 The first line is a header with the run's settings (what a resume reruns);
 each further line is one candidate::
 
-    {"kind": "header", "version": 1, "settings": {...}}
+    {"kind": "header", "version": 2, "settings": {...}}
     {"kind": "candidate", "batch": 0, "role": "initial", "unit": [...],
      "parameters": {"kp_azimuth": 0.35, ...}, "costs": [...], "cost": 3.1e3,
      "wall_time_s": 1.2, "elapsed_s": 1.2}
@@ -27,7 +27,9 @@ import numpy as np
 
 from gimbal_sim.validation import SpecError
 
-VERSION = 1
+VERSION = 2
+"""2: costs at the reward's scale of a mean over the two axes (version 1's were twice as
+large), so a resume never mixes the two."""
 FILE_NAME = "history.jsonl"
 
 
