@@ -11,6 +11,10 @@ import pytest
 README = Path(__file__).resolve().parents[1] / "README.md"
 BLOCK = re.compile(r"```(python|toml)\n(.*?)```", flags=re.DOTALL)
 FILE = re.compile(r"^# file: (\S+)\n")
+NEEDS_RL = "# needs: rl"
+"""The head of a block that needs the ``rl`` extra: :func:`test_readme_rl_example_runs`
+runs it, with a short training."""
+TRAIN_STEPS = re.compile(r"^TRAIN_STEPS = [\d_]+", flags=re.MULTILINE)
 
 
 def blocks() -> list[tuple[str, str]]:
@@ -34,9 +38,25 @@ def test_readme_examples_run(tmp_path, monkeypatch, capsys):
             (tmp_path / named.group(1)).write_text(text)
     namespace: dict = {}
     for kind, text in blocks():
-        if kind == "python" and not FILE.match(text):
+        if kind == "python" and not FILE.match(text) and not text.startswith(NEEDS_RL):
             exec(compile(text, str(README), "exec"), namespace)  # the blocks build on each other
     out = capsys.readouterr().out
     assert "elevation" in out
     for module in ("my_stages",):
         sys.modules.pop(module, None)
+
+
+@pytest.mark.rl
+def test_readme_rl_example_runs(tmp_path, monkeypatch):
+    """The PPO block as written, but for a few hundred steps (one rollout)."""
+    pytest.importorskip(
+        "stable_baselines3", reason="Stable-Baselines3 is not installed (pip install -e '.[rl]')"
+    )
+    monkeypatch.chdir(tmp_path)
+    rl = [text for kind, text in blocks() if kind == "python" and text.startswith(NEEDS_RL)]
+    assert len(rl) == 1 and TRAIN_STEPS.search(rl[0])
+    namespace: dict = {}
+    exec(compile(TRAIN_STEPS.sub("TRAIN_STEPS = 512", rl[0]), str(README), "exec"), namespace)
+    assert namespace["model"].num_timesteps >= 512
+    assert namespace["action"].shape == (32, 2)
+    assert (tmp_path / "ppo_gimbal.zip").is_file() and (tmp_path / "vecnormalize.pkl").is_file()

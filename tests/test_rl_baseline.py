@@ -28,10 +28,15 @@ def test_rl_baseline_quick(tmp_path):
     )
     summary = json.loads((out / "rl.json").read_text())
     assert summary["quick"] is True and summary["training_steps"] > 0
+    assert summary["action_mode"] == "rate" and summary["action_repeat"] == 10
+    assert len(summary["evaluation_seeds"]) == 2
     assert set(summary["results"]) == {"ppo", "pi", "pi_dob"}
     for result in summary["results"].values():
-        assert len(result["returns"]) == 2
+        # every control tick of the evaluation episodes observed
+        assert result["ticks"] == summary["evaluation_ticks"] == 500
         assert all(math.isfinite(v) for v in result["los_rate_rms_deg_per_s"].values())
+        # the documented scale: of order one per tick
+        assert -50 < result["mean_reward_per_tick"] < 0
     # the rate loops hold the line of sight far better than the carrier moves
     assert summary["results"]["pi"]["isolation_db_elevation"] < -10
     assert (out / "rl.png").stat().st_size > 10_000
