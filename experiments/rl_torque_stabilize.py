@@ -29,7 +29,7 @@ Writes ``rl.json`` (the settings, the training wall time, every number) and
 
 Needs the ``rl`` extra (Stable-Baselines3, with torch).
 
-Run: ``python experiments/rl_torque_stabilize.py --out runs/rl [--steps 2500000] [--quick]``.
+Run: ``python experiments/rl_torque_stabilize.py --out runs/rl [--steps 600000] [--quick]``.
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def evaluate(policy, seeds: list[int], ticks: int, repeat: int, **kwargs) -> dic
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--steps", type=int, default=2_500_000, help="training env steps")
+    parser.add_argument("--steps", type=int, default=600_000, help="training env steps")
     parser.add_argument("--envs", type=int, default=32, help="gimbals trained side by side")
     parser.add_argument("--action-mode", choices=("rate", "torque"), default="rate")
     parser.add_argument(

@@ -83,7 +83,8 @@ class SameStepBatch:
     ----------
     num_envs : int
     max_episode_steps : int, optional
-        Steps before truncation (the scenario's ``duration`` × ``control_rate``).
+        Steps before truncation (the scenario's ``duration`` × ``control_rate`` /
+        ``action_repeat``).
     **kwargs
         The arguments of :class:`~gimbal_sim.env.GimbalEnv` (scenario, stages,
         task settings), rendering aside.

@@ -170,8 +170,8 @@ class GimbalEnv(gym.Env):
     the present step on each ``render()`` call; ``"rgb_array_list"`` keeps a
     frame at the reset and every ``render_every``-th step, and ``render()``
     returns those since the last call, so Gymnasium's ``RecordVideo`` writes a
-    video that plays in real time (it warns once about the steps without a
-    new frame); ``"human"`` updates MuJoCo's viewer at that rate. ``render()``
+    video that plays in real time (it warns about the steps without a new
+    frame); ``"human"`` updates MuJoCo's viewer at that rate. ``render()``
     without a render mode warns and returns None.
 
     ## Version History

@@ -48,7 +48,8 @@ class GimbalVectorEnv(VectorEnv):
     ----------
     num_envs : int
     max_episode_steps : int, optional
-        Steps before truncation (the scenario's ``duration`` × ``control_rate``).
+        Steps before truncation (the scenario's ``duration`` × ``control_rate`` /
+        ``action_repeat``).
     render_mode : {"rgb_array"}, optional
         ``render()`` then gives one frame per gimbal.
     **kwargs
