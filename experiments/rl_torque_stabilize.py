@@ -24,8 +24,10 @@ training environment's step):
   small-angle reading (the carrier's pitch rate stands for its rate about the
   elevation axis, exact at zero gimbal angles).
 
-Writes ``rl.json`` (the settings, the training wall time, every number) and
-``rl.png`` (reward and LOS rate RMS per controller) into ``--out``.
+Writes ``rl.json`` (the settings, the training wall time, every number),
+``rl.png`` (reward and LOS rate RMS per controller), and the policy
+(``ppo.zip``) with its ``VecNormalize`` statistics (``vecnormalize.pkl``) into
+``--out``.
 
 Needs the ``rl`` extra (Stable-Baselines3, with torch).
 
@@ -55,10 +57,13 @@ def evaluate(policy, seeds: list[int], ticks: int, repeat: int, **kwargs) -> dic
     → actions) queried every ``repeat`` ticks and held, or the zero action (None)."""
     from gimbal_sim.env import GimbalVectorEnv
 
+    # one tick a step whatever the policy's repeat: the holding is done here
+    kwargs = {**kwargs, "action_repeat": 1}
     env = GimbalVectorEnv(
         num_envs=len(seeds), max_episode_steps=ticks, scenario="torque-stabilize", **kwargs
     )
-    obs, _ = env.reset(seed=seeds)
+    obs, info = env.reset(seed=seeds)
+    start = info["time"][0]
     action = np.zeros((len(seeds), 2), dtype=np.float32)
     rewards, errors, carrier = [], [], []
     for k in range(ticks):
@@ -76,6 +81,7 @@ def evaluate(policy, seeds: list[int], ticks: int, repeat: int, **kwargs) -> dic
     return {
         "mean_reward_per_tick": float(np.mean(rewards)),
         "ticks": len(rewards),
+        "simulated_s": float(info["time"][0] - start),
         "terminated": bool(terminated.any()),
         "los_rate_rms_deg_per_s": {"azimuth": rms[0] / DEG, "elevation": rms[1] / DEG},
         "isolation_db_elevation": float(20 * np.log10(rms[1] / np.sqrt(np.mean(carrier**2)))),
@@ -193,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     fig.suptitle(f"TorqueStabilize: PPO ({what}) after {steps} steps ({wall:.0f} s) vs rate loops")
     with atomic_output_dir(args.out) as work:
         (work / "rl.json").write_text(json.dumps(summary, indent=2) + "\n")
+        # the policy and the observation statistics it was trained with
+        model.save(work / "ppo.zip")
+        train.save(str(work / "vecnormalize.pkl"))
         fig.savefig(work / "rl.png", dpi=100)
     plt.close(fig)
     for name, r in results.items():

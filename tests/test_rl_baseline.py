@@ -34,9 +34,12 @@ def test_rl_baseline_quick(tmp_path):
     for result in summary["results"].values():
         # every control tick of the evaluation episodes observed
         assert result["ticks"] == summary["evaluation_ticks"] == 500
+        # at the control period, whatever the policy's repeat (held by the evaluation)
+        assert result["simulated_s"] == pytest.approx(500 * 1e-3, rel=1e-9)
         assert all(math.isfinite(v) for v in result["los_rate_rms_deg_per_s"].values())
         # the documented scale: of order one per tick
         assert -50 < result["mean_reward_per_tick"] < 0
     # the rate loops hold the line of sight far better than the carrier moves
     assert summary["results"]["pi"]["isolation_db_elevation"] < -10
     assert (out / "rl.png").stat().st_size > 10_000
+    assert (out / "ppo.zip").is_file() and (out / "vecnormalize.pkl").is_file()
