@@ -213,15 +213,14 @@ class GimbalTask:
         ``clipped`` counts once per step (given to the last tick's outcome).
         """
         repeat = self.task.action_repeat
+        if repeat == 1:  # the common case, without the accumulation
+            return self.outcome(self.tick(action), clipped)
         total, ended = 0.0, np.zeros(self.batch, dtype=bool)
         unclipped = np.zeros(self.batch, dtype=bool)
         for k in range(repeat):
-            last = k == repeat - 1
             obs, reward, terminated, info = self.outcome(
-                self.tick(action), clipped if last else unclipped
+                self.tick(action), clipped if k == repeat - 1 else unclipped
             )
-            if repeat == 1:
-                return obs, reward, terminated, info
             total, ended = total + reward, ended | terminated
         return obs, total / repeat, ended, info
 
