@@ -84,7 +84,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import signal
 
 from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.filters import (
@@ -125,11 +125,10 @@ class AxisModel:
         rigid axis.
     mode_stiffness, mode_damping : float
         k_s (N·m/rad) and c_s (N·m·s/rad) of the mode's compliant joint.
-    sample_offset : float
-        δ (s), 0 ≤ δ < T: the loop's measurement of tick k is the state at
-        t_k + δ. A loop of N physics steps (h) per tick measures at its last
-        step, δ = T − h (:meth:`gimbal_sim.loop.ClosedLoop.general_step`), and
-        applies the torque from t_k + T: a delay of h, not T.
+
+    The loop's torque acts one control period after the sample it was computed
+    from, whatever its physics rate (:mod:`gimbal_sim.loop`, Timing), so the
+    sampled responses need no sample offset.
     """
 
     inertia: float
@@ -141,7 +140,6 @@ class AxisModel:
     load_inertia: float = 0.0
     mode_stiffness: float = 0.0
     mode_damping: float = 0.0
-    sample_offset: float = 0.0
 
     @classmethod
     def of_plant(cls, plant: GimbalPlant, axis: str = "elevation", dt: float = 1e-3) -> AxisModel:
@@ -165,7 +163,6 @@ class AxisModel:
             stiffness=float(model.jnt_stiffness[joint.id]),
             motor_time_constant=float(model.actuator(_MOTORS[index]).dynprm[0]),
             dt=dt,
-            sample_offset=max(dt - plant.timestep, 0.0),
             **mode,
         )
 
@@ -233,51 +230,17 @@ class AxisModel:
 
         ZOH discretization (``scipy.signal.cont2discrete``) of the motor lag
         times s^i·G(s), i = 0, 1, 2, G the load side's :meth:`plant`
-        (1/(J s² + b s + k) for a rigid axis). With a :attr:`sample_offset`
-        δ > 0, the outputs at t_k + δ instead (:meth:`offset_sampled`).
+        (1/(J s² + b s + k) for a rigid axis).
         """
         num, den = self.plant()
         den = np.polymul([self.motor_time_constant, 1.0], den)
         out = []
         for power in range(3):
             numerator = np.polymul(num, [1.0] + [0.0] * power)
-            if self.sample_offset > 0:
-                out.append(self.offset_sampled(numerator, den, frequency, self.sample_offset))
-                continue
             numd, dend, _ = signal.cont2discrete((numerator, den), self.dt, method="zoh")
             _, h = signal.freqz(np.ravel(numd), dend, worN=2 * np.pi * frequency * self.dt)
             out.append(h)
         return np.array(out)
-
-    def offset_sampled(
-        self, num: np.ndarray, den: np.ndarray, frequency: np.ndarray, offset: float
-    ) -> np.ndarray:
-        """Held torque (over [t_k, t_k + T)) → output num/den at t_k + ``offset`` (F,).
-
-        The modified z-transform: with (A, B, C, D) a realization,
-        Φ = e^{AT}, Γ_t = ∫₀ᵗ e^{Aσ}dσ B (one matrix exponential of
-        [[A, B], [0, 0]]·t each),
-
-        .. math::
-
-            H(z) = C e^{A\\delta} (zI - \\Phi)^{-1} \\Gamma_T + C\\,\\Gamma_\\delta + D.
-
-        δ = 0 is the ZOH discretization; δ = T gives z times it.
-        """
-        a, b, c, d = signal.tf2ss(np.trim_zeros(num, "f"), np.trim_zeros(den, "f"))
-        n = a.shape[0]
-
-        def hold(t: float) -> tuple[np.ndarray, np.ndarray]:
-            block = np.zeros((n + 1, n + 1))
-            block[:n, :n], block[:n, n:] = a, b
-            exponential = linalg.expm(block * t)
-            return exponential[:n, :n], exponential[:n, n:]
-
-        phi, gamma = hold(self.dt)
-        ahead, partial = hold(offset)
-        z = self.z(frequency)[:, None, None]
-        resolvent = np.linalg.solve(z * np.eye(n) - phi, np.broadcast_to(gamma, (z.size, n, 1)))
-        return (c @ ahead @ resolvent)[:, 0, 0] + (c @ partial + d)[0, 0]
 
     def controller(self, kp: float, ki: float, frequency: np.ndarray) -> np.ndarray:
         """C(z) = kp + ki·T/(z − 1) at ``frequency``."""
@@ -397,8 +360,7 @@ def isolation(
     t = axis.dt
     hold = (1.0 - np.exp(-s * t)) / (s * t)
     motor = 1.0 / (axis.motor_time_constant * s + 1.0)
-    # the sample at t_k + δ: a lead of e^{sδ} (exactly 1 for δ = 0)
-    seen = (row[0] / s + row[1] + s * row[2]) * np.exp(s * axis.sample_offset)
+    seen = row[0] / s + row[1] + s * row[2]
     loop = _shaped(axis, kp, ki, frequency, shaping) * hold * motor * seen
     a, b, k = axis.rotor, axis.damping, axis.stiffness
     num, den = axis.plant()

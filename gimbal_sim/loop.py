@@ -1,10 +1,21 @@
 """The closed loop: carrier motion → physics → sensors → filter → controller → motors.
 
-One control tick (:meth:`ClosedLoop.step`) runs ``physics_rate / control_rate``
-physics steps with the motor commands held (zero-order hold), the sensors
-sampling every physics step; then the filter sees the last measurement and the
-controller computes the commands for the next tick. Data goes one way; truth
-is returned beside the measurement, never inside it.
+One control tick (:meth:`ClosedLoop.step`) runs n = ``physics_rate /
+control_rate`` physics steps (h each, T = n·h), the sensors sampling every
+physics step; then the filter sees the last measurement and the controller
+computes the commands. Data goes one way; truth is returned beside the
+measurement, never inside it.
+
+**Timing.** The torque computed at tick k switches in at the last physics step
+of tick k + 1 (its first n − 1 steps keep the previous torque) and is held for
+T. MuJoCo computes the sensors at the start of ``mj_step``, so tick k's
+measurement is the state at t_m = (k + 1)·T − h and its torque acts over
+[t_m + T, t_m + 2T): exactly one control period from sample to actuation and a
+T-long zero-order hold, whatever n — the sampled-data loop of
+:mod:`gimbal_sim.linear` (delay z⁻¹, no sample offset). At n = 1 that is the
+plain "apply over the next tick". Switching at the start of tick k + 1 instead
+would make the delay h, not T: raising the physics rate (for a structural
+mode) would then shorten the control delay and flatter the loop.
 
 All randomness comes from the Generator given to :meth:`ClosedLoop.reset`.
 It is split (``Generator.spawn``) into one independent stream per random
@@ -173,6 +184,8 @@ class ClosedLoop:
                 f"{1.0 / plant.timestep:g} Hz; allowed: physics rate / n for a whole n ≥ 1"
             )
         self._torque = np.zeros((0, 2))
+        # the torque acting over a tick's first n − 1 physics steps (module docstring)
+        self._held = np.zeros((0, 2))
         self._batch = 0
         self._fused = None
         if self.spec.fused:
@@ -237,6 +250,7 @@ class ClosedLoop:
         if indices is None:
             self._batch = batch
             self._torque = np.zeros((batch, 2))
+            self._held = np.zeros((batch, 2))
         # the three random stages, each with its own stream (a missing command's unused)
         random_stages = (self.carrier, self.command, self.sensors)
         if streams is None:
@@ -268,6 +282,7 @@ class ClosedLoop:
         self.filter.reset(batch, self.dt, indices)
         self.controller.reset(batch, self.dt, indices)
         self._torque[idx] = 0.0
+        self._held[idx] = 0.0
 
     def step(
         self, torque: np.ndarray | None = None, rate_offset: np.ndarray | None = None
@@ -277,9 +292,11 @@ class ClosedLoop:
         Parameters
         ----------
         torque : ndarray, shape (B, 2), optional
-            Torque commands (N·m) to apply during this tick in place of the
-            controller's (torque mode, for an agent). The controller still
-            runs, so its output is in the returned tick.
+            Torque commands (N·m) to apply from this tick in place of the
+            controller's (torque mode, for an agent): like the controller's,
+            they switch in at the tick's last physics step (module docstring,
+            Timing). The controller still runs, so its output is in the
+            returned tick.
         rate_offset : ndarray, shape (B, 2), optional
             Rate (rad/s) added to the command profile's this tick, before the
             controller sees it (an outer loop's or an agent's correction).
@@ -299,10 +316,16 @@ class ClosedLoop:
         (the fused tick hands what its kernels do not handle to it)."""
         applied = self._torque if torque is None else self._checked("torque", torque)
         offset = None if rate_offset is None else self._checked("rate_offset", rate_offset)
-        for _ in range(self.substeps):
-            truth = self.plant.step(applied, self.carrier.evaluate(self.plant.time))
+        for step in range(self.substeps):
+            # the new torque acts from the last physics step only: one control period
+            # from the sample it was computed from (module docstring, Timing)
+            held = applied if step == self.substeps - 1 else self._held
+            truth = self.plant.step(held, self.carrier.evaluate(self.plant.time))
             self.check_divergence(truth)
             measurement = self.sensors.step(truth)
+        # a copy: a partial reset zeroes rows of it in place, and ``applied`` may be a
+        # returned Tick's torque_command or the caller's array
+        self._held = applied.copy()
         return self.finish_tick(truth, measurement, self.filter.step(measurement), offset)
 
     def check_divergence(self, truth: PlantTruth) -> None:

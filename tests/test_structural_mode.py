@@ -280,9 +280,11 @@ def oscillation(mode_hz: float, controller) -> tuple[np.ndarray, float]:
 
 
 def test_notch_restores_the_margins_a_mode_takes():
-    # the issue's case: a 150 Hz mode (ζ = 0.02) under today's 25 Hz PI, 1 kHz control
-    # on 3 kHz physics; the loop measures at its last physics step (sample_offset)
-    mode = 150.0
+    # today's 25 Hz PI, 1 kHz control on 3 kHz physics, a mode at ζ = 0.02 (the issue's).
+    # With the loop's delay of one control period (gimbal_sim.loop, Timing) the issue's
+    # 150 Hz mode leaves 5.9 dB of gain margin (not < 3 dB); 120 Hz is where the bare
+    # loop goes unstable (GM −1.3 dB; the margins of other modes are in models/README.md)
+    mode = 120.0
     notch = {"type": "notch", "frequency_hz": mode, "width_hz": 80.0, "depth_db": 20.0}
     plant = GimbalPlant(
         parameters=GimbalParameters(resonance_hz=mode, resonance_damping=0.02),
@@ -295,10 +297,12 @@ def test_notch_restores_the_margins_a_mode_takes():
     for index, name in enumerate(AXES):
         model = linear.AxisModel.of_plant(plant, name, dt=CONTROL_DT)
         kp, ki = pi.kp[index], pi.ki[index]
-        bare = margins(f, linear.open_loop(model, kp, ki, row, f))
+        loop = linear.open_loop(model, kp, ki, row, f)
+        bare = margins(f, loop)
         shaped = margins(f, linear.open_loop(model, kp, ki, row, f, shaping=shaping[index]))
         print(f"{name}: GM/PM without notch {bare}, with notch {shaped}")
-        assert bare[0] < 3.0
+        # unstable, not merely short of margin: |L| > 1 where ∠L crosses −180° near the mode
+        assert bare[0] < 0.0
         assert shaped[0] >= 6.0 and shaped[1] >= 45.0
     spread, line = oscillation(mode, "pi")
     print("without notch: LOS-rate std", spread, "line", line)
@@ -363,30 +367,55 @@ def test_scenario_tables_reach_the_plant_and_the_controller():
         scenario_from_mapping(above, "mode")
 
 
-def test_offset_sampling_is_the_modified_z_transform():
-    """δ = 0 is scipy's ZOH discretization, δ = T the next sample (z times it)."""
-    model = linear.AxisModel(
-        inertia=2.89e-3,
-        rotor=1e-4,
-        damping=3e-3,
-        stiffness=0.03,
-        motor_time_constant=5e-4,
-        load_inertia=1.29e-3,
-        mode_stiffness=634.0,
-        mode_damping=0.027,
-    )
-    f = np.geomspace(1.0, 499.0, 30)
-    zoh = model.sampled(f)
-    num, den = model.plant()
-    den = np.polymul([model.motor_time_constant, 1.0], den)
-    for power in range(3):
-        numerator = np.polymul(num, [1.0] + [0.0] * power)
-        now = model.offset_sampled(numerator, den, f, 0.0)
-        np.testing.assert_allclose(now, zoh[power], rtol=1e-7)
-        later = model.offset_sampled(numerator, den, f, model.dt)
-        np.testing.assert_allclose(later, model.z(f) * zoh[power], rtol=1e-7)
-    plant = GimbalPlant(physics_rate=3000.0)
-    assert linear.AxisModel.of_plant(plant, "elevation").sample_offset == pytest.approx(2e-3 / 3)
+class Stepper:
+    """A controller that records the measurement times it sees and outputs ``level``
+    (N·m, elevation) from tick ``start`` on."""
+
+    def __init__(self, start: int, level: float) -> None:
+        self.start, self.level, self.times = start, level, []
+
+    def reset(self, batch, dt, indices=None):
+        self.times = []
+
+    def step(self, command, estimate, measurement):
+        self.times.append(measurement.time[0])
+        torque = np.zeros((1, 2))
+        torque[0, 1] = self.level if len(self.times) > self.start else 0.0
+        return torque
+
+
+@pytest.mark.parametrize("substeps", [1, 4])
+def test_torque_acts_one_control_period_after_its_sample(substeps):
+    """The loop's timing (gimbal_sim.loop, Timing) against its definition: the torque
+    computed from the sample at t_m acts over [t_m + T, t_m + 2T), whatever the physics
+    steps per tick; an agent's torque (torque mode) switches in the same way."""
+    controller = Stepper(start=3, level=0.01)
+    scenario = Scenario(name="timing", duration=0.01, physics_rate=substeps * 1000.0)
+    loop = scenario.with_stages(controller=controller, carrier=[]).build()
+    applied = []
+    plant_step = loop.plant.step
+
+    def recording(command, reference):
+        applied.append((loop.plant.time[0], command[0, 1]))
+        return plant_step(command, reference)
+
+    loop.plant.step = recording
+    loop.reset(1, np.random.default_rng(0))
+    for _ in range(6):
+        loop.step()
+    for _ in range(3):
+        loop.step(torque=np.array([[0.0, -0.01]]))
+    time, torque = np.array(applied).T
+    h, period = loop.plant.timestep, loop.dt
+    sample = controller.times[controller.start]
+    on = np.flatnonzero(torque > 0)
+    assert time[on[0]] == pytest.approx(sample + period, abs=1e-9 * period)
+    # the agent's first torque goes with the tick after the controller's last sample
+    agent = np.flatnonzero(torque < 0)
+    assert time[agent[0]] == pytest.approx(controller.times[5] + period, abs=1e-9 * period)
+    assert time[agent[0]] - time[on[0]] == pytest.approx(period * (5 - controller.start))
+    assert torque[on[0] - 1] == 0.0 and on.size == (agent[0] - on[0])
+    assert h * substeps == pytest.approx(period)
 
 
 def test_isolation_with_a_mode_and_substeps_matches_the_linear_model():
