@@ -15,7 +15,11 @@ T-long zero-order hold, whatever n — the sampled-data loop of
 :mod:`gimbal_sim.linear` (delay z⁻¹, no sample offset). At n = 1 that is the
 plain "apply over the next tick". Switching at the start of tick k + 1 instead
 would make the delay h, not T: raising the physics rate (for a structural
-mode) would then shorten the control delay and flatter the loop.
+mode) would then shorten the control delay and flatter the loop. A sensor
+whose output rate is below the physics rate takes its output sample at the
+last physics step of each of its periods (:mod:`gimbal_sim.sensors.models`),
+so at an output rate equal to the control rate the loop reads a fresh sample,
+not one held from the tick's first step.
 
 All randomness comes from the Generator given to :meth:`ClosedLoop.reset`.
 It is split (``Generator.spawn``) into one independent stream per random

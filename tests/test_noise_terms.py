@@ -117,8 +117,10 @@ def test_existing_terms_draw_what_they_always_drew():
     )
     y = simulate_static(g, 200.0, 40.0, np.random.default_rng(7))
     z = simulate_static(a, 100.0, 40.0, np.random.default_rng(8))
-    assert float(y.sum()) == -4.31299
-    assert float(y[-1, 0]) == -0.007840000000000001
+    # the gyro's (decimated 200 → 100 Hz) outputs are the odd ticks since the output
+    # sample moved to the last tick of each period (the same draws)
+    assert float(y.sum()) == pytest.approx(-4.3427, abs=1e-9)
+    assert float(y[-1, 0]) == pytest.approx(-0.00761, abs=1e-12)
     assert float(z.sum()) == -0.5617293209784398
     assert float(z[-1, 2]) == 0.0013693719513270925
 

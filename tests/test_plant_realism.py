@@ -16,6 +16,7 @@ from gimbal_sim.metrics import loop_metrics
 from gimbal_sim.plant import GimbalParameters, GimbalPlant
 from gimbal_sim.plant_drive import DriveSpec
 from gimbal_sim.scenario import load_scenario, scenario_from_mapping
+from gimbal_sim.signals import AXES
 from gimbal_sim.validation import SpecError
 
 COULOMB = np.array([0.03, 0.02])  # N·m
@@ -230,18 +231,20 @@ def test_sway_metrics_do_not_depend_on_the_friction_solver():
         )
         loop = s.build()
         if edit is not None:
-            edit(loop.plant.model)
+            # the two axis joints' dofs (a structural mode's joints sit between them)
+            edit(loop.plant.model, [loop.plant.model.joint(n).dofadr[0] for n in AXES])
         record = loop.run(1.5, 1, np.random.default_rng(3))
         return np.array(list(loop_metrics(record)["los_rate_rms_deg_per_s"].values()))
 
-    def softer(m):
-        m.dof_solref[6:8] = (0.005, 1.0)
+    def softer(m, dofs):
+        m.dof_solref[dofs] = (0.005, 1.0)
 
-    def other_impedance(m):
-        m.dof_solimp[6:8] = (0.95, 0.999, 0.001, 0.5, 2.0)
+    def other_impedance(m, dofs):
+        m.dof_solimp[dofs] = (0.95, 0.999, 0.001, 0.5, 2.0)
 
     reference = rms()
-    for changed in (rms(softer), rms(other_impedance), rms(physics_rate=2000.0)):
+    doubled = rms(physics_rate=2 * scenario.physics_rate)
+    for changed in (rms(softer), rms(other_impedance), doubled):
         assert changed == pytest.approx(reference, rel=0.05)
 
 
@@ -276,19 +279,31 @@ def test_each_bad_value_is_refused_with_its_name(plant, named):
         scenario_from_mapping({"plant": plant}, "bad").build_plant()
 
 
+def rigid_field():
+    """FieldSway without its structural mode, at one physics step per tick: what the
+    fused kernels would take but for the features under test (they refuse substeps)."""
+    field = load_scenario("field-sway")
+    return dataclasses.replace(
+        field,
+        physics_rate=1000.0,
+        parameters=dataclasses.replace(
+            field.parameters, resonance_hz=None, resonance_damping=None
+        ),
+    )
+
+
 def test_fused_path_refuses_the_dcmotor_by_name():
     pytest.importorskip("numba")
     from gimbal_sim.fused import FusedTick
 
-    loop = load_scenario("field-sway").build()
-    assert "dcmotor" in FusedTick.refusal(loop)
+    assert "dcmotor" in FusedTick.refusal(rigid_field().build())
 
 
 def test_fused_path_runs_stiction_stribeck_and_mass_properties():
     """The compiled tick steps through the plant's own physics step, Stribeck torque
     included: the same run as the general path (to rounding)."""
     pytest.importorskip("numba")
-    scenario = dataclasses.replace(load_scenario("field-sway"), drive=DriveSpec())
+    scenario = dataclasses.replace(rigid_field(), drive=DriveSpec())
     runs = [
         dataclasses.replace(scenario, fused=fused).build().run(0.2, 2, np.random.default_rng(1))
         for fused in (False, True)
@@ -307,8 +322,9 @@ def test_randomization_draws_the_outer_imbalance_and_scales_the_stribeck_drop():
     outer = plant.model.body("outer_frame").id
     offset = plant.models[0].body_ipos[outer] - plant.model.body_ipos[outer]
     assert np.all(np.abs(offset) <= 1e-3) and np.any(offset != 0.0)
-    factor = plant.models[0].dof_frictionloss[6] / plant.model.dof_frictionloss[6]
+    dofs = [plant.model.joint(n).dofadr[0] for n in AXES]
+    factor = plant.models[0].dof_frictionloss[dofs[0]] / plant.model.dof_frictionloss[dofs[0]]
     # the Stribeck torque of a sliding joint scales with the friction factor too
     sliding = np.array([[1.0, 1.0]])
-    nominal = plant.model.dof_frictionloss[6:8] - plant.friction  # T_brk − T_C
+    nominal = plant.model.dof_frictionloss[dofs] - plant.friction  # T_brk − T_C
     assert plant._stribeck.torque(sliding)[0] == pytest.approx(factor * nominal, rel=1e-6)

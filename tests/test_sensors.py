@@ -285,8 +285,11 @@ def test_decimation_holds_samples_and_keeps_the_noise_density():
     gyro = GyroModel(spec)
     gyro.reset(1, 1000.0, np.random.default_rng(0))
     out = gyro.run(np.zeros((1, 100, 3)))[0]
-    held = out.reshape(10, 10, 3)
-    assert np.all(held == held[:, :1])
+    # an output at the last tick of every 10 (9, 19, ...), held until the next; the
+    # ticks before the first hold the first tick's value
+    held = out[9:99].reshape(9, 10, 3)
+    assert np.all(held == held[:, :1]) and np.all(out[:9] == out[0])
+    assert not np.any(out[8] == out[9])
     record = simulate_static(spec, 1000.0, 2000.0, np.random.default_rng(1))
     assert record.shape == (200_000, 3)
     taus, adev = allan_deviation(record, 100.0)

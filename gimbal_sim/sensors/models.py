@@ -12,7 +12,7 @@ One tick of a sensor (input rate f = the physics rate, output rate f_o = f/D):
 2. the part's digital filter: a 2nd-order Butterworth low-pass at
    ``bandwidth`` or, when there is none and D > 1, the mean of the last D ticks
    (the boxcar first stage of a decimator, which keeps the white-noise density);
-3. every D-th tick (D − 1 = 0 → every tick) an output sample is taken:
+3. every D-th tick (the last of each D: tick % D = D − 1) an output sample is taken:
    y_j = x_j + (e_j − e_{j−1})·f_o with e white of std Q (angle quantization on
    the output's integral), saturated at ``range``, rounded to ``lsb``;
    between outputs the last sample is held;
@@ -277,7 +277,7 @@ class _InertialSensorModel:
                 x = filter_sample(b, a, x, self._zi)
             else:
                 x, self._zi = lfilter(b, a, x, axis=1, zi=self._zi)
-        x = self._sample(x, ticks)
+        x = self._sample(x, ticks, fresh)
         if self._delay_ticks:
             if fresh.size:
                 self._delay_line[fresh] = x[fresh, :1, :]
@@ -288,8 +288,9 @@ class _InertialSensorModel:
         self.tick += n
         return x
 
-    def _sample(self, x: np.ndarray, ticks: np.ndarray) -> np.ndarray:
-        """Output samples every D-th tick (quantization, saturation, LSB), held in between."""
+    def _sample(self, x: np.ndarray, ticks: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+        """Output samples every D-th tick (quantization, saturation, LSB), held in between;
+        the ``fresh`` (just reset) rows hold their first tick's until their first output."""
         spec = self.spec
         n = x.shape[1]
         d = self.decimation
@@ -305,8 +306,12 @@ class _InertialSensorModel:
             x = spec.lsb * np.minimum(np.maximum(np.round(x / spec.lsb), -limit), limit)
         if d == 1:
             return x
-        # index in this block of the latest output tick at or before each tick (< 0: earlier)
-        latest = np.arange(n)[None, :] - ticks % d
+        if fresh.size:
+            self._held[fresh] = x[fresh, 0]
+        # index in this block of the latest output tick at or before each tick (< 0:
+        # earlier); the output ticks are the last of each D (tick % D = D − 1), so a
+        # loop that reads at the end of its D physics steps gets the fresh sample
+        latest = np.arange(n)[None, :] - (ticks + 1) % d
         held = np.take_along_axis(x, np.maximum(latest, 0)[:, :, None], axis=1)
         out = np.where((latest >= 0)[:, :, None], held, self._held[:, None, :])
         self._held = out[:, -1].copy()
@@ -416,7 +421,7 @@ def simulate_static(
     while done < outputs:
         ticks = min(ticks_per_chunk, (outputs - done) * decimation)
         block = model.run(np.broadcast_to(constant, (1, ticks, 3)))
-        samples = block[0, ::decimation]
+        samples = block[0, decimation - 1 :: decimation]
         out[done : done + samples.shape[0]] = samples
         done += samples.shape[0]
     return out
