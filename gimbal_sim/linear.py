@@ -136,6 +136,10 @@ class AxisModel:
     motor_early : bool
         ``actearly``: a step's torque is the lag's state after that step's update (the
         shipped model); False: before it (one physics step later).
+
+    The loop's torque acts one control period after the sample it was computed
+    from, whatever its physics rate (:mod:`gimbal_sim.loop`, Timing), so the
+    sampled responses need no sample offset.
     """
 
     inertia: float

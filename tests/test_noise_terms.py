@@ -122,9 +122,11 @@ def test_existing_terms_draw_what_they_always_drew():
     # NumPy's SIMD exp, whose last bits depend on the CPU and the BLAS build (the
     # sum of z differed in its 12th digit, 8e-12 relative, on an AMD EPYC). rtol =
     # 1e-9 leaves that 100× room, while a changed, missing or reordered draw moves
-    # these values by far more (one LSB of y[-1, 0] is 1.3e-3 of it).
-    np.testing.assert_allclose(float(y.sum()), -4.31299, rtol=1e-9)
-    np.testing.assert_allclose(float(y[-1, 0]), -0.00784, rtol=1e-9)
+    # these values by far more (one LSB of y[-1, 0] is 1.3e-3 of it). The gyro's
+    # (decimated 200 → 100 Hz) outputs are the odd ticks: a decimating sensor's
+    # output sample is the last physics step of its period.
+    np.testing.assert_allclose(float(y.sum()), -4.3427, rtol=1e-9)
+    np.testing.assert_allclose(float(y[-1, 0]), -0.00761, rtol=1e-9)
     np.testing.assert_allclose(float(z.sum()), -0.5617293209784398, rtol=1e-9)
     np.testing.assert_allclose(float(z[-1, 2]), 0.0013693719513270925, rtol=1e-9)
 
