@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from gimbal_sim import linear
 from gimbal_sim.cli import main
 from gimbal_sim.frf import METHODS, FrfSpec, loop_margins, measure_frf
 from gimbal_sim.plant import GimbalParameters
@@ -188,3 +189,32 @@ def test_margins_of_the_shipped_kalman_loop_on_mpu6050_sensors_match_the_model()
         ("gain_margin_db", 1.0),
     ):
         assert margins[key]["measured"] == pytest.approx(margins[key]["linear"], abs=tolerance)
+
+
+def test_plant_frf_with_a_structural_mode_resolves_its_resonance():
+    """A 150 Hz, ζ = 0.02 mode on elevation (3 kHz physics), torque → payload rate.
+
+    The gyro sits on the load side, non-collocated with the motor: torque → load angle is
+    Z/D (:mod:`gimbal_sim.linear`), which has the two-inertia resonance √(k_s J/(J_m J_l))
+    and no anti-resonance (the encoder's motor-side (J_l s² + Z)/D has that dip, and frf
+    has no motor-side output). So the measured rate must peak at
+    :meth:`AxisModel.resonance_hz`'s resonance within max(2 %, one bin) and rise without a
+    dip through its anti-resonance, the whole band matching the two-inertia model."""
+    mode = dataclasses.replace(LINEAR, resonance_hz=150.0, resonance_damping=0.02)
+    base = load_scenario("static").with_stages(sensors="ideal", filter="passthrough")
+    scenario = dataclasses.replace(base, parameters=mode, physics_rate=3000.0)
+    result = measure(scenario, injection="torque", method="prbs", max_frequency_hz=300.0)
+    loop = scenario.build()
+    anti, resonance = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt).resonance_hz()
+    f = result.frequency_hz
+    # |P|·f takes out the rigid body's 1/(J s): what is left is the mode's shape
+    shape = np.abs(result.response) * f
+    band = (f > 0.5 * resonance) & (f < 1.5 * resonance)
+    peak = f[band][np.argmax(shape[band])]
+    spacing = f[1] - f[0]
+    assert abs(peak - resonance) <= max(0.02 * resonance, spacing)
+    at_anti, below = (np.argmin(np.abs(f - x)) for x in (anti, 0.7 * anti))
+    print(f"mode: peak {peak:.1f} Hz, resonance {resonance:.1f} Hz, anti-resonance {anti:.1f} Hz")
+    assert shape[at_anti] > shape[below]
+    db, deg, coherence = compare(result, 1.0, 300.0)
+    assert db < 1.0 and deg < 5.0 and coherence > 0.95
