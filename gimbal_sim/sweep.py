@@ -45,7 +45,13 @@ from gimbal_sim.signals import AXES
 from gimbal_sim.validation import SpecError, require_int
 
 SEED = "seed"
-METRICS = ("los_rate_rms_deg_per_s", "angle_error_variance_deg2", "isolation_db")
+METRICS = (
+    "los_rate_rms_deg_per_s",
+    "angle_error_variance_deg2",
+    "isolation_db",
+    "los_error_rms_urad",
+    "jitter_rms_urad",
+)
 """The per-axis metrics of :func:`~gimbal_sim.metrics.loop_metrics` a sweep tabulates."""
 
 LinearCurve = Callable[[np.ndarray], dict[str, np.ndarray]]

@@ -13,6 +13,7 @@ A scenario's ``[env]`` table (or the environment's constructor) sets it:
     effort_weight = 0.01
     rate_scale_deg_per_s = 1.0     # the error that costs 1 per axis and tick
     angle_scale_deg = 0.1
+    info_metrics = []              # ["jitter"]: info["los_jitter_urad"] too
     [env.randomize]                # domain randomization, per gimbal and reset
     inertia = [0.9, 1.1]           # factors on the nominal model
     friction = [0.5, 1.5]
@@ -38,6 +39,11 @@ from gimbal_sim.validation import (
 )
 
 ACTION_MODES = ("rate", "torque")
+
+INFO_METRICS = ("jitter",)
+"""Metrics an environment adds to its info on request (``info_metrics``): ``"jitter"``,
+``info["los_jitter_urad"]`` (2,) µrad, the line-of-sight jitter of the last complete
+exposure window (:class:`gimbal_sim.env.task.JitterWindow`)."""
 
 MAX_ACTION_REPEAT = 100_000
 """The largest ``action_repeat``: a bound that keeps a typo from becoming an endless step."""
@@ -165,6 +171,9 @@ class TaskSpec:
         s_θ (rad), > 0; TOML ``angle_scale_deg``.
     randomize : Randomization
         Physical parameters drawn per gimbal at every reset (none by default).
+    info_metrics : tuple of str
+        Names from :data:`INFO_METRICS` whose values the info carries too (none by
+        default, so the default step computes none).
     """
 
     action_mode: str = "rate"
@@ -176,8 +185,17 @@ class TaskSpec:
     rate_scale: float = 1.0 * DEG
     angle_scale: float = 0.1 * DEG
     randomize: Randomization = field(default_factory=Randomization)
+    info_metrics: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if isinstance(self.info_metrics, str) or not isinstance(self.info_metrics, Sequence):
+            raise SpecError(
+                f"info_metrics = {self.info_metrics!r} is not a list of names; allowed "
+                f"names: {', '.join(INFO_METRICS)}"
+            )
+        for name in self.info_metrics:
+            require_choice("info_metrics", name, INFO_METRICS)
+        object.__setattr__(self, "info_metrics", tuple(self.info_metrics))
         require_choice("action_mode", self.action_mode, ACTION_MODES)
         require_int("action_repeat", self.action_repeat, 1, MAX_ACTION_REPEAT)
         if isinstance(self.randomize, Mapping):

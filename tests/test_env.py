@@ -106,6 +106,13 @@ def test_the_observation_does_not_see_the_truth():
             lambda k: np.array([[0, 0.3], [0.2, -1], [1, 1]], dtype=np.float32),
             450,
         ),
+        # the jitter in the info: each gimbal's exposure windows restart at its own reset
+        (
+            "gimbal_sim/TorqueStabilize-v0",
+            {"max_episode_steps": 400, "info_metrics": ("jitter",)},
+            lambda k: np.array([[0, 0.3], [0.2, -1], [1, 1]], dtype=np.float32),
+            450,
+        ),
     ],
 )
 def test_vector_env_equals_sync_vector_env(env_id, kwargs, actions, steps):
@@ -295,3 +302,30 @@ def test_bad_reset_options_are_refused_and_change_nothing(options, message):
         env.reset(seed=2, options=options)
     action = np.zeros(2, dtype=np.float32)
     np.testing.assert_array_equal(env.step(action)[0], twin.step(action)[0])
+
+
+def test_jitter_in_the_info_is_each_windows_rms_about_its_mean():
+    """``info_metrics=("jitter",)``: at every step, the RMS about the mean of the pointing
+    errors of the last complete 10-tick window since the reset (the reset's own tick the
+    first), recomputed here from the info's ``pointing_error`` with numpy's std; NaN
+    before the first window; absent by default."""
+    env = gymnasium.make("gimbal_sim/Sway-v0", info_metrics=("jitter",))
+    _, info = env.reset(seed=3)
+    errors, reported = [info["pointing_error"]], [info["los_jitter_urad"]]
+    for _ in range(34):
+        *_, info = env.step(np.zeros(2, dtype=np.float32))
+        errors.append(info["pointing_error"])
+        reported.append(info["los_jitter_urad"])
+    errors, reported = np.array(errors), np.array(reported)
+    assert np.isnan(reported[:9]).all()
+    for k in range(9, len(errors)):
+        start = (k + 1) // 10 * 10 - 10
+        expected = np.std(errors[start : start + 10], axis=0) * 1e6
+        np.testing.assert_allclose(reported[k], expected, rtol=1e-9)
+    assert np.all(reported[9:] > 0)
+    _, info = gymnasium.make("gimbal_sim/Sway-v0").reset(seed=3)
+    assert "los_jitter_urad" not in info
+    with pytest.raises(SpecError, match="info_metrics = 'smear' is not recognised"):
+        gymnasium.make("gimbal_sim/Sway-v0", info_metrics=("smear",))
+    with pytest.raises(SpecError, match="info_metrics = 'jitter' is not a list"):
+        gymnasium.make("gimbal_sim/Sway-v0", info_metrics="jitter")

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import csv
 
+import numpy as np
 import pytest
+from scipy.integrate import cumulative_trapezoid
 
 from gimbal_sim.cli import main
+from gimbal_sim.scenario import load_scenario
+from gimbal_sim.signals import GYRO_COLUMNS
 from gimbal_sim.sweep import run_sweep, sweep_points
 from gimbal_sim.validation import SpecError
 
@@ -53,6 +57,19 @@ def test_a_small_sweep_writes_the_table_and_matches_the_linear_model(linear_sway
     assert at_1hz["isolation_db.elevation"] == pytest.approx(
         at_1hz["linear_isolation_db.elevation"], abs=1.0
     )
+    # the jitter columns against the same run as a plain loop (ideal sensors: no draws
+    # that differ), recomputed with scipy's trapezoid and numpy's std per 10 ms window
+    arrays = load_scenario(linear_sway).build().run(2.0, 1, np.random.default_rng(0)).arrays
+    keep = arrays["time"][0] >= 1.0
+    error = arrays["true_rate"][0, keep][:, GYRO_COLUMNS] - arrays["command"][0, keep]
+    angle = cumulative_trapezoid(error, arrays["time"][0, keep], axis=0, initial=0.0)
+    windows = angle[: angle.shape[0] // 10 * 10].reshape(-1, 10, 2)
+    expected = {
+        "los_error_rms_urad": np.std(angle, axis=0) * 1e6,
+        "jitter_rms_urad": np.sqrt(np.mean(np.std(windows, axis=1) ** 2, axis=0)) * 1e6,
+    }
+    for metric, values in expected.items():  # elevation: the axis the pitch sway turns
+        assert float(rows[1][f"{metric}.elevation"]) == pytest.approx(values[1], rel=0.01)
 
 
 def test_points_differing_only_in_seed_share_a_batch_and_keep_their_own_rows(linear_sway):

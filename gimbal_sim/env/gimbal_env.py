@@ -156,6 +156,8 @@ class GimbalEnv(gym.Env):
     | ``rate_weight``, ``angle_weight``, | ``[env]`` | see Rewards and |
     | ``effort_weight``, ``rate_scale``, | | :class:`~gimbal_sim.task_spec.TaskSpec` |
     | ``angle_scale`` | | |
+    | ``info_metrics`` | ``[env]`` (none) | ``("jitter",)``: ``info["los_jitter_urad"]`` |
+    |                  |                  | (2,) µrad, the last 10 ms window's jitter |
     | ``render_mode`` | None | ``"rgb_array"``, ``"rgb_array_list"``, or ``"human"`` |
     |                 |      | where a display exists (see Rendering) |
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from gimbal_sim.env.observation import observation_bounds, observe
 from gimbal_sim.loop import ClosedLoop, Tick
+from gimbal_sim.metrics import EXPOSURE, URAD, jitter_and_smear
 from gimbal_sim.plant import PlantVariation
 from gimbal_sim.scenario import Scenario
 from gimbal_sim.signals import GYRO_COLUMNS
@@ -50,6 +51,46 @@ INFO_KEYS = (
 
 SCALAR_INFO_KEYS = frozenset({"time", "diverged", "at_stop", "action_clipped", "clipped_steps"})
 """:data:`INFO_KEYS` with one number per gimbal (a Python scalar in a single gimbal's info)."""
+
+INFO_METRIC_KEYS = {"jitter": "los_jitter_urad"}
+"""The info key each ``info_metrics`` name of :class:`~gimbal_sim.task_spec.TaskSpec` adds
+(only on request: the default step computes none of them)."""
+
+
+class JitterWindow:
+    """The line-of-sight jitter (µrad) of each gimbal's last complete exposure window.
+
+    The pointing error θ (B, 2) (rad) of every tick fills a window of
+    n = round(:data:`~gimbal_sim.metrics.EXPOSURE`/T) ticks per gimbal; when a
+    gimbal's window is full, its jitter √mean((θ − θ̄_w)²) over the window
+    (:func:`~gimbal_sim.metrics.jitter_and_smear`) replaces the one reported, and the
+    next window starts. NaN until a gimbal's first window since its reset is complete.
+    Each gimbal's window is its own (it restarts at that gimbal's reset), so a gimbal of
+    a batch reports what a single one would.
+    """
+
+    def __init__(self, batch: int, dt: float) -> None:
+        self.dt = dt
+        self.size = max(2, round(EXPOSURE / dt))
+        self.window = np.zeros((batch, 2, self.size))
+        self.filled = np.zeros(batch, dtype=np.int64)
+        self.jitter = np.full((batch, 2), np.nan)
+
+    def reset(self, rows: np.ndarray | slice) -> None:
+        self.filled[rows] = 0
+        self.jitter[rows] = np.nan
+
+    def step(self, pointing_error: np.ndarray) -> np.ndarray:
+        """Add the tick's θ (B, 2) rad; the reported jitter (B, 2) µrad, a new array."""
+        rows = np.arange(len(self.filled))
+        self.window[rows, :, self.filled] = pointing_error
+        self.filled += 1
+        full = np.flatnonzero(self.filled == self.size)
+        if full.size:
+            jitter, _ = jitter_and_smear(self.window[full], self.dt, self.size * self.dt)
+            self.jitter[full] = jitter[..., 0] * URAD
+            self.filled[full] = 0
+        return self.jitter.copy()
 
 
 class GimbalTask:
@@ -106,6 +147,7 @@ class GimbalTask:
         """s: simulated time per environment step (``action_repeat`` control ticks)."""
         self.last_tick: Tick | None = None
         """The tick just run (truth beside measurement), for metrics over a whole run."""
+        self._jitter = JitterWindow(batch, self.dt) if "jitter" in task.info_metrics else None
 
     def reset(
         self,
@@ -134,6 +176,8 @@ class GimbalTask:
         self.pointing_error[rows] = 0.0
         self.previous_action[rows] = 0.0
         self.clipped_steps[rows] = 0
+        if self._jitter is not None:
+            self._jitter.reset(rows)
 
     def reset_parameters(self, options: Mapping[str, Any] | None) -> dict[str, np.ndarray]:
         """The checked ``controller_parameters`` of reset ``options`` (arrays (B,)); an
@@ -260,6 +304,8 @@ class GimbalTask:
             "action_clipped": clipped.copy(),
             "clipped_steps": self.clipped_steps.copy(),
         }
+        if self._jitter is not None:
+            info[INFO_METRIC_KEYS["jitter"]] = self._jitter.step(self.pointing_error)
         return obs, reward, diverged | at_stop, info
 
     def _reward(self, error: np.ndarray, torque: np.ndarray) -> np.ndarray:
@@ -296,6 +342,6 @@ def info_row(info: Mapping[str, np.ndarray], row: int) -> dict[str, Any]:
     """Gimbal ``row`` of :meth:`GimbalTask.outcome`'s info arrays as a single environment's
     info: scalars as Python values, vectors as that row of their (new) arrays."""
     return {
-        key: info[key].item(row) if key in SCALAR_INFO_KEYS else info[key][row]
-        for key in INFO_KEYS
+        key: value.item(row) if key in SCALAR_INFO_KEYS else value[row]
+        for key, value in info.items()
     }

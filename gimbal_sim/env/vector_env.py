@@ -15,12 +15,12 @@ from gymnasium.vector.utils import batch_space
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval
 from gimbal_sim.env.setup import make_task
-from gimbal_sim.env.task import INFO_KEYS, GimbalTask
+from gimbal_sim.env.task import INFO_KEYS, INFO_METRIC_KEYS, GimbalTask
 from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.loop import Tick
 from gimbal_sim.validation import SpecError, require_batch, require_int
 
-_MASK_KEYS = tuple(f"_{key}" for key in INFO_KEYS)
+_MASK_KEYS = {key: f"_{key}" for key in (*INFO_KEYS, *INFO_METRIC_KEYS.values())}
 """The ``_key`` of each info key, as ``SyncVectorEnv`` names its masks."""
 
 
@@ -185,8 +185,8 @@ def _with_masks(info: dict[str, np.ndarray]) -> dict[str, Any]:
     """Batched info as ``SyncVectorEnv`` builds it: each key with its ``_key`` mask."""
     out: dict[str, Any] = {}
     # one allocation for every mask: each key's is a row of its own
-    masks = np.ones((len(INFO_KEYS), len(info["time"])), dtype=bool)
-    for key, mask_key, mask in zip(INFO_KEYS, _MASK_KEYS, masks, strict=True):
-        out[key] = info[key]
-        out[mask_key] = mask
+    masks = np.ones((len(info), len(info["time"])), dtype=bool)
+    for (key, value), mask in zip(info.items(), masks, strict=True):
+        out[key] = value
+        out[_MASK_KEYS[key]] = mask
     return out
