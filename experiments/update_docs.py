@@ -27,8 +27,12 @@ def main(run: Path) -> None:
     if doc["configuration"]["quick"]:
         raise SystemExit(f"{run} is a --quick run; the docs show a full one")
     figures = [f for study in doc["studies"].values() for f in study["figures"]]
-    for old in DOCS.glob("*.png"):
-        old.unlink()
+    # only the last reproduction's own figures: docs/figures holds others (the Bode plot)
+    previous = DOCS / "summary.json"
+    if previous.exists():
+        for study in json.loads(previous.read_text())["studies"].values():
+            for name in study["figures"]:
+                (DOCS / name).unlink(missing_ok=True)
     for name in figures:
         with Image.open(run / name) as image:
             palette = image.convert("RGB").convert("P", palette=Image.Palette.ADAPTIVE)

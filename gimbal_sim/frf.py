@@ -80,6 +80,7 @@ from scipy import signal
 
 from gimbal_sim import linear
 from gimbal_sim.control import RateController
+from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.loop import ClosedLoop
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.scenario import Scenario
@@ -417,11 +418,18 @@ class FrequencyResponse:
     description: str = ""
 
 
-def _controller_gains(controller: Any, axis: int) -> tuple[float, float] | None:
-    """kp, ki of a PI rate controller (the linear model's), None for anything else."""
+def _linear_controller(
+    controller: Any, axis: int, frequency: np.ndarray, dt: float
+) -> tuple[float, float, np.ndarray | None] | None:
+    """kp, ki of a PI rate controller (the linear model's) and the response of a torque
+    shaping around it (None without one), at ``frequency``; None for anything else."""
+    shaping = None
+    if isinstance(controller, TorqueShaping):
+        shaping = controller.response(frequency, dt)[axis]
+        controller = controller.inner
     if type(controller) is not RateController or controller.spec.kd[axis] != 0:
         return None
-    return controller.spec.kp[axis], controller.spec.ki[axis]
+    return controller.spec.kp[axis], controller.spec.ki[axis], shaping
 
 
 def linear_responses(
@@ -430,7 +438,7 @@ def linear_responses(
     """The linear model's plant, L, T, isolation and noise response at ``frequency``, for
     the loop's plant and filter and ``controller`` (the one inside any injection)."""
     axis = AXES.index(spec.axis)
-    gains = _controller_gains(controller, axis)
+    gains = _linear_controller(controller, axis, frequency, loop.dt)
     model = linear.AxisModel.of_plant(loop.plant, spec.axis, dt=loop.dt)
     out: dict[str, Any] = {"plant": linear.plant_response(model, frequency)}
     try:
@@ -441,12 +449,13 @@ def linear_responses(
         return out
     gyro, accelerometers = _sensor_responses(loop, frequency)
     row = row * np.array([accelerometers, gyro, accelerometers])
-    kp, ki = gains
-    out["open_loop"] = linear.open_loop(model, kp, ki, row, frequency)
-    out["command"] = linear.command_response(model, kp, ki, row, frequency)
+    kp, ki, shaping = gains
+    out["open_loop"] = linear.open_loop(model, kp, ki, row, frequency, shaping=shaping)
+    out["command"] = linear.command_response(model, kp, ki, row, frequency, shaping=shaping)
     # the injected gyro error enters after the gyro's own filter: take it out of ω/n's path
-    out["noise"] = linear.noise_to_output(model, kp, ki, row, frequency) / gyro
-    out["carrier"] = linear.isolation(model, kp, ki, row, frequency)
+    noise = linear.noise_to_output(model, kp, ki, row, frequency, shaping=shaping)
+    out["noise"] = noise / gyro
+    out["carrier"] = linear.isolation(model, kp, ki, row, frequency, shaping=shaping)
     return out
 
 
@@ -497,7 +506,7 @@ def _check_saturation(loop: ClosedLoop, spec: FrfSpec, excitation: Excitation) -
         if "open_loop" not in responses:
             return
         axis = AXES.index(spec.axis)
-        kp, ki = _controller_gains(loop.controller, axis)
+        kp, ki, _ = _linear_controller(loop.controller, axis, frequency, loop.dt)
         gain = np.abs(model.controller(kp, ki, frequency) / (1.0 + responses["open_loop"]))
         torque, how = peak * float(gain.max()), " (linear model: peak · max|C/(1 + L)|)"
     else:

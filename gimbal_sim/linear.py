@@ -400,6 +400,7 @@ def open_loop(
     ki: float,
     row: np.ndarray,
     frequency: np.ndarray,
+    *,
     shaping: np.ndarray | None = None,
 ) -> np.ndarray:
     """The discrete loop gain C S z⁻¹ (H_θ G_θ + H_ω G_ω + H_α G_α) at ``frequency`` (Hz).
@@ -416,6 +417,7 @@ def noise_to_output(
     ki: float,
     row: np.ndarray,
     frequency: np.ndarray,
+    *,
     shaping: np.ndarray | None = None,
 ) -> np.ndarray:
     """ω/n of the discrete loop (module docstring) at ``frequency`` (Hz)."""
@@ -430,6 +432,7 @@ def isolation(
     ki: float,
     row: np.ndarray,
     frequency: np.ndarray,
+    *,
     shaping: np.ndarray | None = None,
     angle_lever: float = 0.0,
 ) -> np.ndarray:
@@ -477,8 +480,9 @@ def command_response(
     ki: float,
     row: np.ndarray,
     frequency: np.ndarray,
+    *,
     shaping: np.ndarray | None = None,
 ) -> np.ndarray:
     """T = C·S·P/(1 + L), rate command → rate (the command enters the error unfiltered)."""
-    loop = open_loop(axis, kp, ki, row, frequency, shaping)
+    loop = open_loop(axis, kp, ki, row, frequency, shaping=shaping)
     return _shaped(axis, kp, ki, frequency, shaping) * axis.sampled(frequency)[1] / (1.0 + loop)

@@ -358,7 +358,8 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
             curve = None
         else:
             row = linear.filter_row(loop.filter, ELEVATION, dense, loop.dt)
-            curve = 20 * np.log10(np.abs(linear.isolation(axis, kp, ki, row, dense, lever)))
+            response = linear.isolation(axis, kp, ki, row, dense, angle_lever=lever)
+            curve = 20 * np.log10(np.abs(response))
             predicted = np.interp(np.log(frequency), np.log(dense), curve)
             steady = predicted
             if name == "kalman":
@@ -380,7 +381,7 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
                                         loop.filter.schedule.gain(window_age(t, f, loop.dt)),
                                     ),
                                     np.array([f]),
-                                    lever,
+                                    angle_lever=lever,
                                 )[0]
                             )
                         )
