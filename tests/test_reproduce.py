@@ -109,6 +109,15 @@ def test_gyro_error_through_the_loop_matches_equation_7(quick_run):
         assert row["ratio"] == pytest.approx(1.0, abs=0.15), name
 
 
+def test_the_passthrough_and_lowpass_loops_isolate_as_the_linear_model_says(quick_run):
+    # stepped-sine lock-in of the simulation against gimbal_sim.linear.isolation (a
+    # separate, analytic computation); the FLP and the Kalman depart for reasons the
+    # summary computes (their weights and gains change within the quick run)
+    _, doc = quick_run
+    for name in ("passthrough", "lowpass"):
+        assert doc["beyond"][f"beyond.isolation.{name}"]["ours"] < 1.0, name
+
+
 def test_closed_loop_and_convergence_are_reported(quick_run):
     """The Fig. 4 closed loop is the primary variant, the open loop beside it; ≥ 32 runs."""
     _, doc = quick_run
