@@ -110,6 +110,7 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
         "fused_closed_loop_step_over_mj_step",
         "fused_vector_env_4_over_rollout_4",
         "fused_real_time_factor_env_step",
+        "field_vector_env_4_over_rollout_4",
     ):
         assert env[key] > 0
     assert env["fused_start"]["first_tick_empty_cache_s"] > 0

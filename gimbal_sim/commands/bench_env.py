@@ -109,10 +109,15 @@ def scenario_physics(batch: int, ticks: int, scenario: str = DEFAULT_SCENARIO) -
     start = np.empty((batch, mujoco.mj_stateSize(model, _STATE)))
     for row, data in zip(start, loop.plant.data, strict=True):
         mujoco.mj_getState(model, data, row, _STATE)
-    controls = np.empty((batch, ticks * loop.substeps, model.nu))
+    n = loop.substeps
+    controls = np.empty((batch, ticks * n, model.nu))
     for k in range(ticks):
         loop.step()
-        controls[:, k] = [data.ctrl for data in loop.plant.data]
+        # the tick's control over each of its physics steps (the loop switches the motors'
+        # at the tick's last step; the floor's cost does not depend on which value it holds)
+        controls[:, k * n : (k + 1) * n] = np.array([data.ctrl for data in loop.plant.data])[
+            :, None
+        ]
     return model, start, controls
 
 
@@ -135,11 +140,12 @@ def bare_mj_step(physics: Physics, ticks: int, repeat: int) -> float:
     datas = [mujoco.MjData(model) for _ in start]
     gimbals = [(data, data.ctrl, rows) for data, rows in zip(datas, controls, strict=True)]
     step = mujoco.mj_step
+    substeps = controls.shape[1] // ticks  # physics steps per loop tick
 
     def run(n: int) -> None:
         for data, state in zip(datas, start, strict=True):
             mujoco.mj_setState(model, data, state, _STATE)
-        for k in range(n):
+        for k in range(n * substeps):
             for data, ctrl, rows in gimbals:
                 ctrl[:] = rows[k]
                 step(model, data)
@@ -156,12 +162,14 @@ def rollout_floor(physics: Physics, ticks: int, repeat: int) -> float:
     threads = 2
     datas = [mujoco.MjData(model) for _ in range(threads)]  # one per thread
     models = [model] * len(start)
+    substeps = controls.shape[1] // ticks  # physics steps per loop tick
     with rollout.Rollout(nthread=threads) as runner:
 
         def run(n: int) -> None:
             state = start
             for k in range(n):
-                state = runner.rollout(models, datas, state, controls[:, k : k + 1])[0][:, -1]
+                tick = controls[:, k * substeps : (k + 1) * substeps]
+                state = runner.rollout(models, datas, state, tick)[0][:, -1]
 
         return _per_tick(run, ticks, repeat)
 
@@ -297,16 +305,21 @@ def field_rows(ticks: int, batches: tuple[int, ...], repeat: int) -> list[dict]:
     """The floor, ``ClosedLoop.step`` and the vector env on the realistic plant."""
     suffix = f" ({FIELD_SCENARIO})"
     floor_ticks = max(10, ticks // 10)
+    # one gimbal and the vector environment's batch of the issue's target (256)
+    sizes = (batches[0], max(b for b in batches if b <= 256))
     rows = []
-    for batch in (batches[0], batches[-1]):
+    for batch in sizes:
         physics = scenario_physics(batch, floor_ticks, FIELD_SCENARIO)
         rows.append(
             _row(f"mj_step loop{suffix}", batch, bare_mj_step(physics, floor_ticks, repeat))
         )
+        if batch > 1:
+            floor = rollout_floor(physics, floor_ticks, repeat)
+            rows.append(_row(f"mujoco.rollout 2 threads{suffix}", batch, floor))
     loop = load_scenario(FIELD_SCENARIO).build()
     loop.reset(1, np.random.default_rng(0))
     rows.append(_row(f"ClosedLoop.step{suffix}", 1, loop_step(loop, ticks, repeat)))
-    for batch in (batches[0], batches[-1]):
+    for batch in sizes:
         vector = gymnasium.make_vec(
             FIELD_ENV_ID, num_envs=batch, vectorization_mode="vector_entry_point"
         )
@@ -423,6 +436,11 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         },
         "gymnasium_wrappers_over_mj_step": us("Gymnasium wrappers, empty env")
         / us("mj_step loop"),
+        **{
+            f"field_vector_env_{n}_over_rollout_{n}": us(f"GimbalVectorEnv ({FIELD_SCENARIO})", n)
+            / us(f"mujoco.rollout 2 threads ({FIELD_SCENARIO})", n)
+            for n in [max(b for b in batches if b <= 256)]
+        },
         "calls_per_env_step": calls_per_step(env_for("kalman"), 20 if quick else 200),
         "memory": memory,
         "gain_schedule": {"ages_built_ahead": schedule_ages, "us_per_age": 1e6 * schedule_seconds},
