@@ -460,16 +460,16 @@ def linear_responses(
 
 
 def _sensor_responses(loop: ClosedLoop, frequency: np.ndarray) -> tuple[Any, Any]:
-    """The gyro's and the accelerometers' own responses (their low-pass and delay) where the
-    loop samples every physics step and the sensors are the shipped suite; 1 otherwise
-    (an array of the frequencies' shape either way, so the filter row broadcasts)."""
+    """The gyro's and the accelerometers' own responses (their low-pass and delay, read at
+    the control rate) for the shipped suite; 1 otherwise (an array of the frequencies'
+    shape either way, so the filter row broadcasts)."""
     one = np.ones(frequency.shape)
     sensors = getattr(loop.sensors, "inner", loop.sensors)
-    if not isinstance(sensors, SensorSuite) or loop.substeps != 1:
+    if not isinstance(sensors, SensorSuite):
         return one, one
-    fs = 1.0 / loop.plant.timestep
+    fs, read = 1.0 / loop.plant.timestep, 1.0 / loop.dt
     responses = [
-        m.frequency_response(frequency, fs) for m in (sensors.gyro, sensors.accelerometers)
+        m.frequency_response(frequency, fs, read) for m in (sensors.gyro, sensors.accelerometers)
     ]
     return tuple(one if r is None else r for r in responses)
 

@@ -175,10 +175,15 @@ def test_cli_unknown_set_key_fails_before_any_output(tmp_path, capsys):
     assert "nonsense" in capsys.readouterr().err and not out.exists()
 
 
-def test_margins_of_the_shipped_kalman_loop_on_mpu6050_sensors_match_the_model():
+@pytest.mark.parametrize("physics_rate", [1000.0, 5000.0])
+def test_margins_of_the_shipped_kalman_loop_on_mpu6050_sensors_match_the_model(physics_rate):
     """The gyro's and accelerometers' own low-pass (188/184 Hz) and the Kalman filter's
-    steady-state row are in the linear L: measured and modelled margins agree."""
-    scenario = dataclasses.replace(load_scenario("static"), parameters=LINEAR)
+    steady-state row are in the linear L: measured and modelled margins agree, also where
+    the sensors decimate five physics steps to each 1 kHz output (the field plant's rate;
+    left out, the model gave an ideal gyro's margins there)."""
+    scenario = dataclasses.replace(
+        load_scenario("static"), parameters=LINEAR, physics_rate=physics_rate
+    )
     result = measure(
         scenario, method="prbs", min_frequency_hz=4.0, max_frequency_hz=490.0, periods=3
     )

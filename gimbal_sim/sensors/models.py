@@ -230,16 +230,27 @@ class _InertialSensorModel:
         draw of its last reset (truth, for ``info``; never an observation)."""
         return self._bias + self.turn_on_bias
 
-    def frequency_response(self, frequency: np.ndarray, fs: float) -> np.ndarray | None:
+    def frequency_response(
+        self, frequency: np.ndarray, fs: float, read_rate: float | None = None
+    ) -> np.ndarray | None:
         """y/u of the part's own dynamics at ``frequency`` (Hz), input rate ``fs``: its
         low-pass (step 2 of the module docstring) and delay (step 4), as the linear loop
-        models see them; None when it decimates (D > 1: a held output is not a
-        time-invariant filter at the input rate)."""
-        if self.check_rate(fs) > 1:
+        models see them, for an output read at ``read_rate`` (Hz; the control rate, ``fs``
+        when None).
+
+        A decimating part (D > 1) takes its output sample at the last input sample of
+        each period, so where every read finds a fresh output (D divides fs/read_rate) a
+        sinusoid below the read Nyquist comes out multiplied by the same H(e^{j2πf/fs})
+        as without decimation (what lies above it aliases, which no linear model holds);
+        None where reads would see a held output (not time-invariant at the read rate).
+        """
+        decimation = self.check_rate(fs)
+        reads = round(fs / (fs if read_rate is None else read_rate))
+        if reads % decimation:
             return None
         inverse = np.exp(-2j * np.pi * np.asarray(frequency, dtype=float) / fs)
         response = inverse ** round(self.spec.delay * fs)
-        design = self._design_filter(fs, 1)
+        design = self._design_filter(fs, decimation)
         if design is not None:
             b, a = design
             response = response * np.polyval(b[::-1], inverse) / np.polyval(a[::-1], inverse)
