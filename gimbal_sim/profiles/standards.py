@@ -50,7 +50,7 @@ frequencies and interpolated log-log between them (the component's rule);
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
 import numpy as np
@@ -184,13 +184,14 @@ class StandardVibrationSpec(ChannelComponentSpec):
 
     environment: str
     lever_arm: float = 1.0
-    significant_wave_height: float = 3.25
-    roll_period: float = 10.0
-    roll_damping_ratio: float = 0.1
-    road_class: str = "C"
-    speed: float = 20.0
-    body_frequency_hz: float = 1.2
-    body_damping_ratio: float = 0.3
+    # flat for TOML; the chosen values are AnalyticParameters' (one place)
+    significant_wave_height: float = AnalyticParameters.significant_wave_height
+    roll_period: float = AnalyticParameters.roll_period
+    roll_damping_ratio: float = AnalyticParameters.roll_damping_ratio
+    road_class: str = AnalyticParameters.road_class
+    speed: float = AnalyticParameters.speed
+    body_frequency_hz: float = AnalyticParameters.body_frequency_hz
+    body_damping_ratio: float = AnalyticParameters.body_damping_ratio
     tones: int = 200
     type: ClassVar[str] = "standard_vibration"
 
@@ -225,13 +226,7 @@ class StandardVibrationSpec(ChannelComponentSpec):
     @property
     def parameters(self) -> AnalyticParameters:
         return AnalyticParameters(
-            self.significant_wave_height,
-            self.roll_period,
-            self.roll_damping_ratio,
-            self.road_class,
-            self.speed,
-            self.body_frequency_hz,
-            self.body_damping_ratio,
+            **{f.name: getattr(self, f.name) for f in fields(AnalyticParameters)}
         )
 
     def rate_table(self) -> tuple[np.ndarray, np.ndarray]:

@@ -293,6 +293,28 @@ def _sway_comparisons(sway: dict, seconds: float) -> list[Comparison]:
     ]
 
 
+def _per_gimbal_db(
+    axis: linear.AxisModel,
+    kp: float,
+    ki: float,
+    rows: list[np.ndarray],
+    frequency: np.ndarray,
+    lever: float,
+) -> np.ndarray:
+    """20·log10|ω/ω_c| (dB) of :func:`gimbal_sim.linear.isolation` at each gimbal's
+    frequency, with the filter row that gimbal had (``rows[i]``, at that frequency: its
+    FLP weights, its Kalman gain's age)."""
+    return np.array(
+        [
+            20
+            * np.log10(
+                abs(linear.isolation(axis, kp, ki, row, np.array([f]), angle_lever=lever)[0])
+            )
+            for row, f in zip(rows, frequency, strict=True)
+        ]
+    )
+
+
 def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
     frequency = np.geomspace(
         *ctx.pick(quick=(0.5, 100.0), full=(0.1, 100.0)), ctx.pick(quick=5, full=10)
@@ -338,23 +360,11 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
         dense = np.geomspace(frequency[0], frequency[-1], 200)
         if name == "flp":
             weights = loop.filter.weights[:, ELEVATION]
-            predicted = np.array(
-                [
-                    20
-                    * np.log10(
-                        abs(
-                            linear.isolation(
-                                axis,
-                                kp,
-                                ki,
-                                linear.fir_row(w, np.array([f]), loop.dt),
-                                np.array([f]),
-                            )[0]
-                        )
-                    )
-                    for w, f in zip(weights, frequency, strict=True)
-                ]
-            )
+            rows = [
+                linear.fir_row(w, np.array([f]), loop.dt)
+                for w, f in zip(weights, frequency, strict=True)
+            ]
+            predicted = _per_gimbal_db(axis, kp, ki, rows, frequency, lever)
             curve = None
         else:
             row = linear.filter_row(loop.filter, ELEVATION, dense, loop.dt)
@@ -364,30 +374,17 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
             steady = predicted
             if name == "kalman":
                 # the gain of the age at the middle of each gimbal's lock-in window
-                predicted = np.array(
-                    [
-                        20
-                        * np.log10(
-                            abs(
-                                linear.isolation(
-                                    axis,
-                                    kp,
-                                    ki,
-                                    linear.kalman_row(
-                                        loop.filter.model,
-                                        ELEVATION,
-                                        np.array([f]),
-                                        loop.dt,
-                                        loop.filter.schedule.gain(window_age(t, f, loop.dt)),
-                                    ),
-                                    np.array([f]),
-                                    angle_lever=lever,
-                                )[0]
-                            )
-                        )
-                        for f in frequency
-                    ]
-                )
+                rows = [
+                    linear.kalman_row(
+                        loop.filter.model,
+                        ELEVATION,
+                        np.array([f]),
+                        loop.dt,
+                        loop.filter.schedule.gain(window_age(t, f, loop.dt)),
+                    )
+                    for f in frequency
+                ]
+                predicted = _per_gimbal_db(axis, kp, ki, rows, frequency, lever)
         low = frequency <= 30.0
         out[name] = {
             "frequency_hz": frequency,
