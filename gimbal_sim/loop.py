@@ -327,9 +327,10 @@ class ClosedLoop:
             truth = self.plant.step(held, self.carrier.evaluate(self.plant.time))
             self.check_divergence(truth)
             measurement = self.sensors.step(truth)
-        # a copy: a partial reset zeroes rows of it in place, and ``applied`` may be a
-        # returned Tick's torque_command or the caller's array
-        self._held = applied.copy()
+        if self.substeps > 1:  # at one physics step a tick nothing is held over
+            # a copy: a partial reset zeroes rows of it in place, and ``applied`` may be
+            # a returned Tick's torque_command or the caller's array
+            self._held = applied.copy()
         return self.finish_tick(truth, measurement, self.filter.step(measurement), offset)
 
     def check_divergence(self, truth: PlantTruth) -> None:
