@@ -1,7 +1,7 @@
 """Compare the shipped rate-loop compositions on `Sway` and `Vibration` (hand-set parameters).
 
 For each scenario and controller: the elevation line-of-sight rate RMS, the
-pointing-error variance per axis and the elevation isolation (gimbal_sim.metrics,
+pointing-error variance per axis and the elevation isolation (gimbal_sim.analysis.metrics,
 settle 0.5 s), and the peak torque command, one gimbal, seed 0. The scenario's
 own sensors (MPU-6050) and filter (Kalman) are kept; only the controller is
 replaced, with the scenarios' PI gains.
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_sim.metrics import loop_metrics
-from gimbal_sim.scenario import load_scenario
+from gimbal_sim.analysis.metrics import loop_metrics
+from gimbal_sim.scenario.loader import load_scenario
 
 RATE_LOOP = {"kp": [1.74, 0.454], "ki": [54.7, 14.3]}
 CONTROLLERS = {

@@ -8,7 +8,7 @@ a *residual* on top of the scenario's PI rate loop: its action, held for
 itself. ``--action-mode torque`` gives the policy the motor torques instead
 (the PI replaced), the harder case.
 
-Training runs N gimbals through :class:`gimbal_sim.sb3.GimbalVecEnv` (one
+Training runs N gimbals through :class:`gimbal_sim.env.sb3.GimbalVecEnv` (one
 batch-first loop, compiled ticks with ``fused=True``) under SB3's
 ``VecMonitor`` (episode statistics) and ``VecNormalize`` (observations and
 rewards scaled by running statistics), with one torch thread. The policy is
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from gimbal_sim.sb3 import GimbalVecEnv
+    from gimbal_sim.env.sb3 import GimbalVecEnv
 
     # the machine's cores are the gimbals' (and other people's): one thread for torch
     torch.set_num_threads(1)

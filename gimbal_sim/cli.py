@@ -26,7 +26,7 @@ import re
 import sys
 from collections.abc import Sequence
 
-from gimbal_sim.plant import SimulationDiverged
+from gimbal_sim.plant.gimbal_plant import SimulationDiverged
 from gimbal_sim.validation import SpecError
 
 EXIT_ERROR = 2

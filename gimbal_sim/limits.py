@@ -63,7 +63,7 @@ MAX_SEED = 2**63 - 1
 """Largest seed: batches seed gimbal i with seed + i, which must stay within int64."""
 
 MAX_POINTS = 100_000
-"""Most points of one sweep (:func:`gimbal_sim.sweep.sweep_points`)."""
+"""Most points of one sweep (:func:`gimbal_sim.analysis.sweep.sweep_points`)."""
 
 RECORD_BYTES_PER_TICK = 46 * 8 + 1
 """Bytes the loop records per gimbal and control tick: 46 floats (time 1, command,

@@ -12,7 +12,7 @@ T. MuJoCo computes the sensors at the start of ``mj_step``, so tick k's
 measurement is the state at t_m = (k + 1)·T − h and its torque acts over
 [t_m + T, t_m + 2T): exactly one control period from sample to actuation and a
 T-long zero-order hold, whatever n — the sampled-data loop of
-:mod:`gimbal_sim.linear` (delay z⁻¹, no sample offset). At n = 1 that is the
+:mod:`gimbal_sim.analysis.linear` (delay z⁻¹, no sample offset). At n = 1 that is the
 plain "apply over the next tick". Switching at the start of tick k + 1 instead
 would make the delay h, not T: raising the physics rate (for a structural
 mode) would then shorten the control delay and flatter the loop. A sensor
@@ -36,9 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm.auto import tqdm
 
-from gimbal_sim.kinematics import stabilizing_joint_rates
+from gimbal_sim.plant.kinematics import stabilizing_joint_rates
 from gimbal_sim.limits import run_ticks
-from gimbal_sim.plant import GimbalPlant, SimulationDiverged
+from gimbal_sim.plant.gimbal_plant import GimbalPlant, SimulationDiverged
 from gimbal_sim.signals import Estimate, Measurement, PlantTruth
 from gimbal_sim.stages import Controller, Filter, Profile, Sensors, protocol_methods
 from gimbal_sim.validation import (
@@ -94,7 +94,7 @@ class LoopSpec:
     control_rate : float
         Control ticks per second (Hz); must divide the physics rate.
     on_divergence : {"raise", "flag"}
-        ``"raise"`` stops with :class:`~gimbal_sim.plant.SimulationDiverged`
+        ``"raise"`` stops with :class:`~gimbal_sim.plant.gimbal_plant.SimulationDiverged`
         naming the gimbal; ``"flag"`` freezes that gimbal (see
         :meth:`ClosedLoop.step`) and leaves it to the caller, who reads
         :attr:`ClosedLoop.diverged` (the environment terminates that episode).
@@ -225,7 +225,7 @@ class ClosedLoop:
         its servos start without a transient. ``joint_angle`` (shape (n, 2),
         rad) sets the initial gimbal angles of the n reset gimbals (zero by
         default); ``joint_rate`` (rad/s) their rates, by default those that
-        cancel the carrier's rotation (:func:`~gimbal_sim.kinematics.stabilizing_joint_rates`),
+        cancel the carrier's rotation (:func:`~gimbal_sim.plant.kinematics.stabilizing_joint_rates`),
         so that a run starts stabilized instead of with a lurch. Pass zeros to
         start locked to the carrier.
 

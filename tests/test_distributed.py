@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from gimbal_sim.sweep import run_sweep, sweep_points
+from gimbal_sim.analysis.sweep import run_sweep, sweep_points
 from gimbal_sim.tuning import tune
 
 ray = pytest.importorskip("ray", reason="Ray tests need gimbal-sim[distributed]")

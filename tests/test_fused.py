@@ -41,8 +41,8 @@ import gimbal_sim.filters.kalman.filter as kalman_filter
 import gimbal_sim.fused as fused
 from gimbal_sim.fused import FusedTick
 from gimbal_sim.loop import ClosedLoop, LoopSpec, Tick
-from gimbal_sim.plant_truth import assemble_truth
-from gimbal_sim.scenario import load_scenario
+from gimbal_sim.plant.truth import assemble_truth
+from gimbal_sim.scenario.loader import load_scenario
 from gimbal_sim.sensors.suite import SensorSuite
 from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
 from gimbal_sim.validation import SpecError
@@ -170,7 +170,7 @@ def _libm_sine_sum(t: np.ndarray, weights: np.ndarray, omega: np.ndarray):
 def kernel_arithmetic(monkeypatch):
     """The general path with libm's asin, atan2, sin, cos and sequential sums, as the
     kernels compute."""
-    import gimbal_sim.plant as plant
+    import gimbal_sim.plant.gimbal_plant as plant
     from gimbal_sim.profiles import periodic, random_vibration
 
     monkeypatch.setattr(periodic, "sine_sum", _libm_sine_sum)

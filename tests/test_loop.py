@@ -8,17 +8,17 @@ import pytest
 from gimbal_sim.control import RateControllerSpec, make_controller
 from gimbal_sim.filters import make_filter
 from gimbal_sim.filters.passthrough import PassThrough
-from gimbal_sim.linear import AxisModel
+from gimbal_sim.analysis.linear import AxisModel
 from gimbal_sim.loop import (
     ClosedLoop,
     LoopSpec,
     RejectedMeasurementsError,
     RejectedMeasurementsWarning,
 )
-from gimbal_sim.metrics import loop_metrics
-from gimbal_sim.plant import GimbalParameters, GimbalPlant, SimulationDiverged
+from gimbal_sim.analysis.metrics import loop_metrics
+from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant, SimulationDiverged
 from gimbal_sim.profiles import make_profile
-from gimbal_sim.scenario import load_scenario
+from gimbal_sim.scenario.loader import load_scenario
 from gimbal_sim.sensors import SensorSuite, load_preset
 from gimbal_sim.signals import CARRIER_CHANNELS
 from gimbal_sim.validation import SpecError
@@ -55,7 +55,7 @@ def test_sway_isolation_matches_linear_single_axis_model():
     base = phasor(a["carrier_velocity"][0, keep, 4], t, 1.0)  # carrier pitch rate
     simulated = 20 * np.log10(abs(los) / abs(base))
 
-    # the linear single-axis model (gimbal_sim.linear) with the loop's PI gains
+    # the linear single-axis model (gimbal_sim.analysis.linear) with the loop's PI gains
     spec = RateControllerSpec()
     model = AxisModel.of_plant(loop.plant, "elevation")
     predicted = model.isolation_db(spec.kp[1], spec.ki[1], 1.0)[0]

@@ -16,8 +16,8 @@ from gimbal_sim.filters import (
     PassThrough,
     make_filter,
 )
-from gimbal_sim.plant import GimbalParameters
-from gimbal_sim.scenario import load_scenario, scenario_from_mapping
+from gimbal_sim.plant.gimbal_plant import GimbalParameters
+from gimbal_sim.scenario.loader import load_scenario, scenario_from_mapping
 from gimbal_sim.signals import NOMINAL_GEOMETRY, Estimate, SensorGeometry
 from gimbal_sim.testing import (
     ContractViolation,

@@ -5,7 +5,7 @@ argparse calls the check on the text the user typed, and a malformed or
 out-of-range value ends the command before anything runs, in one line that
 names the flag (``gimbal-sim run: error: argument --seed: '-1' is outside the
 allowed range [0, 9223372036854775807]``), exit status 2 — never a bug report
-from deep inside NumPy. ``tests/test_cli_arguments.py`` checks every flag of
+from deep inside NumPy. ``tests/commands/test_cli_arguments.py`` checks every flag of
 every subcommand that uses these.
 """
 

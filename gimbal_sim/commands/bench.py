@@ -76,7 +76,7 @@ from gimbal_sim.filters import (
 )
 from gimbal_sim.limits import MAX_BATCH, MAX_STEPS
 from gimbal_sim.outputs import atomic_output_dir, output_dir
-from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
+from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, load_scenario
 from gimbal_sim.signals import NOMINAL_GEOMETRY, Measurement
 from gimbal_sim.units import DEG, STANDARD_GRAVITY
 from gimbal_sim.validation import SpecError

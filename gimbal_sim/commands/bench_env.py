@@ -67,7 +67,7 @@ from gimbal_sim.commands.bench_timing import text_table, timed
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.filters import FILTERS
 from gimbal_sim.fused import numba_available
-from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
+from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, load_scenario
 
 ENV_ID = "gimbal_sim/Sway-v0"
 FIELD_SCENARIO = "field-sway"
@@ -245,7 +245,7 @@ def env_for(filter_name: str, fused: bool = False) -> gymnasium.Env:
 _FIRST_TICK = """
 import time, numpy as np
 from dataclasses import replace
-from gimbal_sim.scenario import load_scenario
+from gimbal_sim.scenario.loader import load_scenario
 loop = replace(load_scenario({scenario!r}), fused=True).build()
 loop.reset(1, np.random.default_rng(0))
 start = time.perf_counter()

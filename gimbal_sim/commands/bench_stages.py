@@ -27,7 +27,7 @@ import numpy as np
 
 from gimbal_sim.commands.bench_timing import entry, timed
 from gimbal_sim.control import CONTROLLER_TYPES
-from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario, shipped_scenarios
+from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, load_scenario, shipped_scenarios
 from gimbal_sim.sensors import SensorSuite, available_presets, load_preset
 
 

@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     envs = shipped_envs()
     width = max(len(k) for k in envs)
-    # the file stem too: --scenario, tune and sweep take either (gimbal_sim.scenario_names)
+    # the file stem too: --scenario, tune and sweep take either (gimbal_sim.scenario.names)
     stems = max(len(e["scenario"]) for e in envs.values())
     for env_id, entry in envs.items():
         print(

@@ -15,7 +15,7 @@ from gimbal_sim.validation import SpecError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from gimbal_sim.frf import INJECTIONS, METHODS, OUTPUTS
+    from gimbal_sim.analysis.frf import INJECTIONS, METHODS, OUTPUTS
 
     p = sub.add_parser(
         "frf",
@@ -74,10 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from gimbal_sim.episodes import resolve_scenario
-    from gimbal_sim.frf import FrfSpec, measure_frf, write_frf
+    from gimbal_sim.env.episodes import resolve_scenario
+    from gimbal_sim.analysis.frf import FrfSpec, measure_frf, write_frf
     from gimbal_sim.outputs import output_dir
-    from gimbal_sim.scenario_edit import with_settings
+    from gimbal_sim.scenario.edit import with_settings
 
     settings = dict(_key_value(entry, "--set") for entry in args.set)
     if len(settings) != len(args.set):

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from gimbal_sim.schema import scenario_schema
+from gimbal_sim.scenario.schema import scenario_schema
 
 
 def register(sub: argparse._SubParsersAction) -> None:

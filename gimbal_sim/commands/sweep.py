@@ -82,7 +82,7 @@ def _key_value(entry: str, option: str) -> tuple[str, str]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from gimbal_sim.sweep import run_sweep, sweep_points
+    from gimbal_sim.analysis.sweep import run_sweep, sweep_points
 
     grid = {}
     for entry in args.grid:

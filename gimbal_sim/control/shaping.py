@@ -242,7 +242,7 @@ def shaping_response(
 ) -> np.ndarray:
     """The chain's response (2, F) per axis at ``frequency`` (Hz), discretized at ``dt``:
     Π (b₀ + b₁z⁻¹ + b₂z⁻²)/(1 + a₁z⁻¹ + a₂z⁻²), z = e^{j2πfT}. What
-    :mod:`gimbal_sim.linear` multiplies the controller by."""
+    :mod:`gimbal_sim.analysis.linear` multiplies the controller by."""
     b, a = discretize(sections, _spec_values(sections), 1, dt)
     z = np.exp(-2j * np.pi * np.asarray(frequency, dtype=float) * dt)
     powers = np.stack([np.ones_like(z), z, z**2])

@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval, has_display
-from gimbal_sim.env.setup import make_task
+from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.env.task import GimbalTask, info_row
 from gimbal_sim.validation import SpecError
 
@@ -70,7 +70,7 @@ class GimbalEnv(gym.Env):
     ## Rewards
 
     Per control tick, minus the weighted mean squares (over the two axes) of
-    three errors, each over its scale (:class:`~gimbal_sim.task_spec.TaskSpec`,
+    three errors, each over its scale (:class:`~gimbal_sim.scenario.task_spec.TaskSpec`,
     the scenario's ``[env]`` table):
 
     | term | error | scale (default) | weight (default) |
@@ -154,7 +154,7 @@ class GimbalEnv(gym.Env):
     | ``action_mode``, ``max_rate`` | ``[env]`` | see Action Space |
     | ``action_repeat`` | ``[env]`` (1) | control ticks per step, the action held |
     | ``rate_weight``, ``angle_weight``, | ``[env]`` | see Rewards and |
-    | ``effort_weight``, ``rate_scale``, | | :class:`~gimbal_sim.task_spec.TaskSpec` |
+    | ``effort_weight``, ``rate_scale``, | | :class:`~gimbal_sim.scenario.task_spec.TaskSpec` |
     | ``angle_scale`` | | |
     | ``info_metrics`` | ``[env]`` (none) | ``("jitter",)``: ``info["los_jitter_urad"]`` |
     |                  |                  | (2,) µrad, the last 10 ms window's jitter |

@@ -20,7 +20,7 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
-from gimbal_sim.scenario_names import NAMESPACE, VERSION, env_id
+from gimbal_sim.scenario.names import NAMESPACE, VERSION, env_id
 from gimbal_sim.validation import SpecError
 
 ENTRY_POINT = "gimbal_sim.env.gimbal_env:GimbalEnv"
@@ -49,7 +49,7 @@ def shipped_envs() -> dict[str, dict]:
 def env_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """The registered id's constructor arguments updated with ``kwargs``, as
     ``gymnasium.make`` and ``make_vec`` merge them (for a vector env built outside
-    Gymnasium, such as :class:`gimbal_sim.sb3.GimbalVecEnv`)."""
+    Gymnasium, such as :class:`gimbal_sim.env.sb3.GimbalVecEnv`)."""
     if not (isinstance(env_id, str) and env_id.startswith(f"{NAMESPACE}/") and env_id in registry):
         ids = sorted(k for k in registry if k.startswith(f"{NAMESPACE}/"))
         raise SpecError(

@@ -16,11 +16,11 @@ import numpy as np
 
 from gimbal_sim.env.observation import observation_bounds, observe
 from gimbal_sim.loop import ClosedLoop, Tick
-from gimbal_sim.metrics import EXPOSURE, URAD, jitter_and_smear
-from gimbal_sim.plant import PlantVariation
-from gimbal_sim.scenario import Scenario
+from gimbal_sim.analysis.metrics import EXPOSURE, URAD, jitter_and_smear
+from gimbal_sim.plant.gimbal_plant import PlantVariation
+from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.signals import GYRO_COLUMNS
-from gimbal_sim.task_spec import TaskSpec
+from gimbal_sim.scenario.task_spec import TaskSpec
 from gimbal_sim.tunable import TunableStage, check_values
 from gimbal_sim.validation import SpecError
 
@@ -53,7 +53,7 @@ SCALAR_INFO_KEYS = frozenset({"time", "diverged", "at_stop", "action_clipped", "
 """:data:`INFO_KEYS` with one number per gimbal (a Python scalar in a single gimbal's info)."""
 
 INFO_METRIC_KEYS = {"jitter": "los_jitter_urad"}
-"""The info key each ``info_metrics`` name of :class:`~gimbal_sim.task_spec.TaskSpec` adds
+"""The info key each ``info_metrics`` name of :class:`~gimbal_sim.scenario.task_spec.TaskSpec` adds
 (only on request: the default step computes none of them)."""
 
 
@@ -61,9 +61,9 @@ class JitterWindow:
     """The line-of-sight jitter (µrad) of each gimbal's last complete exposure window.
 
     The pointing error θ (B, 2) (rad) of every tick fills a window of
-    n = round(:data:`~gimbal_sim.metrics.EXPOSURE`/T) ticks per gimbal; when a
+    n = round(:data:`~gimbal_sim.analysis.metrics.EXPOSURE`/T) ticks per gimbal; when a
     gimbal's window is full, its jitter √mean((θ − θ̄_w)²) over the window
-    (:func:`~gimbal_sim.metrics.jitter_and_smear`) replaces the one reported, and the
+    (:func:`~gimbal_sim.analysis.metrics.jitter_and_smear`) replaces the one reported, and the
     next window starts. NaN until a gimbal's first window since its reset is complete.
     Each gimbal's window is its own (it restarts at that gimbal's reset), so a gimbal of
     a batch reports what a single one would.
@@ -309,7 +309,7 @@ class GimbalTask:
         return obs, reward, diverged | at_stop, info
 
     def _reward(self, error: np.ndarray, torque: np.ndarray) -> np.ndarray:
-        """The reward (B,) of :class:`~gimbal_sim.task_spec.TaskSpec` before divergence,
+        """The reward (B,) of :class:`~gimbal_sim.scenario.task_spec.TaskSpec` before divergence,
 
         .. math::
 

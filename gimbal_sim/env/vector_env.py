@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval
-from gimbal_sim.env.setup import make_task
+from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.env.task import INFO_KEYS, INFO_METRIC_KEYS, GimbalTask
 from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.loop import Tick
@@ -101,7 +101,7 @@ class GimbalVectorEnv(VectorEnv):
     def last_tick(self) -> Tick | None:
         """The :class:`~gimbal_sim.loop.Tick` of the last ``reset`` or ``step`` (all N
         gimbals, truth beside measurement): what :class:`~gimbal_sim.loop.Record` keeps
-        for :func:`~gimbal_sim.metrics.loop_metrics`."""
+        for :func:`~gimbal_sim.analysis.metrics.loop_metrics`."""
         return self._task.last_tick
 
     def reset(

@@ -4,7 +4,7 @@
    the ``sway`` scenario's pitch, a parameter), ``paper-experiment``
    sensors, the shipped gimbal, the same default PI gains with and without
    the Kalman; the line-of-sight angle-error variance about the elevation
-   axis (:func:`gimbal_sim.metrics.loop_metrics`, deg²), and that of the
+   axis (:func:`gimbal_sim.analysis.metrics.loop_metrics`, deg²), and that of the
    error with its linear trend removed (the raw gyro's uncorrected drift
    turns the unfiltered platform at a constant rate, which the trend holds).
 2. Beyond the paper: the isolation ratio |ω/ω_c| (dB) by stepped sines,
@@ -12,7 +12,7 @@
    pitch rate 2 °/s, on the linear plant with noise-free sensors (the
    Kalman's noise levels those of paper-experiment, σ_θ the moving-base one), for each
    filter, beside
-   :func:`gimbal_sim.linear.isolation` (the model of ``tests/test_loop.py``
+   :func:`gimbal_sim.analysis.linear.isolation` (the model of ``tests/test_loop.py``
    with the loop's delay, hold, motor lag and filter; the FLP at each
    gimbal's final weights), for the PI rate loop. The Kalman's linear model
    takes the gain of the filter's age at the middle of each lock-in window
@@ -33,9 +33,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from gimbal_sim import linear
+from gimbal_sim.analysis import linear
 from gimbal_sim.filters import make_filter
-from gimbal_sim.metrics import axis_signals, loop_metrics
+from gimbal_sim.analysis.metrics import axis_signals, loop_metrics
 from gimbal_sim.reproduce import loops
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import ELEVATION
@@ -100,7 +100,7 @@ def carrier_lever(arrays: dict, keep: np.ndarray, frequency: np.ndarray) -> floa
     Per gimbal i, Re of the lock-in ratio at its frequency f_i ≤ 30 Hz, the
     acceleration being dω_c/dt of the carrier's realized pitch rate; the median.
     It is the lever through which θ_acc reads the carrier's motion
-    (:func:`gimbal_sim.linear.isolation`).
+    (:func:`gimbal_sim.analysis.linear.isolation`).
     """
     t = arrays["time"][0, keep]
     pairs = arrays["accel_pairs"][:, keep, ELEVATION]
@@ -301,7 +301,7 @@ def _per_gimbal_db(
     frequency: np.ndarray,
     lever: float,
 ) -> np.ndarray:
-    """20·log10|ω/ω_c| (dB) of :func:`gimbal_sim.linear.isolation` at each gimbal's
+    """20·log10|ω/ω_c| (dB) of :func:`gimbal_sim.analysis.linear.isolation` at each gimbal's
     frequency, with the filter row that gimbal had (``rows[i]``, at that frequency: its
     FLP weights, its Kalman gain's age)."""
     return np.array(

@@ -7,7 +7,7 @@ closed loop's noise-to-output response. Here the loop runs the linear plant
 nonlinear), a still carrier and a zero command, with the paper-experiment
 gyro's white noise alone (one-sided PSD 2N², N its angle random walk) and
 noise-free accelerometers; the variance of the true elevation rate is
-compared with :func:`gimbal_sim.linear.noise_to_output` integrated over
+compared with :func:`gimbal_sim.analysis.linear.noise_to_output` integrated over
 [0, fs/2] for each filter: the raw gyro, the 20 Hz low-pass (exact), the
 Kalman at its steady-state gain (its noise levels those of paper-experiment)
 and the FLP at its weights. The FLP's weights adapt slowly (time constant
@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from gimbal_sim import linear
+from gimbal_sim.analysis import linear
 from gimbal_sim.reproduce import loops
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import ELEVATION

@@ -14,9 +14,9 @@ from gimbal_sim.filters import make_filter
 from gimbal_sim.filters.kalman import FusionKalmanSpec, noise_levels
 from gimbal_sim.limits import run_ticks
 from gimbal_sim.loop import ClosedLoop, Record
-from gimbal_sim.plant import GimbalParameters
+from gimbal_sim.plant.gimbal_plant import GimbalParameters
 from gimbal_sim.reproduce.records import ELEVATION, kalman_for
-from gimbal_sim.scenario import Scenario, load_scenario
+from gimbal_sim.scenario.loader import Scenario, load_scenario
 from gimbal_sim.sensors import SensorSuiteSpec
 from gimbal_sim.signals import NOMINAL_GEOMETRY
 from gimbal_sim.tuning import tune

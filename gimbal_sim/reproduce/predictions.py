@@ -169,7 +169,7 @@ def error_spectra(
 
     ``gyro`` = (r₀, r₁): the gyro noise's variance and lag-1 covariance, so its
     PSD is r₀ + 2r₁cos(2πfT); θ_acc and α_acc carry white noise of the given
-    variances. The filter's H row (3, F) (:func:`gimbal_sim.linear.filter_row`)
+    variances. The filter's H row (3, F) (:func:`gimbal_sim.analysis.linear.filter_row`)
     gives S_out = S_g|H_ω|² + σ_θ²|H_θ|² + σ_α²|H_α|².
     """
     r0, r1 = gyro

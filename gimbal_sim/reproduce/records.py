@@ -31,7 +31,7 @@ from gimbal_sim.filters import (
     run_filter,
 )
 from gimbal_sim.filters.kalman import FusionKalmanSpec, noise_levels
-from gimbal_sim.scenario import load_scenario
+from gimbal_sim.scenario.loader import load_scenario
 from gimbal_sim.sensors import AccelerometerModel, GyroModel, SensorSuiteSpec
 from gimbal_sim.signals import NOMINAL_GEOMETRY, Measurement
 from gimbal_sim.stages import Filter

@@ -42,7 +42,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from gimbal_sim import linear
+from gimbal_sim.analysis import linear
 from gimbal_sim.filters import FusionKalmanFilter
 from gimbal_sim.filters.kalman import FusionKalmanSpec, noise_levels
 from gimbal_sim.filters.prediction import DEFAULT_ORDER, DEFAULT_STEP_SIZE

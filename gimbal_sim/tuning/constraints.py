@@ -5,8 +5,8 @@ A constraint is ``QUANTITY[.AXIS] >= BOUND`` or ``<=`` (``gain_margin_db>=6``,
 ``torque_rms_nm<=0.1``); without an axis it holds on every axis.
 
 * Margins (:data:`MARGIN_QUANTITIES`) come from the linear model
-  (:func:`gimbal_sim.linear.open_loop` of the loop's plant and filter with the
-  candidate's PI gains, margins by :func:`gimbal_sim.frf.loop_margins`): cheap,
+  (:func:`gimbal_sim.analysis.linear.open_loop` of the loop's plant and filter with the
+  candidate's PI gains, margins by :func:`gimbal_sim.analysis.frf.loop_margins`): cheap,
   no simulation. A margin with no crossing in the band (an infinite gain
   margin) satisfies a lower bound and fails an upper one.
 * Torque (:data:`TORQUE_QUANTITIES`) comes from the candidate's own episodes:
@@ -18,7 +18,7 @@ and P = :data:`PENALTY_FACTOR` × max(|cost before tuning|, 1), so every
 infeasible candidate ranks behind the untuned one unless it is nearly
 feasible; the journal keeps its raw cost, its margins and its violations.
 After the search the best candidate's margins are measured on the simulated
-loop (:func:`gimbal_sim.frf.measure_frf`, the broken-loop method) and written
+loop (:func:`gimbal_sim.analysis.frf.measure_frf`, the broken-loop method) and written
 beside the linear ones.
 """
 
@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_sim import linear
-from gimbal_sim.frf import MARGINS, loop_margins, require_control
+from gimbal_sim.analysis import linear
+from gimbal_sim.analysis.frf import MARGINS, loop_margins, require_control
 from gimbal_sim.signals import AXES
 from gimbal_sim.validation import SpecError
 

@@ -17,9 +17,9 @@ import numpy as np
 
 from gimbal_sim.distributed import cluster_cpus, connect, ray_map, split
 from gimbal_sim.env.vector_env import GimbalVectorEnv
-from gimbal_sim.episodes import EARLY_END_COST, resolve_scenario, run_episodes
+from gimbal_sim.env.episodes import EARLY_END_COST, resolve_scenario, run_episodes
 from gimbal_sim.limits import MAX_STEPS
-from gimbal_sim.scenario import Scenario
+from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.tunable import TunableStage
 from gimbal_sim.validation import SpecError, require_int
 
@@ -155,7 +155,7 @@ class Evaluator:
     @property
     def refused_cost(self) -> float:
         """The cost of a candidate the controller refuses: an episode that ends at once
-        (:data:`~gimbal_sim.episodes.EARLY_END_COST` for every step)."""
+        (:data:`~gimbal_sim.env.episodes.EARLY_END_COST` for every step)."""
         return EARLY_END_COST * self.max_episode_steps
 
     def _accepted(self, names: Sequence[str], candidate: np.ndarray) -> bool:

@@ -31,8 +31,8 @@ import numpy as np
 from gimbal_sim.distributed import connect
 from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.outputs import check_output_dir
-from gimbal_sim.scenario import Scenario
-from gimbal_sim.scenario_edit import (
+from gimbal_sim.scenario.loader import Scenario
+from gimbal_sim.scenario.edit import (
     source_mapping,
     tuned_description,
     with_controller,
@@ -154,7 +154,7 @@ def tune(
     constraints : sequence of str
         ``"gain_margin_db>=6"``, ... (:mod:`gimbal_sim.tuning.constraints`): checked
         on the linear model per candidate, infeasible ones penalized; the best one's
-        margins are then measured on the simulated loop (:mod:`gimbal_sim.frf`).
+        margins are then measured on the simulated loop (:mod:`gimbal_sim.analysis.frf`).
     **env_kwargs
         Stage and task overrides for the environment (``controller="pid"``, ...).
     """
@@ -348,9 +348,9 @@ def verify_margins(
     scenario: Scenario, constraints: ConstraintSet, best: dict[str, Any]
 ) -> dict[str, Any]:
     """The best candidate's constraints on the linear model and, for the margins, on the
-    simulated loop: an open-loop FRF per constrained axis (:func:`gimbal_sim.frf.measure_frf`,
+    simulated loop: an open-loop FRF per constrained axis (:func:`gimbal_sim.analysis.frf.measure_frf`,
     PRBS at the controller output, the scenario's sensors, filter and plant)."""
-    from gimbal_sim.frf import FrfSpec, measure_frf
+    from gimbal_sim.analysis.frf import FrfSpec, measure_frf
 
     table = constraints.table(best["parameters"])
     measured: dict[str, dict[str, float | None]] = {}
