@@ -36,9 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm.auto import tqdm
 
-from gimbal_sim.plant.kinematics import stabilizing_joint_rates
 from gimbal_sim.limits import run_ticks
 from gimbal_sim.plant.gimbal_plant import GimbalPlant, SimulationDiverged
+from gimbal_sim.plant.kinematics import stabilizing_joint_rates
 from gimbal_sim.signals import Estimate, Measurement, PlantTruth
 from gimbal_sim.stages import Controller, Filter, Profile, Sensors, protocol_methods
 from gimbal_sim.validation import (
@@ -225,7 +225,8 @@ class ClosedLoop:
         its servos start without a transient. ``joint_angle`` (shape (n, 2),
         rad) sets the initial gimbal angles of the n reset gimbals (zero by
         default); ``joint_rate`` (rad/s) their rates, by default those that
-        cancel the carrier's rotation (:func:`~gimbal_sim.plant.kinematics.stabilizing_joint_rates`),
+        cancel the carrier's rotation
+        (:func:`~gimbal_sim.plant.kinematics.stabilizing_joint_rates`),
         so that a run starts stabilized instead of with a lurch. Pass zeros to
         start locked to the carrier.
 

@@ -5,17 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gimbal_sim.analysis.linear import AxisModel
+from gimbal_sim.analysis.metrics import loop_metrics
 from gimbal_sim.control import RateControllerSpec, make_controller
 from gimbal_sim.filters import make_filter
 from gimbal_sim.filters.passthrough import PassThrough
-from gimbal_sim.analysis.linear import AxisModel
 from gimbal_sim.loop import (
     ClosedLoop,
     LoopSpec,
     RejectedMeasurementsError,
     RejectedMeasurementsWarning,
 )
-from gimbal_sim.analysis.metrics import loop_metrics
 from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant, SimulationDiverged
 from gimbal_sim.profiles import make_profile
 from gimbal_sim.scenario.loader import load_scenario

@@ -95,8 +95,8 @@ from gimbal_sim.filters import (
     PassThrough,
 )
 from gimbal_sim.filters.kalman import FusionModel, steady_state_gain
-from gimbal_sim.plant.gimbal_plant import GimbalPlant
 from gimbal_sim.plant.compliance import mode_dofs, two_inertias
+from gimbal_sim.plant.gimbal_plant import GimbalPlant
 from gimbal_sim.signals import NOMINAL_GEOMETRY
 
 AXIS_INDEX = {"azimuth": 0, "elevation": 1}

@@ -69,8 +69,8 @@ from typing import Any
 import numpy as np
 from scipy import signal, stats
 
-from gimbal_sim.plant.kinematics import carrier_angular_velocity
 from gimbal_sim.loop import Record
+from gimbal_sim.plant.kinematics import carrier_angular_velocity
 from gimbal_sim.signals import AXES, GYRO_COMPONENT
 
 ISOLATION_MIN_SHARE = 0.05

@@ -13,8 +13,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from gimbal_sim.loop import Record
 from gimbal_sim.analysis.metrics import axis_signals
+from gimbal_sim.loop import Record
 from gimbal_sim.signals import AXES, GYRO_COMPONENT
 
 CAPTION_WIDTH = 170

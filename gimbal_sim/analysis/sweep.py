@@ -30,17 +30,17 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm.auto import tqdm
 
+from gimbal_sim.analysis.linear import AxisModel
+from gimbal_sim.analysis.metrics import loop_metrics
 from gimbal_sim.control import RateControllerSpec
 from gimbal_sim.distributed import connect, ray_map
-from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.env.episodes import resolve_scenario, run_episodes
+from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.limits import MAX_POINTS, MAX_SEED, MAX_STEPS
-from gimbal_sim.analysis.linear import AxisModel
 from gimbal_sim.loop import Record
-from gimbal_sim.analysis.metrics import loop_metrics
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
-from gimbal_sim.scenario.loader import Scenario, scenario_from_mapping
 from gimbal_sim.scenario.edit import set_dotted, source_mapping
+from gimbal_sim.scenario.loader import Scenario, scenario_from_mapping
 from gimbal_sim.signals import AXES
 from gimbal_sim.validation import SpecError, require_int
 

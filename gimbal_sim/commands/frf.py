@@ -74,8 +74,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from gimbal_sim.env.episodes import resolve_scenario
     from gimbal_sim.analysis.frf import FrfSpec, measure_frf, write_frf
+    from gimbal_sim.env.episodes import resolve_scenario
     from gimbal_sim.outputs import output_dir
     from gimbal_sim.scenario.edit import with_settings
 

@@ -10,17 +10,17 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_sim.analysis.metrics import loop_metrics
+from gimbal_sim.analysis.plots import plot_run
+from gimbal_sim.analysis.video import check_video_path
+from gimbal_sim.analysis.video import record as record_video
 from gimbal_sim.commands.arguments import count, seed
 from gimbal_sim.env.gimbal_env import GimbalEnv
 from gimbal_sim.limits import MAX_BATCH, MAX_DURATION, run_ticks
 from gimbal_sim.loop import Record
-from gimbal_sim.analysis.metrics import loop_metrics
 from gimbal_sim.outputs import atomic_output_dir, output_dir
-from gimbal_sim.analysis.plots import plot_run
 from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, Scenario, describe_stage, load_scenario
 from gimbal_sim.validation import SpecError, require_range
-from gimbal_sim.analysis.video import check_video_path
-from gimbal_sim.analysis.video import record as record_video
 
 DEFAULT_SETTLE = 0.5
 """Seconds at the start of a run that the metrics leave out, unless --settle says otherwise."""

@@ -10,8 +10,8 @@ from gymnasium import spaces
 
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval, has_display
-from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.env.task import GimbalTask, info_row
+from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.validation import SpecError
 
 

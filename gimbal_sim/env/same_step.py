@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.env.task import GimbalTask, info_row
+from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.validation import SpecError, require_batch
 
 

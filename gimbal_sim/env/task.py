@@ -14,13 +14,13 @@ from typing import Any
 
 import numpy as np
 
+from gimbal_sim.analysis.metrics import EXPOSURE, URAD, jitter_and_smear
 from gimbal_sim.env.observation import observation_bounds, observe
 from gimbal_sim.loop import ClosedLoop, Tick
-from gimbal_sim.analysis.metrics import EXPOSURE, URAD, jitter_and_smear
 from gimbal_sim.plant.gimbal_plant import PlantVariation
 from gimbal_sim.scenario.loader import Scenario
-from gimbal_sim.signals import GYRO_COLUMNS
 from gimbal_sim.scenario.task_spec import TaskSpec
+from gimbal_sim.signals import GYRO_COLUMNS
 from gimbal_sim.tunable import TunableStage, check_values
 from gimbal_sim.validation import SpecError
 

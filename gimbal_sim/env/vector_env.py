@@ -14,10 +14,10 @@ from gymnasium.vector.utils import batch_space
 
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval
-from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.env.task import INFO_KEYS, INFO_METRIC_KEYS, GimbalTask
 from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.loop import Tick
+from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.validation import SpecError, require_batch, require_int
 
 _MASK_KEYS = {key: f"_{key}" for key in (*INFO_KEYS, *INFO_METRIC_KEYS.values())}

@@ -24,7 +24,7 @@ import numpy as np
 from numba import literal_unroll, njit
 
 MAX_CONTROL = 1e10
-"""MuJoCo's bound on a control value (mjMAXVAL); as ``gimbal_sim.plant.gimbal_plant._MAX_CONTROL``."""
+"""MuJoCo's bound on a control value (mjMAXVAL); as the plant's."""
 
 OK, HAND_OVER, UNSTABLE, NONFINITE_MEASUREMENT, NONFINITE_CONTROLLER_INPUT = range(5)
 """Kernel statuses: done, or where the caller takes over (see each kernel)."""

@@ -18,8 +18,8 @@ from gimbal_sim.fused.stage_arrays import (
     zero_profile_arrays,
 )
 from gimbal_sim.loop import ClosedLoop, Tick
-from gimbal_sim.plant.gimbal_plant import _INSTABILITY, GimbalPlant
 from gimbal_sim.plant.compliance import mode_dofs
+from gimbal_sim.plant.gimbal_plant import _INSTABILITY, GimbalPlant
 from gimbal_sim.plant.truth import assemble_truth, plant_truth
 from gimbal_sim.profiles.base import Profile
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel

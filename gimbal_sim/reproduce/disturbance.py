@@ -34,8 +34,8 @@ from dataclasses import replace
 import numpy as np
 
 from gimbal_sim.analysis import linear
-from gimbal_sim.filters import make_filter
 from gimbal_sim.analysis.metrics import axis_signals, loop_metrics
+from gimbal_sim.filters import make_filter
 from gimbal_sim.reproduce import loops
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import ELEVATION

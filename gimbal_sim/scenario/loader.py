@@ -73,20 +73,20 @@ from gimbal_sim.control import (
 from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
 from gimbal_sim.loop import ClosedLoop, LoopSpec
-from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
 from gimbal_sim.plant.compliance import check_physics_rate
 from gimbal_sim.plant.drive import DriveSpec
+from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
 from gimbal_sim.plant.model import parameters_from_mapping
 from gimbal_sim.plugins import StagePlan, importable_from, plan_of
 from gimbal_sim.profiles import Profile, component_from_mapping
 from gimbal_sim.resources import model_path, shipped_file
 from gimbal_sim.scenario.names import shipped_scenarios as shipped_scenarios  # re-exported
 from gimbal_sim.scenario.names import shipped_stem, unknown_scenario
+from gimbal_sim.scenario.task_spec import TaskSpec
 from gimbal_sim.sensors import SensorSuite, SensorSuiteSpec, load_preset
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, SensorGeometry
 from gimbal_sim.stages import Profile as ProfileStage
 from gimbal_sim.stages import Sensors
-from gimbal_sim.scenario.task_spec import TaskSpec
 from gimbal_sim.validation import (
     SpecError,
     as_float,

@@ -21,13 +21,13 @@ from gimbal_sim.control import (
     controller_tables,
 )
 from gimbal_sim.filters import FILTERS
-from gimbal_sim.plant.gimbal_plant import GimbalParameters
 from gimbal_sim.plant.drive import DRIVE_TYPES, DRIVE_UNITS, DriveSpec
+from gimbal_sim.plant.gimbal_plant import GimbalParameters
 from gimbal_sim.plant.model import PARAMETER_UNITS
 from gimbal_sim.profiles import CHANNEL_KINDS, COMPONENT_TYPES
+from gimbal_sim.scenario.task_spec import ACTION_MODES, FACTORS, TaskSpec
 from gimbal_sim.sensors import DATASHEET_KEYS, AccelerometerSpec, GyroSpec, available_presets
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS
-from gimbal_sim.scenario.task_spec import ACTION_MODES, FACTORS, TaskSpec
 
 DOTTED_PATH = r"^[A-Za-z_][\w.]*[:.][A-Za-z_][\w.]*$"
 """A ``package.module:Name`` stage type (see :mod:`gimbal_sim.plugins`)."""

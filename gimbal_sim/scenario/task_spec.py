@@ -49,7 +49,7 @@ MAX_ACTION_REPEAT = 100_000
 """The largest ``action_repeat``: a bound that keeps a typo from becoming an endless step."""
 
 FACTORS = ("inertia", "friction", "damping", "cable_stiffness")
-"""The plant parameters a randomization scales (see :class:`gimbal_sim.plant.gimbal_plant.PlantVariation`)."""
+"""The plant parameters a randomization scales (see :class:`gimbal_sim.plant.PlantVariation`)."""
 
 
 @dataclass(frozen=True)

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from gimbal_sim.distributed import cluster_cpus, connect, ray_map, split
-from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.env.episodes import EARLY_END_COST, resolve_scenario, run_episodes
+from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.limits import MAX_STEPS
 from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.tunable import TunableStage

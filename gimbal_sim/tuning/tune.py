@@ -31,13 +31,13 @@ import numpy as np
 from gimbal_sim.distributed import connect
 from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.outputs import check_output_dir
-from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.scenario.edit import (
     source_mapping,
     tuned_description,
     with_controller,
     with_overrides,
 )
+from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.signals import AXES
 from gimbal_sim.toml_writer import dumps
 from gimbal_sim.tuning.constraints import (
@@ -348,8 +348,9 @@ def verify_margins(
     scenario: Scenario, constraints: ConstraintSet, best: dict[str, Any]
 ) -> dict[str, Any]:
     """The best candidate's constraints on the linear model and, for the margins, on the
-    simulated loop: an open-loop FRF per constrained axis (:func:`gimbal_sim.analysis.frf.measure_frf`,
-    PRBS at the controller output, the scenario's sensors, filter and plant)."""
+    simulated loop: an open-loop FRF per constrained axis
+    (:func:`gimbal_sim.analysis.frf.measure_frf`, PRBS at the controller output, the
+    scenario's sensors, filter and plant)."""
     from gimbal_sim.analysis.frf import FrfSpec, measure_frf
 
     table = constraints.table(best["parameters"])

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.integrate import cumulative_trapezoid
 
+from gimbal_sim.analysis.sweep import run_sweep, sweep_points
 from gimbal_sim.cli import main
 from gimbal_sim.scenario.loader import load_scenario
 from gimbal_sim.signals import GYRO_COLUMNS
-from gimbal_sim.analysis.sweep import run_sweep, sweep_points
 from gimbal_sim.validation import SpecError
 
 LINEAR_SWAY = """
@@ -140,9 +140,9 @@ def test_isolation_figure_draws_the_model_as_a_curve_and_only_turned_axes(linear
     import numpy as np
 
     from gimbal_sim.analysis.linear import AxisModel
+    from gimbal_sim.analysis.sweep import CURVE_POINTS, Sweep, isolation_figure, linear_curve
     from gimbal_sim.plant.gimbal_plant import GimbalPlant
     from gimbal_sim.scenario.loader import load_scenario
-    from gimbal_sim.analysis.sweep import CURVE_POINTS, Sweep, isolation_figure, linear_curve
 
     scenario = load_scenario(linear_sway)
     curve = linear_curve(scenario)

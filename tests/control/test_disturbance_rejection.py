@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from gimbal_sim.analysis.metrics import axis_signals
 from gimbal_sim.control import make_controller
 from gimbal_sim.filters.passthrough import PassThrough
 from gimbal_sim.loop import ClosedLoop
-from gimbal_sim.analysis.metrics import axis_signals
 from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
 from gimbal_sim.profiles import make_profile
 from gimbal_sim.scenario.loader import load_scenario

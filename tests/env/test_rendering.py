@@ -19,10 +19,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from gimbal_sim.analysis.video import record
 from gimbal_sim.cli import main
 from gimbal_sim.env.rendering import CAMERA, HEIGHT, WIDTH, make_renderer
 from gimbal_sim.validation import SpecError
-from gimbal_sim.analysis.video import record
 
 SWAY = "gimbal_sim/Sway-v0"
 SECONDS, FPS = 0.2, 50

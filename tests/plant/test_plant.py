@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from gimbal_sim.plant.kinematics import stabilizing_joint_rates
 from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
+from gimbal_sim.plant.kinematics import stabilizing_joint_rates
 from gimbal_sim.signals import SensorGeometry, pair_angle_and_acceleration
 from gimbal_sim.validation import SpecError
 

@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from gimbal_sim.control import RateControllerSpec
 from gimbal_sim.analysis.linear import AxisModel, gyro_row, isolation
 from gimbal_sim.analysis.metrics import loop_metrics
-from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
+from gimbal_sim.control import RateControllerSpec
 from gimbal_sim.plant.drive import DriveSpec
+from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
 from gimbal_sim.scenario.loader import load_scenario, scenario_from_mapping
 from gimbal_sim.signals import AXES
 from gimbal_sim.validation import SpecError

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gimbal_sim.filters import FILTERS
 from gimbal_sim.analysis.metrics import loop_metrics
+from gimbal_sim.filters import FILTERS
 from gimbal_sim.scenario.loader import load_scenario, shipped_scenarios
 from gimbal_sim.units import DEG
 

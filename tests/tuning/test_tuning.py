@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from gimbal_sim.cli import main
-from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.env.episodes import run_episodes
+from gimbal_sim.env.vector_env import GimbalVectorEnv
 from gimbal_sim.scenario.loader import load_scenario
 from gimbal_sim.tuning import Evaluator, evaluate, resume, tune
 from gimbal_sim.validation import SpecError
