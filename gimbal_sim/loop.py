@@ -21,6 +21,11 @@ last physics step of each of its periods (:mod:`gimbal_sim.sensors.models`),
 so at an output rate equal to the control rate the loop reads a fresh sample,
 not one held from the tick's first step.
 
+**Engines.** What runs a tick is the loop's :class:`TickEngine`: the
+general one (:class:`GeneralTick`, the stages' own ``step`` one after another)
+or one the scenario injects, such as the compiled
+:class:`gimbal_sim.fused.FusedTick`, which builds on this module.
+
 All randomness comes from the Generator given to :meth:`ClosedLoop.reset`.
 It is split (``Generator.spawn``) into one independent stream per random
 stage, so that changing, say, the carrier profile leaves the sensor noise
@@ -30,8 +35,9 @@ realisation unchanged.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -39,6 +45,7 @@ from tqdm.auto import tqdm
 from gimbal_sim.limits import run_ticks
 from gimbal_sim.plant.gimbal_plant import GimbalPlant, SimulationDiverged
 from gimbal_sim.plant.kinematics import stabilizing_joint_rates
+from gimbal_sim.plugins import load_object
 from gimbal_sim.signals import Estimate, Measurement, PlantTruth
 from gimbal_sim.stages import Controller, Filter, Profile, Sensors, protocol_methods
 from gimbal_sim.validation import (
@@ -106,11 +113,12 @@ class LoopSpec:
         the first), or ``"ignore"``. Every rejection is recorded either way
         (``Record.arrays["rejected"]``) and counted in the metrics.
     fused : bool
-        Run each tick through compiled kernels (:mod:`gimbal_sim.fused`;
-        needs numba, the ``fast`` extra) instead of the stages' NumPy code:
-        the same tick to rounding, several times faster at small batches.
-        Only the shipped stages and options the kernels implement are
-        accepted; building a loop with anything else refuses and names it
+        Run each tick through the fused engine (:mod:`gimbal_sim.fused`,
+        compiled kernels composed into one tick) instead of the stages' own
+        ``step`` one after another (:class:`GeneralTick`): the same tick to
+        rounding, several times faster at small batches. Only the shipped
+        stages and options the kernels implement are accepted; building a
+        loop with anything else refuses and names it
         (:meth:`~gimbal_sim.fused.FusedTick.refusal`), so a user's own stage
         runs on the general path (``fused = False``, the default).
     """
@@ -125,6 +133,144 @@ class LoopSpec:
         require_bool("fused", self.fused)
         require_choice("on_divergence", self.on_divergence, ("raise", "flag"))
         require_choice("on_rejected", self.on_rejected, ("warn", "raise", "ignore"))
+
+
+class TickEngine(Protocol):
+    """What advances a :class:`ClosedLoop` by one control tick; built by the loop, with the
+    loop, through the ``engine`` callable it is given (``engine(loop)``).
+
+    ``reset(batch, indices)`` runs at the end of every :meth:`ClosedLoop.reset`
+    (after the stages'), ``indices`` None for all gimbals; ``step(torque,
+    rate_offset)`` runs one tick with the loop's inputs already checked (each
+    None or a finite (B, 2) array; :meth:`ClosedLoop.step`) and returns its
+    :class:`Tick`. An engine keeps whatever it carries from tick to tick (the
+    torque command that acts from the next tick on) and leaves the stages as
+    their own ``step`` would, so that engines can be compared tick for tick.
+    """
+
+    def reset(self, batch: int, indices: np.ndarray | None) -> None: ...
+
+    def step(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick: ...
+
+
+EngineFactory = Callable[["ClosedLoop"], TickEngine]
+"""Builds a loop's :class:`TickEngine` from the loop (an engine class)."""
+
+FUSED_ENGINE = "gimbal_sim.fused:FusedTick"
+"""The engine ``LoopSpec(fused=True)`` runs when the loop is given none: loaded by its
+dotted path, as a plug-in stage is (:func:`gimbal_sim.plugins.load_object`), because
+:mod:`gimbal_sim.fused` builds on this module, not the other way round. A scenario
+injects the engine itself (:meth:`gimbal_sim.scenario.loader.Scenario.build`)."""
+
+
+class GeneralTick:
+    """The general tick engine: the stages' own ``step``, one after another (module
+    docstring), for any stages that keep the protocols of :mod:`gimbal_sim.stages`.
+
+    A compiled engine (:class:`gimbal_sim.fused.FusedTick`) builds on it and hands
+    back to it what its kernels do not handle: a whole tick (:meth:`step`), or
+    the end of one after its own physics and sensors (:meth:`check_divergence`,
+    :meth:`finish`).
+
+    Attributes
+    ----------
+    torque_command : ndarray, shape (B, 2)
+        The last tick's torque commands (N·m): what the motors get from the
+        next tick on unless the caller gives its own.
+    held : ndarray, shape (B, 2)
+        The torque acting over a tick's first n − 1 physics steps (module
+        docstring, Timing).
+    """
+
+    def __init__(self, loop: ClosedLoop) -> None:
+        self.loop = loop
+        self.torque_command = np.zeros((0, 2))
+        self.held = np.zeros((0, 2))
+
+    def reset(self, batch: int, indices: np.ndarray | None) -> None:
+        """Zero the reset gimbals' torques (all, reallocated, for ``indices`` None)."""
+        if indices is None:
+            self.torque_command = np.zeros((batch, 2))
+            self.held = np.zeros((batch, 2))
+            return
+        self.torque_command[indices] = 0.0
+        self.held[indices] = 0.0
+
+    def step(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick:
+        """One tick through the stages' own code (:meth:`ClosedLoop.step`)."""
+        loop = self.loop
+        applied = self.torque_command if torque is None else torque
+        substeps = loop.substeps
+        for step in range(substeps):
+            # the new torque acts from the last physics step only: one control period
+            # from the sample it was computed from (module docstring, Timing)
+            held = applied if step == substeps - 1 else self.held
+            truth = loop.plant.step(held, loop.carrier.evaluate(loop.plant.time))
+            self.check_divergence(truth)
+            measurement = loop.sensors.step(truth)
+        if substeps > 1:  # at one physics step a tick nothing is held over
+            # a copy: a partial reset zeroes rows of it in place, and ``applied`` may be
+            # a returned Tick's torque_command or the caller's array
+            self.held = applied.copy()
+        return self.finish(truth, measurement, loop.filter.step(measurement), rate_offset)
+
+    def check_divergence(self, truth: PlantTruth) -> None:
+        """Raise :class:`SimulationDiverged` if a gimbal diverged and the policy says so."""
+        loop = self.loop
+        diverged = loop.plant.diverged
+        if loop.spec.on_divergence == "raise" and diverged.any():
+            which = np.flatnonzero(diverged).tolist()
+            raise SimulationDiverged(
+                f"gimbal(s) {which} diverged at t = {truth.time[which]} s; the model or "
+                "the commands are unstable at this time step"
+            )
+
+    def finish(
+        self,
+        truth: PlantTruth,
+        measurement: Measurement,
+        estimate: Estimate,
+        rate_offset: np.ndarray | None,
+    ) -> Tick:
+        """The end of a tick after the filter: command, controller (the diverged gimbals'
+        inputs zeroed and outputs zero), the :class:`Tick`."""
+        loop = self.loop
+        diverged = loop.plant.diverged
+        command = (
+            np.zeros((loop.batch, 2))
+            if loop.command is None
+            else loop.command.evaluate(truth.time)[0]
+        )
+        if rate_offset is not None:
+            command = command + rate_offset
+        if diverged.any():
+            self.torque_command = self._frozen_controller_step(
+                diverged, command, estimate, measurement
+            )
+        else:
+            self.torque_command = loop.controller.step(command, estimate, measurement)
+        return Tick(truth, measurement, estimate, command, self.torque_command)
+
+    def _frozen_controller_step(
+        self,
+        diverged: np.ndarray,
+        command: np.ndarray,
+        estimate: Estimate,
+        measurement: Measurement,
+    ) -> np.ndarray:
+        """The controller's step with the diverged gimbals' inputs zeroed and outputs zero."""
+        keep = ~diverged[:, None]
+        torque = self.loop.controller.step(
+            np.where(keep, command, 0.0),
+            Estimate(rate=np.where(keep, estimate.rate, 0.0)),
+            Measurement(
+                time=measurement.time,
+                gyro=np.where(keep, measurement.gyro, 0.0),
+                accel_pairs=np.where(keep[:, :, None], measurement.accel_pairs, 0.0),
+                encoder=np.where(keep, measurement.encoder, 0.0),
+            ),
+        )
+        return np.where(keep, torque, 0.0)
 
 
 class RejectedMeasurementsWarning(RuntimeWarning):
@@ -150,6 +296,12 @@ class ClosedLoop:
         Rate command of the two axes (its "position" is the rate, rad/s); zero
         when omitted.
     spec : LoopSpec, optional
+    engine : callable, optional
+        What builds the :class:`TickEngine` that runs each tick, called with
+        the loop (a class such as :class:`GeneralTick` or
+        :class:`gimbal_sim.fused.FusedTick`); the scenario injects it. By
+        default :class:`GeneralTick`, or with ``spec.fused`` the engine
+        :data:`FUSED_ENGINE` names.
     """
 
     def __init__(
@@ -161,6 +313,7 @@ class ClosedLoop:
         carrier: Profile,
         command: Profile | None = None,
         spec: LoopSpec | None = None,
+        engine: EngineFactory | None = None,
     ) -> None:
         self.spec = spec or LoopSpec()
         for name, stage, protocol in (
@@ -187,15 +340,10 @@ class ClosedLoop:
                 f"control_rate = {self.spec.control_rate} Hz does not divide the physics rate "
                 f"{1.0 / plant.timestep:g} Hz; allowed: physics rate / n for a whole n ≥ 1"
             )
-        self._torque = np.zeros((0, 2))
-        # the torque acting over a tick's first n − 1 physics steps (module docstring)
-        self._held = np.zeros((0, 2))
         self._batch = 0
-        self._fused = None
-        if self.spec.fused:
-            from gimbal_sim.fused import FusedTick
-
-            self._fused = FusedTick(self)
+        if engine is None:
+            engine = load_object(FUSED_ENGINE, "fused") if self.spec.fused else GeneralTick
+        self.engine: TickEngine = engine(self)
 
     @property
     def dt(self) -> float:
@@ -254,8 +402,6 @@ class ClosedLoop:
         streams = _streams(rng, idx.size)
         if indices is None:
             self._batch = batch
-            self._torque = np.zeros((batch, 2))
-            self._held = np.zeros((batch, 2))
         # the three random stages, each with its own stream (a missing command's unused)
         random_stages = (self.carrier, self.command, self.sensors)
         if streams is None:
@@ -286,8 +432,7 @@ class ClosedLoop:
         )
         self.filter.reset(batch, self.dt, indices)
         self.controller.reset(batch, self.dt, indices)
-        self._torque[idx] = 0.0
-        self._held[idx] = 0.0
+        self.engine.reset(batch, indices)
 
     def step(
         self, torque: np.ndarray | None = None, rate_offset: np.ndarray | None = None
@@ -310,64 +455,9 @@ class ClosedLoop:
         measurement and estimate are NaN from then on, its controller gets
         zeros and its torque is zero, and the others run on unaffected.
         """
-        if self._fused is not None:
-            return self._fused.step(torque, rate_offset)
-        return self.general_step(torque, rate_offset)
-
-    def general_step(
-        self, torque: np.ndarray | None = None, rate_offset: np.ndarray | None = None
-    ) -> Tick:
-        """:meth:`step` through the stages' own code, whether or not the loop is fused
-        (the fused tick hands what its kernels do not handle to it)."""
-        applied = self._torque if torque is None else self._checked("torque", torque)
+        applied = None if torque is None else self._checked("torque", torque)
         offset = None if rate_offset is None else self._checked("rate_offset", rate_offset)
-        for step in range(self.substeps):
-            # the new torque acts from the last physics step only: one control period
-            # from the sample it was computed from (module docstring, Timing)
-            held = applied if step == self.substeps - 1 else self._held
-            truth = self.plant.step(held, self.carrier.evaluate(self.plant.time))
-            self.check_divergence(truth)
-            measurement = self.sensors.step(truth)
-        if self.substeps > 1:  # at one physics step a tick nothing is held over
-            # a copy: a partial reset zeroes rows of it in place, and ``applied`` may be
-            # a returned Tick's torque_command or the caller's array
-            self._held = applied.copy()
-        return self.finish_tick(truth, measurement, self.filter.step(measurement), offset)
-
-    def check_divergence(self, truth: PlantTruth) -> None:
-        """Raise :class:`SimulationDiverged` if a gimbal diverged and the policy says so."""
-        diverged = self.plant.diverged
-        if self.spec.on_divergence == "raise" and diverged.any():
-            which = np.flatnonzero(diverged).tolist()
-            raise SimulationDiverged(
-                f"gimbal(s) {which} diverged at t = {truth.time[which]} s; the model or "
-                "the commands are unstable at this time step"
-            )
-
-    def finish_tick(
-        self,
-        truth: PlantTruth,
-        measurement: Measurement,
-        estimate: Estimate,
-        offset: np.ndarray | None,
-    ) -> Tick:
-        """The end of a tick after the filter: command, controller (frozen rows zeroed), Tick.
-
-        Shared with the fused tick for the rows it hands back to the stages.
-        """
-        diverged = self.plant.diverged
-        command = (
-            np.zeros((self._batch, 2))
-            if self.command is None
-            else self.command.evaluate(truth.time)[0]
-        )
-        if offset is not None:
-            command = command + offset
-        if diverged.any():
-            self._torque = self._frozen_controller_step(diverged, command, estimate, measurement)
-        else:
-            self._torque = self.controller.step(command, estimate, measurement)
-        return Tick(truth, measurement, estimate, command, self._torque)
+        return self.engine.step(applied, offset)
 
     def _checked(self, key: str, value: np.ndarray) -> np.ndarray:
         try:
@@ -382,27 +472,6 @@ class ClosedLoop:
         if not np.isfinite(arr).all():
             raise SpecError(f"{key} = {arr.tolist()} is not finite")
         return arr
-
-    def _frozen_controller_step(
-        self,
-        diverged: np.ndarray,
-        command: np.ndarray,
-        estimate: Estimate,
-        measurement: Measurement,
-    ) -> np.ndarray:
-        """The controller's step with the diverged gimbals' inputs zeroed and outputs zero."""
-        keep = ~diverged[:, None]
-        torque = self.controller.step(
-            np.where(keep, command, 0.0),
-            Estimate(rate=np.where(keep, estimate.rate, 0.0)),
-            Measurement(
-                time=measurement.time,
-                gyro=np.where(keep, measurement.gyro, 0.0),
-                accel_pairs=np.where(keep[:, :, None], measurement.accel_pairs, 0.0),
-                encoder=np.where(keep, measurement.encoder, 0.0),
-            ),
-        )
-        return np.where(keep, torque, 0.0)
 
     def run(
         self,

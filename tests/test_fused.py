@@ -29,16 +29,12 @@ from __future__ import annotations
 import math
 from dataclasses import fields, replace
 
+import gymnasium
 import numpy as np
 import pytest
 
-pytest.importorskip("numba", reason="the fused tick needs numba (optional)")
-
-import gymnasium
-
 import gimbal_sim.env.observation as observation
 import gimbal_sim.filters.kalman.filter as kalman_filter
-import gimbal_sim.fused as fused
 from gimbal_sim.fused import FusedTick
 from gimbal_sim.loop import ClosedLoop, LoopSpec, Tick
 from gimbal_sim.plant.truth import assemble_truth
@@ -340,14 +336,6 @@ def test_supports_refuses_what_the_kernels_do_not_implement(make, reason):
     assert reason in FusedTick.refusal(loop)
     with pytest.raises(SpecError, match=f"fused = True is refused: .*{reason}"):
         FusedTick(loop)
-
-
-def test_without_numba_a_fused_loop_is_refused_with_the_extra_to_install(monkeypatch):
-    monkeypatch.setattr(fused._numba, "numba_available", lambda: False)
-    with pytest.raises(
-        SpecError, match=r"numba is not installed \(pip install 'gimbal_sim\[fast\]'"
-    ):
-        replace(load_scenario("sway"), fused=True).build()
 
 
 def test_fused_step_with_torque_and_rate_offset(kernel_arithmetic):

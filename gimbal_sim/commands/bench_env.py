@@ -22,7 +22,7 @@ row                                what is timed, per control tick
 ``SyncVectorEnv``                  N single environments, per gimbal-tick
 ``InvertedPendulum-v5``            Gymnasium's own, and its bare ``mj_step`` loop
 ``…, fused``                       the same rows with ``fused = True``: the compiled
-                                   tick (:mod:`gimbal_sim.fused`; when numba is there)
+                                   tick (:mod:`gimbal_sim.fused`)
 ``… (field-sway)``                 the floor, the loop and the vector env on the
                                    realistic plant (``FieldSway-v0``: noslip,
                                    Stribeck torque, dcmotor; not fused)
@@ -66,7 +66,6 @@ from gymnasium.envs.registration import EnvSpec
 from gimbal_sim.commands.bench_timing import text_table, timed
 from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.filters import FILTERS
-from gimbal_sim.fused import numba_available
 from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, load_scenario
 
 ENV_ID = "gimbal_sim/Sway-v0"
@@ -351,8 +350,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     empty = empty_env()
     rows.append(_row("Gymnasium wrappers, empty env", 1, env_step(empty, 5 * ticks, repeat)))
     empty.close()
-    fusing = (False, True) if numba_available() else (False,)
-    for fused in fusing:
+    for fused in (False, True):
         suffix = ", fused" if fused else ""
         scenario = load_scenario(DEFAULT_SCENARIO)
         loop = dataclasses.replace(scenario, fused=fused).build()
@@ -445,8 +443,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         "memory": memory,
         "gain_schedule": {"ages_built_ahead": schedule_ages, "us_per_age": 1e6 * schedule_seconds},
     }
-    if numba_available():
-        summary.update(loop_ratios(", fused"), fused_start=fused_start())
+    summary.update(loop_ratios(", fused"), fused_start=fused_start())
     return rows, summary
 
 

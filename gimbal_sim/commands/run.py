@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fused",
         action="store_true",
-        help="compiled ticks (the scenario's fused = true; needs gimbal-sim[fast])",
+        help="compiled ticks (the scenario's fused = true)",
     )
     p.add_argument(
         "--video",

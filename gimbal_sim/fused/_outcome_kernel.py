@@ -1,17 +1,15 @@
-"""The environment's observation and reward of a fused tick (numba, ``cache=True``).
-
-Imported only by :class:`gimbal_sim.fused.FusedOutcome`, when numba is installed.
-"""
+"""The environment's observation and reward of a fused tick (:func:`gimbal_sim.kernels.kernel`)."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba import njit
+
+from gimbal_sim.kernels import kernel
 
 
-@njit(cache=True)
+@kernel
 def observe_and_reward(
     rate,
     gyro,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gimbal_sim.fused import _numba
+from gimbal_sim.fused._outcome_kernel import observe_and_reward
 from gimbal_sim.loop import Tick
 from gimbal_sim.signals import GYRO_COLUMNS, SensorGeometry
 
@@ -34,7 +34,6 @@ class FusedOutcome:
         scales: np.ndarray,
         weights: np.ndarray,
     ) -> None:
-        self._k = _numba.kernels("_outcome_kernel")
         self._geometry = np.array([*geometry.pair_distance, geometry.gravity])
         self._low, self._high = low, high
         self._scales, self._weights = scales, weights
@@ -53,7 +52,7 @@ class FusedOutcome:
         batch = len(error)
         obs = np.empty((batch, 15), dtype=np.float32)
         reward = np.empty(batch)
-        self._k.observe_and_reward(
+        observe_and_reward(
             est.rate,
             m.gyro,
             GYRO_COLUMNS,

@@ -9,7 +9,7 @@ from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.filters.kalman.model import CANDIDATE_ROW
 from gimbal_sim.filters.kalman.schedule import GainSchedule
-from gimbal_sim.fused import _numba
+from gimbal_sim.fused import composed
 from gimbal_sim.fused.stage_arrays import (
     SINE_COMPONENTS,
     LiveProfileArrays,
@@ -17,7 +17,8 @@ from gimbal_sim.fused.stage_arrays import (
     sensor_constants,
     zero_profile_arrays,
 )
-from gimbal_sim.loop import ClosedLoop, Tick
+from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, NONFINITE_MEASUREMENT, OK, UNSTABLE
+from gimbal_sim.loop import ClosedLoop, GeneralTick, Tick
 from gimbal_sim.plant.compliance import mode_dofs
 from gimbal_sim.plant.gimbal_plant import _INSTABILITY, GimbalPlant
 from gimbal_sim.plant.truth import assemble_truth, plant_truth
@@ -53,13 +54,13 @@ class FusedRefusal(SpecError):
         return FusedRefusal(f"{kind} {names[kind]!r} (class {built})")
 
 
-class FusedTick:
-    """One control tick of a :class:`~gimbal_sim.loop.ClosedLoop` through compiled kernels.
+class FusedTick(GeneralTick):
+    """The tick engine (:class:`~gimbal_sim.loop.TickEngine`) of compiled kernels.
 
     A loop built with ``LoopSpec(fused=True)`` makes one and steps through
     it. It returns the same :class:`~gimbal_sim.loop.Tick` and leaves every
-    stage as the general path (:meth:`ClosedLoop.general_step
-    <gimbal_sim.loop.ClosedLoop.general_step>`) would, to the tolerance
+    stage as the general engine (:class:`~gimbal_sim.loop.GeneralTick`), which
+    it hands back to for what its kernels do not handle, would, to the tolerance
     ``tests/test_fused.py`` states (operations that differ in the last bit:
     libm's sin, cos, asin and atan2 against NumPy's SIMD ones, sequential sums
     against BLAS's small products; with those swapped, bit for bit).
@@ -74,9 +75,8 @@ class FusedTick:
         reason = self.refusal(loop)
         if reason is not None:
             raise FusedRefusal(reason)
-        self.loop = loop
+        super().__init__(loop)
         self._stages = tuple(getattr(loop, name) for name in _STAGE_NAMES)
-        self._k = _numba.kernels("_kernels")
         plant = loop.plant
         columns = plant._columns
         self._servo_columns = np.arange(plant.model.nu)[plant._servo_columns]
@@ -88,7 +88,7 @@ class FusedTick:
         self._encoder_start = columns["joint_angle"].start
         controller = loop.controller
         spec = controller.spec
-        self._anti_windup = self._k.ANTI_WINDUP_CODES[spec.anti_windup]
+        self._anti_windup = composed.ANTI_WINDUP_CODES[spec.anti_windup]
         self._secant_limit = spec.secant_elevation_limit if spec.secant_compensation else 0.0
         suite = loop.sensors
         self._pair_offset = np.empty((0, 3)) if suite._pair_offset is None else suite._pair_offset
@@ -114,8 +114,6 @@ class FusedTick:
     @staticmethod
     def refusal(loop: ClosedLoop) -> str | None:
         """Why :meth:`supports` refuses ``loop`` (None when it accepts it)."""
-        if not _numba.numba_available():
-            return "numba is not installed (pip install 'gimbal_sim[fast]')"
         if loop.substeps != 1:
             return f"{loop.substeps} physics steps per control tick (the kernels do 1)"
         if type(loop.plant) is not GimbalPlant:
@@ -178,7 +176,7 @@ class FusedTick:
         (any Butterworth bandwidth, range, LSB, bias, ramp, misalignment,
         g-sensitivity); the :class:`FusionKalmanFilter`; the
         :class:`RateController` (PI or PID, every anti-windup mode, secant
-        compensation or not); one physics step per tick; numba installed.
+        compensation or not); one physics step per tick.
         Everything else runs on the general path.
         """
         return cls.refusal(loop) is None
@@ -246,11 +244,10 @@ class FusedTick:
         for stream in (gyro_noise, accel_noise):
             if stream is not None and stream._position >= stream._ready:
                 stream._refill(stream._position + 1)
-        applied = loop._torque if torque is None else loop._checked("torque", torque)
-        offset = None if rate_offset is None else loop._checked("rate_offset", rate_offset)
-        k = self._k
+        applied = self.torque_command if torque is None else torque
+        offset = rate_offset
         time = plant._time
-        status = k.before_physics(
+        status = composed.before_physics(
             plant.diverged,
             filt._age,
             self._age_range,
@@ -264,8 +261,8 @@ class FusedTick:
             self._motor_columns,
             plant._ctrl,
         )
-        if status != k.OK:
-            return loop.general_step(torque, rate_offset)
+        if status != OK:
+            return super().step(torque, rate_offset)
         plant._step_gimbals()
 
         _, gyro_constants, accel_constants, z_columns, geometry = self._stage_constants()
@@ -289,7 +286,7 @@ class FusedTick:
         torque_out = np.empty((batch, 2))
         gyro_buffer, gyro_position = noise_buffer(gyro_noise, gyro_constants["silent"])
         accel_buffer, accel_position = noise_buffer(accel_noise, accel_constants["silent"])
-        status = k.after_physics(
+        status = composed.after_physics(
             sensordata,
             qacc,
             warnings,
@@ -373,12 +370,12 @@ class FusedTick:
             command,
             torque_out,
         )
-        if status == k.UNSTABLE:
+        if status == UNSTABLE:
             # the plant's own bookkeeping marks the divergence; the rest as the general path
             truth = plant_truth(plant._columns, *plant._collect(time), time)
-            loop.check_divergence(truth)
+            self.check_divergence(truth)
             measurement = suite.step(truth)
-            return loop.finish_tick(truth, measurement, filt.step(measurement), offset)
+            return self.finish(truth, measurement, filt.step(measurement), offset)
         plant._time = time + plant.timestep
         gyro_model._any_fresh = accel_model._any_fresh = False
         truth = assemble_truth(
@@ -389,17 +386,17 @@ class FusedTick:
             if stream is not None:
                 stream._position += 1
         measurement = Measurement(time=time.copy(), gyro=gyro, accel_pairs=pairs, encoder=encoder)
-        if status == k.NONFINITE_MEASUREMENT:
-            return loop.finish_tick(truth, measurement, filt.step(measurement), offset)
+        if status == NONFINITE_MEASUREMENT:
+            return self.finish(truth, measurement, filt.step(measurement), offset)
         if not frozen and frozen_age >= 0 and self._age_range[0] + 1 >= frozen_age:
             filt._frozen = True
         result = Estimate(
             rejected=rejected,
             **{name: estimate[:, columns] for name, columns in self._estimate_fields(filt)},
         )
-        if status == k.NONFINITE_CONTROLLER_INPUT:
-            return loop.finish_tick(truth, measurement, result, offset)
-        loop._torque = torque_out
+        if status == NONFINITE_CONTROLLER_INPUT:
+            return self.finish(truth, measurement, result, offset)
+        self.torque_command = torque_out
         return Tick(truth, measurement, result, command, torque_out)
 
     def _refuse_replaced(self) -> None:

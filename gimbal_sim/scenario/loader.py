@@ -72,7 +72,7 @@ from gimbal_sim.control import (
 )
 from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
-from gimbal_sim.loop import ClosedLoop, LoopSpec
+from gimbal_sim.loop import ClosedLoop, GeneralTick, LoopSpec
 from gimbal_sim.plant.compliance import check_physics_rate
 from gimbal_sim.plant.drive import DriveSpec
 from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
@@ -368,11 +368,12 @@ class Scenario:
             ),
         )
         if not self.fused:
-            return ClosedLoop(*parts)
-        from gimbal_sim.fused.tick import FusedRefusal  # numba's side only when asked for
+            return ClosedLoop(*parts, engine=GeneralTick)
+        # the fused engine's modules (and their kernels) load only when a scenario asks
+        from gimbal_sim.fused import FusedRefusal, FusedTick
 
         try:
-            return ClosedLoop(*parts)
+            return ClosedLoop(*parts, engine=FusedTick)
         except FusedRefusal as refusal:
             raise refusal.naming(self.stage_names()) from None
 

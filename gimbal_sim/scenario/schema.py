@@ -219,7 +219,7 @@ def scenario_schema() -> dict[str, Any]:
         "control_rate": {"type": "number", "exclusiveMinimum": 0, "description": "Hz"},
         "fused": {
             "type": "boolean",
-            "description": "compiled control ticks (gimbal_sim.fused; needs gimbal-sim[fast])",
+            "description": "compiled control ticks (gimbal_sim.fused)",
         },
         "plant": _table(
             {

@@ -1,9 +1,5 @@
-"""The compiled halves of one fused control tick (numba, ``cache=True``).
+"""The compiled halves of one fused control tick (:func:`gimbal_sim.kernels.kernel`).
 
-Imported only by :mod:`gimbal_sim.fused`, and only when numba is installed.
-The kernels that call one another stay in this one module: numba's cache
-checks a kernel's own file only, so a helper edited in another file would
-leave its callers' cached machine code stale.
 Each kernel evaluates, row by row and in the general path's order of
 operations, what the shipped stages compute with NumPy (see the docstrings
 there for the math): :func:`before_physics` the carrier servo controls,
@@ -21,18 +17,22 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import literal_unroll, njit
+from numba import literal_unroll
 
-MAX_CONTROL = 1e10
-"""MuJoCo's bound on a control value (mjMAXVAL); as the plant's."""
-
-OK, HAND_OVER, UNSTABLE, NONFINITE_MEASUREMENT, NONFINITE_CONTROLLER_INPUT = range(5)
-"""Kernel statuses: done, or where the caller takes over (see each kernel)."""
+from gimbal_sim.kernels import (
+    HAND_OVER,
+    NONFINITE_CONTROLLER_INPUT,
+    NONFINITE_MEASUREMENT,
+    OK,
+    UNSTABLE,
+    kernel,
+)
+from gimbal_sim.plant.gimbal_plant import MAX_CONTROL
 
 ANTI_WINDUP_CODES = {"back_calculation": 0, "conditional": 1, "none": 2}
 
 
-@njit(cache=True)
+@kernel
 def _sine_sum_add(t, row, weights, omega, channels, position, velocity, acceleration, scratch):
     """Add p, v, a of one sine-sum component at time ``t`` (s) to one row's channels.
 
@@ -60,7 +60,7 @@ def _sine_sum_add(t, row, weights, omega, channels, position, velocity, accelera
                 acceleration[channels[c]] += total
 
 
-@njit(cache=True)
+@kernel
 def _scratch(components):
     """Room for the sines and cosines of the profile component with the most tones."""
     size = 0
@@ -69,7 +69,7 @@ def _scratch(components):
     return np.empty(size)
 
 
-@njit(cache=True)
+@kernel
 def _profile_row(t, row, components, position, velocity, acceleration, scratch):
     """p, v, a (each (width,), overwritten) of a profile at ``t``: the sum, in order, of
     its sine-sum components, each (weights, ωₖ, channels). ``literal_unroll``: the
@@ -82,7 +82,7 @@ def _profile_row(t, row, components, position, velocity, acceleration, scratch):
         _sine_sum_add(t, row, weights, omega, channels, position, velocity, acceleration, scratch)
 
 
-@njit(cache=True)
+@kernel
 def before_physics(
     diverged,
     age,
@@ -135,7 +135,7 @@ def before_physics(
     return OK
 
 
-@njit(cache=True)
+@kernel
 def _sensor_row(
     row,
     true,
@@ -214,7 +214,7 @@ def _sensor_row(
     fresh[row] = False
 
 
-@njit(cache=True)
+@kernel
 def after_physics(
     sensordata,
     qacc,
