@@ -6,7 +6,6 @@ from __future__ import annotations
 import pytest
 
 from gimbal_sim.cli import main
-from gimbal_sim.fused import numba_available
 
 
 @pytest.mark.parametrize(
@@ -32,7 +31,6 @@ def test_the_message_names_what_the_user_wrote(tmp_path, capsys, argv, named):
     assert not out.exists()
 
 
-@pytest.mark.skipif(not numba_available(), reason="the fused tick needs numba (gimbal-sim[fast])")
 def test_a_fused_refusal_names_the_controller_as_given(tmp_path, capsys):
     argv = ["run", "--fused", "--controller", "pi_dob", "--quiet", "--out", str(tmp_path / "o")]
     assert main(argv) == 2
