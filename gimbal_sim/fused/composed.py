@@ -1,15 +1,26 @@
-"""The compiled halves of one fused control tick (:func:`gimbal_sim.kernels.kernel`).
+"""The fused control tick as a composition of per-stage row kernels (:mod:`gimbal_sim.kernels`).
 
-Each kernel evaluates, row by row and in the general path's order of
-operations, what the shipped stages compute with NumPy (see the docstrings
-there for the math): :func:`before_physics` the carrier servo controls,
-:func:`after_physics` sensors → Kalman filter → PI/PID. They read and write
-the stages' own arrays in place, so the stage objects stay truthful.
+Two kernels run around the plant's physics step
+(:meth:`~gimbal_sim.plant.gimbal_plant.GimbalPlant.step_gimbals`):
+:func:`before_physics` (carrier reference → the plant's
+:func:`~gimbal_sim.plant.gimbal_plant.controls_row`) and :func:`after_physics`, which
+chains one kernel per stage, each a loop over the rows (gimbals) of a row
+kernel that takes the stage's arrays as a NamedTuple:
 
-A kernel returns a status instead of raising: anything it does not handle
-(a diverged gimbal, a non-finite measurement or controller input, a control
-beyond MuJoCo's bound) stops it before it changes the state concerned, and
-the caller hands the rest of the tick to the stages' Python code.
+1. :func:`plant_rows`: the plant's divergence check
+   (:func:`~gimbal_sim.plant.gimbal_plant.unstable_row`) and truth
+   (:func:`~gimbal_sim.plant.gimbal_plant.record_row`);
+2. :func:`sensor_rows`: gyro, pair accelerometers and encoders;
+3. :func:`filter_rows`: the fusion Kalman filter;
+4. :func:`control_rows`: the command profile and the PI/PID rate controller.
+
+Each evaluates, row by row and in the general path's order of operations,
+what the stage computes (see the docstrings there for the math). A stage
+kernel that meets what it does not handle returns a status before changing
+the state concerned, and the caller hands the rest of the tick to the
+stages' Python code. The plant's kernels are its own (the general path runs
+them too); the sensors', filter's, controller's and profiles' are here until
+their modules own them (their arrays come from :mod:`gimbal_sim.fused.stage_arrays`).
 """
 
 from __future__ import annotations
@@ -27,9 +38,7 @@ from gimbal_sim.kernels import (
     UNSTABLE,
     kernel,
 )
-from gimbal_sim.plant.gimbal_plant import MAX_CONTROL
-
-ANTI_WINDUP_CODES = {"back_calculation": 0, "conditional": 1, "none": 2}
+from gimbal_sim.plant.gimbal_plant import controls_row, record_row, unstable_row
 
 
 @kernel
@@ -83,81 +92,7 @@ def _profile_row(t, row, components, position, velocity, acceleration, scratch):
 
 
 @kernel
-def before_physics(
-    diverged,
-    age,
-    age_range,
-    time,
-    applied,
-    carrier,
-    ff_velocity,
-    ff_acceleration,
-    ff_offset,
-    servo_columns,
-    motor_columns,
-    ctrl,
-):
-    """Servo and motor controls of every gimbal into ``ctrl`` (B, nu), before ``mj_step``.
-
-    Carrier reference (q_r, q̇_r, q̈_r) at ``time`` (B,) from the carrier's
-    sine-sum components, then u = q_r + (k_v/k_p)·q̇_r + c_a·q̈_r + b/k_p
-    (``GimbalPlant.carrier_control``); ``applied`` (B, 2) N·m goes to the
-    motors. ``age_range`` (2,) receives the youngest and oldest filter age.
-
-    Returns :data:`HAND_OVER`, with ``ctrl`` untouched, for a diverged
-    gimbal or a control not below MuJoCo's bound: the general path runs that
-    tick (and names the offending control).
-    """
-    batch = time.shape[0]
-    for i in range(batch):
-        if diverged[i]:
-            return HAND_OVER
-    servo = np.empty((batch, ff_offset.size))
-    p, v, acc = np.empty(ff_offset.size), np.empty(ff_offset.size), np.empty(ff_offset.size)
-    scratch = _scratch(carrier)
-    for i in range(batch):
-        for a in range(applied.shape[1]):
-            if not abs(applied[i, a]) < MAX_CONTROL:
-                return HAND_OVER
-        _profile_row(time[i], i, carrier, p, v, acc, scratch)
-        for c in range(ff_offset.size):
-            u = p[c] + ff_velocity[c] * v[c] + ff_acceleration[c] * acc[c] + ff_offset[c]
-            if not abs(u) < MAX_CONTROL:
-                return HAND_OVER
-            servo[i, c] = u
-    for i in range(batch):
-        for c in range(servo_columns.size):
-            ctrl[i, servo_columns[c]] = servo[i, c]
-        for a in range(motor_columns.size):
-            ctrl[i, motor_columns[a]] = applied[i, a]
-    age_range[0] = age.min()
-    age_range[1] = age.max()
-    return OK
-
-
-@kernel
-def _sensor_row(
-    row,
-    true,
-    force,
-    matrix,
-    g_sensitivity,
-    offset,
-    bias,
-    turn_on_bias,
-    noise,
-    ramp_step,
-    tick,
-    ramp_sign,
-    b,
-    a,
-    zi,
-    fresh,
-    zi_unit,
-    limits,
-    x,
-    out,
-):
+def _sensor_row(sensor, row, true, force, offset, x, out):
     """One tick of a 3-axis sensor row (``_InertialSensorModel._run`` at D = 1, no delay).
 
     x = M·u + (b + b₀) + G·f + offset + n + (R/f_s)·k·ε_R, then the Butterworth
@@ -168,8 +103,10 @@ def _sensor_row(
     ``np.round``), clamped to the largest code within the range. Zero-sized
     ``matrix``, ``g_sensitivity`` or ``offset`` mean the term is absent.
     ``limits`` = (range, lsb, largest code); 0 or inf turns a step off.
-    ``x`` (3,) is scratch.
+    ``x`` (3,) is scratch; ``sensor`` a :class:`~gimbal_sim.fused.stage_arrays.SensorArrays`.
     """
+    matrix, g_sensitivity = sensor.matrix, sensor.g_sensitivity
+    noise = sensor.noise[row, sensor.position]
     for c in range(3):
         if matrix.size:
             s = 0.0
@@ -178,7 +115,7 @@ def _sensor_row(
             x[c] = s
         else:
             x[c] = true[c]
-        x[c] = x[c] + (bias[c] + turn_on_bias[row, c])
+        x[c] = x[c] + (sensor.bias[c] + sensor.turn_on_bias[row, c])
         if g_sensitivity.size:
             s = 0.0
             for j in range(3):
@@ -187,22 +124,11 @@ def _sensor_row(
         if offset.size:
             x[c] += offset[c]
         x[c] += noise[c]
-        if ramp_step > 0:
-            x[c] += ramp_step * tick[row] * ramp_sign[row, c]
-    if b.size:
-        last = zi.shape[1] - 1
-        if fresh[row]:
-            for c in range(3):
-                for k in range(last + 1):
-                    zi[row, k, c] = zi_unit[k] * x[c]
-        for c in range(3):
-            u = x[c]
-            y = zi[row, 0, c] + b[0] * u
-            for k in range(last):
-                zi[row, k, c] = zi[row, k + 1, c] + u * b[k + 1] - y * a[k + 1]
-            zi[row, last, c] = u * b[last + 1] - y * a[last + 1]
-            x[c] = y
-    full_scale, lsb, code = limits[0], limits[1], limits[2]
+        if sensor.ramp > 0:
+            x[c] += sensor.ramp * sensor.tick[row] * sensor.ramp_sign[row, c]
+    if sensor.b.size:
+        _butterworth_row(sensor, row, x)
+    full_scale, lsb, code = sensor.limits[0], sensor.limits[1], sensor.limits[2]
     for c in range(3):
         v = x[c]
         if 0 < full_scale < math.inf:
@@ -210,326 +136,296 @@ def _sensor_row(
         if 0 < lsb < math.inf:
             v = lsb * min(max(np.rint(v / lsb), -code), code)
         out[c] = v
-    tick[row] += 1
-    fresh[row] = False
+    sensor.tick[row] += 1
+    sensor.fresh[row] = False
 
 
 @kernel
-def after_physics(
-    sensordata,
-    qacc,
-    warnings,
-    previous_warnings,
-    instability,
-    acc_dofs,
-    time,
-    rows,
-    accelerations,
-    angular_acceleration,
-    los_angles,
-    truth_columns,
-    # gyro: columns of the true rate and specific force in a sensordata row
-    gyro_columns,
-    gyro_matrix,
-    gyro_g_sensitivity,
-    gyro_bias,
-    gyro_turn_on,
-    gyro_noise,
-    gyro_position,
-    gyro_ramp,
-    gyro_tick,
-    gyro_sign,
-    gyro_b,
-    gyro_a,
-    gyro_zi,
-    gyro_fresh,
-    gyro_zi_unit,
-    gyro_limits,
-    # accelerometers: four rows per gimbal, columns of their specific forces
-    pair_columns,
-    accel_matrix,
-    accel_offset,
-    accel_bias,
-    accel_turn_on,
-    accel_noise,
-    accel_position,
-    accel_ramp,
-    accel_tick,
-    accel_sign,
-    accel_b,
-    accel_a,
-    accel_zi,
-    accel_fresh,
-    accel_zi_unit,
-    accel_limits,
-    encoder_columns,
-    encoder_resolution,
-    # Kalman filter
-    geometry,
-    z_columns,
-    x,
-    age,
-    at,
-    ct,
-    knot_ages,
-    knots,
-    knot_count,
-    frozen,
-    frozen_age,
-    frozen_gain,
-    select,
-    blank,
-    # command profile (at ``time``) and controller
-    offset,
-    command_profile,
-    kp,
-    ki,
-    kt,
-    decay,
-    derivative_gain,
-    limit,
-    anti_windup,
-    derivative_on_error,
-    secant_limit,
-    dt,
-    integral,
-    derivative,
-    previous,
-    # outputs
-    gyro,
-    pairs,
-    encoder,
-    estimate,
-    rejected,
-    command,
-    torque,
-):
-    """Sensors, filter and controller of one tick, from the plant's sensordata ``rows``.
+def _butterworth_row(sensor, row, x):
+    """The Butterworth section of one sensor row on ``x`` (3,), in place (transposed
+    direct form II; its state set to x's steady state on a fresh row)."""
+    zi, b, a = sensor.zi, sensor.b, sensor.a
+    last = zi.shape[1] - 1
+    if sensor.fresh[row]:
+        for c in range(3):
+            for k in range(last + 1):
+                zi[row, k, c] = sensor.zi_unit[k] * x[c]
+    for c in range(3):
+        u = x[c]
+        y = zi[row, 0, c] + b[0] * u
+        for k in range(last):
+            zi[row, k, c] = zi[row, k + 1, c] + u * b[k + 1] - y * a[k + 1]
+        zi[row, last, c] = u * b[last + 1] - y * a[last + 1]
+        x[c] = y
 
-    Sensors (per ``_sensor_row``): the gyro on IMU rate and specific force,
-    the four pair accelerometers of each gimbal (their x reading), the
-    encoders ``res·round(q/res)`` (exact when res = 0).
 
-    Kalman filter (``FusionKalmanFilter.step``), per gimbal: z from
-    θ = asin(clip(−(a₊ + a₋)/(2g), ±1)), α = (a₊ − a₋)/(2d) and the gyro's
-    (z, y) rates; x⁻ = A x, ν = z − C x⁻, x ← x⁻ + K_age ν with K_age the
-    schedule's piecewise-linear gain (K_∞ from the frozen age on); the
-    estimate x·S + blank.
+@kernel
+def before_physics(plant, carrier, applied, age, age_range):
+    """Servo and motor controls of every gimbal into ``plant.ctrl`` (B, nu), before ``mj_step``.
 
-    Controller (``RateController.step``), per gimbal and axis: e = r − ω̂,
-    D ← decay·D + k_d'·(s − s₋₁), v = k_p e + I + D, secant scale
-    s_az = 1/cos(clip(el, ±lim)), bound L/s, u = clip(v, ±L/s), the
-    anti-windup's integral update, torque s·u.
+    Carrier reference (q_r, q̇_r, q̈_r) at the plant's time from the carrier's
+    sine-sum components, then the plant's :func:`controls_row` with the torques
+    ``applied`` (B, 2) N·m. ``age_range`` (2,) receives the youngest and oldest
+    filter age (``age`` (B,)).
 
-    Truth: ``sensordata`` and ``qacc`` (the live MjData arrays, or their
-    stack) copied into ``rows`` and ``accelerations`` (of ``acc_dofs``), the
-    IMU-frame angular acceleration Rᵀα and the line of sight
-    (atan2(x_y, x_x), −asin(clip(x_z, ±1))) of the payload's x axis.
-
-    Returns :data:`OK`, or where it stopped: :data:`UNSTABLE` (one of
-    MuJoCo's instability warnings, columns ``instability`` = (start, stop),
-    counted up from ``previous_warnings``, or a non-finite output; nothing
-    changed), :data:`NONFINITE_MEASUREMENT` (truth and sensors done, filter
-    untouched), :data:`NONFINITE_CONTROLLER_INPUT` (filter done, controller
-    untouched).
+    Returns :data:`HAND_OVER` for a diverged gimbal or a control not below
+    MuJoCo's bound: the general path runs that tick (and names the offending
+    control), rewriting every control.
     """
-    batch = rows.shape[0]
+    batch = applied.shape[0]
     for i in range(batch):
-        # MuJoCo reset an unstable data with a warning, or an output is non-finite
-        for w in range(instability[0], instability[1]):
-            if warnings[i, w] > previous_warnings[i, w]:
-                return UNSTABLE
-        for j in range(sensordata.shape[1]):
-            if not math.isfinite(sensordata[i, j]):
-                return UNSTABLE
-    previous_warnings[:] = warnings
-    axes_start, angacc_start = truth_columns[0], truth_columns[1]
+        if plant.diverged[i]:
+            return HAND_OVER
+    width = plant.servo_columns.size
+    p, v, acc = np.empty(width), np.empty(width), np.empty(width)
+    scratch = _scratch(carrier)
     for i in range(batch):
-        rows[i] = sensordata[i]
-        for j in range(acc_dofs.size):
-            accelerations[i, j] = qacc[i, acc_dofs[j]]
-        # rows of the payload's axes in the world: x (the line of sight), y, z
-        axes = rows[i, axes_start : axes_start + 9].reshape((3, 3))
-        for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += axes[j, k] * rows[i, angacc_start + k]
-            angular_acceleration[i, j] = s
-        los_angles[i, 0] = math.atan2(axes[0, 1], axes[0, 0])
-        los_angles[i, 1] = -math.asin(min(max(axes[0, 2], -1.0), 1.0))
-    empty, no_matrix = np.empty(0), np.empty((0, 0))
+        _profile_row(plant.time[i], i, carrier, p, v, acc, scratch)
+        status = controls_row(plant, i, p, v, acc, applied[i])
+        if status != OK:
+            return status
+    age_range[0] = age.min()
+    age_range[1] = age.max()
+    return OK
+
+
+@kernel
+def plant_rows(plant, sensordata, qacc, warnings, truth):
+    """The plant's end of a step: :data:`UNSTABLE`, changing nothing, where a gimbal went
+    unstable (:func:`unstable_row`); else every row's truth (:func:`record_row`) from
+    ``sensordata``, ``qacc`` and ``warnings`` (B, n) each."""
+    batch = sensordata.shape[0]
+    for i in range(batch):
+        if unstable_row(plant, i, sensordata[i], warnings[i]) != OK:
+            return UNSTABLE
+    for i in range(batch):
+        record_row(plant, i, sensordata[i], qacc[i], warnings[i], truth)
+    return OK
+
+
+@kernel
+def sensor_rows(suite, gyro, accel, truth, out):
+    """Every gimbal's measurement from its truth row: the gyro on the IMU rate and
+    specific force, the four pair accelerometers (their x reading), the encoders
+    ``res·round(q/res)`` (exact when res = 0); into ``out.gyro``, ``out.pairs``,
+    ``out.encoder``."""
+    empty = np.empty(0)
     sample, reading = np.empty(3), np.empty(3)
-    for i in range(batch):
-        r = rows[i]
+    start, force = suite.gyro_columns[0], suite.gyro_columns[1]
+    for i in range(truth.rows.shape[0]):
+        r = truth.rows[i]
         _sensor_row(
-            i,
-            r[gyro_columns[0] : gyro_columns[0] + 3],
-            r[gyro_columns[1] : gyro_columns[1] + 3],
-            gyro_matrix,
-            gyro_g_sensitivity,
-            empty,
-            gyro_bias,
-            gyro_turn_on,
-            gyro_noise[i, gyro_position],
-            gyro_ramp,
-            gyro_tick,
-            gyro_sign,
-            gyro_b,
-            gyro_a,
-            gyro_zi,
-            gyro_fresh,
-            gyro_zi_unit,
-            gyro_limits,
-            sample,
-            gyro[i],
+            gyro, i, r[start : start + 3], r[force : force + 3], empty, sample, out.gyro[i]
         )
         for k in range(4):
-            member = 4 * i + k
-            start = pair_columns + 3 * k
-            _sensor_row(
-                member,
-                r[start : start + 3],
-                empty,
-                accel_matrix,
-                no_matrix,
-                accel_offset[k] if accel_offset.size else empty,
-                accel_bias,
-                accel_turn_on,
-                accel_noise[member, accel_position],
-                accel_ramp,
-                accel_tick,
-                accel_sign,
-                accel_b,
-                accel_a,
-                accel_zi,
-                accel_fresh,
-                accel_zi_unit,
-                accel_limits,
-                sample,
-                reading,
-            )
-            pairs[i, k // 2, k % 2] = reading[0]
+            column = suite.pair_start + 3 * k
+            offset = accel.offset[k] if accel.offset.size else empty
+            _sensor_row(accel, 4 * i + k, r[column : column + 3], empty, offset, sample, reading)
+            out.pairs[i, k // 2, k % 2] = reading[0]
         for axis in range(2):
-            q = r[encoder_columns + axis]
-            if encoder_resolution > 0:
-                q = encoder_resolution * np.rint(q / encoder_resolution)
-            encoder[i, axis] = q
+            q = r[suite.encoder_start + axis]
+            if suite.encoder_resolution > 0:
+                q = suite.encoder_resolution * np.rint(q / suite.encoder_resolution)
+            out.encoder[i, axis] = q
 
-    # the filter's measurement vectors, screened before any filter state changes
-    m = z_columns.size
-    z = np.empty((batch, m))
-    candidate = np.empty(6)
-    distance, gravity = geometry[0:2], geometry[2]
-    any_rejected = False
-    for i in range(batch):
-        for axis in range(2):
-            plus, minus = pairs[i, axis, 0], pairs[i, axis, 1]
-            sine = (plus + minus) * (-0.5 / gravity)
-            candidate[axis] = math.nan if axis == 0 else math.asin(min(max(sine, -1.0), 1.0))
-            candidate[4 + axis] = (plus - minus) / (2.0 * distance[axis])
-        candidate[2] = gyro[i, 2]
-        candidate[3] = gyro[i, 1]
-        rejected[i] = False
-        for j in range(m):
-            z[i, j] = candidate[z_columns[j]]
-            if not math.isfinite(z[i, j]):
-                rejected[i] = True
-        any_rejected |= rejected[i]
-    if any_rejected:
-        return NONFINITE_MEASUREMENT
 
-    n = x.shape[1]
-    prior = np.empty(n)
-    innovation = np.empty(m)
-    for i in range(batch):
+@kernel
+def _measurement_row(kalman, i, gyro, pairs, z, candidate):
+    """Gimbal ``i``'s measurement vector ``z`` (m,): θ = asin(clip(−(a₊ + a₋)/(2g), ±1)),
+    α = (a₊ − a₋)/(2d) and the gyro's (z, y) rates, in the model's order; True where
+    one of them is not finite (the filter then only predicts: the general path's)."""
+    distance, gravity = kalman.geometry[0:2], kalman.geometry[2]
+    for axis in range(2):
+        plus, minus = pairs[axis, 0], pairs[axis, 1]
+        sine = (plus + minus) * (-0.5 / gravity)
+        candidate[axis] = math.nan if axis == 0 else math.asin(min(max(sine, -1.0), 1.0))
+        candidate[4 + axis] = (plus - minus) / (2.0 * distance[axis])
+    candidate[2] = gyro[2]
+    candidate[3] = gyro[1]
+    rejected = False
+    for j in range(z.size):
+        z[j] = candidate[kalman.z_columns[j]]
+        if not math.isfinite(z[j]):
+            rejected = True
+    return rejected
+
+
+@kernel
+def _gain_row(kalman, i, innovation, prior):
+    """x ← x⁻ + K_age ν of gimbal ``i``: K∞ from the frozen age on, else the schedule's
+    piecewise-linear gain at the last knot at or before the age (bisect_right − 1, as
+    ``GainSchedule.gain``)."""
+    n, m, age = prior.size, innovation.size, kalman.age[i]
+    if kalman.frozen or (kalman.frozen_age >= 0 and age >= kalman.frozen_age):
         for j in range(n):
             s = 0.0
-            for k in range(n):
-                s += x[i, k] * at[k, j]
-            prior[j] = s
-        for j in range(m):
-            s = 0.0
-            for k in range(n):
-                s += prior[k] * ct[k, j]
-            innovation[j] = z[i, j] - s
-        if frozen or (frozen_age >= 0 and age[i] >= frozen_age):
-            for j in range(n):
-                s = 0.0
-                for k in range(m):
-                    s += frozen_gain[j, k] * innovation[k]
-                x[i, j] = prior[j] + s
+            for k in range(m):
+                s += kalman.frozen_gain[j, k] * innovation[k]
+            kalman.x[i, j] = prior[j] + s
+        return
+    low, high = 0, kalman.knot_count
+    while low < high:
+        middle = (low + high) // 2
+        if kalman.knot_ages[middle] <= age:
+            low = middle + 1
         else:
-            # the last knot at or before the age (bisect_right − 1, as GainSchedule.gain)
-            low, high = 0, knot_count
-            while low < high:
-                middle = (low + high) // 2
-                if knot_ages[middle] <= age[i]:
-                    low = middle + 1
-                else:
-                    high = middle
-            knot = low - 1
-            since = float(age[i] - knot_ages[knot])
-            for j in range(n):
-                s = 0.0
-                for k in range(m):
-                    s += (knots[knot, 0, j, k] + since * knots[knot, 1, j, k]) * innovation[k]
-                x[i, j] = prior[j] + s
-        age[i] += 1
-        for c in range(select.shape[1]):
-            s = 0.0
-            for k in range(n):
-                s += x[i, k] * select[k, c]
-            estimate[i, c] = s + blank[c]
+            high = middle
+    knot = low - 1
+    since = float(age - kalman.knot_ages[knot])
+    knots = kalman.knots
+    for j in range(n):
+        s = 0.0
+        for k in range(m):
+            s += (knots[knot, 0, j, k] + since * knots[knot, 1, j, k]) * innovation[k]
+        kalman.x[i, j] = prior[j] + s
 
-    width = command.shape[1]
+
+@kernel
+def _kalman_row(kalman, i, z, prior, innovation, estimate):
+    """One update of gimbal ``i`` (``FusionKalmanFilter.step``): x⁻ = A x, ν = z − C x⁻,
+    x ← x⁻ + K ν (:func:`_gain_row`), its age + 1, the estimate x·S + blank."""
+    x, n = kalman.x, prior.size
+    for j in range(n):
+        s = 0.0
+        for k in range(n):
+            s += x[i, k] * kalman.at[k, j]
+        prior[j] = s
+    for j in range(innovation.size):
+        s = 0.0
+        for k in range(n):
+            s += prior[k] * kalman.ct[k, j]
+        innovation[j] = z[j] - s
+    _gain_row(kalman, i, innovation, prior)
+    kalman.age[i] += 1
+    for c in range(kalman.select.shape[1]):
+        s = 0.0
+        for k in range(n):
+            s += x[i, k] * kalman.select[k, c]
+        estimate[c] = s + kalman.blank[c]
+
+
+@kernel
+def filter_rows(kalman, out):
+    """The fusion Kalman filter of every gimbal on ``out.gyro`` and ``out.pairs``, into
+    ``out.estimate`` and ``out.rejected``. The measurements are screened first:
+    :data:`NONFINITE_MEASUREMENT`, the filter untouched, where one is not finite."""
+    batch, m = out.gyro.shape[0], kalman.z_columns.size
+    z = np.empty((batch, m))
+    candidate = np.empty(6)
+    any_rejected = False
+    for i in range(batch):
+        out.rejected[i] = _measurement_row(kalman, i, out.gyro[i], out.pairs[i], z[i], candidate)
+        any_rejected |= out.rejected[i]
+    if any_rejected:
+        return NONFINITE_MEASUREMENT
+    prior, innovation = np.empty(kalman.x.shape[1]), np.empty(m)
+    for i in range(batch):
+        _kalman_row(kalman, i, z[i], prior, innovation, out.estimate[i])
+    return OK
+
+
+@kernel
+def _rate_row(rate, i, command, estimate, elevation, update_derivative, torque):
+    """One tick of gimbal ``i``'s rate controller (``RateController.step``), per axis:
+    e = r − ω̂, D ← decay·D + k_d'·(s − s₋₁), v = k_p e + I + D, secant scale
+    s_az = 1/cos(clip(el, ±lim)), bound L/s, u = clip(v, ±L/s), the anti-windup's
+    integral update, torque s·u."""
+    kp, ki, kt, gain = rate.kp, rate.ki, rate.kt, rate.derivative_gain
+    g = i if kp.shape[0] > 1 else 0
+    gi = i if ki.shape[0] > 1 else 0
+    gt = i if kt.shape[0] > 1 else 0
+    gd = i if gain.shape[0] > 1 else 0
+    secant = rate.secant_limit
+    scale = 1.0
+    if secant > 0:
+        scale = 1.0 / math.cos(min(max(elevation, -secant), secant))
+    for axis in range(2):
+        error = command[axis] - estimate[axis]
+        signal = error if rate.derivative_on_error else -estimate[axis]
+        if update_derivative:
+            rate.derivative[i, axis] = rate.decay[axis] * rate.derivative[i, axis] + gain[
+                gd, axis
+            ] * (signal - rate.previous[i, axis])
+        rate.previous[i, axis] = signal
+        unsaturated = kp[g, axis] * error + rate.integral[i, axis] + rate.derivative[i, axis]
+        s = scale if axis == 0 else 1.0
+        bound = rate.limit[axis] / s if secant > 0 else rate.limit[axis]
+        output = min(max(unsaturated, -bound), bound)
+        if rate.anti_windup == 0:
+            rate.integral[i, axis] += rate.dt * (
+                ki[gi, axis] * error + kt[gt, axis] * (output - unsaturated)
+            )
+        elif rate.anti_windup == 1:
+            hold = output != unsaturated and error * unsaturated > 0
+            rate.integral[i, axis] += 0.0 if hold else rate.dt * ki[gi, axis] * error
+        else:
+            rate.integral[i, axis] += rate.dt * ki[gi, axis] * error
+        torque[axis] = output * s if secant > 0 else output
+
+
+@kernel
+def control_rows(command_profile, offset, rate, time, out):
+    """The rate command (the command profile at ``time`` (B,) plus ``offset``, (B, 2) or
+    empty) and the rate controller of every gimbal, into ``out.command`` and
+    ``out.torque``. :data:`NONFINITE_CONTROLLER_INPUT`, the controller untouched,
+    where a command, a rate estimate or (with secant compensation) the elevation
+    encoder is not finite."""
+    batch, width = out.command.shape
     p, v, acc = np.empty(width), np.empty(width), np.empty(width)
     scratch = _scratch(command_profile)
     for i in range(batch):
         _profile_row(time[i], i, command_profile, p, v, acc, scratch)
         for axis in range(width):
-            command[i, axis] = p[axis] + offset[i, axis] if offset.size else p[axis]
-            if not (math.isfinite(command[i, axis]) and math.isfinite(estimate[i, axis])):
+            out.command[i, axis] = p[axis] + offset[i, axis] if offset.size else p[axis]
+            if not (math.isfinite(out.command[i, axis]) and math.isfinite(out.estimate[i, axis])):
                 return NONFINITE_CONTROLLER_INPUT
-        if secant_limit > 0 and not math.isfinite(encoder[i, 1]):
+        if rate.secant_limit > 0 and not math.isfinite(out.encoder[i, 1]):
             return NONFINITE_CONTROLLER_INPUT
-
-    kp2, ki2, kt2 = np.atleast_2d(kp), np.atleast_2d(ki), np.atleast_2d(kt)
-    gain2 = np.atleast_2d(derivative_gain)
     # the general path skips the derivative update only where it would stay exactly zero
+    gain = rate.derivative_gain
     update_derivative = False
     for i in range(batch):
         for axis in range(2):
-            if gain2[i if gain2.shape[0] > 1 else 0, axis] != 0 or derivative[i, axis] != 0:
+            if gain[i if gain.shape[0] > 1 else 0, axis] != 0 or rate.derivative[i, axis] != 0:
                 update_derivative = True
     for i in range(batch):
-        g = i if kp2.shape[0] > 1 else 0
-        gi = i if ki2.shape[0] > 1 else 0
-        gt = i if kt2.shape[0] > 1 else 0
-        gd = i if gain2.shape[0] > 1 else 0
-        scale = 1.0
-        if secant_limit > 0:
-            scale = 1.0 / math.cos(min(max(encoder[i, 1], -secant_limit), secant_limit))
-        for axis in range(2):
-            rate = estimate[i, axis]
-            error = command[i, axis] - rate
-            signal = error if derivative_on_error else -rate
-            if update_derivative:
-                derivative[i, axis] = decay[axis] * derivative[i, axis] + gain2[gd, axis] * (
-                    signal - previous[i, axis]
-                )
-            previous[i, axis] = signal
-            unsaturated = kp2[g, axis] * error + integral[i, axis] + derivative[i, axis]
-            s = scale if axis == 0 else 1.0
-            bound = limit[axis] / s if secant_limit > 0 else limit[axis]
-            output = min(max(unsaturated, -bound), bound)
-            if anti_windup == 0:
-                integral[i, axis] += dt * (
-                    ki2[gi, axis] * error + kt2[gt, axis] * (output - unsaturated)
-                )
-            elif anti_windup == 1:
-                hold = output != unsaturated and error * unsaturated > 0
-                integral[i, axis] += 0.0 if hold else dt * ki2[gi, axis] * error
-            else:
-                integral[i, axis] += dt * ki2[gi, axis] * error
-            torque[i, axis] = output * s if secant_limit > 0 else output
+        _rate_row(
+            rate,
+            i,
+            out.command[i],
+            out.estimate[i],
+            out.encoder[i, 1],
+            update_derivative,
+            out.torque[i],
+        )
     return OK
+
+
+@kernel
+def after_physics(
+    plant,
+    sensordata,
+    qacc,
+    warnings,
+    truth,
+    suite,
+    gyro,
+    accel,
+    kalman,
+    command,
+    offset,
+    rate,
+    out,
+):
+    """Plant, sensors, filter and controller of one tick after ``mj_step`` (module
+    docstring): :data:`OK`, or the status of the stage kernel that stopped, the stages
+    before it done: :data:`UNSTABLE` (nothing changed), :data:`NONFINITE_MEASUREMENT`
+    (truth and sensors done), :data:`NONFINITE_CONTROLLER_INPUT` (filter done)."""
+    status = plant_rows(plant, sensordata, qacc, warnings, truth)
+    if status != OK:
+        return status
+    sensor_rows(suite, gyro, accel, truth, out)
+    status = filter_rows(kalman, out)
+    if status != OK:
+        return status
+    return control_rows(command, offset, rate, truth.time, out)

@@ -1,17 +1,33 @@
-"""The shipped stages' arrays and constants as the kernels take them (:mod:`gimbal_sim.fused`)."""
+"""The shipped stages' arrays and constants as the fused kernels take them, for the stages
+whose modules do not yet give their own ``kernel_state()`` (:mod:`gimbal_sim.kernels`):
+the sensor models and noise streams, the fusion Kalman filter, the rate controller
+and the sine-sum profiles.
+
+Everything the fast path reads or writes of those stages' private state is here,
+in one place, until each stage's module owns its kernel and its state tuple: the
+NamedTuples below are that state's shape (live arrays, updated in place by the
+kernels of :mod:`gimbal_sim.fused.composed`), and the functions after them the
+bookkeeping the general path's ``step`` does around its arithmetic (a noise
+block drawn, a stream's sample taken, a filter's gain frozen).
+"""
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.signal import lfilter_zi
 
+from gimbal_sim.control.rate import RateController
+from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
+from gimbal_sim.filters.kalman.model import CANDIDATE_ROW
 from gimbal_sim.profiles.base import Profile
 from gimbal_sim.profiles.periodic import _FixedSines
 from gimbal_sim.profiles.random_vibration import _RandomVibration
 from gimbal_sim.sensors.models import _InertialSensorModel
 from gimbal_sim.sensors.noise import NoiseStream
+from gimbal_sim.sensors.suite import SensorSuite
 
 SINE_COMPONENTS = (_FixedSines, _RandomVibration)
 """Profile components that are sums of sines (``sine_sum``): the ones the kernels evaluate."""
@@ -19,6 +35,15 @@ SINE_COMPONENTS = (_FixedSines, _RandomVibration)
 ProfileArrays = tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
 """A profile as the kernels take it: per component, its sine weights, ωₖ (rad/s) and
 profile channel indices."""
+
+
+def other_component(profile: Profile) -> str | None:
+    """The class name of ``profile``'s first component that is not a sine sum (None if all
+    are: :data:`SINE_COMPONENTS`)."""
+    for component, _ in profile._components:
+        if type(component) not in SINE_COMPONENTS:
+            return type(component).__name__
+    return None
 
 
 def sine_profile_arrays(profile: Profile) -> ProfileArrays:
@@ -70,8 +95,82 @@ def zero_profile_arrays(width: int) -> ProfileArrays:
     return ((np.zeros((1, 2, 3 * width)), np.zeros(1), np.arange(width)),)
 
 
-def sensor_constants(model: _InertialSensorModel) -> dict[str, np.ndarray | float]:
-    """The kernel's view of a sensor model's configuration (fixed between full resets)."""
+class SensorArrays(NamedTuple):
+    """One 3-axis sensor model's state and constants (``_sensor_row`` of
+    :mod:`gimbal_sim.fused.composed`); rows are gimbals (gyro) or pair members (4 per
+    gimbal, accelerometers)."""
+
+    matrix: np.ndarray
+    g_sensitivity: np.ndarray
+    offset: np.ndarray
+    bias: np.ndarray
+    turn_on_bias: np.ndarray
+    noise: np.ndarray
+    position: int
+    ramp: float
+    tick: np.ndarray
+    ramp_sign: np.ndarray
+    b: np.ndarray
+    a: np.ndarray
+    zi: np.ndarray
+    fresh: np.ndarray
+    zi_unit: np.ndarray
+    limits: np.ndarray
+
+
+class SuiteArrays(NamedTuple):
+    """Where a :class:`SensorSuite` reads the truth rows, and its encoder resolution."""
+
+    gyro_columns: np.ndarray
+    """(2,) the first columns of the IMU rate and specific force."""
+    pair_start: int
+    encoder_start: int
+    encoder_resolution: float
+
+
+class KalmanArrays(NamedTuple):
+    """A :class:`FusionKalmanFilter`'s state (``x``, ``age``) and constants."""
+
+    geometry: np.ndarray
+    z_columns: np.ndarray
+    x: np.ndarray
+    age: np.ndarray
+    at: np.ndarray
+    ct: np.ndarray
+    knot_ages: np.ndarray
+    knots: np.ndarray
+    knot_count: int
+    frozen: bool
+    frozen_age: int
+    frozen_gain: np.ndarray
+    select: np.ndarray
+    blank: np.ndarray
+
+
+class RateArrays(NamedTuple):
+    """A :class:`RateController`'s gains (2-D: one row, or one per gimbal) and state."""
+
+    kp: np.ndarray
+    ki: np.ndarray
+    kt: np.ndarray
+    decay: np.ndarray
+    derivative_gain: np.ndarray
+    limit: np.ndarray
+    anti_windup: int
+    derivative_on_error: bool
+    secant_limit: float
+    dt: float
+    integral: np.ndarray
+    derivative: np.ndarray
+    previous: np.ndarray
+
+
+ANTI_WINDUP_CODES = {"back_calculation": 0, "conditional": 1, "none": 2}
+"""The rate controller's anti-windup modes as ``_rate_row`` branches on them."""
+
+
+def _sensor_constants(model: _InertialSensorModel) -> dict[str, np.ndarray | float]:
+    """A sensor model's configuration as the kernel takes it (fixed between full resets)."""
     spec = model.spec
     full_scale, lsb = spec.range, spec.lsb
     code = math.floor(full_scale / lsb) if 0 < full_scale < math.inf and lsb > 0 else math.inf
@@ -88,9 +187,147 @@ def sensor_constants(model: _InertialSensorModel) -> dict[str, np.ndarray | floa
     }
 
 
-def noise_buffer(stream: NoiseStream | None, silent: np.ndarray) -> tuple[np.ndarray, int]:
-    """A stream's buffer and the index of this tick's sample (``silent``, zeros, when the
-    model has no noise terms)."""
-    if stream is None:
-        return silent, 0
-    return stream._buffer, stream._position
+def sensor_arrays(
+    model: _InertialSensorModel,
+    constants: dict,
+    g_sensitivity: np.ndarray | None,
+    offset: np.ndarray | None,
+) -> SensorArrays:
+    """A sensor model's :class:`SensorArrays` for this tick (its noise stream's buffer and
+    the index of this tick's sample; zeros when the model has no noise terms)."""
+    stream: NoiseStream | None = model._rate_noise
+    noise, position = (
+        (constants["silent"], 0) if stream is None else (stream._buffer, stream._position)
+    )
+    return SensorArrays(
+        constants["matrix"],
+        np.empty((0, 0)) if g_sensitivity is None else g_sensitivity,
+        np.empty((0, 3)) if offset is None else offset,
+        model._bias,
+        model.turn_on_bias,
+        noise,
+        position,
+        constants["ramp"],
+        model.tick,
+        model.ramp_sign,
+        constants["b"],
+        constants["a"],
+        model._zi,
+        model._fresh,
+        constants["zi_unit"],
+        constants["limits"],
+    )
+
+
+class SuiteBridge:
+    """A :class:`SensorSuite`'s arrays for the kernels, its constants refreshed when a full
+    reset replaced its models' filter states, and the suite's per-tick bookkeeping."""
+
+    def __init__(self, suite: SensorSuite, columns: dict) -> None:
+        self.suite = suite
+        self.layout = SuiteArrays(
+            np.array([columns["imu_gyro"].start, columns["imu_accelerometer"].start]),
+            columns["pairs"].start,
+            columns["joint_angle"].start,
+            float(suite.spec.encoder_resolution),
+        )
+        self._seen: tuple | None = None
+        self._constants: tuple = ()
+
+    def _refresh(self) -> tuple:
+        suite = self.suite
+        seen = (suite.gyro._zi, suite.accelerometers._zi)
+        if self._seen is None or any(a is not b for a, b in zip(seen, self._seen, strict=True)):
+            self._seen = seen
+            self._constants = (
+                _sensor_constants(suite.gyro),
+                _sensor_constants(suite.accelerometers),
+            )
+        return self._constants
+
+    def draw(self) -> None:
+        """Draw the next noise block of a stream whose sample of this tick is not ready,
+        as its ``take`` would, in the general path's order: the gyro's, then the
+        accelerometers'."""
+        for stream in self._streams():
+            if stream._position >= stream._ready:
+                stream._refill(stream._position + 1)
+
+    def arrays(self) -> tuple[SensorArrays, SensorArrays]:
+        """The gyro's and the accelerometers' :class:`SensorArrays` for this tick."""
+        suite = self.suite
+        gyro_constants, accel_constants = self._refresh()
+        return (
+            sensor_arrays(suite.gyro, gyro_constants, suite.gyro._g_matrix, None),
+            sensor_arrays(suite.accelerometers, accel_constants, None, suite._pair_offset),
+        )
+
+    def ticked(self) -> None:
+        """The suite's bookkeeping after the kernels ran its models: no row is fresh, each
+        stream's sample of this tick is taken."""
+        self.suite.gyro._any_fresh = self.suite.accelerometers._any_fresh = False
+        for stream in self._streams():
+            stream._position += 1
+
+    def _streams(self) -> list[NoiseStream]:
+        models = (self.suite.gyro, self.suite.accelerometers)
+        return [m._rate_noise for m in models if m._rate_noise is not None]
+
+
+def kalman_ages(filt: FusionKalmanFilter) -> np.ndarray:
+    """Each gimbal's count of filter updates since its reset, (B,) int64 (live)."""
+    return filt._age
+
+
+def kalman_arrays(filt: FusionKalmanFilter, oldest: int, frozen_gain: np.ndarray) -> KalmanArrays:
+    """A Kalman filter's :class:`KalmanArrays` for a tick whose oldest gimbal has
+    ``oldest`` updates (its gain schedule built that far first); ``frozen_gain`` K∞
+    C-ordered, or (0, 0)."""
+    schedule = filt.schedule
+    if not filt._frozen and schedule.built_through < oldest:
+        schedule.ensure(oldest)
+    layout = filt.layout
+    return KalmanArrays(
+        np.array([*layout.geometry.pair_distance, layout.geometry.gravity]),
+        np.array([CANDIDATE_ROW[row] for row in filt.model.measurements], dtype=np.int64),
+        filt._x,
+        filt._age,
+        filt._at,
+        filt._ct,
+        schedule._ages,
+        schedule._knots,
+        schedule._count,
+        filt._frozen,
+        -1 if schedule.frozen_age is None else schedule.frozen_age,
+        frozen_gain,
+        layout._select,
+        layout._blank,
+    )
+
+
+def kalman_ticked(filt: FusionKalmanFilter, youngest: int) -> None:
+    """The filter's bookkeeping after a kernel update whose youngest gimbal had
+    ``youngest`` updates: frozen from then on once every gimbal reached K∞'s age."""
+    frozen_age = filt.schedule.frozen_age
+    if not filt._frozen and frozen_age is not None and youngest + 1 >= frozen_age:
+        filt._frozen = True
+
+
+def rate_arrays(controller: RateController) -> RateArrays:
+    """A rate controller's :class:`RateArrays` (its state arrays live)."""
+    spec = controller.spec
+    return RateArrays(
+        np.atleast_2d(controller._kp),
+        np.atleast_2d(controller._ki),
+        np.atleast_2d(controller._kt),
+        controller._decay,
+        np.atleast_2d(controller._derivative_gain),
+        controller._limit,
+        ANTI_WINDUP_CODES[spec.anti_windup],
+        spec.derivative_on == "error",
+        spec.secant_elevation_limit if spec.secant_compensation else 0.0,
+        controller._dt,
+        controller._integral,
+        controller._derivative,
+        controller._previous,
+    )

@@ -2,26 +2,29 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from gimbal_sim.control.rate import RateController
 from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
-from gimbal_sim.filters.kalman.model import CANDIDATE_ROW
-from gimbal_sim.filters.kalman.schedule import GainSchedule
-from gimbal_sim.fused import composed
+from gimbal_sim.fused.composed import after_physics, before_physics
 from gimbal_sim.fused.stage_arrays import (
-    SINE_COMPONENTS,
     LiveProfileArrays,
-    noise_buffer,
-    sensor_constants,
+    SuiteBridge,
+    kalman_ages,
+    kalman_arrays,
+    kalman_ticked,
+    other_component,
+    rate_arrays,
     zero_profile_arrays,
 )
 from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, NONFINITE_MEASUREMENT, OK, UNSTABLE
 from gimbal_sim.loop import ClosedLoop, GeneralTick, Tick
 from gimbal_sim.plant.compliance import mode_dofs
-from gimbal_sim.plant.gimbal_plant import _INSTABILITY, GimbalPlant
-from gimbal_sim.plant.truth import assemble_truth, plant_truth
+from gimbal_sim.plant.gimbal_plant import GimbalPlant, PlantKernelState
+from gimbal_sim.plant.truth import TruthRows
 from gimbal_sim.profiles.base import Profile
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
 from gimbal_sim.sensors.suite import SensorSuite
@@ -77,35 +80,13 @@ class FusedTick(GeneralTick):
             raise FusedRefusal(reason)
         super().__init__(loop)
         self._stages = tuple(getattr(loop, name) for name in _STAGE_NAMES)
-        plant = loop.plant
-        columns = plant._columns
-        self._servo_columns = np.arange(plant.model.nu)[plant._servo_columns]
-        self._motor_columns = np.arange(plant.model.nu)[plant._motor_columns]
-        self._gyro_columns = np.array(
-            [columns["imu_gyro"].start, columns["imu_accelerometer"].start]
-        )
-        self._pair_start = columns["pairs"].start
-        self._encoder_start = columns["joint_angle"].start
-        controller = loop.controller
-        spec = controller.spec
-        self._anti_windup = composed.ANTI_WINDUP_CODES[spec.anti_windup]
-        self._secant_limit = spec.secant_elevation_limit if spec.secant_compensation else 0.0
-        suite = loop.sensors
-        self._pair_offset = np.empty((0, 3)) if suite._pair_offset is None else suite._pair_offset
-        self._gyro_g_sensitivity = (
-            np.empty((0, 0)) if suite.gyro._g_matrix is None else suite.gyro._g_matrix
-        )
-        self._truth_columns = np.array([columns["axes"].start, columns["angacc"].start])
-        self._derivative_on_error = spec.derivative_on == "error"
+        self._suite = SuiteBridge(loop.sensors, loop.plant.columns)
         self._zero_command = zero_profile_arrays(2)
         self._carrier = LiveProfileArrays(loop.carrier)
         self._command = None if loop.command is None else LiveProfileArrays(loop.command)
         self._no_offset = np.empty((0, 2))
         self._no_gain = np.empty((0, 0))
         self._age_range = np.zeros(2, dtype=np.int64)
-        self._instability = np.array([_INSTABILITY.start, _INSTABILITY.stop], dtype=np.int64)
-        self._constants: tuple | None = None
-        self._live: tuple | None = None
         self._fields: tuple | None = None
         self._gain: tuple | None = None
 
@@ -125,7 +106,7 @@ class FusedTick(GeneralTick):
         if modes:
             # the kernels were checked on the rigid model only
             return f"structural mode (resonance_hz) on {', '.join(modes)}"
-        columns = loop.plant._columns
+        columns = loop.plant.columns
         for name, width in (
             ("imu_gyro", 3),
             ("imu_accelerometer", 3),
@@ -142,9 +123,9 @@ class FusedTick(GeneralTick):
                 continue
             if type(profile) is not Profile or len(profile.channels) != width:
                 return f"{name} {type(profile).__name__} (a Profile of sine components needed)"
-            for component, _ in profile._components:
-                if type(component) not in SINE_COMPONENTS:
-                    return f"{name} component {type(component).__name__} (not a sine sum)"
+            other = other_component(profile)
+            if other is not None:
+                return f"{name} component {other} (not a sine sum)"
         suite = loop.sensors
         if type(suite) is not SensorSuite:
             return f"sensors {type(suite).__name__}"
@@ -183,221 +164,67 @@ class FusedTick(GeneralTick):
 
     # -- the tick ----------------------------------------------------------------------
 
-    def _stage_constants(self) -> tuple:
-        """What is fixed between full resets, refreshed when a reset replaced it."""
+    def step(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick:
+        """One tick (:meth:`ClosedLoop.step`): the kernels, or the general engine for what
+        they hand over."""
         loop = self.loop
-        suite, filt = loop.sensors, loop.filter
-        constants = self._constants
-        # arrays every full reset replaces: a changed one means the constants may have too
-        if (
-            constants is not None
-            and constants[0][0] is suite.gyro._zi
-            and constants[0][1] is suite.accelerometers._zi
-            and constants[0][2] is filt._at
-        ):
-            return constants
-        layout = filt.layout
-        z_columns = np.array(
-            [CANDIDATE_ROW[row] for row in filt.model.measurements], dtype=np.int64
-        )
-        geometry = np.array([*layout.geometry.pair_distance, layout.geometry.gravity])
-        self._constants = (
-            (suite.gyro._zi, suite.accelerometers._zi, filt._at),
-            sensor_constants(suite.gyro),
-            sensor_constants(suite.accelerometers),
-            z_columns,
-            geometry,
-        )
-        return self._constants
-
-    def _outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The plant's sensordata, qacc and warning counters, (B, n) each: at batch 1 views
-        of the live MjData arrays (made once per allocation, MjData never reallocates
-        them), else a stack."""
-        plant = self.loop.plant
-        outputs = plant._outputs
-        if len(outputs[0]) > 1:
-            return plant._stacked_outputs()
-        if self._live is None or self._live[0] is not outputs[0]:
-            self._live = (outputs[0], *(views[0][None] for views in outputs))
-        return self._live[1:]
-
-    def step(
-        self, torque: np.ndarray | None = None, rate_offset: np.ndarray | None = None
-    ) -> Tick:
-        """Advance one control tick; the arguments and the result as :meth:`ClosedLoop.step`."""
-        loop = self.loop
-        plant, suite, filt, controller = loop.plant, loop.sensors, loop.filter, loop.controller
-        if (
-            plant is not self._stages[0]
-            or suite is not self._stages[1]
-            or filt is not self._stages[2]
-            or controller is not self._stages[3]
-            or loop.carrier is not self._stages[4]
-            or loop.command is not self._stages[5]
-        ):
+        if any(getattr(loop, n) is not s for n, s in zip(_STAGE_NAMES, self._stages, strict=True)):
             self._refuse_replaced()
-        gyro_model, accel_model = suite.gyro, suite.accelerometers
-        gyro_noise, accel_noise = gyro_model._rate_noise, accel_model._rate_noise
-        # a stream whose sample of this tick is not ready draws its next block, as its
-        # take() would, in the general path's order: the gyro's, then the accelerometers'
-        for stream in (gyro_noise, accel_noise):
-            if stream is not None and stream._position >= stream._ready:
-                stream._refill(stream._position + 1)
+        self._suite.draw()
+        plant = loop.plant
+        state = plant.kernel_state()
         applied = self.torque_command if torque is None else torque
-        offset = rate_offset
-        time = plant._time
-        status = composed.before_physics(
-            plant.diverged,
-            filt._age,
-            self._age_range,
-            time,
-            applied,
-            self._carrier.get(),
-            plant._ff_velocity,
-            plant._ff_acceleration,
-            plant._ff_offset,
-            self._servo_columns,
-            self._motor_columns,
-            plant._ctrl,
-        )
-        if status != OK:
+        age = kalman_ages(loop.filter)
+        if before_physics(state, self._carrier.get(), applied, age, self._age_range) != OK:
             return super().step(torque, rate_offset)
-        plant._step_gimbals()
+        plant.step_gimbals()
+        return self._after_physics(state, rate_offset)
 
-        _, gyro_constants, accel_constants, z_columns, geometry = self._stage_constants()
-        schedule = filt.schedule
-        frozen = filt._frozen
-        if not frozen and schedule.built_through < self._age_range[1]:
-            schedule.ensure(int(self._age_range[1]))
-        frozen_age = -1 if schedule.frozen_age is None else schedule.frozen_age
-        batch = loop.batch
-        sensordata, qacc, warnings = self._outputs()
-        rows = np.empty(sensordata.shape)
-        accelerations = np.empty((batch, plant._acc_dofs.size))
-        angular_acceleration = np.empty((batch, 3))
-        los_angles = np.empty((batch, 2))
-        gyro = np.empty((batch, 3))
-        pairs = np.empty((batch, 2, 2))
-        encoder = np.empty((batch, 2))
-        estimate = np.empty((batch, filt.layout._select.shape[1]))
-        rejected = np.empty(batch, dtype=bool)
-        command = np.empty((batch, 2))
-        torque_out = np.empty((batch, 2))
-        gyro_buffer, gyro_position = noise_buffer(gyro_noise, gyro_constants["silent"])
-        accel_buffer, accel_position = noise_buffer(accel_noise, accel_constants["silent"])
-        status = composed.after_physics(
+    def _after_physics(self, state: PlantKernelState, offset: np.ndarray | None) -> Tick:
+        """The kernels after the physics (:func:`~gimbal_sim.fused.composed.after_physics`)
+        and the tick they give, or the general engine's end of it."""
+        loop = self.loop
+        plant, filt = loop.plant, loop.filter
+        sensordata, qacc, warnings = plant.outputs()
+        truth = TruthRows.empty(len(sensordata), sensordata.shape[1], state.acc_dofs.size)
+        out = _Outputs.empty(len(sensordata), 2 * len(filt.layout.fields))
+        kalman = kalman_arrays(filt, int(self._age_range[1]), self._frozen_gain(filt))
+        status = after_physics(
+            state,
             sensordata,
             qacc,
             warnings,
-            plant._warnings,
-            self._instability,
-            plant._acc_dofs,
-            time,
-            rows,
-            accelerations,
-            angular_acceleration,
-            los_angles,
-            self._truth_columns,
-            self._gyro_columns,
-            gyro_constants["matrix"],
-            self._gyro_g_sensitivity,
-            gyro_model._bias,
-            gyro_model.turn_on_bias,
-            gyro_buffer,
-            gyro_position,
-            gyro_constants["ramp"],
-            gyro_model.tick,
-            gyro_model.ramp_sign,
-            gyro_constants["b"],
-            gyro_constants["a"],
-            gyro_model._zi,
-            gyro_model._fresh,
-            gyro_constants["zi_unit"],
-            gyro_constants["limits"],
-            self._pair_start,
-            accel_constants["matrix"],
-            self._pair_offset,
-            accel_model._bias,
-            accel_model.turn_on_bias,
-            accel_buffer,
-            accel_position,
-            accel_constants["ramp"],
-            accel_model.tick,
-            accel_model.ramp_sign,
-            accel_constants["b"],
-            accel_constants["a"],
-            accel_model._zi,
-            accel_model._fresh,
-            accel_constants["zi_unit"],
-            accel_constants["limits"],
-            self._encoder_start,
-            float(suite.spec.encoder_resolution),
-            geometry,
-            z_columns,
-            filt._x,
-            filt._age,
-            filt._at,
-            filt._ct,
-            schedule._ages,
-            schedule._knots,
-            schedule._count,
-            frozen,
-            frozen_age,
-            self._frozen_gain(schedule),
-            filt.layout._select,
-            filt.layout._blank,
-            self._no_offset if offset is None else offset,
+            truth,
+            self._suite.layout,
+            *self._suite.arrays(),
+            kalman,
             self._zero_command if self._command is None else self._command.get(),
-            controller._kp,
-            controller._ki,
-            controller._kt,
-            controller._decay,
-            controller._derivative_gain,
-            controller._limit,
-            self._anti_windup,
-            self._derivative_on_error,
-            self._secant_limit,
-            controller._dt,
-            controller._integral,
-            controller._derivative,
-            controller._previous,
-            gyro,
-            pairs,
-            encoder,
-            estimate,
-            rejected,
-            command,
-            torque_out,
+            self._no_offset if offset is None else offset,
+            rate_arrays(loop.controller),
+            out,
         )
         if status == UNSTABLE:
             # the plant's own bookkeeping marks the divergence; the rest as the general path
-            truth = plant_truth(plant._columns, *plant._collect(time), time)
+            truth = plant.finish_step(plant.time)
             self.check_divergence(truth)
-            measurement = suite.step(truth)
+            measurement = loop.sensors.step(truth)
             return self.finish(truth, measurement, filt.step(measurement), offset)
-        plant._time = time + plant.timestep
-        gyro_model._any_fresh = accel_model._any_fresh = False
-        truth = assemble_truth(
-            plant._columns, rows, accelerations, time, angular_acceleration, los_angles
+        self._suite.ticked()
+        plant_truth = truth.truth(plant.columns)
+        measurement = Measurement(
+            time=truth.time.copy(), gyro=out.gyro, accel_pairs=out.pairs, encoder=out.encoder
         )
-        # the sensors have run: each stream's sample of this tick is taken
-        for stream in (gyro_noise, accel_noise):
-            if stream is not None:
-                stream._position += 1
-        measurement = Measurement(time=time.copy(), gyro=gyro, accel_pairs=pairs, encoder=encoder)
         if status == NONFINITE_MEASUREMENT:
-            return self.finish(truth, measurement, filt.step(measurement), offset)
-        if not frozen and frozen_age >= 0 and self._age_range[0] + 1 >= frozen_age:
-            filt._frozen = True
-        result = Estimate(
-            rejected=rejected,
-            **{name: estimate[:, columns] for name, columns in self._estimate_fields(filt)},
+            return self.finish(plant_truth, measurement, filt.step(measurement), offset)
+        kalman_ticked(filt, int(self._age_range[0]))
+        estimate = Estimate(
+            rejected=out.rejected,
+            **{name: out.estimate[:, columns] for name, columns in self._estimate_fields(filt)},
         )
         if status == NONFINITE_CONTROLLER_INPUT:
-            return self.finish(truth, measurement, result, offset)
-        self.torque_command = torque_out
-        return Tick(truth, measurement, result, command, torque_out)
+            return self.finish(plant_truth, measurement, estimate, offset)
+        self.torque_command = out.torque
+        return Tick(plant_truth, measurement, estimate, out.command, out.torque)
 
     def _refuse_replaced(self) -> None:
         name = next(
@@ -411,9 +238,9 @@ class FusedTick(GeneralTick):
             "checks them again), or one with fused = False"
         )
 
-    def _frozen_gain(self, schedule: GainSchedule) -> np.ndarray:
+    def _frozen_gain(self, filt: FusionKalmanFilter) -> np.ndarray:
         """K∞ as a C-ordered array (the DARE's is Fortran-ordered: another kernel compile)."""
-        gain = schedule.frozen_gain
+        gain = filt.schedule.frozen_gain
         if gain is None:
             return self._no_gain
         if self._gain is None or self._gain[0] is not gain:
@@ -426,3 +253,28 @@ class FusedTick(GeneralTick):
         if self._fields is None or self._fields[0] is not fields:
             self._fields = (fields, [(n, slice(2 * f, 2 * f + 2)) for f, n in enumerate(fields)])
         return self._fields[1]
+
+
+class _Outputs(NamedTuple):
+    """What :func:`~gimbal_sim.fused.composed.after_physics` writes, (B, ...) each."""
+
+    gyro: np.ndarray
+    pairs: np.ndarray
+    encoder: np.ndarray
+    estimate: np.ndarray
+    rejected: np.ndarray
+    command: np.ndarray
+    torque: np.ndarray
+
+    @classmethod
+    def empty(cls, batch: int, estimate: int) -> _Outputs:
+        """Uninitialised outputs for ``batch`` gimbals and ``estimate`` estimate columns."""
+        return cls(
+            np.empty((batch, 3)),
+            np.empty((batch, 2, 2)),
+            np.empty((batch, 2)),
+            np.empty((batch, estimate)),
+            np.empty(batch, dtype=bool),
+            np.empty((batch, 2)),
+            np.empty((batch, 2)),
+        )

@@ -11,17 +11,28 @@ by a step therefore describes time t_k (state, and the acceleration the
 commands applied during [t_k, t_k+1) produce), while the simulation has moved
 on to t_k+1. A controller acting on that truth acts from the next step on: one
 sample of computational delay, as in a sampled-data servo.
+
+A step's arithmetic besides MuJoCo's is the plant's row kernels
+(:mod:`gimbal_sim.kernels`): :func:`controls_row` (the carrier servos' and
+motors' controls), :func:`unstable_row` (the divergence check) and, in
+:mod:`gimbal_sim.plant.truth`, ``derive_row`` (the derived truth). The fast
+path (:mod:`gimbal_sim.fused`) calls the same kernels with
+:meth:`GimbalPlant.kernel_state`, the plant's live arrays, which it reads and
+writes (controls, clock, warning counters) as :meth:`GimbalPlant.step` does,
+and steps the physics through :meth:`GimbalPlant.step_gimbals`.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 import os
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-from gimbal_sim.indexing import as_slice
+from gimbal_sim.kernels import HAND_OVER, OK, UNSTABLE, kernel
 from gimbal_sim.limits import MAX_RATE_HZ
 from gimbal_sim.plant.compliance import check_physics_rate, mode_edit
 from gimbal_sim.plant.drive import DriveSpec, command_scale, drive_edit
@@ -34,7 +45,13 @@ from gimbal_sim.plant.model import (
     check_model,
     load_model,
 )
-from gimbal_sim.plant.truth import plant_truth, sensor_columns
+from gimbal_sim.plant.truth import (
+    Columns,
+    derive_row,
+    derived_columns,
+    plant_truth,
+    sensor_columns,
+)
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
 from gimbal_sim.validation import (
     SpecError,
@@ -46,7 +63,7 @@ from gimbal_sim.validation import (
     require_shape,
 )
 
-_INSTABILITY = as_slice(
+_INSTABILITY = np.array(
     [
         int(w)
         for w in (
@@ -60,6 +77,140 @@ _INSTABILITY = as_slice(
 
 MAX_CONTROL = 1e10
 """MuJoCo's bound on a control value (mjMAXVAL); beyond it a control is zeroed."""
+
+
+class PlantKernelState(NamedTuple):
+    """The plant's arrays as its kernels take them (:meth:`GimbalPlant.kernel_state`): the
+    first four are live (updated in place by the plant's step and by the fast path's),
+    the rest fixed between full resets. Batch B, nu controls, arrays int64 where indices.
+    """
+
+    time: np.ndarray
+    """(B,) s since each gimbal's reset: the time the next step starts from."""
+    diverged: np.ndarray
+    """(B,) bool, gimbals whose simulation went unstable."""
+    ctrl: np.ndarray
+    """(B, nu) the controls :meth:`GimbalPlant.step_gimbals` copies into each ``MjData``."""
+    warnings: np.ndarray
+    """(B, mjNWARNING) int32, MuJoCo's warning counters as last seen."""
+    servo_columns: np.ndarray
+    """(6,) the carrier servos' columns of ``ctrl``."""
+    motor_columns: np.ndarray
+    """(2,) the gimbal motors' columns of ``ctrl``."""
+    feedforward: np.ndarray
+    """(3, 6) the servo control's k_v/k_p, c_a and b/k_p (:func:`controls_row`)."""
+    command_scale: np.ndarray
+    """(2,) control per N·m of torque command, or (0,) for 1 (the torque is the control)."""
+    instability: np.ndarray
+    """MuJoCo's warnings that mean it reset an unstable simulation."""
+    acc_dofs: np.ndarray
+    """(8,) the carrier and gimbal dofs of ``qacc`` the truth keeps."""
+    axes: np.ndarray
+    """(9,) the ``sensordata`` columns of the payload's axes (``truth.derive_row``)."""
+    angacc: np.ndarray
+    """(3,) the ``sensordata`` columns of the payload's angular acceleration."""
+    timestep: float
+    """The physics step h (s)."""
+
+
+@kernel
+def _servo_control(feedforward, channel, position, velocity, acceleration):
+    """u = q_r + (k_v/k_p)·q̇_r + c_a·q̈_r + b/k_p of one carrier channel (GimbalPlant, Notes).
+
+    c_a = (M_ii + k_v·h/2)/k_p: implicitfast evaluates the servo's damping at
+    the end-of-step velocity, which semi-implicit Euler makes the mean
+    velocity over the step, so the reference velocity the damping should meet
+    is the one half a step ahead.
+    """
+    return (
+        position
+        + feedforward[0, channel] * velocity
+        + feedforward[1, channel] * acceleration
+        + feedforward[2, channel]
+    )
+
+
+@kernel
+def controls_row(state, row, position, velocity, acceleration, torque):
+    """The controls of gimbal ``row`` into ``state.ctrl``: the carrier servos following the
+    reference (``position``, ``velocity``, ``acceleration``, (6,) each, SI) and the
+    motors' torque commands ``torque`` (2,) N·m times the command scale.
+
+    Returns :data:`~gimbal_sim.kernels.HAND_OVER`, with the row untouched, where a
+    control is not below MuJoCo's bound (NaN included); else
+    :data:`~gimbal_sim.kernels.OK`.
+    """
+    ff = state.feedforward
+    for a in range(torque.size):
+        if not abs(torque[a]) < MAX_CONTROL:
+            return HAND_OVER
+    for c in range(position.size):
+        u = _servo_control(ff, c, position[c], velocity[c], acceleration[c])
+        if not abs(u) < MAX_CONTROL:
+            return HAND_OVER
+    for c in range(position.size):
+        u = _servo_control(ff, c, position[c], velocity[c], acceleration[c])
+        state.ctrl[row, state.servo_columns[c]] = u
+    scale = state.command_scale
+    for a in range(torque.size):
+        control = torque[a] * scale[a] if scale.size else torque[a]
+        state.ctrl[row, state.motor_columns[a]] = control
+    return OK
+
+
+@kernel
+def write_controls(state, position, velocity, acceleration, torque):
+    """:func:`controls_row` of every gimbal ((B, 6) references, (B, 2) torques); the first
+    status that is not OK, rows from there on untouched."""
+    for row in range(torque.shape[0]):
+        status = controls_row(
+            state, row, position[row], velocity[row], acceleration[row], torque[row]
+        )
+        if status != OK:
+            return status
+    return OK
+
+
+@kernel
+def unstable_row(state, row, sensordata, warnings):
+    """:data:`~gimbal_sim.kernels.UNSTABLE` where gimbal ``row``'s step went unstable: one of
+    MuJoCo's instability warnings counted up from ``state.warnings[row]``, or a
+    non-finite ``sensordata`` value; :data:`~gimbal_sim.kernels.OK` else. Changes
+    nothing."""
+    for w in state.instability:
+        if warnings[w] > state.warnings[row, w]:
+            return UNSTABLE
+    for value in sensordata:
+        if not math.isfinite(value):
+            return UNSTABLE
+    return OK
+
+
+@kernel
+def record_row(state, row, sensordata, qacc, warnings, truth):
+    """The end of a stable step of gimbal ``row`` (``sensordata``, ``qacc``, ``warnings``
+    its outputs): its warning counters kept, its truth into row ``row`` of ``truth``
+    (a :class:`~gimbal_sim.plant.truth.TruthRows`: the step's start time, the outputs,
+    the derived fields of ``derive_row``), its clock advanced by h."""
+    state.warnings[row] = warnings
+    truth.time[row] = state.time[row]
+    truth.rows[row] = sensordata
+    for j in range(state.acc_dofs.size):
+        truth.accelerations[row, j] = qacc[state.acc_dofs[j]]
+    derive_row(
+        state.axes, state.angacc, truth.rows, row, truth.angular_acceleration, truth.los_angles
+    )
+    state.time[row] += state.timestep
+
+
+@kernel
+def unstable_rows(state, sensordata, warnings, unstable):
+    """:func:`unstable_row` of every gimbal into ``unstable`` (B,) bool; True if any."""
+    found = False
+    for row in range(sensordata.shape[0]):
+        unstable[row] = unstable_row(state, row, sensordata[row], warnings[row]) != OK
+        found |= unstable[row]
+    return found
 
 
 class SimulationDiverged(RuntimeError):
@@ -121,13 +272,13 @@ class GimbalPlant:
         self._layout = _resolve(self.model, self.model_file)
         self._columns = sensor_columns(self._layout.sensor)
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
-        self._servo_columns = as_slice(self._layout.carrier_actuator)
-        self._motor_columns = as_slice(self._layout.motor_actuator)
+        self._servo_index = np.asarray(self._layout.carrier_actuator, dtype=np.int64)
+        self._motor_index = np.asarray(self._layout.motor_actuator, dtype=np.int64)
+        self._derived = derived_columns(self._columns)
         _apply_parameters(self.model, self._layout, parameters, self.model_file)
         # the drive and friction features, each a no-op on the ideal plant
-        self._command_scale = command_scale(
-            self.model, self._layout.motor_actuator, self.drive, parameters
-        )
+        scale = command_scale(self.model, self._layout.motor_actuator, self.drive, parameters)
+        self._scale = np.empty(0) if scale is None else np.asarray(scale, dtype=float)
         self._coulomb, self._stribeck = install_friction(self.model, self._layout, parameters)
         self._gimbal_joints = np.array(
             [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
@@ -145,6 +296,7 @@ class GimbalPlant:
         self._views: list[tuple] = []
         self._ctrl = np.zeros((0, 0))
         self._outputs: tuple[list[np.ndarray], ...] = ([], [], [])
+        self._live: tuple | None = None
         self._time = np.zeros(0)
         self.diverged = np.zeros(0, dtype=bool)
         self._warnings = np.zeros((0, 0), dtype=int)
@@ -168,10 +320,14 @@ class GimbalPlant:
         kv = -m.actuator_biasprm[act, 2].copy()
         if np.any(kp <= 0):
             raise SpecError("model: carrier servos need a positive gain (gainprm[0] > 0)")
-        # u = q_r + (kv·(q̇_r + q̈_r·dt/2) + M·q̈_r + b)/kp, see carrier_control
-        self._ff_velocity = kv / kp
-        self._ff_acceleration = (inertia[lay.carrier_dof] + 0.5 * self.timestep * kv) / kp
-        self._ff_offset = bias[lay.carrier_dof] / kp
+        # u = q_r + (kv·(q̇_r + q̈_r·dt/2) + M·q̈_r + b)/kp, see _servo_control
+        self._feedforward = np.array(
+            [
+                kv / kp,
+                (inertia[lay.carrier_dof] + 0.5 * self.timestep * kv) / kp,
+                bias[lay.carrier_dof] / kp,
+            ]
+        )
 
     # -- properties ---------------------------------------------------------
 
@@ -371,20 +527,22 @@ class GimbalPlant:
                     f"[{low:.4g}, {high:.4g}] rad of model {self.model_file.name}"
                 )
 
-    def carrier_control(
-        self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray
-    ) -> np.ndarray:
-        """Servo controls (B, 6) that make the carrier follow the given reference.
-
-        implicitfast evaluates the servo's damping at the end-of-step velocity,
-        which semi-implicit Euler makes the mean velocity over the step: the
-        reference velocity the damping should meet is the one half a step ahead.
-        """
-        return (
-            position
-            + self._ff_velocity * velocity
-            + self._ff_acceleration * acceleration
-            + self._ff_offset
+    def kernel_state(self) -> PlantKernelState:
+        """The plant's arrays as its kernels take them (module docstring); valid until the
+        next full reset that changes the batch."""
+        return PlantKernelState(
+            self._time,
+            self.diverged,
+            self._ctrl,
+            self._warnings,
+            self._servo_index,
+            self._motor_index,
+            self._feedforward,
+            self._scale,
+            _INSTABILITY,
+            self._acc_dofs,
+            *self._derived,
+            self._timestep,
         )
 
     def step(
@@ -400,7 +558,8 @@ class GimbalPlant:
             Torque commands (N·m), azimuth and elevation; clamped to the torque
             limit by the motor, then lagged by its electrical time constant.
         carrier_reference : tuple of 3 ndarrays, shape (B, 6)
-            Carrier position, velocity and acceleration at the current time.
+            Carrier position, velocity and acceleration at the current time;
+            the servos follow it (:func:`controls_row`, the class's Notes).
 
         Returns
         -------
@@ -411,30 +570,18 @@ class GimbalPlant:
         cmd = np.asarray(motor_command, dtype=float)
         if cmd.shape != (self.batch, 2):
             raise SpecError(f"motor_command has shape {cmd.shape}; expected ({self.batch}, 2)")
-        # one reduction on the happy path: NaN fails the comparison too
-        if not np.abs(cmd).max(initial=0.0) < MAX_CONTROL:
-            require_finite_array("motor_command", cmd)
-            # MuJoCo would zero a control beyond its bound with only a warning
-            raise SpecError(
-                f"motor_command = {np.abs(cmd).max():.3g} N·m is beyond MuJoCo's control "
-                f"bound {MAX_CONTROL:g}; a torque command must be finite and below it"
-            )
-        servo = self.carrier_control(*carrier_reference)
-        if not np.abs(servo).max(initial=0.0) < MAX_CONTROL:
-            self._refuse_servo(servo, carrier_reference)
-        self._ctrl[:, self._servo_columns] = servo
-        self._ctrl[:, self._motor_columns] = (
-            cmd if self._command_scale is None else cmd * self._command_scale
-        )
-        time = self._time
-        self._step_gimbals()
-        return plant_truth(self._columns, *self._collect(time), time)
+        reference = [np.asarray(r, dtype=float) for r in carrier_reference]
+        if write_controls(self.kernel_state(), *reference, cmd) != OK:
+            self._refuse_controls(cmd, reference)
+        time = self._time.copy()
+        self.step_gimbals()
+        return self.finish_step(time)
 
-    def _step_gimbals(self) -> None:
-        """``mj_step`` of every gimbal on the controls in ``_ctrl``.
+    def step_gimbals(self) -> None:
+        """``mj_step`` of every gimbal on the controls in ``kernel_state().ctrl``.
 
-        Shared with the fused tick (:mod:`gimbal_sim.fused`), which writes
-        ``_ctrl`` and reads the outputs itself.
+        The physics of :meth:`step`, which the fast path (:mod:`gimbal_sim.fused`) calls
+        between its kernels; :meth:`outputs` then holds what the step measured.
         """
         if self._stribeck is not None:
             self._stribeck.apply()
@@ -443,38 +590,60 @@ class GimbalPlant:
             d_ctrl[:] = c
             step(model, d)
 
-    def _collect(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The outputs of the step from ``time`` (B,), divergence marked, the clock advanced.
+    def finish_step(self, time: np.ndarray) -> PlantTruth:
+        """The truth of the step from ``time`` (B,) that :meth:`step_gimbals` took: the
+        divergence marked (:func:`unstable_row`), the clock advanced in place.
 
-        Returns the ``sensordata`` rows (B, nsensordata) and the accelerations
-        of the carrier and gimbal dofs (B, 8), NaN for a diverged gimbal.
+        A diverged gimbal's truth is NaN.
         """
-        rows, qacc, warnings = self._stacked_outputs()
+        rows, qacc, warnings = (np.array(views) for views in self._outputs)
         # MuJoCo answers an unstable state by resetting the data with only a
-        # warning; a non-finite signal means the same.
-        unstable = (warnings[:, _INSTABILITY] > self._warnings[:, _INSTABILITY]).any(axis=1)
-        self._warnings = warnings
-        if not np.isfinite(rows.sum()):
-            unstable |= ~np.isfinite(rows).all(axis=1)
+        # warning; a non-finite signal means the same
+        unstable = np.empty(len(rows), dtype=bool)
+        found = unstable_rows(self.kernel_state(), rows, warnings, unstable)
+        self._warnings[:] = warnings
         # MuJoCo's own update of d.time (mj_advance); a reset data restarted its clock
-        self._time = time + self._timestep
-        if unstable.any():
+        np.add(time, self._timestep, out=self._time)
+        if found:
             self.diverged |= unstable
             for i in np.flatnonzero(unstable):
                 self._time[i] = self._data[i].time
         if self.diverged.any():
             rows[self.diverged] = np.nan
             qacc[self.diverged] = np.nan
-        return rows, qacc[:, self._acc_dofs]
+        return plant_truth(self._columns, rows, qacc[:, self._acc_dofs], time)
 
-    def _stacked_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every gimbal's ``sensordata``, ``qacc`` and warning counters, (B, n) each (new
-        arrays, stacked from the live views); shared with the fused tick."""
-        return tuple(np.array(views) for views in self._outputs)
+    @property
+    def columns(self) -> Columns:
+        """Where each true signal sits in a ``sensordata`` row (:mod:`gimbal_sim.plant.truth`)."""
+        return self._columns
 
-    def _refuse_servo(
-        self, servo: np.ndarray, carrier_reference: tuple[np.ndarray, np.ndarray, np.ndarray]
-    ) -> None:
+    def outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every gimbal's ``sensordata``, ``qacc`` and warning counters after a step, (B, n)
+        each: at batch 1 views of the live ``MjData`` arrays (made once per allocation;
+        MuJoCo never reallocates them), else new arrays stacked from them."""
+        if len(self._data) != 1:
+            return tuple(np.array(views) for views in self._outputs)
+        if self._live is None or self._live[0] is not self._data[0]:
+            self._live = (self._data[0], *(views[0][None] for views in self._outputs))
+        return self._live[1:]
+
+    def _refuse_controls(self, cmd: np.ndarray, reference: list[np.ndarray]) -> None:
+        """Raise the error that names the control :func:`controls_row` refused."""
+        # one reduction on the happy path: NaN fails the comparison too
+        if not np.abs(cmd).max(initial=0.0) < MAX_CONTROL:
+            require_finite_array("motor_command", cmd)
+            # MuJoCo would zero a control beyond its bound with only a warning
+            raise SpecError(
+                f"motor_command = {np.abs(cmd).max():.3g} N·m is beyond MuJoCo's control "
+                f"bound {MAX_CONTROL:g}; a torque command must be finite and below it"
+            )
+        ff = self._feedforward
+        self._refuse_servo(
+            reference[0] + ff[0] * reference[1] + ff[1] * reference[2] + ff[2], reference
+        )
+
+    def _refuse_servo(self, servo: np.ndarray, carrier_reference: list[np.ndarray]) -> None:
         row, column = np.argwhere(~(np.abs(servo) < MAX_CONTROL))[0]
         channel = CARRIER_CHANNELS[column]
         position, velocity, acceleration = (np.asarray(r)[row, column] for r in carrier_reference)

@@ -5,16 +5,20 @@ Every field but two is a view of the step's stacked outputs: ``sensordata`` rows
 (B, nsensordata) and the accelerations of the carrier and gimbal dofs (B, 8).
 The two derived ones are the IMU-frame angular acceleration Rᵀα (B, 3) and
 the line of sight (atan2(x_y, x_x), −asin(clip(x_z, ±1))) of the payload's
-x axis (B, 2), rad.
+x axis (B, 2), rad: one row kernel, :func:`derive_row`, computes them on both
+paths (the plant's step through :func:`plant_truth`, the fused tick directly).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from typing import NamedTuple
 
 import numpy as np
 
 from gimbal_sim.indexing import as_slice
+from gimbal_sim.kernels import kernel
 from gimbal_sim.plant.model import _PAIR_SITES
 from gimbal_sim.signals import CARRIER_CHANNELS, PlantTruth
 
@@ -45,18 +49,88 @@ def sensor_columns(sensor: Mapping[str, range | slice]) -> Columns:
     }
 
 
+class TruthRows(NamedTuple):
+    """A step's truth as a kernel fills it, row by row (``GimbalPlant``'s ``record_row``),
+    before :func:`assemble_truth` makes it a :class:`~gimbal_sim.signals.PlantTruth`."""
+
+    time: np.ndarray
+    """(B,) s, the time the step started from."""
+    rows: np.ndarray
+    """(B, nsensordata) the ``sensordata`` rows."""
+    accelerations: np.ndarray
+    """(B, 8) the accelerations of the carrier and gimbal dofs."""
+    angular_acceleration: np.ndarray
+    """(B, 3) Rᵀα (:func:`derive_row`)."""
+    los_angles: np.ndarray
+    """(B, 2) the line of sight (:func:`derive_row`)."""
+
+    @classmethod
+    def empty(cls, batch: int, sensordata: int, accelerations: int) -> TruthRows:
+        """Uninitialised arrays for ``batch`` gimbals."""
+        return cls(
+            np.empty(batch),
+            np.empty((batch, sensordata)),
+            np.empty((batch, accelerations)),
+            np.empty((batch, 3)),
+            np.empty((batch, 2)),
+        )
+
+    def truth(self, columns: Columns) -> PlantTruth:
+        """The :class:`~gimbal_sim.signals.PlantTruth` these rows hold."""
+        return assemble_truth(
+            columns,
+            self.rows,
+            self.accelerations,
+            self.time,
+            self.angular_acceleration,
+            self.los_angles,
+        )
+
+
+def derived_columns(columns: Columns) -> tuple[np.ndarray, np.ndarray]:
+    """The ``sensordata`` columns :func:`derive_row` reads: the payload's axes (9,) and its
+    angular acceleration (3,), as index arrays."""
+    return tuple(
+        np.arange(c.start, c.stop) if isinstance(c, slice) else np.asarray(c, dtype=np.int64)
+        for c in (columns["axes"], columns["angacc"])
+    )
+
+
+@kernel
+def derive_row(axes, angacc, rows, row, angular_acceleration, los_angles):
+    """The two derived fields of gimbal ``row`` from its ``sensordata`` row ``rows[row]``.
+
+    R's rows are the payload's x, y, z axes in the world (columns ``axes``, 9),
+    α the payload's angular acceleration in the world (columns ``angacc``, 3):
+    ``angular_acceleration[row]`` = Rα summed k = 0, 1, 2 (the IMU frame's
+    components, rad/s²), ``los_angles[row]`` = (atan2(x_y, x_x),
+    −asin(clip(x_z, ±1))) of the x axis (rad).
+    """
+    r = rows[row]
+    for j in range(3):
+        s = 0.0
+        for k in range(3):
+            s += r[axes[3 * j + k]] * r[angacc[k]]
+        angular_acceleration[row, j] = s
+    los_angles[row, 0] = math.atan2(r[axes[1]], r[axes[0]])
+    los_angles[row, 1] = -math.asin(min(max(r[axes[2]], -1.0), 1.0))
+
+
+@kernel
+def derive_rows(axes, angacc, rows, angular_acceleration, los_angles):
+    """:func:`derive_row` of every row."""
+    for row in range(rows.shape[0]):
+        derive_row(axes, angacc, rows, row, angular_acceleration, los_angles)
+
+
 def plant_truth(
     columns: Columns, rows: np.ndarray, qacc: np.ndarray, time: np.ndarray
 ) -> PlantTruth:
-    """The truth of a step from ``time`` (B,) s, with its two derived fields computed."""
-    axes = rows[:, columns["axes"]].reshape(-1, 3, 3)  # payload x, y, z in world
-    los = axes[:, 0]
+    """The truth of a step from ``time`` (B,) s, with its two derived fields computed
+    (:func:`derive_row`)."""
+    angular_acceleration = np.empty((rows.shape[0], 3))
     los_angles = np.empty((rows.shape[0], 2))
-    np.arctan2(los[:, 1], los[:, 0], out=los_angles[:, 0])
-    # minimum/maximum: np.clip's dispatch costs more than the asin at batch 1
-    np.arcsin(np.minimum(np.maximum(los[:, 2], -1.0), 1.0), out=los_angles[:, 1])
-    np.negative(los_angles[:, 1], out=los_angles[:, 1])
-    angular_acceleration = (axes @ rows[:, columns["angacc"], None])[..., 0]
+    derive_rows(*derived_columns(columns), rows, angular_acceleration, los_angles)
     return assemble_truth(columns, rows, qacc, time, angular_acceleration, los_angles)
 
 
