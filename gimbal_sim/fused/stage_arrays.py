@@ -14,6 +14,7 @@ block drawn, a stream's sample taken, a filter's gain frozen).
 from __future__ import annotations
 
 import math
+import operator
 from typing import NamedTuple
 
 import numpy as np
@@ -105,8 +106,6 @@ class SensorArrays(NamedTuple):
     offset: np.ndarray
     bias: np.ndarray
     turn_on_bias: np.ndarray
-    noise: np.ndarray
-    position: int
     ramp: float
     tick: np.ndarray
     ramp_sign: np.ndarray
@@ -116,6 +115,10 @@ class SensorArrays(NamedTuple):
     fresh: np.ndarray
     zi_unit: np.ndarray
     limits: np.ndarray
+    noise: np.ndarray
+    """The noise stream's buffer (rows, samples, 3), or zeros (rows, 1, 3) without one."""
+    position: int
+    """This tick's sample in ``noise``."""
 
 
 class SuiteArrays(NamedTuple):
@@ -169,54 +172,52 @@ ANTI_WINDUP_CODES = {"back_calculation": 0, "conditional": 1, "none": 2}
 """The rate controller's anti-windup modes as ``_rate_row`` branches on them."""
 
 
-def _sensor_constants(model: _InertialSensorModel) -> dict[str, np.ndarray | float]:
-    """A sensor model's configuration as the kernel takes it (fixed between full resets)."""
+def _sensor_fields(model: _InertialSensorModel, g_sensitivity, offset) -> tuple:
+    """The :class:`SensorArrays` fields of a model but its noise (fixed until one of
+    :func:`_sensor_live` is replaced)."""
     spec = model.spec
     full_scale, lsb = spec.range, spec.lsb
     code = math.floor(full_scale / lsb) if 0 < full_scale < math.inf and lsb > 0 else math.inf
     b, a = model._filter if model._filter is not None else (np.empty(0), np.empty(0))
-    return {
-        "matrix": np.empty((0, 0)) if model._matrix is None else model._matrix,
-        "ramp": model._ramp / model.fs if model._ramp > 0 else 0.0,
-        "b": b,
-        "a": a,
-        "zi_unit": lfilter_zi(b, a) if b.size else np.empty(0),
-        "limits": np.array([full_scale, lsb, code], dtype=float),
-        # the noise of a model without noise terms (it has no stream)
-        "silent": np.zeros((len(model.tick), 1, 3)),
-    }
-
-
-def sensor_arrays(
-    model: _InertialSensorModel,
-    constants: dict,
-    g_sensitivity: np.ndarray | None,
-    offset: np.ndarray | None,
-) -> SensorArrays:
-    """A sensor model's :class:`SensorArrays` for this tick (its noise stream's buffer and
-    the index of this tick's sample; zeros when the model has no noise terms)."""
-    stream: NoiseStream | None = model._rate_noise
-    noise, position = (
-        (constants["silent"], 0) if stream is None else (stream._buffer, stream._position)
-    )
-    return SensorArrays(
-        constants["matrix"],
+    return (
+        np.empty((0, 0)) if model._matrix is None else model._matrix,
         np.empty((0, 0)) if g_sensitivity is None else g_sensitivity,
         np.empty((0, 3)) if offset is None else offset,
         model._bias,
         model.turn_on_bias,
-        noise,
-        position,
-        constants["ramp"],
+        model._ramp / model.fs if model._ramp > 0 else 0.0,
         model.tick,
         model.ramp_sign,
-        constants["b"],
-        constants["a"],
+        b,
+        a,
         model._zi,
         model._fresh,
-        constants["zi_unit"],
-        constants["limits"],
+        lfilter_zi(b, a) if b.size else np.empty(0),
+        np.array([full_scale, lsb, code], dtype=float),
     )
+
+
+def _sensor_live(model: _InertialSensorModel) -> tuple:
+    """The arrays of a model that a full reset (or a general-path step) may replace."""
+    return (model._zi, model.tick, model._fresh, model.turn_on_bias, model.ramp_sign)
+
+
+class Reused:
+    """The last value built from some arrays, built again only when one of them was
+    replaced (compared by identity: the arrays are live, changed in place)."""
+
+    def __init__(self, build) -> None:
+        self._build = build
+        self._key: tuple = ()
+        self._value = None
+
+    def get(self, *arrays):
+        """``build(*arrays)``, or the last one if the same arrays built it."""
+        key = self._key
+        # map(is_): the per-tick check in C, not a Python generator
+        if len(key) != len(arrays) or not all(map(operator.is_, arrays, key)):
+            self._key, self._value = arrays, self._build(*arrays)
+        return self._value
 
 
 class SuiteBridge:
@@ -231,19 +232,10 @@ class SuiteBridge:
             columns["joint_angle"].start,
             float(suite.spec.encoder_resolution),
         )
-        self._seen: tuple | None = None
-        self._constants: tuple = ()
-
-    def _refresh(self) -> tuple:
-        suite = self.suite
-        seen = (suite.gyro._zi, suite.accelerometers._zi)
-        if self._seen is None or any(a is not b for a, b in zip(seen, self._seen, strict=True)):
-            self._seen = seen
-            self._constants = (
-                _sensor_constants(suite.gyro),
-                _sensor_constants(suite.accelerometers),
-            )
-        return self._constants
+        self._gyro = Reused(lambda *_: _sensor_fields(suite.gyro, suite.gyro._g_matrix, None))
+        self._accel = Reused(
+            lambda *_: _sensor_fields(suite.accelerometers, None, suite._pair_offset)
+        )
 
     def draw(self) -> None:
         """Draw the next noise block of a stream whose sample of this tick is not ready,
@@ -255,12 +247,19 @@ class SuiteBridge:
 
     def arrays(self) -> tuple[SensorArrays, SensorArrays]:
         """The gyro's and the accelerometers' :class:`SensorArrays` for this tick."""
-        suite = self.suite
-        gyro_constants, accel_constants = self._refresh()
+        gyro, accel = self.suite.gyro, self.suite.accelerometers
         return (
-            sensor_arrays(suite.gyro, gyro_constants, suite.gyro._g_matrix, None),
-            sensor_arrays(suite.accelerometers, accel_constants, None, suite._pair_offset),
+            SensorArrays(*self._gyro.get(*_sensor_live(gyro)), *self._noise(gyro)),
+            SensorArrays(*self._accel.get(*_sensor_live(accel)), *self._noise(accel)),
         )
+
+    @staticmethod
+    def _noise(model: _InertialSensorModel) -> tuple[np.ndarray, int]:
+        """A model's noise buffer and this tick's sample in it (zeros without a stream)."""
+        stream = model._rate_noise
+        if stream is None:
+            return np.zeros((len(model.tick), 1, 3)), 0
+        return stream._buffer, stream._position
 
     def ticked(self) -> None:
         """The suite's bookkeeping after the kernels ran its models: no row is fresh, each
@@ -279,6 +278,17 @@ def kalman_ages(filt: FusionKalmanFilter) -> np.ndarray:
     return filt._age
 
 
+def _kalman_constants(layout, model) -> tuple[np.ndarray, np.ndarray]:
+    """The pair geometry (d_az, d_el, g) and the measurement vector's candidate columns."""
+    return (
+        np.array([*layout.geometry.pair_distance, layout.geometry.gravity]),
+        np.array([CANDIDATE_ROW[row] for row in model.measurements], dtype=np.int64),
+    )
+
+
+_KALMAN_CONSTANTS = Reused(_kalman_constants)
+
+
 def kalman_arrays(filt: FusionKalmanFilter, oldest: int, frozen_gain: np.ndarray) -> KalmanArrays:
     """A Kalman filter's :class:`KalmanArrays` for a tick whose oldest gimbal has
     ``oldest`` updates (its gain schedule built that far first); ``frozen_gain`` K∞
@@ -288,8 +298,7 @@ def kalman_arrays(filt: FusionKalmanFilter, oldest: int, frozen_gain: np.ndarray
         schedule.ensure(oldest)
     layout = filt.layout
     return KalmanArrays(
-        np.array([*layout.geometry.pair_distance, layout.geometry.gravity]),
-        np.array([CANDIDATE_ROW[row] for row in filt.model.measurements], dtype=np.int64),
+        *_KALMAN_CONSTANTS.get(layout, filt.model),
         filt._x,
         filt._age,
         filt._at,
@@ -313,15 +322,21 @@ def kalman_ticked(filt: FusionKalmanFilter, youngest: int) -> None:
         filt._frozen = True
 
 
+_GAINS_2D = Reused(lambda *gains: tuple(np.atleast_2d(g) for g in gains))
+
+
 def rate_arrays(controller: RateController) -> RateArrays:
     """A rate controller's :class:`RateArrays` (its state arrays live)."""
     spec = controller.spec
+    kp, ki, kt, gain = _GAINS_2D.get(
+        controller._kp, controller._ki, controller._kt, controller._derivative_gain
+    )
     return RateArrays(
-        np.atleast_2d(controller._kp),
-        np.atleast_2d(controller._ki),
-        np.atleast_2d(controller._kt),
+        kp,
+        ki,
+        kt,
         controller._decay,
-        np.atleast_2d(controller._derivative_gain),
+        gain,
         controller._limit,
         ANTI_WINDUP_CODES[spec.anti_windup],
         spec.derivative_on == "error",
