@@ -168,9 +168,9 @@ class GeneralTick:
     docstring), for any stages that keep the protocols of :mod:`gimbal_sim.stages`.
 
     A compiled engine (:class:`gimbal_sim.fused.FusedTick`) builds on it and hands
-    back to it what its kernels do not handle: a whole tick (:meth:`step`), or
-    the end of one after its own physics and sensors (:meth:`check_divergence`,
-    :meth:`finish`).
+    back to it what its kernels do not handle: a whole tick (:meth:`step`), the
+    rest of its physics steps (:meth:`physics`), or the end of one after its
+    own physics and sensors (:meth:`check_divergence`, :meth:`finish`).
 
     Attributes
     ----------
@@ -198,21 +198,33 @@ class GeneralTick:
 
     def step(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick:
         """One tick through the stages' own code (:meth:`ClosedLoop.step`)."""
-        loop = self.loop
         applied = self.torque_command if torque is None else torque
+        truth, measurement = self.physics(applied, 0)
+        return self.finish(truth, measurement, self.loop.filter.step(measurement), rate_offset)
+
+    def physics(
+        self, applied: np.ndarray, start: int, last: tuple[PlantTruth, Measurement] | None = None
+    ) -> tuple[PlantTruth, Measurement]:
+        """A tick's physics steps from number ``start`` on (0 … n − 1), each followed by the
+        sensors; the truth and measurement of the last (``last``: those of step
+        ``start`` − 1, when no step is left).
+
+        ``applied`` (B, 2) N·m acts from the last step on (module docstring, Timing);
+        the steps before it hold :attr:`held`, which then becomes ``applied``. A
+        compiled engine resumes here where its kernels stop within a tick.
+        """
+        loop = self.loop
         substeps = loop.substeps
-        for step in range(substeps):
-            # the new torque acts from the last physics step only: one control period
-            # from the sample it was computed from (module docstring, Timing)
+        for step in range(start, substeps):
             held = applied if step == substeps - 1 else self.held
             truth = loop.plant.step(held, loop.carrier.evaluate(loop.plant.time))
             self.check_divergence(truth)
-            measurement = loop.sensors.step(truth)
+            last = truth, loop.sensors.step(truth)
         if substeps > 1:  # at one physics step a tick nothing is held over
             # a copy: a partial reset zeroes rows of it in place, and ``applied`` may be
             # a returned Tick's torque_command or the caller's array
             self.held = applied.copy()
-        return self.finish(truth, measurement, loop.filter.step(measurement), rate_offset)
+        return last
 
     def check_divergence(self, truth: PlantTruth) -> None:
         """Raise :class:`SimulationDiverged` if a gimbal diverged and the policy says so."""

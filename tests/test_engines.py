@@ -117,3 +117,44 @@ def test_gimbal_sim_run_gives_the_same_metrics_on_both_engines(tmp_path, name):
     _assert_same_metrics(fused_summary, general, name)
     records = [np.load(tmp_path / kind / "record.npz") for kind in ("general", "fused")]
     np.testing.assert_allclose(records[1]["torque_command"], records[0]["torque_command"], 1e-9)
+
+
+def test_the_fused_engine_runs_several_physics_steps_a_tick_on_the_field_plant():
+    """FieldSway's plant (5 physics steps a tick, noslip, Stribeck torque, a voltage-mode
+    dcmotor, structural modes) with sensors at the physics rate: the fused engine's
+    ticks equal the general engine's to rounding (|Δ| ≤ 1e-10·max|x| per field), over
+    a partial reset and an agent's torque, the held torque included."""
+    scenario = load_scenario("field-sway")
+    sensors = scenario.sensors
+    fast = {"output_rate": 1.0 / scenario.build_plant().timestep}
+    scenario = replace(
+        scenario,
+        sensors=replace(
+            sensors,
+            gyro=replace(sensors.gyro, **fast),
+            accelerometer=replace(sensors.accelerometer, **fast),
+        ),
+    )
+    general, fused = scenario.build(), replace(scenario, fused=True).build()
+    assert fused.substeps == 5 and type(fused.engine) is FusedTick
+    for loop in (general, fused):
+        loop.reset(2, np.random.default_rng(2))
+    for k in range(200):
+        if k == 100:
+            for loop in (general, fused):
+                loop.reset(2, np.random.default_rng(5), indices=np.array([1]))
+        given = {"torque": np.full((2, 2), 0.01)} if k % 3 == 0 else {}
+        expected, got = general.step(**given), fused.step(**given)
+        for part in ("truth", "measurement", "estimate"):
+            for name, value in vars(getattr(expected, part)).items():
+                if value is None:
+                    continue
+                actual = getattr(getattr(got, part), name)
+                if value.dtype == bool:
+                    assert np.array_equal(actual, value), (k, part, name)
+                    continue
+                assert np.array_equal(np.isnan(actual), np.isnan(value)), (k, part, name)
+                scale = np.nanmax(np.abs(value), initial=0.0)
+                error = np.nanmax(np.abs(actual - value), initial=0.0)
+                assert error <= 1e-10 * scale, (k, part, name)
+        np.testing.assert_allclose(got.torque_command, expected.torque_command, 1e-10, 1e-14)

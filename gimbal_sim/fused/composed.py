@@ -1,11 +1,12 @@
 """The fused control tick as a composition of per-stage row kernels (:mod:`gimbal_sim.kernels`).
 
-Two kernels run around the plant's physics step
+Kernels run around each of a tick's physics steps
 (:meth:`~gimbal_sim.plant.gimbal_plant.GimbalPlant.step_gimbals`):
 :func:`before_physics` (carrier reference → the plant's
-:func:`~gimbal_sim.plant.gimbal_plant.controls_row`) and :func:`after_physics`, which
-chains one kernel per stage, each a loop over the rows (gimbals) of a row
-kernel that takes the stage's arrays as a NamedTuple:
+:func:`~gimbal_sim.plant.gimbal_plant.controls_row`) before, :func:`sense` after
+each step but the last, and :func:`after_physics` after the last. They chain one
+kernel per stage, each a loop over the rows (gimbals) of a row kernel that
+takes the stage's arrays as a NamedTuple:
 
 1. :func:`plant_rows`: the plant's divergence check
    (:func:`~gimbal_sim.plant.gimbal_plant.unstable_row`) and truth
@@ -402,6 +403,27 @@ def control_rows(command_profile, offset, rate, time, out):
 
 
 @kernel
+def sense(plant, sensordata, qacc, warnings, truth, suite, gyro, accel, out):
+    """The plant and the sensors after one ``mj_step``: :data:`UNSTABLE`, nothing changed
+    (:func:`plant_rows`), or :data:`OK` with ``truth`` and the measurement in ``out``."""
+    status = plant_rows(plant, sensordata, qacc, warnings, truth)
+    if status == OK:
+        sensor_rows(suite, gyro, accel, truth, out)
+    return status
+
+
+@kernel
+def decide(kalman, command, offset, rate, time, out):
+    """The filter and the controller on the measurement in ``out``: :data:`OK`, or
+    :data:`NONFINITE_MEASUREMENT` (filter untouched), :data:`NONFINITE_CONTROLLER_INPUT`
+    (filter done, controller untouched)."""
+    status = filter_rows(kalman, out)
+    if status != OK:
+        return status
+    return control_rows(command, offset, rate, time, out)
+
+
+@kernel
 def after_physics(
     plant,
     sensordata,
@@ -417,15 +439,9 @@ def after_physics(
     rate,
     out,
 ):
-    """Plant, sensors, filter and controller of one tick after ``mj_step`` (module
-    docstring): :data:`OK`, or the status of the stage kernel that stopped, the stages
-    before it done: :data:`UNSTABLE` (nothing changed), :data:`NONFINITE_MEASUREMENT`
-    (truth and sensors done), :data:`NONFINITE_CONTROLLER_INPUT` (filter done)."""
-    status = plant_rows(plant, sensordata, qacc, warnings, truth)
+    """A tick's last physics step's end (module docstring): :func:`sense`, then
+    :func:`decide`; :data:`OK` or the status of the one that stopped."""
+    status = sense(plant, sensordata, qacc, warnings, truth, suite, gyro, accel, out)
     if status != OK:
         return status
-    sensor_rows(suite, gyro, accel, truth, out)
-    status = filter_rows(kalman, out)
-    if status != OK:
-        return status
-    return control_rows(command, offset, rate, truth.time, out)
+    return decide(kalman, command, offset, rate, truth.time, out)

@@ -9,7 +9,7 @@ import numpy as np
 from gimbal_sim.control.rate import RateController
 from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
-from gimbal_sim.fused.composed import after_physics, before_physics
+from gimbal_sim.fused.composed import after_physics, before_physics, sense
 from gimbal_sim.fused.stage_arrays import (
     LiveProfileArrays,
     SuiteBridge,
@@ -22,13 +22,12 @@ from gimbal_sim.fused.stage_arrays import (
 )
 from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, NONFINITE_MEASUREMENT, OK, UNSTABLE
 from gimbal_sim.loop import ClosedLoop, GeneralTick, Tick
-from gimbal_sim.plant.compliance import mode_dofs
 from gimbal_sim.plant.gimbal_plant import GimbalPlant, PlantKernelState
 from gimbal_sim.plant.truth import TruthRows
 from gimbal_sim.profiles.base import Profile
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
 from gimbal_sim.sensors.suite import SensorSuite
-from gimbal_sim.signals import AXES, Estimate, Measurement
+from gimbal_sim.signals import Estimate, Measurement, PlantTruth
 from gimbal_sim.validation import SpecError
 
 _STAGE_NAMES = ("plant", "sensors", "filter", "controller", "carrier", "command")
@@ -95,17 +94,8 @@ class FusedTick(GeneralTick):
     @staticmethod
     def refusal(loop: ClosedLoop) -> str | None:
         """Why :meth:`supports` refuses ``loop`` (None when it accepts it)."""
-        if loop.substeps != 1:
-            return f"{loop.substeps} physics steps per control tick (the kernels do 1)"
         if type(loop.plant) is not GimbalPlant:
             return f"plant {type(loop.plant).__name__}"
-        if loop.plant.drive.is_dcmotor:
-            # its voltage-mode command scaling and motor state are not in the kernels
-            return "[plant] drive 'dcmotor'"
-        modes = [AXES[i] for i, dof in enumerate(mode_dofs(loop.plant.model)) if dof >= 0]
-        if modes:
-            # the kernels were checked on the rigid model only
-            return f"structural mode (resonance_hz) on {', '.join(modes)}"
         columns = loop.plant.columns
         for name, width in (
             ("imu_gyro", 3),
@@ -157,7 +147,8 @@ class FusedTick(GeneralTick):
         (any Butterworth bandwidth, range, LSB, bias, ramp, misalignment,
         g-sensitivity); the :class:`FusionKalmanFilter`; the
         :class:`RateController` (PI or PID, every anti-windup mode, secant
-        compensation or not); one physics step per tick.
+        compensation or not); any :class:`GimbalPlant` (its own kernels: any
+        number of physics steps per tick, drive, friction, structural modes).
         Everything else runs on the general path.
         """
         return cls.refusal(loop) is None
@@ -165,35 +156,82 @@ class FusedTick(GeneralTick):
     # -- the tick ----------------------------------------------------------------------
 
     def step(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick:
-        """One tick (:meth:`ClosedLoop.step`): the kernels, or the general engine for what
-        they hand over."""
+        """One tick (:meth:`ClosedLoop.step`): the kernels around each physics step, or the
+        general engine from where they hand over."""
         loop = self.loop
         if any(getattr(loop, n) is not s for n, s in zip(_STAGE_NAMES, self._stages, strict=True)):
             self._refuse_replaced()
-        self._suite.draw()
-        plant = loop.plant
+        plant, substeps = loop.plant, loop.substeps
         state = plant.kernel_state()
         applied = self.torque_command if torque is None else torque
-        age = kalman_ages(loop.filter)
-        if before_physics(state, self._carrier.get(), applied, age, self._age_range) != OK:
-            return super().step(torque, rate_offset)
-        plant.step_gimbals()
+        last = None
+        for step in range(substeps):
+            held = applied if step == substeps - 1 else self.held
+            self._suite.draw()
+            age = kalman_ages(loop.filter)
+            if before_physics(state, self._carrier.get(), held, age, self._age_range) != OK:
+                return self._general_from(step, applied, rate_offset, last)
+            plant.step_gimbals()
+            if step == substeps - 1:
+                break
+            outputs = plant.outputs()
+            truth, out = self._rows(state, outputs[0])
+            sensors = self._suite.layout, *self._suite.arrays()
+            if sense(state, *outputs, truth, *sensors, out) != OK:
+                return self._general_from(step + 1, applied, rate_offset, self._unstable())
+            self._suite.ticked()
+            last = self._measured(truth, out)
+        if substeps > 1:
+            self.held = applied.copy()
         return self._after_physics(state, rate_offset)
 
+    def _rows(self, state: PlantKernelState, sensordata: np.ndarray) -> tuple[TruthRows, _Outputs]:
+        """Fresh arrays for a physics step's truth (``sensordata`` (B, n) its outputs) and
+        the tick's outputs."""
+        batch, width = sensordata.shape
+        fields = len(self.loop.filter.layout.fields)
+        return TruthRows.empty(batch, width, state.acc_dofs.size), _Outputs.empty(
+            batch, 2 * fields
+        )
+
+    def _measured(self, truth: TruthRows, out: _Outputs) -> tuple[PlantTruth, Measurement]:
+        """The truth and the measurement the kernels wrote, as the stages return them."""
+        measurement = Measurement(
+            time=truth.time.copy(), gyro=out.gyro, accel_pairs=out.pairs, encoder=out.encoder
+        )
+        return truth.truth(self.loop.plant.columns), measurement
+
+    def _unstable(self) -> tuple[PlantTruth, Measurement]:
+        """A physics step the kernels found unstable, ended by the stages' own code: the
+        plant marks the divergence, the sensors measure."""
+        loop = self.loop
+        truth = loop.plant.finish_step(loop.plant.time)
+        self.check_divergence(truth)
+        return truth, loop.sensors.step(truth)
+
+    def _general_from(
+        self,
+        step: int,
+        applied: np.ndarray,
+        offset: np.ndarray | None,
+        last: tuple[PlantTruth, Measurement] | None,
+    ) -> Tick:
+        """The rest of the tick from physics step ``step`` through the general engine."""
+        truth, measurement = self.physics(applied, step, last)
+        return self.finish(truth, measurement, self.loop.filter.step(measurement), offset)
+
     def _after_physics(self, state: PlantKernelState, offset: np.ndarray | None) -> Tick:
-        """The kernels after the physics (:func:`~gimbal_sim.fused.composed.after_physics`)
-        and the tick they give, or the general engine's end of it."""
+        """The kernels after the last physics step
+        (:func:`~gimbal_sim.fused.composed.after_physics`) and the tick they give, or the
+        general engine's end of it."""
         loop = self.loop
         plant, filt = loop.plant, loop.filter
-        sensordata, qacc, warnings = plant.outputs()
-        truth = TruthRows.empty(len(sensordata), sensordata.shape[1], state.acc_dofs.size)
-        out = _Outputs.empty(len(sensordata), 2 * len(filt.layout.fields))
+        outputs = plant.outputs()
+        truth, out = self._rows(state, outputs[0])
         kalman = kalman_arrays(filt, int(self._age_range[1]), self._frozen_gain(filt))
         status = after_physics(
             state,
-            sensordata,
-            qacc,
-            warnings,
+            *outputs,
             truth,
             self._suite.layout,
             *self._suite.arrays(),
@@ -204,16 +242,10 @@ class FusedTick(GeneralTick):
             out,
         )
         if status == UNSTABLE:
-            # the plant's own bookkeeping marks the divergence; the rest as the general path
-            truth = plant.finish_step(plant.time)
-            self.check_divergence(truth)
-            measurement = loop.sensors.step(truth)
+            truth, measurement = self._unstable()
             return self.finish(truth, measurement, filt.step(measurement), offset)
         self._suite.ticked()
-        plant_truth = truth.truth(plant.columns)
-        measurement = Measurement(
-            time=truth.time.copy(), gyro=out.gyro, accel_pairs=out.pairs, encoder=out.encoder
-        )
+        plant_truth, measurement = self._measured(truth, out)
         if status == NONFINITE_MEASUREMENT:
             return self.finish(plant_truth, measurement, filt.step(measurement), offset)
         kalman_ticked(filt, int(self._age_range[0]))

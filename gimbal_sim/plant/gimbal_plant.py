@@ -75,8 +75,10 @@ _INSTABILITY = np.array(
 )
 """Warnings MuJoCo raises when it resets an unstable simulation."""
 
-MAX_CONTROL = 1e10
-"""MuJoCo's bound on a control value (mjMAXVAL); beyond it a control is zeroed."""
+MAX_CONTROL = float(mujoco.mjMAXVAL)
+"""MuJoCo's bound on a control value (``mjMAXVAL``, 1e10): beyond it MuJoCo zeroes the
+control, so a torque command must be finite and below it (the one definition; the
+compiled kernels check against it too)."""
 
 
 class PlantKernelState(NamedTuple):

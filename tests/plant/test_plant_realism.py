@@ -280,8 +280,8 @@ def test_each_bad_value_is_refused_with_its_name(plant, named):
 
 
 def rigid_field():
-    """FieldSway without its structural mode, at one physics step per tick: what the
-    fused kernels would take but for the features under test (they refuse substeps)."""
+    """FieldSway without its structural mode, at one physics step per tick (its sensors
+    decimate at five)."""
     field = load_scenario("field-sway")
     return dataclasses.replace(
         field,
@@ -292,11 +292,18 @@ def rigid_field():
     )
 
 
-def test_fused_path_refuses_the_dcmotor_by_name():
-    pytest.importorskip("numba")
-    from gimbal_sim.fused import FusedTick
-
-    assert "dcmotor" in FusedTick.refusal(rigid_field().build())
+def test_fused_path_runs_the_dcmotor_as_the_general_path():
+    """The plant's own control kernel scales the torque command into the dcmotor's
+    voltage (R/K), and its state is MuJoCo's: the fused run equals the general one to
+    rounding."""
+    runs = [
+        dataclasses.replace(rigid_field(), fused=fused)
+        .build()
+        .run(0.2, 2, np.random.default_rng(1))
+        .arrays["true_rate"]
+        for fused in (False, True)
+    ]
+    assert np.abs(runs[0] - runs[1]).max() < 1e-12
 
 
 def test_fused_path_runs_stiction_stribeck_and_mass_properties():

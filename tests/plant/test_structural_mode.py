@@ -312,8 +312,9 @@ def test_notch_restores_the_margins_a_mode_takes():
     assert spread[1] < 1e-5
 
 
-def test_fused_path_refuses_shaping_and_mode_by_name():
-    pytest.importorskip("numba")
+def test_fused_path_refuses_shaping_by_name_and_takes_the_mode():
+    """The structural mode is the plant's (its own kernels run it; tests/test_engines.py
+    runs FieldSway's both ways); the torque shaping is refused by name."""
     from gimbal_sim.fused import FusedTick
 
     # the kernels' own stages (the Kalman filter, the PI) around the refused part
@@ -328,9 +329,7 @@ def test_fused_path_refuses_shaping_and_mode_by_name():
         physics_rate=4000.0,
         parameters=GimbalParameters(resonance_hz=150.0, resonance_damping=0.02),
     )
-    assert "structural mode (resonance_hz) on azimuth, elevation" in FusedTick.refusal(
-        moded.build()
-    )
+    assert "structural mode" not in (FusedTick.refusal(moded.build()) or "")
 
 
 def test_scenario_tables_reach_the_plant_and_the_controller():
