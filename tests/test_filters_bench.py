@@ -1,13 +1,21 @@
-"""``gimbal-sim bench`` runs and writes what it promises (a smoke test; no timing is asserted)."""
+"""``gimbal-sim bench`` runs and writes what it promises (a smoke test; no timing is asserted).
+
+The harness is the repository's ``benchmarks/`` folder; ``gimbal-sim bench``
+finds it beside the package it was installed from, and says what to do where
+it is not there (a wheel install).
+"""
 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
+import gimbal_sim.commands.bench as bench_command
 from gimbal_sim.cli import main
-from gimbal_sim.commands.bench import DT, FREEZE_TICKS, bench_kalman_spec
 from gimbal_sim.control import CONTROLLER_TYPES
 from gimbal_sim.filters import FusionKalmanFilter
 from gimbal_sim.scenario import shipped_scenarios
@@ -64,6 +72,9 @@ def test_bench_refuses_unknown_filter(tmp_path, capsys):
 
 def test_bench_freeze_ticks_reach_the_frozen_gain():
     """The bench reaches its "frozen" regime by stepping FREEZE_TICKS ticks; check they suffice."""
+    bench_command.load_harness()
+    from benchmarks.filters import DT, FREEZE_TICKS, bench_kalman_spec
+
     filt = FusionKalmanFilter(bench_kalman_spec())
     filt.reset(1, DT)
     filt.schedule.ensure(FREEZE_TICKS - 1)
@@ -116,3 +127,28 @@ def test_bench_quick_writes_every_environment_field(tmp_path, capsys):
     assert env["fused_start"]["first_tick_empty_cache_s"] > 0
     assert env["fused_start"]["first_tick_warm_cache_s"] > 0
     assert env["memory"]["peak_bytes_long"] > 0 and env["memory"]["steps_long"] > 0
+
+
+def test_bench_without_the_harness_says_where_it_is_and_what_to_do(tmp_path, monkeypatch, capsys):
+    """A wheel install has no benchmarks/ folder beside the package: one line, status 2."""
+    monkeypatch.setattr(bench_command, "harness_folder", lambda: tmp_path / "benchmarks")
+    assert main(["bench", "--quick", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "benchmarks/ folder" in err and str(tmp_path / "benchmarks") in err
+    assert "pip install -e ." in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_python_m_benchmarks_is_the_same_command():
+    """``python -m benchmarks`` from the repository root: the same options, statuses and
+    messages as ``gimbal-sim bench`` (an unknown filter is refused before any timing)."""
+    root = Path(bench_command.harness_folder()).parent
+    done = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "--filters", "kalmann"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2, done.stderr
+    assert "gimbal-sim bench: error: --filters: 'kalmann' is not known" in done.stderr

@@ -1,4 +1,4 @@
-"""How ``gimbal-sim bench`` times a row, and the entry each filter or stage row becomes."""
+"""How a row is timed, and the entry each filter or stage row becomes."""
 
 from __future__ import annotations
 
@@ -22,6 +22,22 @@ def timed(run: Callable[[int], None], ticks: int, repeat: int, warm_up: int = 0)
         run(ticks)
         times.append((time.perf_counter() - start) / ticks)
     return statistics.median(times)
+
+
+def warm_timed(run: Callable[[int], None], ticks: int, repeat: int) -> float:
+    """:func:`timed` after a warm-up of a tenth of a block (at least one tick)."""
+    return timed(run, ticks, repeat, warm_up=max(1, ticks // 10))
+
+
+def repeated(call: Callable[[], object]) -> Callable[[int], None]:
+    """``run(n)``: ``call()`` n times, each result dropped as the next comes (kept, a block's
+    arrays would time the allocator)."""
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            call()
+
+    return run
 
 
 def entry(name: str, batch: int, regime: str, seconds: float, ticks: int) -> dict:
