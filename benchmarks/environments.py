@@ -135,7 +135,7 @@ def env_step(env: gymnasium.Env | gymnasium.vector.VectorEnv, ticks: int, repeat
     """Seconds per ``env.step`` of a zero action, after a reset."""
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=np.float32)
-    return warm_timed(repeated(lambda: env.step(action)), ticks, repeat)
+    return warm_timed(repeated(env.step, action), ticks, repeat)
 
 
 def env_for(filter_name: str, fused: bool = False) -> gymnasium.Env:

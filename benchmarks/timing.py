@@ -29,13 +29,14 @@ def warm_timed(run: Callable[[int], None], ticks: int, repeat: int) -> float:
     return timed(run, ticks, repeat, warm_up=max(1, ticks // 10))
 
 
-def repeated(call: Callable[[], object]) -> Callable[[int], None]:
-    """``run(n)``: ``call()`` n times, each result dropped as the next comes (kept, a block's
-    arrays would time the allocator)."""
+def repeated(call: Callable[..., object], *args: object) -> Callable[[int], None]:
+    """``run(n)``: ``call(*args)`` n times, each result dropped as the next comes (kept, a
+    block's arrays would time the allocator). The arguments are passed, not closed over in
+    a lambda: a row of a fraction of a µs (Gymnasium's wrappers) would time the extra call."""
 
     def run(n: int) -> None:
         for _ in range(n):
-            call()
+            call(*args)
 
     return run
 
