@@ -50,9 +50,11 @@ from gimbal_sim.filters import (
     FusionModel,
     ScheduleCache,
     make_filter,
+    measurement_at,
 )
 from gimbal_sim.signals import Measurement
 from gimbal_sim.stages import Filter
+from gimbal_sim.testing import synthetic_record
 from gimbal_sim.units import DEG, STANDARD_GRAVITY
 
 DT = 1e-3
@@ -80,20 +82,15 @@ def bench_kalman_spec() -> FusionKalmanSpec:
 
 
 def measurements(batch: int, rng: np.random.Generator) -> list[Measurement]:
-    """CYCLE ticks of plausible random measurements for ``batch`` gimbals."""
-    out = []
-    for k in range(CYCLE):
-        gyro = 0.01 + 0.02 * rng.standard_normal((batch, 3))
-        pairs = 0.05 * rng.standard_normal((batch, 2, 2))
-        out.append(
-            Measurement(
-                time=np.full(batch, k * DT),
-                gyro=gyro,
-                accel_pairs=pairs,
-                encoder=np.zeros((batch, 2)),
-            )
-        )
-    return out
+    """CYCLE ticks of plausible random measurements for ``batch`` gimbals
+    (:func:`~gimbal_sim.testing.synthetic_record`), each tick's arrays contiguous as the
+    sensors hand them to a filter (a tick of the record is a view striding over its ticks)."""
+    record = synthetic_record(rng, batch, CYCLE, DT)
+    ticks = (measurement_at(record, k) for k in range(CYCLE))
+    return [
+        Measurement(m.time.copy(), m.gyro.copy(), m.accel_pairs.copy(), m.encoder.copy())
+        for m in ticks
+    ]
 
 
 def stepper(filt: Filter, data: list[Measurement]) -> Callable[[int], None]:
