@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from benchmarks.timing import warm_timed
-from gimbal_sim.scenario import DEFAULT_SCENARIO, load_scenario
+from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, load_scenario
 
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 """What a floor saves and restores of a gimbal's physics (``mj_getState``, ``mj_setState``)."""
