@@ -244,7 +244,7 @@ def floor_rows(
 
 
 def vector_rows(
-    env_id: str, batches: tuple[int, ...], ticks: int, repeat: int, label: str, **kwargs
+    env_id: str, batches: tuple[int, ...], ticks: int, repeat: int, label: str, **kwargs: object
 ) -> list[dict]:
     """``GimbalVectorEnv`` of ``env_id`` at each batch (``kwargs`` to ``make_vec``)."""
     rows = []
