@@ -19,6 +19,7 @@ from gimbal_sim.allan.covariance import (
     COVARIANCE_BLOCKS,
     FLICKER_TAIL,
     allan_covariance,
+    covariance_components,
 )
 from gimbal_sim.allan.deviation import (
     ONE_SIGMA,
@@ -45,12 +46,16 @@ from gimbal_sim.allan.intervals import (
     UPPER_LIMIT,
     AllanIntervals,
     coefficient_intervals,
+    require_confidence,
 )
 from gimbal_sim.allan.model import (
     NOISE_ALPHA,
     SENSORS,
     TERM_SLOPES,
     AllanCoefficients,
+    tau_range_mask,
+    term_mask,
+    term_shapes,
 )
 from gimbal_sim.allan.plot import PLOT_UNITS, UNIT_LABELS, plot_allan
 
@@ -79,10 +84,15 @@ __all__ = [
     "averaging_factors",
     "coefficient_intervals",
     "confidence_interval",
+    "covariance_components",
     "equivalent_dof",
     "fit_allan",
     "flicker_band",
     "mixed_dof",
     "plot_allan",
+    "require_confidence",
     "slope_readings",
+    "tau_range_mask",
+    "term_mask",
+    "term_shapes",
 ]

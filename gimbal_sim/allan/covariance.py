@@ -83,7 +83,7 @@ def _lag_nodes(m1: int, m2: int, count1: int, count2: int, flicker: bool):
     return np.concatenate(nodes), np.concatenate(weights)
 
 
-def _covariance_components(m: np.ndarray, n_samples: int, fs: float, flicker: bool) -> np.ndarray:
+def covariance_components(m: np.ndarray, n_samples: int, fs: float, flicker: bool) -> np.ndarray:
     """C, shape (5, 5, k, k): Cov(σ̂²ᵢ, σ̂²ⱼ) = Σₜᵤ cₜ cᵤ Cₜᵤᵢⱼ with c = (Q², N², B², K², R²).
 
     See :func:`allan_covariance` for the model; ``flicker`` False skips the
@@ -98,7 +98,7 @@ def _covariance_components(m: np.ndarray, n_samples: int, fs: float, flicker: bo
 
 @functools.lru_cache(maxsize=32)
 def _components(m: tuple[int, ...], n_samples: int, fs: float, flicker: bool) -> np.ndarray:
-    """:func:`_covariance_components` for averaging factors given as a tuple (cached)."""
+    """:func:`covariance_components` for averaging factors given as a tuple (cached)."""
     period = 1.0 / fs
     m = np.asarray(m, dtype=np.int64)
     counts = n_samples + 1 - 2 * m
@@ -176,5 +176,5 @@ def allan_covariance(
     require_positive("fs", fs)
     m = averaging_factors(n_samples, fs, np.asarray(taus, dtype=float))
     squares = np.square(coefficients.as_tuple())
-    components = _covariance_components(m, n_samples, fs, coefficients.B > 0)
+    components = covariance_components(m, n_samples, fs, coefficients.B > 0)
     return np.einsum("t,u,tuij->ij", squares, squares, components)

@@ -13,15 +13,15 @@ from gimbal_sim.allan.deviation import allan_deviation, confidence_interval, mix
 from gimbal_sim.allan.intervals import (
     COEFFICIENT_CONFIDENCE,
     AllanIntervals,
-    _require_confidence,
     coefficient_intervals,
+    require_confidence,
 )
 from gimbal_sim.allan.model import (
     TERM_SLOPES,
     AllanCoefficients,
-    _fitted_points,
-    _term_mask,
-    _term_shapes,
+    tau_range_mask,
+    term_mask,
+    term_shapes,
 )
 from gimbal_sim.allan.nonlinear import ModelFit, fit_model
 from gimbal_sim.allan.select import select_model
@@ -93,8 +93,8 @@ def fit_allan(
         return _fit_extended(
             taus, adev, fs, n_samples, terms, tau_range, gauss_markov, sinusoids, bandwidth
         )
-    mask = _term_mask(terms)
-    use = _fitted_points(taus, tau_range)
+    mask = term_mask(terms)
+    use = tau_range_mask(taus, tau_range)
     if use.sum() < mask.sum():
         raise SpecError(
             f"{int(use.sum())} Allan points in tau_range = {tau_range!r} cannot fit "
@@ -105,7 +105,7 @@ def fit_allan(
     t, measured = taus[use], adev[use] ** 2
     if np.all(measured == 0):
         return AllanCoefficients()
-    shapes = _term_shapes(t)[:, mask]
+    shapes = term_shapes(t)[:, mask]
     scale = np.linalg.norm(shapes, axis=0)
     model = measured
     edf = np.ones(t.size)
@@ -140,7 +140,7 @@ def _fit_extended(taus, adev, fs, n_samples, terms, tau_range, gauss_markov, sin
         raise SpecError(f"gauss_markov = {gauss_markov!r} must be a whole number ≥ 0")
     for f in sinusoids:
         require_range("sinusoid frequency", f, 0.0, 0.5 * fs, low_open=True)
-    use = _fitted_points(taus, tau_range)
+    use = tau_range_mask(taus, tau_range)
     t, a = taus[use], adev[use]
     five = fit_allan(t, a, fs=fs, n_samples=n_samples)
     start = AllanModel(five, fs=fs)
@@ -249,7 +249,7 @@ def analyse(
     One :class:`AllanAnalysis` per channel of ``samples``; the coefficient
     intervals are at level ``confidence`` (the band of the points is ±1σ).
     """
-    _require_confidence(confidence)
+    require_confidence(confidence)
     y = np.asarray(samples, dtype=float)
     taus_used, adev = allan_deviation(y, fs, taus)
     adev = adev.reshape(taus_used.size, -1)

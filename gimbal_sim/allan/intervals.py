@@ -15,9 +15,9 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.stats import chi2, norm
 
-from gimbal_sim.allan.covariance import _covariance_components
+from gimbal_sim.allan.covariance import covariance_components
 from gimbal_sim.allan.deviation import mixed_dof
-from gimbal_sim.allan.model import AllanCoefficients, _fitted_points, _term_mask, _term_shapes
+from gimbal_sim.allan.model import AllanCoefficients, tau_range_mask, term_mask, term_shapes
 from gimbal_sim.validation import SpecError, require_positive
 
 COEFFICIENT_CONFIDENCE = 0.95
@@ -67,7 +67,11 @@ class AllanIntervals:
         return tuple(bool(low <= v <= high) for low, v, high in ends)
 
 
-def _require_confidence(confidence: float) -> None:
+def require_confidence(confidence: float) -> None:
+    """Raise a :class:`~gimbal_sim.validation.SpecError` unless 0 < ``confidence`` < 1.
+
+    NaN is refused too (it fails both comparisons).
+    """
     if not 0.0 < confidence < 1.0:
         raise SpecError(f"confidence = {confidence!r} is outside the allowed range (0, 1)")
 
@@ -226,14 +230,14 @@ def coefficient_intervals(
     -------
     AllanIntervals
     """
-    _require_confidence(confidence)
+    require_confidence(confidence)
     require_positive("fs", fs)
     taus = np.asarray(taus, dtype=float)
     adev = np.asarray(adev, dtype=float)
     if taus.ndim != 1 or adev.shape != taus.shape:
         raise SpecError(f"taus {taus.shape} and adev {adev.shape} must be 1-D of equal length")
-    mask = _term_mask(terms)
-    use = _fitted_points(taus, tau_range)
+    mask = term_mask(terms)
+    use = tau_range_mask(taus, tau_range)
     keep = _thinned(taus[use])
     t, measured = taus[use][keep], adev[use][keep] ** 2
     squares = np.square(fit.as_tuple())
@@ -241,10 +245,10 @@ def coefficient_intervals(
     kinds = [UPPER_LIMIT if on else NOT_FITTED for on in mask]
     dof = np.full(5, math.nan)
     if np.any(squares > 0):
-        shapes = _term_shapes(t)
+        shapes = term_shapes(t)
         sigma = (shapes @ squares) * np.sqrt(2.0 / mixed_dof(t, fs, n_samples, fit))
         m = np.round(t * fs).astype(np.int64)
-        components = _covariance_components(m, n_samples, fs, fit.B > 0)
+        components = covariance_components(m, n_samples, fs, fit.B > 0)
         free = mask & (squares > 0)
         z = float(norm.ppf(1.0 - (1.0 - confidence) / 2.0))
         for j in np.flatnonzero(mask):

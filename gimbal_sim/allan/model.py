@@ -34,8 +34,12 @@ TERM_SLOPES = (-1.0, -0.5, 0.0, 0.5, 1.0)
 TAU_SPACINGS = ("octave", "decade", "all")
 
 
-def _term_shapes(taus: np.ndarray) -> np.ndarray:
-    """σ²(τ) per unit coefficient²: columns 3/τ², 1/τ, 2 ln 2/π, τ/3, τ²/2 → (len(taus), 5)."""
+def term_shapes(taus: np.ndarray) -> np.ndarray:
+    """σ²(τ) per unit coefficient²: columns 3/τ², 1/τ, 2 ln 2/π, τ/3, τ²/2 → (len(taus), 5).
+
+    The design matrix of the five-term model at averaging times ``taus`` (s): the
+    model's Allan variance is ``term_shapes(taus) @ (Q², N², B², K², R²)``.
+    """
     t = np.asarray(taus, dtype=float)
     return np.stack([3 / t**2, 1 / t, np.full_like(t, FLICKER_FLOOR), t / 3, t**2 / 2], axis=1)
 
@@ -69,7 +73,7 @@ class AllanCoefficients:
 
     def term_variances(self, taus: np.ndarray) -> np.ndarray:
         """Each term's Allan variance at ``taus``, shape (len(taus), 5)."""
-        return _term_shapes(taus) * np.square(self.as_tuple())
+        return term_shapes(taus) * np.square(self.as_tuple())
 
     def adev(self, taus: np.ndarray) -> np.ndarray:
         """The model's Allan deviation at ``taus``."""
@@ -84,14 +88,19 @@ class AllanCoefficients:
         return out
 
 
-def _fitted_points(taus: np.ndarray, tau_range: tuple[float, float] | None) -> np.ndarray:
-    """Mask of the points with tau_min ≤ τ ≤ tau_max (all without a range)."""
+def tau_range_mask(taus: np.ndarray, tau_range: tuple[float, float] | None) -> np.ndarray:
+    """Mask of the points with tau_min ≤ τ ≤ tau_max (s; all points without a range)."""
     if tau_range is None:
         return np.ones(taus.size, dtype=bool)
     return (taus >= tau_range[0]) & (taus <= tau_range[1])
 
 
-def _term_mask(terms: str) -> np.ndarray:
+def term_mask(terms: str) -> np.ndarray:
+    """Which of Q, N, B, K, R ``terms`` names (e.g. ``"NBK"``), as a bool mask of shape (5,).
+
+    Raises :class:`~gimbal_sim.validation.SpecError` naming ``terms`` when a letter is
+    not one of ``QNBKR`` or none is given.
+    """
     unknown = sorted(set(terms) - set(ALLAN_TERMS))
     if unknown or not terms:
         raise SpecError(

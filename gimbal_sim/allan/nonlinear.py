@@ -38,7 +38,7 @@ from scipy.optimize import least_squares
 from scipy.stats import norm
 
 from gimbal_sim.allan.covariance import allan_covariance
-from gimbal_sim.allan.model import AllanCoefficients, _term_shapes
+from gimbal_sim.allan.model import AllanCoefficients, term_shapes
 from gimbal_sim.allan.terms import AllanModel
 
 MODEL_ERROR = 0.10
@@ -209,7 +209,7 @@ def fit_model(
     layout = (len(start.gauss_markov), len(start.sinusoids), bool(bandwidth))
     seeds = list(frequency_seeds or [f for _, f in start.sinusoids])
     # each size is scaled by the largest value that keeps its term alone below the curve
-    shapes = _term_shapes(taus)
+    shapes = term_shapes(taus)
     ceiling = float(measured.max())
     x0, scales, low, high = [], [], [], []
     for j in range(5):

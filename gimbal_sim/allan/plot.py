@@ -9,7 +9,7 @@ import numpy as np
 
 from gimbal_sim import units
 from gimbal_sim.allan.fit import AllanAnalysis
-from gimbal_sim.allan.model import SENSORS, _term_shapes
+from gimbal_sim.allan.model import SENSORS, term_shapes
 from gimbal_sim.sensors.datasheet import DATASHEET_OUTPUT_KEYS, datasheet_values, key_unit
 from gimbal_sim.sensors.spec import ALLAN_TERMS, AccelerometerSpec, GyroSpec
 from gimbal_sim.validation import require_choice
@@ -57,7 +57,7 @@ def plot_allan(
         ax.loglog(fitted, a.fit.adev(fitted) / size, "--", color=color, lw=1, label=f"{name} fit")
     mean = np.mean([a.fit.as_tuple() for a in analyses.values()], axis=0)
     values = datasheet_values(cls, mean)
-    shapes = np.sqrt(_term_shapes(taus)) * mean
+    shapes = np.sqrt(term_shapes(taus)) * mean
     top = max(float(np.max(a.high)) for a in analyses.values()) / size
     bottom = min(float(np.min(a.low)) for a in analyses.values()) / size
     for j, (symbol, key) in enumerate(zip(ALLAN_TERMS, DATASHEET_OUTPUT_KEYS[cls], strict=True)):

@@ -23,7 +23,6 @@ from dataclasses import replace
 import numpy as np
 
 from gimbal_sim.allan import analyse, plot_allan
-from gimbal_sim.allan.model import _term_shapes
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.results import Comparison, StudyResult
 from gimbal_sim.sensors import load_preset, simulate_static, to_datasheet
@@ -40,7 +39,7 @@ BAND = (0.01, 10.0)
 def dominant_terms(coefficients) -> list[str]:
     """Terms with ≥ DOMINANT_SHARE of the fitted Allan variance somewhere in BAND."""
     taus = np.geomspace(*BAND, 50)
-    parts = _term_shapes(taus) * np.square(coefficients.as_tuple())
+    parts = coefficients.term_variances(taus)
     share = parts / parts.sum(axis=1, keepdims=True)
     return [t for j, t in enumerate(ALLAN_TERMS) if share[:, j].max() >= DOMINANT_SHARE]
 
