@@ -105,6 +105,22 @@ def fit_allan(
     t, measured = taus[use], adev[use] ** 2
     if np.all(measured == 0):
         return AllanCoefficients()
+    return _fit_five(t, measured, mask, fs, n_samples, iterations)
+
+
+def _fit_five(
+    t: np.ndarray,
+    measured: np.ndarray,
+    mask: np.ndarray,
+    fs: float | None,
+    n_samples: int | None,
+    iterations: int,
+) -> AllanCoefficients:
+    """The reweighted NNLS five-term fit of :func:`fit_allan` on the points ``t`` (s).
+
+    ``measured`` holds the Allan variances (SI) at ``t``, ``mask`` the fitted
+    terms; without ``fs`` every point has the same edf.
+    """
     shapes = term_shapes(t)[:, mask]
     scale = np.linalg.norm(shapes, axis=0)
     model = measured

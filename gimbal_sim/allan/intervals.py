@@ -4,6 +4,53 @@ Each fitted coefficient gets a confidence interval (:func:`coefficient_intervals
 from the fit's own uncertainty: the exact covariance of the Allan variance
 points under the fitted model (:mod:`gimbal_sim.allan.covariance`; neighbouring
 overlapping points are strongly correlated) carried through the fit.
+
+Method. The fit's estimate of the squared coefficients c is, to first
+order at the optimum, linear in the Allan variance points: ĉ = H σ̂², H the
+weighted least-squares solution with the fit's final weights on the terms
+it left positive (the weights' own dependence on the data drops out at
+first order). Its variance is vⱼ = hⱼ Σ hⱼᵀ with Σ the full covariance of
+the points (:func:`~gimbal_sim.allan.allan_covariance`), so the strong correlation of
+neighbouring overlapping points is carried exactly, neither ignored nor
+bounded. Σ is quadratic in c, so vⱼ(θ), the variance with term j at θ and
+the others at their fitted values, is a 5 × 5 quadratic form. Then, for
+each term j:
+
+* if the fit left it positive and it is significant, ĉⱼ > z·√vⱼ(0) with z
+  the two-sided normal quantile of the confidence level (θ = 0 is rejected),
+  its estimate is mostly a positive sum of its own χ²-distributed points:
+  ĉⱼ ≈ θ·χ²(ν)/ν with ν(θ) = 2θ²/vⱼ(θ) (Satterthwaite). The interval is every
+  θ the estimate does not reject: ν(θ)ĉⱼ/θ inside the central
+  confidence level of χ²(ν(θ)) (test inversion). Taking ν at θ rather than at
+  ĉⱼ matters where the term is weak: an overestimated rate random walk
+  would otherwise claim the degrees of freedom it would have were it that
+  large, and its interval would exclude the truth too often.
+* otherwise (held at 0 by the non-negativity, or not significant: the
+  estimate is then mostly a difference of other terms' points, nearly
+  normal and of either sign) a one-sided upper limit: the θ at which
+  P(ĉⱼ ≤ max(ĉⱼ_obs, 0) | θ) = 1 − level, the estimate modelled as
+  its own noise θ·χ²(νₒ)/νₒ (νₒ = 2θ²/its share of vⱼ) plus a normal rest
+  of the remaining variance. For a clamped term ĉⱼ_obs is its estimate
+  with the term set free (negative, as a rule); clipping at 0 only widens
+  the interval. Without own noise (the ramp) this is the normal limit
+  θ − z₁·√vⱼ(θ) = ĉⱼ, z₁ = Φ⁻¹(level).
+
+The intervals on c map to the coefficients by the square root. On 420
+simulated records of a preset in which each term dominates somewhere
+(4.6 h at 10 Hz) they covered the injected coefficients in 62–69 % of the
+records at the 68.3 % level and in 93–95 % at 95 %; with the points taken
+as independent (Σ diagonal) the rate-ramp intervals covered 38 % and 75 %.
+
+Assumptions: Gaussian noise that follows the fitted five-term model over
+the fitted τ range (ideal flicker, a deterministic ramp); the other terms
+known at their fitted values (a plug-in, no profiling); first-order
+linearization of the fit; the Satterthwaite χ² shape (or the normal one for
+an upper limit). The intervals hold only the statistical error: where the
+record departs from the model (a flicker floor that bends inside the
+fitted range, a low-pass at the short end) the fit has a bias the
+intervals do not contain. With more than :data:`INTERVAL_POINTS` fitted
+points (a dense τ grid) H and Σ use a subset spread evenly in log τ,
+whose neighbours are so correlated that the rest add little.
 """
 
 from __future__ import annotations
@@ -166,57 +213,16 @@ def coefficient_intervals(
 ) -> AllanIntervals:
     """Confidence intervals of the coefficients fitted by :func:`fit_allan`.
 
-    Method. The fit's estimate of the squared coefficients c is, to first
-    order at the optimum, linear in the Allan variance points: ĉ = H σ̂², H the
-    weighted least-squares solution with the fit's final weights on the terms
-    it left positive (the weights' own dependence on the data drops out at
-    first order). Its variance is vⱼ = hⱼ Σ hⱼᵀ with Σ the full covariance of
-    the points (:func:`allan_covariance`), so the strong correlation of
-    neighbouring overlapping points is carried exactly, neither ignored nor
-    bounded. Σ is quadratic in c, so vⱼ(θ), the variance with term j at θ and
-    the others at their fitted values, is a 5 × 5 quadratic form. Then, for
-    each term j:
-
-    * if the fit left it positive and it is significant, ĉⱼ > z·√vⱼ(0) with z
-      the two-sided normal quantile of ``confidence`` (θ = 0 is rejected),
-      its estimate is mostly a positive sum of its own χ²-distributed points:
-      ĉⱼ ≈ θ·χ²(ν)/ν with ν(θ) = 2θ²/vⱼ(θ) (Satterthwaite). The interval is every
-      θ the estimate does not reject: ν(θ)ĉⱼ/θ inside the central
-      ``confidence`` of χ²(ν(θ)) (test inversion). Taking ν at θ rather than at
-      ĉⱼ matters where the term is weak: an overestimated rate random walk
-      would otherwise claim the degrees of freedom it would have were it that
-      large, and its interval would exclude the truth too often.
-    * otherwise (held at 0 by the non-negativity, or not significant: the
-      estimate is then mostly a difference of other terms' points, nearly
-      normal and of either sign) a one-sided upper limit: the θ at which
-      P(ĉⱼ ≤ max(ĉⱼ_obs, 0) | θ) = 1 − ``confidence``, the estimate modelled as
-      its own noise θ·χ²(νₒ)/νₒ (νₒ = 2θ²/its share of vⱼ) plus a normal rest
-      of the remaining variance. For a clamped term ĉⱼ_obs is its estimate
-      with the term set free (negative, as a rule); clipping at 0 only widens
-      the interval. Without own noise (the ramp) this is the normal limit
-      θ − z₁·√vⱼ(θ) = ĉⱼ, z₁ = Φ⁻¹(``confidence``).
-
-    The intervals on c map to the coefficients by the square root. On 420
-    simulated records of a preset in which each term dominates somewhere
-    (4.6 h at 10 Hz) they covered the injected coefficients in 62–69 % of the
-    records at the 68.3 % level and in 93–95 % at 95 %; with the points taken
-    as independent (Σ diagonal) the rate-ramp intervals covered 38 % and 75 %.
-
-    Assumptions: Gaussian noise that follows the fitted five-term model over
-    the fitted τ range (ideal flicker, a deterministic ramp); the other terms
-    known at their fitted values (a plug-in, no profiling); first-order
-    linearization of the fit; the Satterthwaite χ² shape (or the normal one for
-    an upper limit). The intervals hold only the statistical error: where the
-    record departs from the model (a flicker floor that bends inside the
-    fitted range, a low-pass at the short end) the fit has a bias the
-    intervals do not contain. With more than :data:`INTERVAL_POINTS` fitted
-    points (a dense τ grid) H and Σ use a subset spread evenly in log τ,
-    whose neighbours are so correlated that the rest add little.
+    The fit's estimate of the squared coefficients, linear in the Allan variance
+    points to first order, carries their exact covariance; a significant fitted
+    term gets a two-sided χ² interval (test inversion), any other fitted term a
+    one-sided upper limit, a term not fitted 0. The method, its coverage on
+    simulated records and its assumptions are in :mod:`gimbal_sim.allan.intervals`.
 
     Parameters
     ----------
     taus, adev : ndarray, shape (k,)
-        The Allan deviation that was fitted (one channel).
+        The Allan deviation that was fitted (one channel): τ in s, the rate's SI unit.
     fit : AllanCoefficients
         :func:`fit_allan`'s result on it, with the same ``terms`` and ``tau_range``.
     fs, n_samples : float and int
@@ -240,35 +246,7 @@ def coefficient_intervals(
     use = tau_range_mask(taus, tau_range)
     keep = _thinned(taus[use])
     t, measured = taus[use][keep], adev[use][keep] ** 2
-    squares = np.square(fit.as_tuple())
-    low, high = np.zeros(5), np.zeros(5)
-    kinds = [UPPER_LIMIT if on else NOT_FITTED for on in mask]
-    dof = np.full(5, math.nan)
-    if np.any(squares > 0):
-        shapes = term_shapes(t)
-        sigma = (shapes @ squares) * np.sqrt(2.0 / mixed_dof(t, fs, n_samples, fit))
-        m = np.round(t * fs).astype(np.int64)
-        components = covariance_components(m, n_samples, fs, fit.B > 0)
-        free = mask & (squares > 0)
-        z = float(norm.ppf(1.0 - (1.0 - confidence) / 2.0))
-        for j in np.flatnonzero(mask):
-            columns = free.copy()
-            columns[j] = True
-            h = _estimator_row(shapes[:, columns], sigma, int(np.sum(columns[:j])))
-            spread = np.einsum("i,tuij,j->tu", h, components, h)
-
-            def variance(value: float, j: int = j, spread: np.ndarray = spread) -> float:
-                c = squares.copy()
-                c[j] = value
-                return float(c @ spread @ c)
-
-            estimate = squares[j] if free[j] else float(h @ measured)
-            if free[j] and estimate > z * math.sqrt(variance(0.0)):
-                kinds[j] = TWO_SIDED
-                dof[j] = 2.0 * estimate**2 / variance(estimate)
-                low[j], high[j] = _two_sided(estimate, variance, confidence)
-            else:
-                high[j] = _upper_limit(estimate, variance, spread[j, j], confidence)
+    low, high, kinds, dof = _term_intervals(t, measured, fit, mask, fs, n_samples, confidence)
     return AllanIntervals(
         float(confidence),
         AllanCoefficients(*np.sqrt(low)),
@@ -276,3 +254,51 @@ def coefficient_intervals(
         tuple(kinds),
         tuple(float(d) for d in dof),
     )
+
+
+def _term_intervals(
+    t: np.ndarray,
+    measured: np.ndarray,
+    fit: AllanCoefficients,
+    mask: np.ndarray,
+    fs: float,
+    n_samples: int,
+    confidence: float,
+) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray]:
+    """Each term's interval on its squared coefficient (module docstring).
+
+    ``t`` (s) and ``measured`` (Allan variances) are the fitted points, thinned;
+    ``mask`` the fitted terms. Returns the low and high ends (squared, SI), the
+    kinds and the two-sided terms' degrees of freedom (NaN for the others).
+    """
+    squares = np.square(fit.as_tuple())
+    low, high = np.zeros(5), np.zeros(5)
+    kinds = [UPPER_LIMIT if on else NOT_FITTED for on in mask]
+    dof = np.full(5, math.nan)
+    if not np.any(squares > 0):
+        return low, high, kinds, dof
+    shapes = term_shapes(t)
+    sigma = (shapes @ squares) * np.sqrt(2.0 / mixed_dof(t, fs, n_samples, fit))
+    m = np.round(t * fs).astype(np.int64)
+    components = covariance_components(m, n_samples, fs, fit.B > 0)
+    free = mask & (squares > 0)
+    z = float(norm.ppf(1.0 - (1.0 - confidence) / 2.0))
+    for j in np.flatnonzero(mask):
+        columns = free.copy()
+        columns[j] = True
+        h = _estimator_row(shapes[:, columns], sigma, int(np.sum(columns[:j])))
+        spread = np.einsum("i,tuij,j->tu", h, components, h)
+
+        def variance(value: float, j: int = j, spread: np.ndarray = spread) -> float:
+            c = squares.copy()
+            c[j] = value
+            return float(c @ spread @ c)
+
+        estimate = squares[j] if free[j] else float(h @ measured)
+        if free[j] and estimate > z * math.sqrt(variance(0.0)):
+            kinds[j] = TWO_SIDED
+            dof[j] = 2.0 * estimate**2 / variance(estimate)
+            low[j], high[j] = _two_sided(estimate, variance, confidence)
+        else:
+            high[j] = _upper_limit(estimate, variance, spread[j, j], confidence)
+    return low, high, kinds, dof

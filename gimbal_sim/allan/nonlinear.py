@@ -166,6 +166,52 @@ def parameter_names(layout: tuple[int, int, bool]) -> tuple[str, ...]:
     return tuple(names + (["bandwidth"] if bandwidth else []))
 
 
+def _start_vector(
+    taus: np.ndarray,
+    measured: np.ndarray,
+    fs: float,
+    start: AllanModel,
+    seeds: list[float],
+    bandwidth: bool,
+) -> tuple[np.ndarray, np.ndarray, list[float], list[float]]:
+    """The start x of :func:`fit_model`, its scales and its bounds (low, high).
+
+    Sizes are x·scale (squared, SI); correlation times and the bandwidth are
+    logs (s, Hz); frequencies (Hz) stay within ±:data:`FREQUENCY_SPAN` of their
+    ``seeds``. ``measured`` is the Allan variance at ``taus`` (s).
+    """
+    # each size is scaled by the largest value that keeps its term alone below the curve
+    shapes = term_shapes(taus)
+    ceiling = float(measured.max())
+    x0, scales, low, high = [], [], [], []
+    for j in range(5):
+        scale = float(np.min(measured / shapes[:, j]))
+        scales.append(scale)
+        x0.append(start.five.as_tuple()[j] ** 2 / scale)
+        low.append(0.0)
+        high.append(np.inf)
+    longest = float(taus[-1])
+    for sigma, time in start.gauss_markov:
+        scales += [ceiling, 1.0]
+        x0 += [sigma**2 / ceiling, math.log(min(max(time, 2.0 / fs), longest))]
+        low += [0.0, math.log(1.0 / fs)]
+        high += [np.inf, math.log(longest)]
+    for (amplitude, frequency), seed in zip(start.sinusoids, seeds, strict=True):
+        scales += [ceiling, 1.0]
+        top = min(seed * (1 + FREQUENCY_SPAN), 0.499 * fs)
+        x0 += [amplitude**2 / ceiling, min(max(frequency, seed * (1 - FREQUENCY_SPAN)), top)]
+        low += [0.0, seed * (1 - FREQUENCY_SPAN)]
+        high += [np.inf, top]
+    if bandwidth:
+        scales.append(1.0)
+        bounds = [math.log(fs * f) for f in BANDWIDTH_LIMITS]
+        guess = start.bandwidth if start.bandwidth > 0 else 0.3 * fs
+        x0.append(min(max(math.log(guess), bounds[0]), bounds[1]))
+        low.append(bounds[0])
+        high.append(bounds[1])
+    return np.clip(np.array(x0, dtype=float), low, high), np.array(scales), low, high
+
+
 def fit_model(
     taus: np.ndarray,
     adev: np.ndarray,
@@ -208,38 +254,7 @@ def fit_model(
     measured = np.asarray(adev, dtype=float) ** 2
     layout = (len(start.gauss_markov), len(start.sinusoids), bool(bandwidth))
     seeds = list(frequency_seeds or [f for _, f in start.sinusoids])
-    # each size is scaled by the largest value that keeps its term alone below the curve
-    shapes = term_shapes(taus)
-    ceiling = float(measured.max())
-    x0, scales, low, high = [], [], [], []
-    for j in range(5):
-        scale = float(np.min(measured / shapes[:, j]))
-        scales.append(scale)
-        x0.append(start.five.as_tuple()[j] ** 2 / scale)
-        low.append(0.0)
-        high.append(np.inf)
-    longest = float(taus[-1])
-    for sigma, time in start.gauss_markov:
-        scales += [ceiling, 1.0]
-        x0 += [sigma**2 / ceiling, math.log(min(max(time, 2.0 / fs), longest))]
-        low += [0.0, math.log(1.0 / fs)]
-        high += [np.inf, math.log(longest)]
-    for (amplitude, frequency), seed in zip(start.sinusoids, seeds, strict=True):
-        scales += [ceiling, 1.0]
-        top = min(seed * (1 + FREQUENCY_SPAN), 0.499 * fs)
-        x0 += [amplitude**2 / ceiling, min(max(frequency, seed * (1 - FREQUENCY_SPAN)), top)]
-        low += [0.0, seed * (1 - FREQUENCY_SPAN)]
-        high += [np.inf, top]
-    if bandwidth:
-        scales.append(1.0)
-        bounds = [math.log(fs * f) for f in BANDWIDTH_LIMITS]
-        guess = start.bandwidth if start.bandwidth > 0 else 0.3 * fs
-        x0.append(min(max(math.log(guess), bounds[0]), bounds[1]))
-        low.append(bounds[0])
-        high.append(bounds[1])
-    scales = np.array(scales)
-    x = np.clip(np.array(x0, dtype=float), low, high)
-    bound = math.log(reproduce) if reproduce is not None else 0.0
+    x, scales, low, high = _start_vector(taus, measured, fs, start, seeds, bandwidth)
     passes, evaluations = (
         (REWEIGHTS, EVALUATIONS) if covariance is None else (1, REWEIGHTS * EVALUATIONS)
     )
@@ -249,18 +264,11 @@ def fit_model(
             factor = np.linalg.cholesky(point_covariance(taus, fs, n_samples, start.five, model))
         else:
             factor = np.linalg.cholesky(covariance)
-
-        def residual(p: np.ndarray, factor: np.ndarray = factor) -> np.ndarray:
-            model = _unpack(p, scales, layout, fs).avar(taus)
-            out = np.linalg.solve(factor, measured - model)
-            if reproduce is None:
-                return out
-            excess = np.abs(0.5 * np.log(np.maximum(model, 1e-300) / measured)) - bound
-            return np.r_[out, PENALTY * np.maximum(excess, 0.0)]
-
+        args = (taus, measured, factor, scales, layout, fs, reproduce)
         result = least_squares(
-            residual,
+            _residuals,
             x,
+            args=args,
             bounds=(low, high),
             x_scale="jac",
             method="trf",
@@ -272,7 +280,7 @@ def fit_model(
     values = _values(x, scales, layout)
     jac = result.jac[: taus.size]
     covariance = _parameter_covariance(jac, x, scales, layout)
-    gls = residual(x)[: taus.size]
+    gls = _residuals(x, *args)[: taus.size]
     return ModelFit(
         _unpack(x, scales, layout, fs),
         float(gls @ gls),
@@ -282,6 +290,29 @@ def fit_model(
         values,
         covariance,
     )
+
+
+def _residuals(
+    x: np.ndarray,
+    taus: np.ndarray,
+    measured: np.ndarray,
+    factor: np.ndarray,
+    scales: np.ndarray,
+    layout: tuple[int, int, bool],
+    fs: float,
+    reproduce: float | None,
+) -> np.ndarray:
+    """The whitened residuals L⁻¹(σ̂² − σ²_θ) of :func:`fit_model` (Σ = L Lᵀ, ``factor``).
+
+    With ``reproduce``, :data:`PENALTY` times each point's excess of
+    |log(σ_θ/σ̂)| over log ``reproduce`` follows (0 within the bound).
+    """
+    model = _unpack(x, scales, layout, fs).avar(taus)
+    out = np.linalg.solve(factor, measured - model)
+    if reproduce is None:
+        return out
+    excess = np.abs(0.5 * np.log(np.maximum(model, 1e-300) / measured)) - math.log(reproduce)
+    return np.r_[out, PENALTY * np.maximum(excess, 0.0)]
 
 
 def _parameter_covariance(jac, x, scales, layout) -> np.ndarray:
