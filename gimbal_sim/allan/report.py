@@ -5,23 +5,23 @@
 simulated preset beside them when given; :func:`calibration_report` extends it
 for a log's :class:`~gimbal_sim.allan.calibration.Calibration`. Their keys:
 
-=========================  =====================================================
-``sensor``, ``source``     the sensor kind and where the record came from
-                           (:meth:`~gimbal_sim.allan.io.RateLog.source`,
-                           :attr:`~gimbal_sim.allan.io.PresetRecord.source`)
-``fit_tau_range_s``        the τ range fitted, s
-``injected``               the preset's coefficients (null for a log)
-``recovered``              per channel, the fitted coefficients
-``slope_readings``         per channel, the classic readings off the curve
-``recovered_over_injected``  per channel, recovered / injected (null where 0)
-``confidence_level``       level of the coefficient intervals
-``recovered_low``,         per channel, the interval ends (high null = no
-``recovered_high``         upper limit)
-``interval_kind``          "two-sided", "upper limit" (low = 0) or "not fitted"
-``interval_dof``           equivalent degrees of freedom of a two-sided term
-``injected_inside``        per channel, whether each injected value is inside
-``curve``                  τ (s) and per channel adev, low, high (±1σ), edf
-=========================  =====================================================
+=============================  =====================================================
+``sensor``, ``source``         the sensor kind and where the record came from
+                               (:meth:`~gimbal_sim.allan.io.RateLog.source`,
+                               :attr:`~gimbal_sim.allan.io.PresetRecord.source`)
+``fit_tau_range_s``            the τ range fitted, s
+``injected``                   the preset's coefficients (null for a log)
+``recovered``                  per channel, the fitted coefficients
+``slope_readings``             per channel, the classic readings off the curve
+``recovered_over_injected``    per channel, recovered / injected (null where 0)
+``confidence_level``           level of the coefficient intervals
+``recovered_low``,             per channel, the interval ends (high null = no
+``recovered_high``             upper limit)
+``interval_kind``              "two-sided", "upper limit" (low = 0) or "not fitted"
+``interval_dof``               equivalent degrees of freedom of a two-sided term
+``injected_inside``            per channel, whether each injected value is inside
+``curve``                      τ (s) and per channel adev, low, high (±1σ), edf
+=============================  =====================================================
 
 Coefficients are in datasheet units (:meth:`AllanCoefficients.datasheet
 <gimbal_sim.allan.AllanCoefficients.datasheet>`), the curve in SI units.
