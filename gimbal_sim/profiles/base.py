@@ -18,8 +18,8 @@ from typing import Any, ClassVar, Self
 import numpy as np
 
 from gimbal_sim import units
-from gimbal_sim.indexing import as_slice
 from gimbal_sim.limits import AMPLITUDE_LIMITS, MAX_RATE
+from gimbal_sim.profiles.kernels import ProfileState, profile_rows
 from gimbal_sim.stages import Triple
 from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
@@ -89,29 +89,48 @@ def _channel_tuple(value: Any) -> tuple[str, ...]:
 # ----------------------------------------------------------------- component base
 
 
-class Component(ABC):
-    """The evaluator of one component spec, built by :meth:`ComponentSpec.build`.
+class Component:
+    """The encoding of one component spec for the profile's kernel, built by
+    :meth:`ComponentSpec.build`: a row of :class:`~gimbal_sim.profiles.kernels.ProfileState`.
 
-    This default is deterministic: ``reset`` has nothing to draw.
+    ``kind`` is the tag of its row kernel, ``params`` its scalar parameters
+    and ``omega`` (K,) its tones (rad/s) as that kernel reads them
+    (:mod:`gimbal_sim.profiles.kernels`); ``fixed_weights`` (1, W) its sine
+    weights when they are the same for every gimbal. This default is
+    deterministic: :meth:`weights` draws nothing.
     """
 
-    def reset(  # noqa: B027 (a deterministic component has nothing to draw)
-        self, batch: int, rng: np.random.Generator, indices: np.ndarray | None
+    def __init__(
+        self,
+        kind: int,
+        params: Sequence[float] | np.ndarray = (),
+        omega: np.ndarray | None = None,
+        fixed_weights: np.ndarray | None = None,
     ) -> None:
-        """Draw a new realisation for all ``batch`` elements, or only ``indices``.
+        self.kind = kind
+        self.params = np.ascontiguousarray(params, dtype=float).reshape(-1)
+        self.omega = np.zeros(0) if omega is None else np.ascontiguousarray(omega, dtype=float)
+        self.fixed_weights = (
+            np.zeros((1, 0)) if fixed_weights is None else fixed_weights.reshape(1, -1)
+        )
 
-        A random component draws for a partial reset exactly what a reset of
-        ``indices.size`` elements draws, so that one element restarted alone
-        gets the realisation a batch of one would get from the same ``rng``.
+    @property
+    def weight_size(self) -> int:
+        """W, the sine weights per gimbal (0 for a component that is not a sine sum)."""
+        return self.fixed_weights.shape[1]
+
+    def parts(self) -> tuple[Component, ...]:
+        """The components this one is the sum of: itself (a sum overrides this)."""
+        return (self,)
+
+    def weights(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """The sine weights (count, W) of ``count`` gimbals starting a realisation.
+
+        A random component draws them from ``rng``, for ``count`` gimbals
+        exactly what a reset of ``count`` gimbals draws, so that one gimbal
+        restarted alone gets the realisation a batch of one would get.
         """
-
-    @abstractmethod
-    def evaluate(self, t: np.ndarray) -> Triple:
-        """Position, velocity and acceleration at times ``t``, shaped (B, *S) (s).
-
-        Each is shaped (B, *S, n) in the channels' SI units, or (B, *S, 1)
-        for the same value on each of the spec's n channels.
-        """
+        return np.broadcast_to(self.fixed_weights, (count, self.weight_size))
 
 
 class ComponentSpec(ABC):
@@ -307,7 +326,7 @@ class Profile:
             require_choice("channel", name, CHANNEL_KINDS)
         self.specs = tuple(specs)
         registered = tuple(_registry().values())
-        self._components: list[tuple[Component, slice | np.ndarray]] = []
+        parts: list[tuple[Component, list[int]]] = []
         for i, spec in enumerate(self.specs):
             if not isinstance(spec, registered):
                 raise SpecError(
@@ -320,9 +339,19 @@ class Profile:
                     f"profile component {i} ({spec.type}): channel(s) {missing} not in this "
                     f"profile; allowed: {', '.join(self.channels)}"
                 )
-            index = as_slice([self.channels.index(c) for c in spec.channels])
-            self._components.append((spec.build(), index))
+            columns = [self.channels.index(c) for c in spec.channels]
+            parts.extend((part, columns) for part in spec.build().parts())
+        self._parts = [part for part, _ in parts]
+        self._state = _encode(parts)
         self._batch: int | None = None
+
+    def kernel_state(self) -> ProfileState:
+        """The live tagged table the kernels evaluate (:mod:`gimbal_sim.profiles.kernels`).
+
+        Its ``weights`` are replaced by a full reset (the batch may change) and
+        written in place by a partial one; the rest never changes.
+        """
+        return self._state
 
     def reset(
         self, batch: int, rng: np.random.Generator, indices: np.ndarray | None = None
@@ -341,12 +370,19 @@ class Profile:
                 f"partial reset with batch = {batch} of a profile last reset with "
                 f"batch = {self._batch}; reset all elements first"
             )
-        for component, _ in self._components:
-            component.reset(batch, rng, selection)
+        starts = self._state.weight_start
+        if selection is None:
+            weights = np.empty((batch, int(starts[-1])))
+            self._state = self._state._replace(weights=weights)
+        rows = slice(None) if selection is None else selection
+        count = batch if selection is None else selection.size
+        for c, part in enumerate(self._parts):
+            self._state.weights[rows, starts[c] : starts[c + 1]] = part.weights(count, rng)
         self._batch = batch
 
     def evaluate(self, time: np.ndarray) -> Triple:
-        """Position, velocity and acceleration at ``time``.
+        """Position, velocity and acceleration at ``time``
+        (:func:`~gimbal_sim.profiles.kernels.profile_rows`).
 
         Parameters
         ----------
@@ -368,11 +404,35 @@ class Profile:
                 f"time has shape {t.shape}; expected ({self._batch},) or ({self._batch}, T)"
             )
         require_finite_array("time", t)
-        out = [np.zeros((*t.shape, len(self.channels))) for _ in range(3)]
-        for component, index in self._components:
-            for total, part in zip(out, component.evaluate(t), strict=True):
-                total[..., index] += part
-        return out[0], out[1], out[2]
+        rows = np.ascontiguousarray(t.reshape(t.shape[0], -1))
+        out = np.empty((3, *rows.shape, len(self.channels)))
+        profile_rows(self._state, rows, out[0], out[1], out[2])
+        shape = (*t.shape, len(self.channels))
+        return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)
+
+
+def _offsets(sizes: Sequence[int]) -> np.ndarray:
+    """Start of each of consecutive blocks of ``sizes`` and the end of the last (int64)."""
+    return np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)]).astype(np.int64)
+
+
+def _encode(parts: Sequence[tuple[Component, list[int]]]) -> ProfileState:
+    """The tagged table of components (component, profile columns), no gimbal yet."""
+
+    def joined(arrays: list[np.ndarray], dtype: type) -> np.ndarray:
+        return np.ascontiguousarray(np.concatenate([np.zeros(0), *arrays]), dtype=dtype)
+
+    return ProfileState(
+        kind=np.array([part.kind for part, _ in parts], dtype=np.int64),
+        channel_start=_offsets([len(columns) for _, columns in parts]),
+        channels=joined([np.array(columns, dtype=float) for _, columns in parts], np.int64),
+        param_start=_offsets([part.params.size for part, _ in parts]),
+        params=joined([part.params for part, _ in parts], float),
+        tone_start=_offsets([part.omega.size for part, _ in parts]),
+        omega=joined([part.omega for part, _ in parts], float),
+        weight_start=_offsets([part.weight_size for part, _ in parts]),
+        weights=np.zeros((0, sum(part.weight_size for part, _ in parts))),
+    )
 
 
 def make_profile(

@@ -1,7 +1,8 @@
 """Deterministic waveforms: constant, sine, multi-sine, square, bumps and chirp.
 
-Each spec sits next to its evaluator; all values are in the channel's SI unit
-(m, rad or rad/s), times in s, frequencies in Hz, phases in rad.
+Each spec sits next to its encoding for the profile's kernel (its row kernel
+is in :mod:`gimbal_sim.profiles.kernels`); all values are in the channel's SI
+unit (m, rad or rad/s), times in s, frequencies in Hz, phases in rad.
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ from gimbal_sim.profiles.base import (
     Component,
     FieldUnits,
 )
-from gimbal_sim.profiles.sinusoids import sine_sum, sine_weights
-from gimbal_sim.stages import Triple
+from gimbal_sim.profiles.kernels import BUMPS, CHIRP, CONSTANT, SINES, SQUARE
+from gimbal_sim.profiles.sinusoids import sine_weights
 from gimbal_sim.validation import SpecError, require_choice, require_nonnegative, require_positive
 
 
@@ -37,16 +38,7 @@ class ConstantSpec(ChannelComponentSpec):
         self._check_motion("offset", abs(self._set_float("offset")))
 
     def build(self) -> Component:
-        return _Constant(self.offset)
-
-
-class _Constant(Component):
-    def __init__(self, offset: float) -> None:
-        self._offset = offset
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        zero = np.zeros((*t.shape, 1))
-        return zero + self._offset, zero, zero
+        return Component(CONSTANT, (self.offset,))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -79,7 +71,7 @@ class SineSpec(ChannelComponentSpec):
         self._set_float("phase")
 
     def build(self) -> Component:
-        return _FixedSines((self.amplitude,), (self.frequency_hz,), (self.phase,))
+        return fixed_sines((self.amplitude,), (self.frequency_hz,), (self.phase,))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -114,27 +106,20 @@ class MultiSineSpec(ChannelComponentSpec):
 
     def build(self) -> Component:
         phases = self.phases or (0.0,) * len(self.amplitudes)
-        return _FixedSines(self.amplitudes, self.frequencies_hz, phases)
+        return fixed_sines(self.amplitudes, self.frequencies_hz, phases)
 
 
-class _FixedSines(Component):
+def fixed_sines(
+    amplitudes: tuple[float, ...], frequencies_hz: tuple[float, ...], phases: tuple[float, ...]
+) -> Component:
     """The same deterministic sum of sines on every channel (amplitudes, Hz, rad)."""
-
-    def __init__(
-        self,
-        amplitudes: tuple[float, ...],
-        frequencies_hz: tuple[float, ...],
-        phases: tuple[float, ...],
-    ) -> None:
-        self._omega = 2 * np.pi * np.array(frequencies_hz, dtype=float)
-        self._weights = sine_weights(
-            np.array(amplitudes, dtype=float).reshape(1, 1, -1),
-            self._omega,
-            np.array(phases, dtype=float).reshape(1, 1, -1),
-        )
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        return sine_sum(t, self._weights, self._omega)
+    omega = 2 * np.pi * np.array(frequencies_hz, dtype=float)
+    weights = sine_weights(
+        np.array(amplitudes, dtype=float).reshape(1, 1, -1),
+        omega,
+        np.array(phases, dtype=float).reshape(1, 1, -1),
+    )
+    return Component(SINES, omega=omega, fixed_weights=weights)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -200,31 +185,7 @@ class SquareSpec(ChannelComponentSpec):
         self._set_float("phase")
 
     def build(self) -> Component:
-        return _Square(self)
-
-
-class _Square(Component):
-    def __init__(self, spec: SquareSpec) -> None:
-        self._spec = spec
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        spec = self._spec
-        period = 1.0 / spec.frequency_hz
-        in_cycle = np.mod(t + spec.phase / (2 * np.pi * spec.frequency_hz), period)
-        # s: time from the nearest edge; rising edges at 0 (and P), falling at P/2
-        s = np.mod(in_cycle + period / 4, period / 2) - period / 4
-        polarity = np.where((in_cycle < period / 4) | (in_cycle >= 3 * period / 4), 1.0, -1.0)
-        tau = spec.rise_time
-        if tau == 0:
-            shape, slope, curve = np.where(s >= 0, 1.0, -1.0), np.zeros_like(s), np.zeros_like(s)
-        else:
-            on_edge = np.abs(s) < tau / 2
-            x = np.pi * s / tau
-            shape = np.where(on_edge, np.sin(x), np.sign(s))
-            slope = np.where(on_edge, np.pi / tau * np.cos(x), 0.0)
-            curve = np.where(on_edge, -((np.pi / tau) ** 2) * np.sin(x), 0.0)
-        scale = spec.amplitude * polarity
-        return (scale * shape)[..., None], (scale * slope)[..., None], (scale * curve)[..., None]
+        return Component(SQUARE, (self.amplitude, self.frequency_hz, self.rise_time, self.phase))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -303,30 +264,9 @@ class BumpsSpec(ChannelComponentSpec):
             )
 
     def build(self) -> Component:
-        return _Bumps(self)
-
-
-class _Bumps(Component):
-    def __init__(self, spec: BumpsSpec) -> None:
-        self._spec = spec
-        self._times = None if spec.times is None else np.array(spec.times)
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        spec = self._spec
-        if self._times is None:
-            since = np.where(t >= spec.start, np.mod(t - spec.start, spec.period), -1.0)
-        else:
-            last = np.searchsorted(self._times, t, side="right") - 1
-            since = np.where(last >= 0, t - self._times[np.maximum(last, 0)], -1.0)
-        active = (since >= 0) & (since < spec.duration)
-        k = 2 * np.pi / spec.duration
-        half = np.where(active, spec.amplitude / 2, 0.0)
-        x = k * since
-        return (
-            (half * (1 - np.cos(x)))[..., None],
-            (half * k * np.sin(x))[..., None],
-            (half * k**2 * np.cos(x))[..., None],
-        )
+        # the kernel's period 0 marks listed start times
+        head = (self.amplitude, self.duration, self.period or 0.0, self.start)
+        return Component(BUMPS, (*head, *(self.times or ())))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -387,38 +327,15 @@ class ChirpSpec(ChannelComponentSpec):
         self._set_float("phase")
 
     def build(self) -> Component:
-        return _Chirp(self)
-
-
-class _Chirp(Component):
-    def __init__(self, spec: ChirpSpec) -> None:
-        self._spec = spec
-
-    def _phase_and_frequency(self, t: np.ndarray) -> Triple:
-        """θ(t), f(t), f'(t) for 0 ≤ t ≤ T (formulas in :class:`ChirpSpec`)."""
-        spec = self._spec
-        f0, f1, duration = spec.start_frequency_hz, spec.end_frequency_hz, spec.duration
-        if spec.method == "linear" or f0 == f1:
-            rate = (f1 - f0) / duration
-            return 2 * np.pi * (f0 * t + rate * t**2 / 2), f0 + rate * t, np.full_like(t, rate)
-        log_ratio = math.log(f1 / f0)
-        growth = np.exp(log_ratio * t / duration)
-        theta = 2 * np.pi * f0 * duration * (growth - 1) / log_ratio
-        return theta, f0 * growth, f0 * growth * log_ratio / duration
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        spec = self._spec
-        within = np.minimum(t, spec.duration)
-        theta, frequency, sweep_rate = self._phase_and_frequency(within)
-        after = t > spec.duration
-        theta = theta + 2 * np.pi * spec.end_frequency_hz * (t - within)
-        sweep_rate = np.where(after, 0.0, sweep_rate)
-        angle = theta + spec.phase
-        sin, cos = np.sin(angle), np.cos(angle)
-        d_theta, dd_theta = 2 * np.pi * frequency, 2 * np.pi * sweep_rate
-        a = spec.amplitude
-        return (
-            (a * sin)[..., None],
-            (a * d_theta * cos)[..., None],
-            (a * (dd_theta * cos - d_theta**2 * sin))[..., None],
+        logarithmic = float(self.method == "logarithmic")
+        return Component(
+            CHIRP,
+            (
+                self.amplitude,
+                self.start_frequency_hz,
+                self.end_frequency_hz,
+                self.duration,
+                logarithmic,
+                self.phase,
+            ),
         )

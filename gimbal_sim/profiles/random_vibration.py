@@ -15,8 +15,8 @@ from gimbal_sim.profiles.base import (
     FieldUnits,
     KindUnits,
 )
-from gimbal_sim.profiles.sinusoids import sine_sum, sine_weights
-from gimbal_sim.stages import Triple
+from gimbal_sim.profiles.kernels import SINES
+from gimbal_sim.profiles.sinusoids import sine_weights
 from gimbal_sim.validation import SpecError, require_choice, require_int
 
 PSD_UNITS: KindUnits = {
@@ -144,30 +144,27 @@ def _psd_integral(f: np.ndarray, table_f: np.ndarray, table_s: np.ndarray) -> np
 
 
 class _RandomVibration(Component):
+    """Sine weights drawn per gimbal at reset: uniform phases, fixed or Rayleigh amplitudes."""
+
     def __init__(self, spec: RandomVibrationSpec) -> None:
         table_f, table_s = np.array(spec.frequency_hz), np.array(spec.psd)
         edges = np.geomspace(table_f[0], table_f[-1], spec.tones + 1)
         power = np.diff(_psd_integral(edges, table_f, table_s))
-        self.omega = 2 * np.pi * np.sqrt(edges[:-1] * edges[1:])
+        super().__init__(SINES, omega=2 * np.pi * np.sqrt(edges[:-1] * edges[1:]))
         order = PSD_DERIVATIVE_ORDER[spec.kind]
         self.base_amplitude = np.sqrt(2 * power) / self.omega**order
         self._rayleigh = spec.amplitude_distribution == "rayleigh"
         self._shape = (len(spec.channels), spec.tones)
-        self._weights = np.empty((0, 2 * spec.tones, 3 * len(spec.channels)))
 
-    def reset(self, batch: int, rng: np.random.Generator, indices: np.ndarray | None) -> None:
+    @property
+    def weight_size(self) -> int:
+        return 6 * self._shape[0] * self._shape[1]
+
+    def weights(self, count: int, rng: np.random.Generator) -> np.ndarray:
         # All phases, then all amplitudes, each element after element: a
         # partial reset of one element draws what a batch of one does.
-        count = batch if indices is None else indices.size
         phase = rng.uniform(0.0, 2 * np.pi, size=(count, *self._shape))
         amplitude = np.broadcast_to(self.base_amplitude, phase.shape)
         if self._rayleigh:
             amplitude = amplitude * rng.rayleigh(scale=math.sqrt(0.5), size=phase.shape)
-        weights = sine_weights(amplitude, self.omega, phase)
-        if indices is None:
-            self._weights = weights
-        else:
-            self._weights[indices] = weights
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        return sine_sum(t, self._weights, self.omega)
+        return sine_weights(amplitude, self.omega, phase).reshape(count, -1)

@@ -14,7 +14,7 @@ from scipy.interpolate import CubicSpline
 
 from gimbal_sim import units
 from gimbal_sim.profiles.base import CHANNEL_KINDS, Component, ComponentSpec
-from gimbal_sim.stages import Triple
+from gimbal_sim.profiles.kernels import SPLINE
 from gimbal_sim.validation import SpecError, spec_from_mapping
 
 _CSV_UNITS: dict[str, tuple[str, ...]] = {
@@ -159,24 +159,15 @@ class CsvReplaySpec(ComponentSpec):
         return spec_from_mapping(cls, fields, context)
 
     def build(self) -> Component:
-        return _Replay(self)
+        return _replay(self)
 
 
-class _Replay(Component):
-    def __init__(self, spec: CsvReplaySpec) -> None:
-        self._time, self._values = spec.time, spec.values
-        self._spline = CubicSpline(spec.time, spec.values, axis=0)
-        self._d1, self._d2 = self._spline.derivative(1), self._spline.derivative(2)
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        flat = t.reshape(-1)
-        end = self._time[-1]
-        inside = (flat >= 0) & (flat < end)
-        clipped = np.clip(flat, 0.0, end)[:, None]
-        # Holding the last sample exactly (not the spline's rounding of it)
-        # makes every sample, the last included, come back bit for bit.
-        p = np.where(flat[:, None] >= end, self._values[-1], self._spline(clipped[:, 0]))
-        v = np.where(inside[:, None], self._d1(clipped[:, 0]), 0.0)
-        a = np.where(inside[:, None], self._d2(clipped[:, 0]), 0.0)
-        shape = (*t.shape, self._values.shape[1])
-        return p.reshape(shape), v.reshape(shape), a.reshape(shape)
+def _replay(spec: CsvReplaySpec) -> Component:
+    """The not-a-knot cubic spline through the samples, as the spline kernel's parameters
+    (:mod:`gimbal_sim.profiles.kernels`): N, n, the times, the coefficients, the last sample."""
+    spline = CubicSpline(spec.time, spec.values, axis=0)
+    points, n = spec.values.shape
+    head = np.array([points, n], dtype=float)
+    return Component(
+        SPLINE, np.concatenate([head, spec.time, spline.c.reshape(-1), spec.values[-1]])
+    )

@@ -1,15 +1,14 @@
-"""Sums of sinusoids with analytic derivatives, evaluated as one matrix product.
+"""Sums of sinusoids with analytic derivatives, as the weights of one matrix product.
 
 The fixed (multi-)sines of :mod:`~gimbal_sim.profiles.periodic` and the
 random vibration of :mod:`~gimbal_sim.profiles.random_vibration` are both
-p = Σₖ cₖ sin(ωₖ t + φₖ) per channel; they share this evaluation.
+p = Σₖ cₖ sin(ωₖ t + φₖ) per channel; they share these weights, which
+:func:`gimbal_sim.profiles.kernels.sine_sum_add` evaluates.
 """
 
 from __future__ import annotations
 
 import numpy as np
-
-from gimbal_sim.stages import Triple
 
 
 def sine_weights(amplitude: np.ndarray, omega: np.ndarray, phase: np.ndarray) -> np.ndarray:
@@ -43,28 +42,3 @@ def sine_weights(amplitude: np.ndarray, omega: np.ndarray, phase: np.ndarray) ->
     cos_rows = np.stack([beta, omega * alpha, -(omega**2) * beta], axis=1)
     weights = np.concatenate([sin_rows, cos_rows], axis=-1)  # (B, 3, n, 2K)
     return weights.transpose(0, 3, 1, 2).reshape(amplitude.shape[0], 2 * omega.size, -1)
-
-
-def sine_sum(t: np.ndarray, weights: np.ndarray, omega: np.ndarray) -> Triple:
-    """p, v, a of a sum of sinusoids from its :func:`sine_weights`.
-
-    Only the B·K sines and cosines of ωₖt are computed, not one per channel
-    and tone: that is what makes a many-tone vibration affordable every tick.
-
-    Parameters
-    ----------
-    t : ndarray, shape (B, *S)
-        Times (s).
-    weights : ndarray, shape (B or 1, 2K, 3n)
-        From :func:`sine_weights`; one row for all B elements if they share it.
-    omega : ndarray, shape (K,)
-        ωₖ (rad/s).
-
-    Returns
-    -------
-    p, v, a : ndarray, shape (B, *S, n)
-    """
-    wt = t.reshape(t.shape[0], -1, 1) * omega
-    out = np.concatenate([np.sin(wt), np.cos(wt)], axis=-1) @ weights
-    out = out.reshape(*t.shape, 3, -1)
-    return out[..., 0, :], out[..., 1, :], out[..., 2, :]

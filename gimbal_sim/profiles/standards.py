@@ -58,7 +58,6 @@ import numpy as np
 from gimbal_sim.profiles.base import ChannelComponentSpec, Component
 from gimbal_sim.profiles.periodic import MultiSineSpec
 from gimbal_sim.profiles.random_vibration import RandomVibrationSpec
-from gimbal_sim.stages import Triple
 from gimbal_sim.validation import SpecError, require_choice, require_positive
 
 G = 9.80665
@@ -268,12 +267,8 @@ class _Sum(Component):
     """Components added on the same channels; each draws from the Generator in turn."""
 
     def __init__(self, parts: list[Component]) -> None:
-        self.parts = parts
+        super().__init__(-1)  # never encoded itself: the profile encodes its parts
+        self._parts = tuple(parts)
 
-    def reset(self, batch: int, rng: np.random.Generator, indices: np.ndarray | None) -> None:
-        for part in self.parts:
-            part.reset(batch, rng, indices)
-
-    def evaluate(self, t: np.ndarray) -> Triple:
-        triples = [part.evaluate(t) for part in self.parts]
-        return tuple(sum(values) for values in zip(*triples, strict=True))  # type: ignore[return-value]
+    def parts(self) -> tuple[Component, ...]:
+        return self._parts
