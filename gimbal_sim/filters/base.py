@@ -21,6 +21,29 @@ of ``step`` would (it *is* T calls of ``step``), so call ``reset`` first for
 an offline study. :func:`stack_measurements` and :func:`stack_estimates` turn
 per-tick lists into records.
 
+Kernels
+-------
+A shipped filter's per-tick math is compiled (:mod:`gimbal_sim.kernels`):
+``filter.kernel_state()`` is a NamedTuple of its live arrays, with
+``skip`` (``on_nonfinite == "skip"``) and ``work`` (B, w), per-row scratch.
+Its module defines two row kernels and registers them with
+:func:`register_row_kernels` for its state class:
+
+- ``measure(state, row, gyro, pairs) -> bool``: the measurements the filter
+  uses, from one gimbal's gyro (3,) (rad/s) and accelerometer pairs (2, 2)
+  (m/s²), into ``state.work[row]``; True when they are all acceptable
+  (finite, and within the filter's bounds);
+- ``step(state, row, gyro, pairs, estimate, rejected) -> status``: one tick
+  of gimbal ``row``: writes its estimate columns ``estimate`` (2F,) (the
+  filter's :attr:`FilterBase.fields`, two columns each) and ``rejected[row]``;
+  returns :data:`~gimbal_sim.kernels.NONFINITE_MEASUREMENT`, changing
+  nothing, for an unacceptable measurement when ``state.skip`` is False.
+
+:func:`filter_measure` and :func:`filter_row` call the registered kernels of
+whatever state they are given (resolved when compiled), and
+:func:`filter_rows` steps a batch with them: what :meth:`FilterBase.step`
+runs, and what a fused tick composes.
+
 Non-finite measurements
 -----------------------
 A measurement a filter uses that holds NaN or ±inf is never absorbed into the
@@ -32,12 +55,22 @@ predicts for that batch element, outputs its prediction and sets
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import fields
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
-from gimbal_sim.signals import NOMINAL_GEOMETRY, Estimate, Measurement, SensorGeometry
+from gimbal_sim.kernels import NONFINITE_MEASUREMENT, OK, kernel
+from gimbal_sim.signals import (
+    GYRO_COMPONENT,
+    NOMINAL_GEOMETRY,
+    Estimate,
+    Measurement,
+    SensorGeometry,
+)
 from gimbal_sim.stages import Filter
 from gimbal_sim.validation import (
     SpecError,
@@ -60,13 +93,113 @@ def check_on_nonfinite(value: str) -> None:
     require_choice("on_nonfinite", value, ON_NONFINITE)
 
 
+_ROW_KERNELS: dict[type, tuple[Callable[..., Any], Callable[..., Any]]] = {}
+"""The (measure, step) row kernels of each filter state class (module docstring)."""
+
+
+def register_row_kernels(
+    state_class: type, measure: Callable[..., Any], step: Callable[..., Any]
+) -> None:
+    """Make ``measure`` and ``step`` the row kernels of filters whose kernel state is a
+    ``state_class`` (a NamedTuple class), for :func:`filter_measure` and :func:`filter_row`."""
+    _ROW_KERNELS[state_class] = (measure, step)
+
+
+def filter_measure(state: NamedTuple, row: int, gyro: np.ndarray, pairs: np.ndarray) -> bool:
+    """The registered ``measure`` row kernel of ``state``'s class; compiled code only."""
+    raise TypeError("filter_measure is called from compiled kernels only")
+
+
+def filter_row(
+    state: NamedTuple,
+    row: int,
+    gyro: np.ndarray,
+    pairs: np.ndarray,
+    estimate: np.ndarray,
+    rejected: np.ndarray,
+) -> int:
+    """The registered ``step`` row kernel of ``state``'s class; compiled code only."""
+    raise TypeError("filter_row is called from compiled kernels only")
+
+
+@overload(filter_measure, jit_options={"cache": True})
+def _filter_measure(state, row, gyro, pairs):
+    measure = _ROW_KERNELS[state.instance_class][0]
+    return lambda state, row, gyro, pairs: measure(state, row, gyro, pairs)
+
+
+@overload(filter_row, jit_options={"cache": True})
+def _filter_row(state, row, gyro, pairs, estimate, rejected):
+    step = _ROW_KERNELS[state.instance_class][1]
+    return lambda state, row, gyro, pairs, estimate, rejected: step(
+        state, row, gyro, pairs, estimate, rejected
+    )
+
+
+@kernel
+def filter_rows(state, gyro, pairs, estimate, rejected):
+    """One tick of every gimbal: gyro (B, 3), pairs (B, 2, 2) → estimate (B, 2F), rejected (B,).
+
+    With ``state.skip`` False, every row is measured first, and an
+    unacceptable measurement in any row returns
+    :data:`~gimbal_sim.kernels.NONFINITE_MEASUREMENT` with ``rejected``
+    marking them and no state changed.
+    """
+    batch = gyro.shape[0]
+    if not state.skip:
+        refused = False
+        for i in range(batch):
+            rejected[i] = not filter_measure(state, i, gyro[i], pairs[i])
+            refused |= rejected[i]
+        if refused:
+            return NONFINITE_MEASUREMENT
+    for i in range(batch):
+        status = filter_row(state, i, gyro[i], pairs[i], estimate[i], rejected)
+        if status != OK:
+            return status
+    return OK
+
+
+@kernel
+def axis_rate(gyro, axis):
+    """The gyro rate (rad/s) of gimbal axis ``axis`` (IMU z for azimuth, y for elevation)."""
+    return gyro[GYRO_COMPONENT[axis]]
+
+
+@kernel
+def pair_angle(pairs, geometry, axis):
+    """θ = asin(clip(−(a₊ + a₋)/(2g), ±1)) (rad) of a pair, NaN on the azimuth axis
+    (:func:`~gimbal_sim.signals.pair_angle_and_acceleration`); ``geometry`` is
+    :func:`geometry_array`'s."""
+    if axis == 0:
+        return math.nan
+    sine = (pairs[axis, 0] + pairs[axis, 1]) * (-0.5 / geometry[2])
+    return math.asin(min(max(sine, -1.0), 1.0))
+
+
+@kernel
+def pair_acceleration(pairs, geometry, axis):
+    """α = (a₊ − a₋)/(2d) (rad/s²) of the pair of axis ``axis``."""
+    return (pairs[axis, 0] - pairs[axis, 1]) / (2.0 * geometry[axis])
+
+
+def geometry_array(geometry: SensorGeometry) -> np.ndarray:
+    """(d_azimuth, d_elevation, g), m and m/s², as the kernels take a geometry."""
+    return np.array([*np.asarray(geometry.pair_distance, dtype=float), geometry.gravity])
+
+
 class FilterBase:
     """Batch bookkeeping, input screening and ``run`` for the concrete filters.
 
     Subclasses implement ``_reset_elements(indices)`` (``indices`` None = all)
-    and ``step``; ``reset`` validates its arguments and calls ``_setup`` on a
-    full reset before ``_reset_elements``.
+    and either ``kernel_state`` (and register their row kernels, module
+    docstring), which the default :meth:`step` runs, or ``step`` itself;
+    ``reset`` validates its arguments and calls ``_setup`` on a full reset
+    before ``_reset_elements``.
     """
+
+    fields: ClassVar[tuple[str, ...]] = ("rate",)
+    """The Estimate fields the row kernel writes, two estimate columns each, in order."""
 
     def __init__(self, on_nonfinite: str = "skip") -> None:
         check_on_nonfinite(on_nonfinite)
@@ -118,15 +251,42 @@ class FilterBase:
             return np.zeros(used.shape[0], dtype=bool)
         rejected = ~np.isfinite(used).all(axis=1)
         if self.on_nonfinite == "raise" and rejected.any():
-            which = np.flatnonzero(rejected)
-            raise NonFiniteMeasurementError(
-                f"{type(self).__name__}: non-finite measurement in batch element(s) "
-                f"{which[:8].tolist()}{' ...' if which.size > 8 else ''}"
-            )
+            self._refuse(rejected)
         return rejected
 
+    def _refuse(self, rejected: np.ndarray) -> None:
+        which = np.flatnonzero(rejected)
+        raise NonFiniteMeasurementError(
+            f"{type(self).__name__}: non-finite measurement in batch element(s) "
+            f"{which[:8].tolist()}{' ...' if which.size > 8 else ''}"
+        )
+
+    def kernel_state(self) -> NamedTuple | None:
+        """The live arrays the row kernels step (module docstring); None: no kernel."""
+        return None
+
+    def _prepare(self) -> None:
+        """Work of a tick before its kernels run (e.g. extending a gain table); none here."""
+
     def step(self, measurement: Measurement) -> Estimate:
-        raise NotImplementedError
+        """One tick of every gimbal through :func:`filter_rows` and the row kernels."""
+        self._check(measurement)
+        self._prepare()
+        estimate = np.empty((self.batch, 2 * len(self.fields)))
+        rejected = np.empty(self.batch, dtype=bool)
+        status = filter_rows(
+            self.kernel_state(),
+            np.ascontiguousarray(measurement.gyro, dtype=float),
+            np.ascontiguousarray(measurement.accel_pairs, dtype=float),
+            estimate,
+            rejected,
+        )
+        if status == NONFINITE_MEASUREMENT:
+            self._refuse(rejected)
+        return Estimate(
+            rejected=rejected,
+            **{name: estimate[:, 2 * f : 2 * f + 2] for f, name in enumerate(self.fields)},
+        )
 
     def run(self, record: Measurement) -> Estimate:
         """Filter a record from the current state: :func:`run_filter` on this filter."""

@@ -4,11 +4,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from gimbal_sim.filters.base import FilterBase, check_geometry, check_on_nonfinite
-from gimbal_sim.signals import Estimate, Measurement, SensorGeometry, pair_angle_and_acceleration
+from gimbal_sim.filters.base import (
+    FilterBase,
+    axis_rate,
+    check_geometry,
+    check_on_nonfinite,
+    geometry_array,
+    pair_acceleration,
+    pair_angle,
+    register_row_kernels,
+)
+from gimbal_sim.kernels import NONFINITE_MEASUREMENT, OK, kernel
+from gimbal_sim.signals import SensorGeometry
 from gimbal_sim.validation import SpecError, require_positive
 
 
@@ -49,6 +60,74 @@ def blend_weight(crossover_hz: float, dt: float) -> float:
     return tau / (tau + dt)
 
 
+class ComplementaryState(NamedTuple):
+    """:class:`ComplementaryFilter`'s live arrays (:mod:`gimbal_sim.filters.base`)."""
+
+    skip: bool
+    blend_rate: bool
+    """Blend the rate with the integrated α (``rate_crossover_hz`` given)."""
+    weights: np.ndarray
+    """(a_θ, a_ω, T): the blend weights and the sample time (s); a_ω unused without
+    ``blend_rate``."""
+    geometry: np.ndarray
+    """(d_az, d_el, g) (:func:`~gimbal_sim.filters.base.geometry_array`)."""
+    angle: np.ndarray
+    """(B,) θ̂ of the elevation axis (rad)."""
+    rate: np.ndarray
+    """(B, 2) ω̂ (rad/s)."""
+    started: np.ndarray
+    """(B,) bool: an accepted tick since the reset."""
+    work: np.ndarray
+    """(B, 5) the row's ω_az, ω_el (gyro), θ_el, α_az, α_el (pair)."""
+
+
+@kernel
+def complementary_measure(state, row, gyro, pairs):
+    """Gyro rates, pair angle and pair α into ``work[row]``; True when the ones used
+    (the rates, θ_el, and α with ``blend_rate``) are finite."""
+    z = state.work[row]
+    z[0], z[1] = axis_rate(gyro, 0), axis_rate(gyro, 1)
+    z[2] = pair_angle(pairs, state.geometry, 1)
+    z[3] = pair_acceleration(pairs, state.geometry, 0)
+    z[4] = pair_acceleration(pairs, state.geometry, 1)
+    used = 5 if state.blend_rate else 3
+    accepted = True
+    for j in range(used):
+        accepted &= math.isfinite(z[j])
+    return accepted
+
+
+@kernel
+def complementary_step(state, row, gyro, pairs, estimate, rejected):
+    """The blends of the class docstring for one gimbal; estimate (ω_az, ω_el, NaN, θ_el)."""
+    accepted = complementary_measure(state, row, gyro, pairs)
+    if not accepted and not state.skip:
+        return NONFINITE_MEASUREMENT
+    z, rate = state.work[row], state.rate[row]
+    a_angle, a_rate, dt = state.weights[0], state.weights[1], state.weights[2]
+    if not accepted:
+        state.angle[row] = state.angle[row] + dt * rate[1]
+    elif not state.started[row]:
+        state.angle[row] = z[2]
+        rate[0], rate[1] = z[0], z[1]
+    else:
+        state.angle[row] = a_angle * (state.angle[row] + dt * z[1]) + (1.0 - a_angle) * z[2]
+        for axis in range(2):
+            if state.blend_rate:
+                blended = rate[axis] + dt * z[3 + axis]
+                rate[axis] = a_rate * blended + (1.0 - a_rate) * z[axis]
+            else:
+                rate[axis] = z[axis]
+    state.started[row] |= accepted
+    rejected[row] = not accepted
+    estimate[0], estimate[1] = rate[0], rate[1]
+    estimate[2], estimate[3] = math.nan, state.angle[row]
+    return OK
+
+
+register_row_kernels(ComplementaryState, complementary_measure, complementary_step)
+
+
 class ComplementaryFilter(FilterBase):
     """Angle (elevation) from the gyro and the pair; rate from the gyro, optionally with α.
 
@@ -62,14 +141,20 @@ class ComplementaryFilter(FilterBase):
             + (1 - a_\\omega)\\,\\omega_{\\text{gyro},k},
 
     the second only with ``rate_crossover_hz`` (else ω̂ = ω_gyro). θ_acc and
-    α_acc come from :func:`~gimbal_sim.signals.pair_angle_and_acceleration`.
+    α_acc are :func:`~gimbal_sim.filters.base.pair_angle` and
+    :func:`~gimbal_sim.filters.base.pair_acceleration`.
     The first accepted tick after a reset starts at θ̂ = θ_acc, ω̂ = ω_gyro.
     The azimuth axis has no gravity angle: its ``angle`` column is NaN. A
     rejected batch element predicts θ̂ ← θ̂ + T·ω̂ and holds ω̂.
 
     A constant gyro drift b leaves a steady angle error b·τ_θ; the filter has
-    no drift estimate (``gyro_drift`` is None).
+    no drift estimate (``gyro_drift`` is None). Row kernels
+    ``complementary_measure(state, row, gyro, pairs) -> bool`` and
+    ``complementary_step(state, row, gyro, pairs, estimate, rejected) -> status``
+    on :class:`ComplementaryState` (:mod:`gimbal_sim.filters.base`).
     """
+
+    fields = ("rate", "angle")
 
     def __init__(
         self, spec: ComplementarySpec | None = None, geometry: SensorGeometry | None = None
@@ -86,43 +171,24 @@ class ComplementaryFilter(FilterBase):
                 raise SpecError(
                     f"{key} = {value!r} is not below the Nyquist frequency {nyquist:g} Hz"
                 )
-        self._a_angle = blend_weight(self.spec.angle_crossover_hz, dt)
         rate_hz = self.spec.rate_crossover_hz
-        self._a_rate = None if rate_hz is None else blend_weight(rate_hz, dt)
-        self._angle = np.zeros(batch)
-        self._rate = np.zeros((batch, 2))
-        self._started = np.zeros(batch, dtype=bool)
+        a_rate = 0.0 if rate_hz is None else blend_weight(rate_hz, dt)
+        self._state = ComplementaryState(
+            skip=self.spec.on_nonfinite == "skip",
+            blend_rate=rate_hz is not None,
+            weights=np.array([blend_weight(self.spec.angle_crossover_hz, dt), a_rate, dt]),
+            geometry=geometry_array(self.geometry),
+            angle=np.zeros(batch),
+            rate=np.zeros((batch, 2)),
+            started=np.zeros(batch, dtype=bool),
+            work=np.zeros((batch, 5)),
+        )
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:
         rows = slice(None) if indices is None else indices
-        self._angle[rows] = 0.0
-        self._rate[rows] = 0.0
-        self._started[rows] = False
+        self._state.angle[rows] = 0.0
+        self._state.rate[rows] = 0.0
+        self._state.started[rows] = False
 
-    def step(self, measurement: Measurement) -> Estimate:
-        self._check(measurement)
-        angle_acc, alpha = pair_angle_and_acceleration(measurement.accel_pairs, self.geometry)
-        gyro = measurement.axis_rates()
-        used = [gyro, angle_acc[:, 1:]]
-        if self._a_rate is not None:
-            used.append(alpha)
-        rejected = self._screen(np.concatenate(used, axis=1))
-        dt = self.dt
-        a = self._a_angle
-        angle = a * (self._angle + dt * gyro[:, 1]) + (1.0 - a) * angle_acc[:, 1]
-        if self._a_rate is None:
-            rate = gyro
-        else:
-            a = self._a_rate
-            rate = a * (self._rate + dt * alpha) + (1.0 - a) * gyro
-        first = ~self._started
-        if first.any():
-            angle = np.where(first, angle_acc[:, 1], angle)
-            rate = np.where(first[:, None], gyro, rate)
-        if rejected.any():
-            angle = np.where(rejected, self._angle + dt * self._rate[:, 1], angle)
-            rate = np.where(rejected[:, None], self._rate, rate)
-        self._started |= ~rejected
-        self._angle, self._rate = angle, rate
-        out_angle = np.stack((np.full_like(angle, np.nan), angle), axis=1)
-        return Estimate(rate=rate.copy(), angle=out_angle, rejected=rejected)
+    def kernel_state(self) -> ComplementaryState:
+        return self._state

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy import signal
 
-from gimbal_sim.filters.base import FilterBase, check_on_nonfinite
+from gimbal_sim.filters.base import FilterBase, check_on_nonfinite, register_row_kernels
+from gimbal_sim.filters.passthrough import pass_through_measure
+from gimbal_sim.kernels import NONFINITE_MEASUREMENT, OK, kernel
 from gimbal_sim.limits import MAX_RATE_HZ
-from gimbal_sim.signals import Estimate, Measurement
 from gimbal_sim.validation import SpecError, as_float, require_choice, require_int, require_range
 
 INITIAL_STATES = ("zero", "first_sample")
@@ -54,6 +56,58 @@ class LowPassSpec:
         check_on_nonfinite(self.on_nonfinite)
 
 
+class LowPassState(NamedTuple):
+    """:class:`LowPassFilter`'s live arrays (:mod:`gimbal_sim.filters.base`)."""
+
+    skip: bool
+    first_sample: bool
+    """Start each gimbal at the steady state of its first accepted sample."""
+    sos: np.ndarray
+    """(S, 6) second-order sections (b₀, b₁, b₂, 1, a₁, a₂)."""
+    unit_state: np.ndarray
+    """(S, 2) the sections' steady state for a constant input 1 (``sosfilt_zi``)."""
+    sections: np.ndarray
+    """(B, 2, S, 2) each gimbal's, axis's and section's (z₀, z₁)."""
+    last: np.ndarray
+    """(B, 2) the last output (rad/s)."""
+    started: np.ndarray
+    """(B,) bool: an accepted sample since the reset."""
+    work: np.ndarray
+    """(B, 2) the row's measured rates."""
+
+
+@kernel
+def lowpass_step(state, row, gyro, pairs, estimate, rejected):
+    """The cascade of sections (class docstring) on each axis's rate; a rejected
+    measurement keeps the state and outputs the last output."""
+    accepted = pass_through_measure(state, row, gyro, pairs)
+    if not accepted and not state.skip:
+        return NONFINITE_MEASUREMENT
+    rejected[row] = not accepted
+    if accepted:
+        sos, z = state.sos, state.sections[row]
+        fresh = state.first_sample and not state.started[row]
+        state.started[row] = True
+        for axis in range(2):
+            y = state.work[row, axis]
+            if fresh:
+                for s in range(sos.shape[0]):
+                    z[axis, s, 0] = state.unit_state[s, 0] * y
+                    z[axis, s, 1] = state.unit_state[s, 1] * y
+            for s in range(sos.shape[0]):
+                out = sos[s, 0] * y + z[axis, s, 0]
+                z[axis, s, 0] = sos[s, 1] * y - sos[s, 4] * out + z[axis, s, 1]
+                z[axis, s, 1] = sos[s, 2] * y - sos[s, 5] * out
+                y = out
+            state.last[row, axis] = y
+    for axis in range(2):
+        estimate[axis] = state.last[row, axis]
+    return OK
+
+
+register_row_kernels(LowPassState, pass_through_measure, lowpass_step)
+
+
 class LowPassFilter(FilterBase):
     """Butterworth low-pass of each axis's gyro rate, state carried between ticks.
 
@@ -70,12 +124,20 @@ class LowPassFilter(FilterBase):
 
     the output y of one section being the input x of the next. Only
     ``Estimate.rate`` is given. A rejected batch element keeps its state and
-    outputs its last output.
+    outputs its last output. Row kernels: the pass-through's
+    ``pass_through_measure`` and ``lowpass_step(state, row, gyro, pairs,
+    estimate, rejected) -> status`` on :class:`LowPassState`
+    (:mod:`gimbal_sim.filters.base`).
     """
 
     def __init__(self, spec: LowPassSpec | None = None) -> None:
         self.spec = spec or LowPassSpec()
         super().__init__(self.spec.on_nonfinite)
+
+    @property
+    def sos(self) -> np.ndarray:
+        """The second-order sections (S, 6) of the design of the last full reset."""
+        return self._state.sos.copy()
 
     def _setup(self, batch, dt) -> None:
         nyquist = 0.5 / dt
@@ -84,40 +146,23 @@ class LowPassFilter(FilterBase):
                 f"cutoff_hz = {self.spec.cutoff_hz!r} is not below the Nyquist frequency "
                 f"{nyquist:g} Hz of dt = {dt:g} s"
             )
-        self.sos = signal.butter(self.spec.order, self.spec.cutoff_hz, fs=1.0 / dt, output="sos")
-        self._unit_state = signal.sosfilt_zi(self.sos)  # (sections, 2), steady state for input 1
-        self._state = np.zeros((batch, 2, len(self.sos), 2))
-        self._last = np.zeros((batch, 2))
-        self._started = np.zeros(batch, dtype=bool)
+        sos = signal.butter(self.spec.order, self.spec.cutoff_hz, fs=1.0 / dt, output="sos")
+        self._state = LowPassState(
+            skip=self.spec.on_nonfinite == "skip",
+            first_sample=self.spec.initial_state == "first_sample",
+            sos=np.ascontiguousarray(sos),
+            unit_state=np.ascontiguousarray(signal.sosfilt_zi(sos)),
+            sections=np.zeros((batch, 2, len(sos), 2)),
+            last=np.zeros((batch, 2)),
+            started=np.zeros(batch, dtype=bool),
+            work=np.zeros((batch, 2)),
+        )
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:
         rows = slice(None) if indices is None else indices
-        self._state[rows] = 0.0
-        self._last[rows] = 0.0
-        self._started[rows] = False
+        self._state.sections[rows] = 0.0
+        self._state.last[rows] = 0.0
+        self._state.started[rows] = False
 
-    def step(self, measurement: Measurement) -> Estimate:
-        self._check(measurement)
-        x = measurement.axis_rates()
-        rejected = self._screen(x)
-        if rejected.any():
-            x = np.where(rejected[:, None], 0.0, x)
-        if self.spec.initial_state == "first_sample" and not self._started.all():
-            first = ~self._started & ~rejected
-            self._state[first] = self._unit_state * x[first][:, :, None, None]
-        self._started |= ~rejected
-        old = self._state
-        state = old.copy()
-        y = x
-        for s, (b0, b1, b2, _, a1, a2) in enumerate(self.sos):
-            z0, z1 = state[:, :, s, 0], state[:, :, s, 1]
-            out = b0 * y + z0
-            state[:, :, s, 0] = b1 * y - a1 * out + z1
-            state[:, :, s, 1] = b2 * y - a2 * out
-            y = out
-        if rejected.any():
-            y = np.where(rejected[:, None], self._last, y)
-            state[rejected] = old[rejected]
-        self._state = state
-        self._last = y
-        return Estimate(rate=y.copy(), rejected=rejected)
+    def kernel_state(self) -> LowPassState:
+        return self._state

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from gimbal_sim.filters.base import FilterBase, check_on_nonfinite
-from gimbal_sim.signals import Estimate, Measurement
+from gimbal_sim.filters.base import FilterBase, check_on_nonfinite, register_row_kernels
+from gimbal_sim.filters.passthrough import pass_through_measure
+from gimbal_sim.kernels import NONFINITE_MEASUREMENT, OK, kernel
 from gimbal_sim.validation import (
     SpecError,
     require_choice,
@@ -85,6 +87,75 @@ class ForwardLinearPredictorSpec:
         return 2.0 / (self.order * self.input_bound**2)
 
 
+class PredictorState(NamedTuple):
+    """:class:`ForwardLinearPredictor`'s live arrays (:mod:`gimbal_sim.filters.base`)."""
+
+    skip: bool
+    normalized: bool
+    """NLMS (else LMS)."""
+    constants: np.ndarray
+    """(μ, ε, input bound (rad/s)); the bound applies to LMS only."""
+    taps: np.ndarray
+    """(B, 2, K) u = (y_{k−1}, …, y_{k−K}) per gimbal and axis (rad/s)."""
+    weights: np.ndarray
+    """(B, 2, K) w, tap 0 multiplying y_{k−1}."""
+    started: np.ndarray
+    """(B,) bool: the taps hold an accepted sample."""
+    work: np.ndarray
+    """(B, 2) the row's measured rates."""
+
+
+@kernel
+def predictor_measure(state, row, gyro, pairs):
+    """The two axis rates into ``work[row]``; True when both are finite (and, for LMS,
+    within the input bound)."""
+    accepted = pass_through_measure(state, row, gyro, pairs)
+    if not state.normalized:
+        bound = state.constants[2]
+        for axis in range(2):
+            accepted &= abs(state.work[row, axis]) <= bound
+    return accepted
+
+
+@kernel
+def predictor_step(state, row, gyro, pairs, estimate, rejected):
+    """ŷ = wᵀu per axis, then the (N)LMS update and the tap shift (class docstring)."""
+    accepted = predictor_measure(state, row, gyro, pairs)
+    if not accepted and not state.skip:
+        return NONFINITE_MEASUREMENT
+    step_size, regularization = state.constants[0], state.constants[1]
+    first = accepted and not state.started[row]
+    if first:
+        state.started[row] = True
+    order = state.taps.shape[2]
+    for axis in range(2):
+        y = state.work[row, axis]
+        u, w = state.taps[row, axis], state.weights[row, axis]
+        if first:
+            u[:] = y
+        prediction = 0.0
+        for k in range(order):
+            prediction += w[k] * u[k]
+        estimate[axis] = prediction
+        if accepted and not first:
+            error = y - prediction
+            if state.normalized:
+                power = 0.0
+                for k in range(order):
+                    power += u[k] * u[k]
+                error = error / (regularization + power)
+            for k in range(order):
+                w[k] += step_size * error * u[k]
+            for k in range(order - 1, 0, -1):
+                u[k] = u[k - 1]
+            u[0] = y
+    rejected[row] = not accepted
+    return OK
+
+
+register_row_kernels(PredictorState, predictor_measure, predictor_step)
+
+
 class ForwardLinearPredictor(FilterBase):
     """The paper's forward linear prediction (FLP) filter of each axis's gyro rate.
 
@@ -122,6 +193,10 @@ class ForwardLinearPredictor(FilterBase):
     rejected sample (non-finite, or beyond ``input_bound`` for LMS) neither
     enters the taps nor updates the weights, and the output is the prediction
     from the taps as they are.
+
+    Row kernels ``predictor_measure(state, row, gyro, pairs) -> bool`` and
+    ``predictor_step(state, row, gyro, pairs, estimate, rejected) -> status``
+    on :class:`PredictorState` (:mod:`gimbal_sim.filters.base`).
     """
 
     def __init__(self, spec: ForwardLinearPredictorSpec | None = None) -> None:
@@ -131,42 +206,27 @@ class ForwardLinearPredictor(FilterBase):
     @property
     def weights(self) -> np.ndarray:
         """Current weights, (B, 2, K): [batch, axis, tap], tap 0 multiplying y_{k−1}."""
-        return self._weights.copy()
+        return self._state.weights.copy()
 
     def _setup(self, batch, dt) -> None:
-        k = self.spec.order
-        self._taps = np.zeros((batch, 2, k))
-        self._weights = np.zeros((batch, 2, k))
-        self._started = np.zeros(batch, dtype=bool)
+        spec = self.spec
+        self._state = PredictorState(
+            skip=spec.on_nonfinite == "skip",
+            normalized=spec.variant == "nlms",
+            constants=np.array([spec.step_size, spec.regularization, spec.input_bound]),
+            taps=np.zeros((batch, 2, spec.order)),
+            weights=np.zeros((batch, 2, spec.order)),
+            started=np.zeros(batch, dtype=bool),
+            work=np.zeros((batch, 2)),
+        )
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:
         rows = slice(None) if indices is None else indices
-        self._taps[rows] = 0.0
-        self._weights[rows] = (
+        self._state.taps[rows] = 0.0
+        self._state.weights[rows] = (
             1.0 / self.spec.order if self.spec.initial_weights == "average" else 0.0
         )
-        self._started[rows] = False
+        self._state.started[rows] = False
 
-    def step(self, measurement: Measurement) -> Estimate:
-        self._check(measurement)
-        y = measurement.axis_rates()
-        if self.spec.variant == "lms":
-            # out-of-bound samples are screened with the non-finite ones
-            y = np.where(np.abs(y) <= self.spec.input_bound, y, np.nan)
-        rejected = self._screen(y)
-        accepted = ~rejected
-        first = accepted & ~self._started
-        if first.any():
-            self._taps[first] = y[first][:, :, None]
-            self._started |= first
-        u = self._taps
-        prediction = np.einsum("bak,bak->ba", self._weights, u)
-        adapt = accepted & ~first
-        error = np.where(adapt[:, None], y - prediction, 0.0)
-        if self.spec.variant == "nlms":
-            error = error / (self.spec.regularization + np.einsum("bak,bak->ba", u, u))
-        self._weights += self.spec.step_size * error[:, :, None] * u
-        if adapt.any():
-            shifted = np.concatenate((y[:, :, None], u[:, :, :-1]), axis=2)
-            self._taps = np.where(adapt[:, None, None], shifted, u)
-        return Estimate(rate=prediction, rejected=rejected)
+    def kernel_state(self) -> PredictorState:
+        return self._state
