@@ -23,7 +23,6 @@ from gimbal_sim.filters import (
     fusion_model,
     riccati_step,
 )
-from gimbal_sim.filters.kalman.filter import apply_gains, rowwise
 from gimbal_sim.signals import (
     STANDARD_GRAVITY,
     Estimate,
@@ -470,31 +469,3 @@ def test_filterpy_adapter_with_own_factory_and_mappings():
             kf.predict()
             kf.update(None if (b, k) == (1, 12) else rates[b, k])
             np.testing.assert_array_equal(est.rate[b, k], kf.x[:, 0])
-
-
-@pytest.mark.parametrize("n, m", [(3, 2), (7, 5), (8, 8), (10, 3)])
-def test_row_products_do_not_depend_on_the_batch(n, m):
-    """Each row of rowwise and apply_gains is what that row alone gives, bit for bit, at
-    every batch size and memory offset, with stacked or broadcast gains; and the products
-    are the matrix products (numpy's @, to rounding)."""
-    rng = np.random.default_rng(n)
-    matrix = rng.standard_normal((n, m))
-    gains = rng.standard_normal((300, n, m))
-    innovation = rng.standard_normal((300, m))
-    storage = rng.standard_normal(300 * n + 1)
-    x = storage[1:].reshape(300, n)  # rows at every alignment
-    whole, applied = rowwise(x, matrix), apply_gains(gains, innovation)
-    broadcast = apply_gains(np.broadcast_to(gains[0], gains.shape), innovation)
-    np.testing.assert_allclose(whole, x @ matrix, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(applied, np.einsum("bnm,bm->bn", gains, innovation), atol=1e-12)
-    for batch in (1, 2, 3, 16, 255):
-        for start in (0, 300 - batch):
-            rows = slice(start, start + batch)
-            np.testing.assert_array_equal(rowwise(x[rows].copy(), matrix), whole[rows])
-            np.testing.assert_array_equal(
-                apply_gains(gains[rows], innovation[rows]), applied[rows]
-            )
-            np.testing.assert_array_equal(
-                apply_gains(np.broadcast_to(gains[0], (batch, n, m)), innovation[rows]),
-                broadcast[rows],
-            )

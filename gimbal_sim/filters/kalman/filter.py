@@ -10,89 +10,203 @@ Estimate.
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.filters.base import FilterBase, check_geometry
+from gimbal_sim.filters.base import (
+    FilterBase,
+    axis_rate,
+    check_geometry,
+    geometry_array,
+    pair_acceleration,
+    pair_angle,
+    register_row_kernels,
+)
 from gimbal_sim.filters.kalman.model import CANDIDATE_ROW, FusionModel, fusion_model
 from gimbal_sim.filters.kalman.noise import noise_levels
-from gimbal_sim.filters.kalman.schedule import SHARED_SCHEDULES, GainSchedule, ScheduleCache
-from gimbal_sim.filters.kalman.spec import FusionKalmanSpec
-from gimbal_sim.signals import (
-    Estimate,
-    Measurement,
-    SensorGeometry,
-    pair_angle_and_acceleration,
+from gimbal_sim.filters.kalman.schedule import (
+    SHARED_SCHEDULES,
+    GainSchedule,
+    GainTable,
+    ScheduleCache,
+    gain_entry,
+    gain_knot,
 )
+from gimbal_sim.filters.kalman.spec import FusionKalmanSpec
+from gimbal_sim.kernels import HAND_OVER, NONFINITE_MEASUREMENT, OK, kernel
+from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
 
 _ESTIMATE_FIELDS = ("rate", "angle", "gyro_drift", "angular_acceleration", "accel_drift")
+
+
+@kernel
+def measurement_row(z_columns, geometry, gyro, pairs, z):
+    """z (m,), the candidate rows ``z_columns`` of [θ_acc, ω_gyro, α_acc] (each az, el;
+    :data:`~gimbal_sim.filters.kalman.model.CANDIDATE_ROW`) of one gimbal; True when
+    all are finite."""
+    finite = True
+    for j in range(z_columns.size):
+        row = z_columns[j]
+        kind, axis = row // 2, row % 2
+        if kind == 0:
+            z[j] = pair_angle(pairs, geometry, axis)
+        elif kind == 1:
+            z[j] = axis_rate(gyro, axis)
+        else:
+            z[j] = pair_acceleration(pairs, geometry, axis)
+        finite &= math.isfinite(z[j])
+    return finite
+
+
+@kernel
+def estimate_row(select, blank, x, out):
+    """The estimate columns out = x·S + blank of one gimbal's state x (n,)."""
+    for c in range(out.size):
+        total = 0.0
+        for k in range(x.size):
+            total += x[k] * select[k, c]
+        out[c] = total + blank[c]
+
+
+@kernel
+def measurement_rows(z_columns, geometry, gyro, pairs, z):
+    """:func:`measurement_row` of every gimbal: gyro (B, 3), pairs (B, 2, 2) → z (B, m)."""
+    for i in range(gyro.shape[0]):
+        measurement_row(z_columns, geometry, gyro[i], pairs[i], z[i])
+
+
+@kernel
+def estimate_rows(select, blank, x, out):
+    """:func:`estimate_row` of every gimbal: x (B, n) → out (B, 2F)."""
+    for i in range(x.shape[0]):
+        estimate_row(select, blank, x[i], out[i])
 
 
 class FusionLayout:
     """How the fusion model's z is read from a Measurement and x written to an Estimate.
 
-    Shared by :class:`FusionKalmanFilter` and the default
+    Shared by :class:`FusionKalmanFilter` (through its kernels) and the default
     :class:`~gimbal_sim.filters.filterpy_adapter.FilterPyAdapter`.
+
+    Attributes
+    ----------
+    z_columns : ndarray of int64, shape (m,)
+        The candidate row of each measurement (:func:`measurement_row`).
+    geometry_array : ndarray, shape (3,)
+        (d_az, d_el, g) (:func:`~gimbal_sim.filters.base.geometry_array`).
+    fields : list of str
+        The Estimate fields, two columns each of x·select + blank.
+    select, blank : ndarray, shapes (n, 2F), (2F,)
+        A state one axis lacks is NaN there (blank), every other column is
+        exactly one state.
     """
 
     def __init__(self, model: FusionModel, geometry: SensorGeometry) -> None:
         self.geometry = geometry
-        cols = [CANDIDATE_ROW[row] for row in model.measurements]
-        contiguous = cols == list(range(cols[0], cols[0] + len(cols)))
-        self._z_cols = slice(cols[0], cols[-1] + 1) if contiguous else np.array(cols)
-        # the estimate fields side by side, as x @ select + blank: a state one axis
-        # lacks is NaN there (blank), every other column is exactly one state
+        self.geometry_array = geometry_array(geometry)
+        self.z_columns = np.array([CANDIDATE_ROW[row] for row in model.measurements])
         n = model.A.shape[0]
         self.fields = [
             name
             for name in _ESTIMATE_FIELDS
             if name == "rate" or any((a, name) in model.states for a in range(2))
         ]
-        self._select = np.zeros((n, 2 * len(self.fields)))
-        self._blank = np.zeros(2 * len(self.fields))
+        self.select = np.zeros((n, 2 * len(self.fields)))
+        self.blank = np.zeros(2 * len(self.fields))
         for f, name in enumerate(self.fields):
             for a in range(2):
                 if (a, name) in model.states:
-                    self._select[model.states.index((a, name)), 2 * f + a] = 1.0
+                    self.select[model.states.index((a, name)), 2 * f + a] = 1.0
                 else:
-                    self._blank[2 * f + a] = np.nan
+                    self.blank[2 * f + a] = np.nan
 
     def measurement_vector(self, measurement: Measurement) -> np.ndarray:
         """z (B, m), the rows of ``model.measurements``, from one tick's measurement."""
-        angle, alpha = pair_angle_and_acceleration(measurement.accel_pairs, self.geometry)
-        rates = measurement.axis_rates()
-        return np.concatenate((angle, rates, alpha), axis=1)[:, self._z_cols]
+        gyro = np.ascontiguousarray(measurement.gyro, dtype=float)
+        z = np.empty((gyro.shape[0], self.z_columns.size))
+        pairs = np.ascontiguousarray(measurement.accel_pairs, dtype=float)
+        measurement_rows(self.z_columns, self.geometry_array, gyro, pairs, z)
+        return z
 
     def estimate(self, x: np.ndarray, rejected: np.ndarray | None = None) -> Estimate:
         """The Estimate of states x (B, n)."""
-        out = rowwise(x, self._select) + self._blank
+        out = np.empty((x.shape[0], self.blank.size))
+        estimate_rows(self.select, self.blank, np.ascontiguousarray(x, dtype=float), out)
         return Estimate(
             rejected=rejected,
             **{name: out[:, 2 * f : 2 * f + 2] for f, name in enumerate(self.fields)},
         )
 
 
-def rowwise(x: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """x @ matrix for a batch of rows x (B, n), each row's result independent of B.
+class FusionKalmanState(NamedTuple):
+    """:class:`FusionKalmanFilter`'s live arrays (:mod:`gimbal_sim.filters.base`)."""
 
-    A 2-D BLAS product (and einsum) picks its kernel by the shapes and
-    strides, so one gimbal's row can differ in the last bit between B = 1
-    and B = 256. A stacked product, (B, 1, n) @ (n, m), makes B separate
-    vector-matrix products of one shape: every row runs the same kernel,
-    whatever B, which is what lets a vector environment equal single ones
-    (``gimbal_sim.testing.check_filter`` holds every filter to it).
-    """
-    return np.matmul(x[:, None, :], matrix)[:, 0]
+    skip: bool
+    z_columns: np.ndarray
+    geometry: np.ndarray
+    at: np.ndarray
+    """(n, n) Aᵀ."""
+    ct: np.ndarray
+    """(n, m) Cᵀ."""
+    select: np.ndarray
+    blank: np.ndarray
+    gains: GainTable
+    """The shared schedule's table (replaced when the schedule grows)."""
+    x: np.ndarray
+    """(B, n) the state estimates, ordered as ``model.states``."""
+    age: np.ndarray
+    """(B,) int64 ticks since each gimbal's reset."""
+    work: np.ndarray
+    """(B, n + 2m) the row's prior x⁻, z and innovation ν."""
 
 
-def apply_gains(gains: np.ndarray, innovation: np.ndarray) -> np.ndarray:
-    """K·ν per row: gains (B, n, m), innovation (B, m) → (B, n), as :func:`rowwise`.
+@kernel
+def fusion_measure(state, row, gyro, pairs):
+    """z of gimbal ``row`` (:func:`measurement_row`) into its ``work`` columns n … n+m."""
+    n, m = state.x.shape[1], state.z_columns.size
+    z = state.work[row, n : n + m]
+    return measurement_row(state.z_columns, state.geometry, gyro, pairs, z)
 
-    The gains are made contiguous first: a broadcast (stride-0) stack and a
-    gathered one would otherwise take different matmul loops.
-    """
-    return np.matmul(np.ascontiguousarray(gains), innovation[:, :, None])[..., 0]
+
+@kernel
+def fusion_step(state, row, gyro, pairs, estimate, rejected):
+    """x⁻ = A x, ν = z − C x⁻ (0 for a rejected z), x ← x⁻ + K_age ν, age + 1; the
+    estimate x·S + blank. :data:`~gimbal_sim.kernels.HAND_OVER`, changing nothing,
+    where the gain of the row's age is not built yet (extend the schedule first)."""
+    age = state.age[row]
+    if age > state.gains.built_through:
+        return HAND_OVER
+    accepted = fusion_measure(state, row, gyro, pairs)
+    if not accepted and not state.skip:
+        return NONFINITE_MEASUREMENT
+    x, work = state.x[row], state.work[row]
+    n, m = x.size, state.z_columns.size
+    prior, z, innovation = work[:n], work[n : n + m], work[n + m :]
+    for j in range(n):
+        total = 0.0
+        for k in range(n):
+            total += x[k] * state.at[k, j]
+        prior[j] = total
+    for j in range(m):
+        total = 0.0
+        for k in range(n):
+            total += prior[k] * state.ct[k, j]
+        innovation[j] = z[j] - total if accepted else 0.0
+    knot = gain_knot(state.gains, age)
+    for j in range(n):
+        total = 0.0
+        for k in range(m):
+            total += gain_entry(state.gains, knot, age, j, k) * innovation[k]
+        x[j] = prior[j] + total
+    state.age[row] = age + 1
+    estimate_row(state.select, state.blank, x, estimate)
+    rejected[row] = not accepted
+    return OK
+
+
+register_row_kernels(FusionKalmanState, fusion_measure, fusion_step)
 
 
 class FusionKalmanFilter(FilterBase):
@@ -129,23 +243,29 @@ class FusionKalmanFilter(FilterBase):
 
     Notes
     -----
-    Per tick, for all batch elements at once (x is (B, n)):
+    Per tick and gimbal (:func:`fusion_step`; x is (n,)):
 
     .. math::
 
         x^- = A x,\\qquad x \\leftarrow x^- + K_{\\text{age}}\\,(z - C x^-),
 
     with z assembled from the gyro (IMU z for azimuth, y for elevation) and
-    :func:`~gimbal_sim.signals.pair_angle_and_acceleration`, and K_age from the
-    shared :class:`GainSchedule`. Once every element's age is past the freeze
-    K_∞ is used without a look-up. Every path evaluates the same row-by-row
-    products (:func:`rowwise`, :func:`apply_gains`), so a gimbal's
-    estimate is bit for bit the same in a batch of 1 or of 256, whatever its
-    neighbours' ages. A rejected element gets a zero innovation, x ← A·x.
-    The estimate gives every state the model has; a state one axis lacks is
-    NaN in that column, and a field no axis has is None. The model is built at
-    the full reset (``dt`` and the pair distances enter Q and R), then checked
-    (see :func:`fusion_model`); the schedule is shared by every filter of the same model and cache.
+    the pairs (:func:`measurement_row`), and K_age the shared
+    :class:`GainSchedule`'s (K∞ from its freeze on). Each gimbal's row is
+    computed alone, so its estimate is bit for bit the same in a batch of 1
+    or of 256, whatever its neighbours' ages. A rejected element gets a zero
+    innovation, x ← A·x. The estimate gives every state the model has; a
+    state one axis lacks is NaN in that column, and a field no axis has is
+    None. The model is built at the full reset (``dt`` and the pair
+    distances enter Q and R), then checked (see :func:`fusion_model`); the
+    schedule is shared by every filter of the same model and cache.
+
+    Row kernels ``fusion_measure(state, row, gyro, pairs) -> bool`` and
+    ``fusion_step(state, row, gyro, pairs, estimate, rejected) -> status`` on
+    :class:`FusionKalmanState` (:mod:`gimbal_sim.filters.base`);
+    ``fusion_step`` hands over where the schedule is not built to the row's
+    age: :meth:`extend_schedule` first (a caller stepping many ticks in
+    compiled code extends it to the last age it will reach).
     """
 
     def __init__(
@@ -170,68 +290,51 @@ class FusionKalmanFilter(FilterBase):
     @property
     def state(self) -> np.ndarray:
         """Current state estimates (B, n), ordered as ``model.states``."""
-        return self._x.copy()
+        return self._state.x.copy()
 
     @property
     def ages(self) -> np.ndarray:
         """Ticks since each element's reset (B,), the index into the gain schedule."""
-        return self._age.copy()
+        return self._state.age.copy()
 
     def _setup(self, batch, dt) -> None:
         self.model = model = fusion_model(
             self.spec, dt, self.geometry, self.gyro, self.accelerometer
         )
         self.schedule = self.schedules.get(model, self.spec.gain_tolerance)
-        self.layout = FusionLayout(model, self.geometry)
-        self._at, self._ct = model.A.T.copy(), model.C.T.copy()
-        self._x = np.zeros((batch, model.A.shape[0]))
-        self._age = np.zeros(batch, dtype=np.int64)
-        self._frozen = False
-        self._frozen_stack: tuple[np.ndarray | None, np.ndarray] = (None, np.zeros((0, 0, 0)))
-
-    def _frozen_gains(self, batch: int) -> np.ndarray:
-        """K∞ for every row, (B, n, m), contiguous as :func:`apply_gains` makes it: built
-        once per schedule and batch, not every tick."""
-        gain = self.schedule.frozen_gain
-        source, stack = self._frozen_stack
-        if source is not gain or len(stack) != batch:
-            stack = np.ascontiguousarray(np.broadcast_to(gain, (batch, *gain.shape)))
-            self._frozen_stack = (gain, stack)
-        return stack
+        self.layout = layout = FusionLayout(model, self.geometry)
+        self.fields = tuple(layout.fields)
+        n, m = model.A.shape[0], model.C.shape[0]
+        self._state = FusionKalmanState(
+            skip=self.spec.on_nonfinite == "skip",
+            z_columns=layout.z_columns,
+            geometry=layout.geometry_array,
+            at=model.A.T.copy(),
+            ct=model.C.T.copy(),
+            select=layout.select,
+            blank=layout.blank,
+            gains=self.schedule.table(),
+            x=np.zeros((batch, n)),
+            age=np.zeros(batch, dtype=np.int64),
+            work=np.zeros((batch, n + 2 * m)),
+        )
 
     def _reset_elements(self, indices: np.ndarray | None) -> None:
         rows = slice(None) if indices is None else indices
-        self._x[rows] = self.model.x0
-        self._age[rows] = 0
-        self._frozen = self.schedule.frozen_age == 0
+        self._state.x[rows] = self.model.x0
+        self._state.age[rows] = 0
 
-    def step(self, measurement: Measurement) -> Estimate:
-        self._check(measurement)
-        z = self.layout.measurement_vector(measurement)
-        rejected = self._screen(z)
-        x = rowwise(self._x, self._at)
-        innovation = z - rowwise(x, self._ct)
-        if rejected.any():
-            innovation[rejected] = 0.0  # predict only
-        batch = len(x)
-        schedule = self.schedule
-        if self._frozen:
-            gains = self._frozen_gains(batch)
-        else:
-            youngest, oldest = int(self._age.min()), int(self._age.max())
-            schedule.ensure(oldest)
-            if youngest == oldest:  # e.g. a batch reset together: one gain for all
-                gain = schedule.gain(oldest)
-                gains = np.broadcast_to(gain, (batch, *gain.shape))
-            else:
-                gains = schedule.gains(self._age)
-                if schedule.frozen_age is not None:  # K∞ itself, as a frozen filter uses
-                    gains[self._age >= schedule.frozen_age] = schedule.frozen_gain
-            if schedule.frozen_age is not None and youngest + 1 >= schedule.frozen_age:
-                self._frozen = True
-        # one formula on every path, so that a gimbal's estimate does not depend
-        # on the batch it is in nor on its neighbours' ages
-        x += apply_gains(gains, innovation)
-        self._age += 1
-        self._x = x
-        return self.layout.estimate(x, rejected)
+    def extend_schedule(self, age: int) -> FusionKalmanState:
+        """Build the gain schedule through ``age`` and return the kernel state, whose
+        gain table is then current."""
+        self.schedule.ensure(age)
+        table = self.schedule.table()
+        if table is not self._state.gains:
+            self._state = self._state._replace(gains=table)
+        return self._state
+
+    def _prepare(self) -> None:
+        self.extend_schedule(int(self._state.age.max()))
+
+    def kernel_state(self) -> FusionKalmanState:
+        return self._state

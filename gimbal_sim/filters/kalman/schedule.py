@@ -18,14 +18,14 @@ its own.
 
 from __future__ import annotations
 
-import bisect
 import math
 import sys
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import scipy.linalg
 
+from gimbal_sim.kernels import kernel
 from gimbal_sim.validation import require_int
 
 _CHUNK = (64, 4096)
@@ -80,6 +80,63 @@ def steady_state_gain(
         return None
     gain = np.linalg.solve(c @ prior @ c.T + r, c @ prior).T
     return gain, prior
+
+
+NEVER = np.iinfo(np.int64).max
+"""``GainTable.frozen_age`` of a schedule not frozen yet, and ``built_through`` of a
+frozen one: an age no gimbal reaches."""
+
+
+class GainTable(NamedTuple):
+    """A :class:`GainSchedule`'s knots as the kernels read them (live until it grows).
+
+    The gain of age k ≥ 0 is that of knot j, the last with ``ages[j] ≤ k``:
+    ``knots[j, 0] + (k − ages[j])·knots[j, 1]``, or ``frozen_gain`` from
+    ``frozen_age`` on; valid for k ≤ ``built_through``.
+    """
+
+    ages: np.ndarray
+    """(capacity,) int64, the knots' ages; the first ``count`` are used."""
+    knots: np.ndarray
+    """(capacity, 2, n, m) each knot's gain and its slope per age."""
+    count: int
+    built_through: int
+    frozen_age: int
+    frozen_gain: np.ndarray
+    """(n, m) K∞ (zeros before the freeze)."""
+
+
+@kernel
+def gain_knot(table, age):
+    """The knot whose segment holds ``age`` (bisect_right − 1), or −1 from the freeze on."""
+    if age >= table.frozen_age:
+        return -1
+    low, high = 0, table.count
+    while low < high:
+        middle = (low + high) // 2
+        if table.ages[middle] <= age:
+            low = middle + 1
+        else:
+            high = middle
+    return low - 1
+
+
+@kernel
+def gain_entry(table, knot, age, j, k):
+    """Entry (j, k) of the gain of ``age`` in the segment of ``knot`` (:func:`gain_knot`)."""
+    if knot < 0:
+        return table.frozen_gain[j, k]
+    return table.knots[knot, 0, j, k] + (age - table.ages[knot]) * table.knots[knot, 1, j, k]
+
+
+@kernel
+def gains_at(table, ages, out):
+    """The gain (n, m) of each of ``ages`` (B,) into ``out`` (B, n, m)."""
+    for i in range(ages.size):
+        knot = gain_knot(table, ages[i])
+        for j in range(out.shape[1]):
+            for k in range(out.shape[2]):
+                out[i, j, k] = gain_entry(table, knot, ages[i], j, k)
 
 
 class GainSchedule:
@@ -139,6 +196,7 @@ class GainSchedule:
         self._curvature = 0.0
         self.frozen_age: int | None = None
         self.frozen_gain: np.ndarray | None = None
+        self._table: GainTable | None = None
         self.ensure(0)
 
     @property
@@ -156,19 +214,34 @@ class GainSchedule:
         while self.frozen_age is None and self._next - 1 < age:
             self._extend(min(max(self._next, _CHUNK[0]), _CHUNK[1]))
 
+    def table(self) -> GainTable:
+        """The knots as the kernels read them (:class:`GainTable`): the same object until
+        the schedule grows (:meth:`ensure`)."""
+        if self._table is not None:
+            return self._table
+        frozen = self.frozen_age is not None
+        zero = self._knots[0, 0] * 0.0
+        self._table = GainTable(
+            ages=self._ages,
+            knots=self._knots,
+            count=self._count,
+            built_through=NEVER if frozen else self._next - 1,
+            frozen_age=self.frozen_age if frozen else NEVER,
+            frozen_gain=np.ascontiguousarray(self.frozen_gain if frozen else zero),
+        )
+        return self._table
+
     def gains(self, ages: np.ndarray) -> np.ndarray:
-        """K for each age, (B, n, m); call :meth:`ensure` (ages.max()) first."""
-        knot_ages = self._ages[: self._count]
-        j = np.searchsorted(knot_ages, ages, side="right") - 1
-        knot = self._knots[j]
-        return knot[:, 0] + (ages - knot_ages[j])[:, None, None] * knot[:, 1]
+        """K for each age, (B, n, m) (:class:`GainTable`); call :meth:`ensure` (ages.max())
+        first."""
+        ages = np.ascontiguousarray(ages, dtype=np.int64).reshape(-1)
+        out = np.empty((ages.size, *self._knots.shape[2:]))
+        gains_at(self.table(), ages, out)
+        return out
 
     def gain(self, age: int) -> np.ndarray:
-        """K of one age, (n, m), by the same interpolation as :meth:`gains`."""
-        j = bisect.bisect_right(self._ages, age, 0, self._count) - 1
-        offset = age - int(self._ages[j])
-        knot = self._knots[j]
-        return knot[0] if offset == 0 else knot[0] + offset * knot[1]
+        """K of one age, (n, m), as :meth:`gains`."""
+        return self.gains(np.array([age]))[0]
 
     def _add_knot(self, age: int, gain: np.ndarray) -> None:
         if self._count == self._ages.size:
@@ -190,6 +263,7 @@ class GainSchedule:
         self._curvature = 0.0
 
     def _extend(self, ticks: int) -> None:
+        self._table = None
         a, c, q, r = self._model
         first, last = self._next, self._next + ticks - 1
         p = self._p
