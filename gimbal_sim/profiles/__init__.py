@@ -3,7 +3,8 @@
 A :class:`Profile` is a sum of components over named channels. Each component
 acts on one channel or on a set of channels of one kind, and gives position,
 velocity and acceleration that are exactly consistent (analytic derivatives;
-a cubic spline and its derivatives for a replayed recording). The components
+a cubic spline and its derivatives for a replayed recording), evaluated by the
+compiled kernels of :mod:`~gimbal_sim.profiles.kernels`. The components
 (:data:`COMPONENTS`, by ``type`` :data:`COMPONENT_TYPES`) live by family in
 :mod:`~gimbal_sim.profiles.periodic` (constant, sine, multi-sine, square,
 bumps, chirp), :mod:`~gimbal_sim.profiles.random_vibration`,
@@ -64,15 +65,22 @@ Example::
 Adding a waveform
 -----------------
 
-Write its spec and evaluator side by side in the module of its family (or a
-new one): a frozen dataclass subclassing
+Every component's per-tick math is a compiled row kernel in
+:mod:`~gimbal_sim.profiles.kernels`, and a profile is one tagged table
+(:class:`~gimbal_sim.profiles.kernels.ProfileState`, from
+:meth:`Profile.kernel_state`) that one kernel evaluates for any mix of
+components, on the general path (:meth:`Profile.evaluate`) and the fast one
+alike. A new waveform is its row kernel there under a new tag (called from
+``profile_row``), and its spec in the module of its family (or a new one): a
+frozen dataclass subclassing
 :class:`~gimbal_sim.profiles.base.ChannelComponentSpec` with a ``type`` name,
 the ``unit_keys`` of its fields that take units, its checks in
-``__post_init__`` and a ``build()`` that returns its
-:class:`~gimbal_sim.profiles.base.Component` (``evaluate``, and ``reset`` if
-it draws at random). Then import the spec here and add it to
-:data:`COMPONENTS`; :func:`make_profile`, :data:`COMPONENT_TYPES` and the
-exports follow from that tuple.
+``__post_init__`` and a ``build()`` that returns its encoding, a
+:class:`~gimbal_sim.profiles.base.Component` of the tag and the parameters
+the kernel reads (a subclass whose ``weights`` draws, for a random sine sum).
+Then import the spec here and add it to :data:`COMPONENTS`;
+:func:`make_profile`, :data:`COMPONENT_TYPES` and the exports follow from
+that tuple.
 """
 
 from gimbal_sim.profiles.base import (

@@ -306,7 +306,11 @@ def component_from_mapping(
 class Profile:
     """The sum of motion components over named channels.
 
-    Conforms to :class:`gimbal_sim.stages.Profile`.
+    Conforms to :class:`gimbal_sim.stages.Profile`. Its per-tick math is
+    :func:`~gimbal_sim.profiles.kernels.profile_row` on :meth:`kernel_state`
+    (the contract of :mod:`gimbal_sim.kernels`): a standard vibration is
+    encoded as its parts, so the table's components are the specs' parts in
+    order, and random ones draw in that order at :meth:`reset`.
 
     Parameters
     ----------
