@@ -20,24 +20,52 @@ One tick of a sensor (input rate f = the physics rate, output rate f_o = f/D):
 
 The filter and the delay line start settled on the first input after a reset.
 Noise comes in blocks, each row from its own generators
-(:mod:`gimbal_sim.sensors.noise`): a tick costs a few array operations on
-(B, 3), whatever B.
+(:mod:`gimbal_sim.sensors.noise`).
+
+**The kernel.** A tick of one sensor row (one gimbal's gyro, or one
+accelerometer) is one compiled function, which both paths execute (the
+stage-kernel contract of :mod:`gimbal_sim.kernels`)::
+
+    sensor_row(state, row, true, force, offset, out) -> status
+
+``state`` is the model's :meth:`~GyroModel.kernel_state` (an
+:class:`InertialSensorState`), ``true`` (3,) the true input, ``force`` (3,)
+the specific force (read only where the gyro has a g-sensitivity; may be
+empty otherwise), ``offset`` (3,) added with the bias (empty: none), ``out``
+(3,) the measurement, written; every array float64, ``out`` distinct from the
+inputs. It returns :data:`~gimbal_sim.kernels.OK`, or
+:data:`~gimbal_sim.kernels.HAND_OVER` with nothing changed where a noise
+stream has no sample ready for the row: a caller of the kernel first calls the
+model's :meth:`~GyroModel.ensure` for the ticks it will run (which refills in
+Python, from the same generators, and says when :meth:`~GyroModel.kernel_state`
+must be taken again). The model's own :meth:`~GyroModel.run` is that, over
+rows and ticks; :class:`~gimbal_sim.sensors.suite.SensorSuite` composes it
+with the encoders into ``suite_row``. Every per-row array is the row's own, so
+rows may run on different threads and at different ticks.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
-from scipy.signal import butter, lfilter, lfilter_zi
+from scipy.signal import butter, lfilter_zi
 
+from gimbal_sim.kernels import HAND_OVER, OK, kernel
 from gimbal_sim.sensors.noise import (
+    SILENT,
     FlickerNoise,
     GaussMarkov,
+    NoiseState,
     NoiseStream,
     RandomWalk,
     Sinusoid,
     WhiteNoise,
+    noise_advance,
+    noise_ready,
+    noise_silent,
+    noise_value,
 )
 from gimbal_sim.sensors.spec import AccelerometerSpec, GyroSpec, _InertialSensorSpec
 from gimbal_sim.validation import SpecError, require_positive, require_reset_indices
@@ -58,20 +86,42 @@ def whole_ratio(name: str, numerator: float, denominator: float, what: str) -> i
     return int(whole)
 
 
-def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """One sample of ``lfilter(b, a, x, axis=1, zi=z)``, with ``z`` updated in place.
+@kernel
+def filter_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, u: float) -> float:
+    """One sample u of the IIR filter (b, a) in transposed direct form II; ``z`` (M,) updated.
 
-    The transposed direct form II that lfilter evaluates for an IIR filter,
-    term for term and in its order (``a[0] == 1``):
+    The form that ``scipy.signal.lfilter`` evaluates for an IIR filter, term for
+    term and in its order (``a[0] == 1``, ``a`` as long as ``b``; lfilter pads a
+    shorter ``a`` with zeros):
 
     .. math::
 
-        y = z_0 + b_0 x,\\qquad z_i \\leftarrow z_{i+1} + b_{i+1} x - a_{i+1} y,
+        y = z_0 + b_0 u,\\qquad z_i \\leftarrow z_{i+1} + b_{i+1} u - a_{i+1} y,
 
     with :math:`z_{M} = 0`, so the result equals lfilter's to the last bit
-    (tested). At one sample per call it skips lfilter's per-call overhead,
-    most of a sensor's cost in the closed loop. (lfilter's FIR path, for a
-    one-element ``a``, sums in another order; it is not this function's.)
+    (tested). (lfilter's FIR path, taken for a one-element ``a``, sums in another
+    order: a zero-padded ``a`` here gives the IIR path's numbers instead.)
+    """
+    y = z[0] + b[0] * u
+    last = z.size - 1
+    for i in range(last):
+        z[i] = z[i + 1] + u * b[i + 1] - y * a[i + 1]
+    z[last] = u * b[last + 1] - y * a[last + 1]
+    return y
+
+
+@kernel
+def _filter_rows(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    out = np.empty(x.shape)
+    for row in range(x.shape[0]):
+        for c in range(x.shape[2]):
+            out[row, 0, c] = filter_step(b, a, z[row, :, c], x[row, 0, c])
+    return out
+
+
+def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """One sample of ``lfilter(b, a, x, axis=1, zi=z)``, with ``z`` updated in place:
+    :func:`filter_step` for every row and channel.
 
     Parameters
     ----------
@@ -79,15 +129,208 @@ def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) ->
         Numerator and denominator with ``a[0] == 1``, as ``scipy.signal.butter`` gives.
     x : ndarray, shape (B, 1, C)
     z : ndarray, shape (B, M, C)
-        Filter state (lfilter's ``zi`` layout along axis 1).
+        Filter state (lfilter's ``zi`` layout along axis 1), float64.
+
+    Returns
+    -------
+    ndarray, shape (B, 1, C)
     """
-    u = x[:, 0]
-    y = z[:, 0] + b[0] * u
-    last = z.shape[1] - 1
-    for i in range(last):
-        z[:, i] = z[:, i + 1] + u * b[i + 1] - y * a[i + 1]
-    z[:, last] = u * b[last + 1] - y * a[last + 1]
-    return y[:, None]
+    b, a = np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+    order = z.shape[1]
+    if b.shape != (order + 1,) or a.shape != (order + 1,) or x.shape[1] != 1:
+        raise SpecError(
+            f"filter_sample: b {b.shape}, a {a.shape}, x {x.shape}, z {z.shape}; "
+            f"b and a must be (M + 1,) for z (B, M, C), x (B, 1, C)"
+        )
+    if z.dtype != np.float64 or x.shape[0::2] != z.shape[0::2]:
+        raise SpecError(f"filter_sample: z {z.dtype} {z.shape} must be float64 (B, M, C)")
+    return _filter_rows(b, a, np.asarray(x, dtype=float), z)
+
+
+class InertialSensorState(NamedTuple):
+    """The live arrays of a :class:`GyroModel` or :class:`AccelerometerModel` (B rows) that
+    :func:`sensor_row` reads and updates; the first eleven are fixed between full resets.
+
+    SI units as the model's input (rad/s or m/s²); a zero-sized array turns its term off.
+    """
+
+    matrix: np.ndarray
+    """(3, 3) diag(1 + s)·A, or (0, 0) where it is the identity."""
+    g_matrix: np.ndarray
+    """(3, 3) g-sensitivity G, (rad/s)/(m/s²), or (0, 0): none."""
+    bias: np.ndarray
+    """(3,) constant bias b."""
+    ramp_step: float
+    """R/f: the ramp's growth per tick (0: no ramp)."""
+    b: np.ndarray
+    """(M + 1,) the digital filter's numerator (empty: no filter)."""
+    a: np.ndarray
+    """(M + 1,) its denominator, a[0] = 1, zero-padded to b's length."""
+    zi_unit: np.ndarray
+    """(M,) ``lfilter_zi(b, a)``: the settled state per unit input."""
+    full_scale: float
+    """``range`` (0 or inf: no saturation)."""
+    lsb: float
+    """``lsb`` (0 or inf: no rounding)."""
+    code: float
+    """The largest code whose value is within the range (inf without a range)."""
+    output_rate: float
+    """f_o = f/D, Hz (the scale of the angle quantization's difference)."""
+    decimation: int
+    """D: input ticks per output sample."""
+    turn_on_bias: np.ndarray
+    """(B, 3) b₀, drawn at reset."""
+    ramp_sign: np.ndarray
+    """(B, 3) ε_R = ±1."""
+    tick: np.ndarray
+    """(B,) int64 ticks since each row's reset."""
+    fresh: np.ndarray
+    """(B,) bool: the row has not ticked since its reset (filter, hold and delay settle)."""
+    zi: np.ndarray
+    """(B, M, 3) the filter's state (lfilter's ``zi`` layout)."""
+    angle_history: np.ndarray
+    """(B, D, 3) the last D angle errors e, e_{k−D} at slot k mod D."""
+    held: np.ndarray
+    """(B, 3) the last output sample (D > 1)."""
+    delay_line: np.ndarray
+    """(B, L, 3) the last L samples, L = delay·f, y_{k−L} at slot k mod L."""
+    rate_noise: NoiseState
+    """The rate-noise stream (:data:`~gimbal_sim.sensors.noise.SILENT`: none)."""
+    angle_noise: NoiseState
+    """The angle-error stream of the quantization Q (SILENT: none)."""
+
+
+@kernel
+def sensor_ready(state: InertialSensorState, row: int) -> bool:
+    """Whether both noise streams have a sample ready for ``row``."""
+    return noise_ready(state.rate_noise, row) and noise_ready(state.angle_noise, row)
+
+
+@kernel
+def _limit(v: float, full_scale: float, lsb: float, code: float) -> float:
+    """Saturation at ±range and rounding to the LSB (half to even, as ``np.round``), the
+    code clamped to ±code; a NaN stays NaN (as through ``np.minimum``/``np.maximum``)."""
+    if 0 < full_scale < math.inf:
+        if v > full_scale:
+            v = full_scale
+        elif v < -full_scale:
+            v = -full_scale
+    if 0 < lsb < math.inf:
+        step = np.rint(v / lsb)
+        if step > code:
+            step = code
+        elif step < -code:
+            step = -code
+        v = lsb * step
+    return v
+
+
+@kernel
+def sensor_row(
+    state: InertialSensorState,
+    row: int,
+    true: np.ndarray,
+    force: np.ndarray,
+    offset: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """One input tick of sensor ``row`` (the module docstring's steps 1–4); see there for
+    the arguments and statuses.
+
+    With k the row's tick and the terms in this order (the summation order of
+    the general path before it was compiled):
+    x = M·u + (b + b₀) + G·f + offset + n_k + (R/f)·k·ε_R; the filter
+    (:func:`filter_step`, its state set to ``zi_unit``·x on a fresh row);
+    at an output tick (k mod D = D − 1, or a fresh row's first) the sample
+    y = limit(x + (e_k − e_{k−D})·f_o), held between outputs; then the delay
+    line of L ticks (filled with the first sample on a fresh row).
+    """
+    if not sensor_ready(state, row):
+        return HAND_OVER
+    fresh = state.fresh[row]
+    tick = state.tick[row]
+    rate_noise = not noise_silent(state.rate_noise)
+    for c in range(3):
+        if state.matrix.size:
+            v = 0.0
+            for j in range(3):
+                v += true[j] * state.matrix[c, j]
+        else:
+            v = true[c]
+        v = v + (state.bias[c] + state.turn_on_bias[row, c])
+        if state.g_matrix.size:
+            s = 0.0
+            for j in range(3):
+                s += force[j] * state.g_matrix[c, j]
+            v += s
+        if offset.size:
+            v += offset[c]
+        if rate_noise:
+            v += noise_value(state.rate_noise, row, c)
+        if state.ramp_step > 0:
+            v += state.ramp_step * tick * state.ramp_sign[row, c]
+        out[c] = v
+    if state.b.size:
+        for c in range(3):
+            z = state.zi[row, :, c]
+            if fresh:
+                for k in range(z.size):
+                    z[k] = state.zi_unit[k] * out[c]
+            out[c] = filter_step(state.b, state.a, z, out[c])
+    d = state.decimation
+    sample = d == 1 or fresh or tick % d == d - 1
+    quantized = not noise_silent(state.angle_noise)
+    for c in range(3):
+        v = out[c]
+        if quantized:
+            slot = tick % d
+            new = noise_value(state.angle_noise, row, c)
+            old = state.angle_history[row, slot, c]
+            state.angle_history[row, slot, c] = new
+            v = v + (new - old) * state.output_rate
+        if sample:
+            v = _limit(v, state.full_scale, state.lsb, state.code)
+            state.held[row, c] = v
+        out[c] = state.held[row, c]
+    length = state.delay_line.shape[1]
+    if length:
+        slot = tick % length
+        for c in range(3):
+            if fresh:
+                state.delay_line[row, :, c] = out[c]
+            v = state.delay_line[row, slot, c]
+            state.delay_line[row, slot, c] = out[c]
+            out[c] = v
+    noise_advance(state.rate_noise, row)
+    noise_advance(state.angle_noise, row)
+    state.tick[row] = tick + 1
+    state.fresh[row] = False
+    return OK
+
+
+@kernel
+def _run_rows(
+    state: InertialSensorState,
+    true: np.ndarray,
+    force: np.ndarray,
+    offset: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """:func:`sensor_row` for every row of ``true`` (B, n, 3) and each of its n ticks;
+    ``force`` (B, n, 3) or empty, ``offset`` (B, 3) or empty, ``out`` (B, n, 3)."""
+    nothing = np.empty(0)
+    for row in range(true.shape[0]):
+        row_offset = offset[row] if offset.size else nothing
+        for t in range(true.shape[1]):
+            row_force = force[row, t] if force.size else nothing
+            status = sensor_row(state, row, true[row, t], row_force, row_offset, out[row, t])
+            if status != OK:
+                return status
+    return OK
+
+
+_NO_FORCE = np.empty((0, 0, 3))
+_NO_OFFSET = np.empty((0, 3))
 
 
 def _misalignment_matrix(value) -> np.ndarray:
@@ -223,6 +466,7 @@ class _InertialSensorModel:
         self._held = np.zeros(shape)
         self._delay_line = np.zeros((batch, self._delay_ticks, CHANNELS))
         self._draw_rows(np.arange(batch), rng)
+        self._state = self._reset_state()
 
     @property
     def true_bias(self) -> np.ndarray:
@@ -263,10 +507,66 @@ class _InertialSensorModel:
             return np.full(decimation, 1.0 / decimation), np.array([1.0])
         return None
 
+    def kernel_state(self) -> InertialSensorState:
+        """The live arrays that :func:`sensor_row` reads and updates (the stage-kernel
+        contract of :mod:`gimbal_sim.kernels`): take it again after a full reset and
+        whenever :meth:`ensure` returns True."""
+        if self.batch == 0:
+            raise SpecError(f"{type(self).__name__}: reset before kernel_state()")
+        return self._state._replace(**self._noise_states())
+
+    def _noise_states(self) -> dict[str, NoiseState]:
+        streams = {"rate_noise": self._rate_noise, "angle_noise": self._angle_noise}
+        return {k: SILENT if v is None else v.kernel_state() for k, v in streams.items()}
+
+    def _reset_state(self) -> InertialSensorState:
+        """:meth:`kernel_state` after a full reset (its constants computed once here)."""
+        spec = self.spec
+        if self._filter is None:
+            b = a = zi_unit = np.empty(0)
+        else:
+            # one length for both, as lfilter pads a shorter one (filter_step's form)
+            size = self._zi.shape[1] + 1
+            b, a = (np.pad(np.asarray(c, float), (0, size - len(c))) for c in self._filter)
+            zi_unit = lfilter_zi(b, a)
+        finite_range = 0 < spec.range < math.inf
+        code = math.floor(spec.range / spec.lsb) if finite_range and spec.lsb > 0 else math.inf
+        return InertialSensorState(
+            matrix=np.empty((0, 0)) if self._matrix is None else self._matrix,
+            g_matrix=np.empty((0, 0)) if self._g_matrix is None else self._g_matrix,
+            bias=self._bias,
+            ramp_step=self._ramp / self.fs if self._ramp > 0 else 0.0,
+            b=b,
+            a=a,
+            zi_unit=zi_unit,
+            full_scale=float(spec.range),
+            lsb=float(spec.lsb),
+            code=float(code),
+            output_rate=float(self._output_rate),
+            decimation=int(self.decimation),
+            turn_on_bias=self.turn_on_bias,
+            ramp_sign=self.ramp_sign,
+            tick=self.tick,
+            fresh=self._fresh,
+            zi=self._zi,
+            angle_history=self._angle_history,
+            held=self._held,
+            delay_line=self._delay_line,
+            **self._noise_states(),
+        )
+
+    def ensure(self, ticks: int) -> bool:
+        """Make every row's noise samples for its next ``ticks`` ticks ready (a refill, in
+        Python, from the rows' own generators: the samples :meth:`run` would take).
+        Returns True when a stream's buffer was replaced, so that a :meth:`kernel_state`
+        taken before is stale."""
+        streams = (self._rate_noise, self._angle_noise)
+        replaced = [stream.ensure(ticks) for stream in streams if stream is not None]
+        return any(replaced)
+
     def _draw_rows(self, rows: np.ndarray, rng: np.random.Generator) -> None:
         self.tick[rows] = 0
         self._fresh[rows] = True
-        self._any_fresh = True
         self.turn_on_bias[rows] = self._turn_on_std * rng.standard_normal((rows.size, CHANNELS))
         if self._ramp > 0:
             self.ramp_sign[rows] = np.where(rng.random((rows.size, CHANNELS)) < 0.5, -1.0, 1.0)
@@ -281,67 +581,33 @@ class _InertialSensorModel:
         force: np.ndarray | None = None,
         offset: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Measured samples for ``true`` shaped (B, n, 3): n ticks at once."""
-        n = true.shape[1]
-        x = true if self._matrix is None else true @ self._matrix.T
-        x = x + (self._bias + self.turn_on_bias)[:, None, :]
-        if force is not None:
-            x += force @ self._g_matrix.T
-        if offset is not None:
-            x += offset[:, None, :]
-        if self._rate_noise is not None:
-            x += self._rate_noise.take(n)
-        ticks = self.tick[:, None] if n == 1 else self.tick[:, None] + np.arange(n)
-        if self._ramp > 0:
-            x += (self._ramp / self.fs) * ticks[:, :, None] * self.ramp_sign[:, None, :]
-        fresh = np.flatnonzero(self._fresh) if self._any_fresh else np.empty(0, dtype=int)
-        if self._filter is not None:
-            b, a = self._filter
-            if fresh.size:
-                self._zi[fresh] = lfilter_zi(b, a)[None, :, None] * x[fresh, :1, :]
-            if n == 1 and a.size > 1:
-                x = filter_sample(b, a, x, self._zi)
-            else:
-                x, self._zi = lfilter(b, a, x, axis=1, zi=self._zi)
-        x = self._sample(x, ticks, fresh)
-        if self._delay_ticks:
-            if fresh.size:
-                self._delay_line[fresh] = x[fresh, :1, :]
-            line = np.concatenate([self._delay_line, x], axis=1)
-            x, self._delay_line = line[:, :n], line[:, n:]
-        self._fresh[:] = False
-        self._any_fresh = False
-        self.tick += n
-        return x
-
-    def _sample(self, x: np.ndarray, ticks: np.ndarray, fresh: np.ndarray) -> np.ndarray:
-        """Output samples every D-th tick (quantization, saturation, LSB), held in between;
-        the ``fresh`` (just reset) rows hold their first tick's until their first output."""
-        spec = self.spec
-        n = x.shape[1]
-        d = self.decimation
-        if self._angle_noise is not None:
-            angle = np.concatenate([self._angle_history, self._angle_noise.take(n)], 1)
-            x = x + (angle[:, d:] - angle[:, :-d]) * self._output_rate
-            self._angle_history = angle[:, -d:].copy()
-        if 0 < spec.range < math.inf:
-            x = np.minimum(np.maximum(x, -spec.range), spec.range)
-        if 0 < spec.lsb < math.inf:
-            # the largest code whose value is within the range
-            limit = math.floor(spec.range / spec.lsb) if 0 < spec.range < math.inf else math.inf
-            x = spec.lsb * np.minimum(np.maximum(np.round(x / spec.lsb), -limit), limit)
-        if d == 1:
-            return x
-        if fresh.size:
-            self._held[fresh] = x[fresh, 0]
-        # index in this block of the latest output tick at or before each tick (< 0:
-        # earlier); the output ticks are the last of each D (tick % D = D − 1), so a
-        # loop that reads at the end of its D physics steps gets the fresh sample
-        latest = np.arange(n)[None, :] - (ticks + 1) % d
-        held = np.take_along_axis(x, np.maximum(latest, 0)[:, :, None], axis=1)
-        out = np.where((latest >= 0)[:, :, None], held, self._held[:, None, :])
-        self._held = out[:, -1].copy()
+        """Measured samples for ``true`` shaped (B, n, 3): n ticks at once, every row
+        through :func:`sensor_row`; ``force`` (B, n, 3) and ``offset`` (B, 3) optional."""
+        if self.batch == 0:
+            raise SpecError(f"{type(self).__name__}: reset before stepping")
+        true = self._rows_input("true input", true, 3)
+        ticks = true.shape[1]
+        force = _NO_FORCE if force is None else self._rows_input("specific force", force, 3)
+        offset = _NO_OFFSET if offset is None else self._rows_input("offset", offset, 2)
+        if force.size and force.shape != true.shape:
+            raise SpecError(f"specific force has shape {force.shape}; {true.shape} is required")
+        if self.ensure(ticks):
+            self._state = self.kernel_state()
+        out = np.empty(true.shape)
+        if _run_rows(self._state, true, force, offset, out) != OK:
+            raise RuntimeError("a noise stream ran short after ensure(): a bug")
         return out
+
+    def _rows_input(self, name: str, value: np.ndarray, ndim: int) -> np.ndarray:
+        """``value`` as a C-ordered float64 array of shape (B, [n,] 3), or a SpecError (the
+        kernel reads it unchecked)."""
+        array = np.ascontiguousarray(value, dtype=float)
+        if array.ndim != ndim or array.shape[0] != self.batch or array.shape[-1] != CHANNELS:
+            wanted = "(B, n, 3)" if ndim == 3 else "(B, 3)"
+            raise SpecError(
+                f"{name} has shape {array.shape}; {wanted} with B = {self.batch} is required"
+            )
+        return array
 
 
 class GyroModel(_InertialSensorModel):

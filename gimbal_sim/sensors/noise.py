@@ -33,10 +33,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from functools import cache
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import nnls
 from scipy.signal import lfilter
+
+from gimbal_sim.kernels import kernel
 
 BLOCK = 1024
 """Samples generated per refill; every generation is a whole number of blocks."""
@@ -327,6 +330,61 @@ class Sinusoid:
         return self.amplitude * np.sin(angle.reshape(shape))
 
 
+class NoiseState(NamedTuple):
+    """The live arrays of a :class:`NoiseStream` that the kernels take samples from.
+
+    Row r's samples not yet taken are ``buffer[r, position[r]:end[r]]``; a
+    kernel takes one with :func:`noise_value` (per channel) and
+    :func:`noise_advance`. A state of no rows (:data:`SILENT`) stands for a
+    model without those noise terms: it gives no samples and needs none.
+    """
+
+    buffer: np.ndarray
+    """(rows, capacity, channels) float: the samples generated."""
+    position: np.ndarray
+    """(rows,) intp: buffer index of each row's next sample."""
+    end: np.ndarray
+    """(rows,) intp: buffer index just past each row's last generated sample."""
+
+
+SILENT = NoiseState(np.empty((0, 0, 0)), np.zeros(0, np.intp), np.zeros(0, np.intp))
+"""The :class:`NoiseState` of no stream (a sensor model without those terms)."""
+
+
+@kernel
+def noise_silent(state: NoiseState) -> bool:
+    """Whether ``state`` is :data:`SILENT` (a model without the stream)."""
+    return state.end.size == 0
+
+
+@kernel
+def noise_ready(state: NoiseState, row: int) -> bool:
+    """Whether ``row`` has a sample ready (always, for :data:`SILENT`)."""
+    return noise_silent(state) or state.position[row] < state.end[row]
+
+
+@kernel
+def noise_value(state: NoiseState, row: int, channel: int) -> float:
+    """Channel ``channel`` of ``row``'s next sample (check :func:`noise_ready` first)."""
+    return state.buffer[row, state.position[row], channel]
+
+
+@kernel
+def noise_advance(state: NoiseState, row: int) -> None:
+    """Mark ``row``'s next sample taken (nothing for :data:`SILENT`)."""
+    if not noise_silent(state):
+        state.position[row] += 1
+
+
+@kernel
+def _short(position: np.ndarray, end: np.ndarray, n: int) -> bool:
+    """Whether a row has fewer than ``n`` samples ready (a loop: no temporaries per tick)."""
+    for row in range(position.size):
+        if end[row] - position[row] < n:
+            return True
+    return False
+
+
 class NoiseStream:
     """The sum of ``processes`` for ``rows`` × ``channels`` signals, taken a few samples at a time.
 
@@ -343,6 +401,12 @@ class NoiseStream:
     different points of their blocks (restarted at different ticks) still
     refill together, about once a block; generating a row's samples early
     changes none of them.
+
+    Samples are taken in Python (:meth:`take`) or by compiled kernels through
+    :meth:`kernel_state` (:func:`noise_value`, :func:`noise_advance`), each row
+    at its own position. Refilling stays here: a kernel caller first calls
+    :meth:`ensure` for the samples its ticks will take, so the samples are
+    those a :meth:`take` would give.
     """
 
     def __init__(
@@ -354,17 +418,38 @@ class NoiseStream:
         self.states = [
             process.start(self._rngs[:, p], channels) for p, process in enumerate(self.processes)
         ]
-        # row r's samples not yet taken are buffer[r, position:end[r]]; ready = min(end)
+        # row r's samples not yet taken are buffer[r, position[r]:end[r]]
         self._buffer = np.empty((rows, 0, channels))
-        self._position = 0
+        self._position = np.zeros(rows, dtype=np.intp)
         self._end = np.zeros(rows, dtype=np.intp)
-        self._ready = 0
+
+    def kernel_state(self) -> NoiseState:
+        """The live arrays the kernels take samples from (the stage-kernel contract of
+        :mod:`gimbal_sim.kernels`); stale once :meth:`ensure` returns True."""
+        return NoiseState(self._buffer, self._position, self._end)
+
+    def ensure(self, n: int) -> bool:
+        """Make every row's next ``n`` samples ready, generating blocks where they are short.
+
+        Returns True when that replaced the buffer: a :meth:`kernel_state` taken
+        before is then stale and must be taken again.
+        """
+        if not _short(self._position, self._end, n):
+            return False
+        buffer = self._buffer
+        self._refill(n)
+        return self._buffer is not buffer
 
     def take(self, n: int) -> np.ndarray:
-        """The next ``n`` samples, shape (rows, n, channels) (a view: copy before keeping)."""
-        if self._position + n > self._ready:
-            self._refill(self._position + n)
-        out = self._buffer[:, self._position : self._position + n]
+        """The next ``n`` samples, shape (rows, n, channels) (a view where every row is at
+        the same position, as a stream only taken from here is: copy before keeping)."""
+        self.ensure(n)
+        start = self._position.min()
+        if start == self._position.max():
+            out = self._buffer[:, start : start + n]
+        else:
+            index = self._position[:, None, None] + np.arange(n)[:, None]
+            out = np.take_along_axis(self._buffer, index, axis=1)
         self._position += n
         return out
 
@@ -379,25 +464,23 @@ class NoiseStream:
         for p, (process, state) in enumerate(zip(self.processes, self.states, strict=True)):
             for key, value in process.start(fresh[:, p], self.channels).items():
                 state[key][rows] = value
-        self._end[rows] = self._position
-        self._ready = min(self._ready, self._position)
+        self._end[rows] = self._position[rows]
 
-    def _refill(self, need: int) -> None:
-        """Generate samples up to buffer index ``need`` for every row, and more.
+    def _refill(self, n: int) -> None:
+        """Generate each row's samples up to ``n`` past its position, and more.
 
-        Every row whose samples end before h = need + BLOCK − 1 gets the
-        blocks that take it to h or beyond, so rows end within about a block
-        of each other after a refill and the next refill, a block later,
+        Every row whose samples end before h = position + n + BLOCK − 1 gets
+        the blocks that take it to h or beyond, so rows end within about a
+        block of each other after a refill and the next refill, a block later,
         takes them all again, however their blocks are shifted.
         """
-        horizon = need + BLOCK - 1
+        horizon = self._position + (n + BLOCK - 1)
         blocks = (np.maximum(horizon - self._end, 0) + BLOCK - 1) // BLOCK
         self._make_room(int(np.max(self._end + blocks * BLOCK)))
         for count in np.unique(blocks[blocks > 0]):
             group = np.flatnonzero(blocks == count)
             self._write(group, self._generate(group, int(count) * BLOCK))
         self._end += blocks * BLOCK
-        self._ready = int(self._end.min())
 
     def _write(self, group: np.ndarray, samples: np.ndarray) -> None:
         """Append ``samples`` (rows of ``group``) after each of those rows' samples."""
@@ -414,19 +497,21 @@ class NoiseStream:
         capacity = self._buffer.shape[1]
         if extent <= capacity:
             return
-        kept = int(self._end.max()) - self._position
+        # everything from the earliest row's position on is kept (every row of a
+        # stream stepped together is at that position)
+        first = int(self._position.min())
+        kept = int(self._end.max()) - first
         # a block of slack after the move, so that the samples kept (up to two
         # blocks a row) are moved about once a block, not at every refill
-        length = extent - self._position + BLOCK
+        length = extent - first + BLOCK
         if length > capacity:
             moved = np.empty((self._end.size, length, self.channels))
-            moved[:, :kept] = self._buffer[:, self._position : self._position + kept]
+            moved[:, :kept] = self._buffer[:, first : first + kept]
             self._buffer = moved
         else:
-            self._buffer[:, :kept] = self._buffer[:, self._position : self._position + kept]
-        self._end -= self._position
-        self._ready -= self._position
-        self._position = 0
+            self._buffer[:, :kept] = self._buffer[:, first : first + kept]
+        self._end -= first
+        self._position -= first
 
     def _generate(self, group: np.ndarray, count: int) -> np.ndarray:
         """``count`` samples (a whole number of blocks) of the rows ``group``."""
