@@ -87,8 +87,10 @@ def whole_ratio(name: str, numerator: float, denominator: float, what: str) -> i
 
 
 @kernel
-def filter_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, u: float) -> float:
-    """One sample u of the IIR filter (b, a) in transposed direct form II; ``z`` (M,) updated.
+def filter_row(b: np.ndarray, a: np.ndarray, zi: np.ndarray, row: int, x: np.ndarray) -> None:
+    """One sample x (C,) of the IIR filter (b, a) per channel, in transposed direct form
+    II, replaced by the output; the state z = ``zi[row, :, c]`` (lfilter's ``zi`` layout,
+    (B, M, C)) updated in place.
 
     The form that ``scipy.signal.lfilter`` evaluates for an IIR filter, term for
     term and in its order (``a[0] == 1``, ``a`` as long as ``b``; lfilter pads a
@@ -102,26 +104,27 @@ def filter_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, u: float) -> float:
     (tested). (lfilter's FIR path, taken for a one-element ``a``, sums in another
     order: a zero-padded ``a`` here gives the IIR path's numbers instead.)
     """
-    y = z[0] + b[0] * u
-    last = z.size - 1
-    for i in range(last):
-        z[i] = z[i + 1] + u * b[i + 1] - y * a[i + 1]
-    z[last] = u * b[last + 1] - y * a[last + 1]
-    return y
+    last = zi.shape[1] - 1
+    for c in range(x.size):
+        u = x[c]
+        y = zi[row, 0, c] + b[0] * u
+        for i in range(last):
+            zi[row, i, c] = zi[row, i + 1, c] + u * b[i + 1] - y * a[i + 1]
+        zi[row, last, c] = u * b[last + 1] - y * a[last + 1]
+        x[c] = y
 
 
 @kernel
 def _filter_rows(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    out = np.empty(x.shape)
+    out = x.copy()
     for row in range(x.shape[0]):
-        for c in range(x.shape[2]):
-            out[row, 0, c] = filter_step(b, a, z[row, :, c], x[row, 0, c])
+        filter_row(b, a, z, row, out[row, 0])
     return out
 
 
 def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
     """One sample of ``lfilter(b, a, x, axis=1, zi=z)``, with ``z`` updated in place:
-    :func:`filter_step` for every row and channel.
+    :func:`filter_row` for every row.
 
     Parameters
     ----------
@@ -203,7 +206,9 @@ class InertialSensorState(NamedTuple):
 @kernel
 def sensor_ready(state: InertialSensorState, row: int) -> bool:
     """Whether both noise streams have a sample ready for ``row``."""
-    return noise_ready(state.rate_noise, row) and noise_ready(state.angle_noise, row)
+    if not noise_ready(state.rate_noise, row):
+        return False
+    return noise_ready(state.angle_noise, row)
 
 
 @kernel
@@ -240,71 +245,85 @@ def sensor_row(
     With k the row's tick and the terms in this order (the summation order of
     the general path before it was compiled):
     x = M·u + (b + b₀) + G·f + offset + n_k + (R/f)·k·ε_R; the filter
-    (:func:`filter_step`, its state set to ``zi_unit``·x on a fresh row);
+    (:func:`filter_row`, its state set to ``zi_unit``·x on a fresh row);
     at an output tick (k mod D = D − 1, or a fresh row's first) the sample
     y = limit(x + (e_k − e_{k−D})·f_o), held between outputs; then the delay
     line of L ticks (filled with the first sample on a fresh row).
     """
-    if not sensor_ready(state, row):
+    # every field is read here, before any branch: numba would otherwise update the
+    # reference count of every array of the state at each branch that reads one, which
+    # costs more than the arithmetic (and no ``and``/``or`` between array reads)
+    matrix, g_matrix, bias, b, a = state.matrix, state.g_matrix, state.bias, state.b, state.a
+    zi_unit, zi, history, held, line = (
+        state.zi_unit,
+        state.zi,
+        state.angle_history,
+        state.held,
+        state.delay_line,
+    )
+    turn_on_bias, ramp_sign, ramp_step = state.turn_on_bias, state.ramp_sign, state.ramp_step
+    full_scale, lsb, code, output_rate = state.full_scale, state.lsb, state.code, state.output_rate
+    ticks, fresh_rows, d = state.tick, state.fresh, state.decimation
+    rate_noise, angle_noise = state.rate_noise, state.angle_noise
+    if not noise_ready(rate_noise, row):
         return HAND_OVER
-    fresh = state.fresh[row]
-    tick = state.tick[row]
-    rate_noise = not noise_silent(state.rate_noise)
+    if not noise_ready(angle_noise, row):
+        return HAND_OVER
+    fresh, tick = fresh_rows[row], ticks[row]
+    has_rate_noise = not noise_silent(rate_noise)
+    quantized = not noise_silent(angle_noise)
     for c in range(3):
-        if state.matrix.size:
+        if matrix.size:
             v = 0.0
             for j in range(3):
-                v += true[j] * state.matrix[c, j]
+                v += true[j] * matrix[c, j]
         else:
             v = true[c]
-        v = v + (state.bias[c] + state.turn_on_bias[row, c])
-        if state.g_matrix.size:
+        v = v + (bias[c] + turn_on_bias[row, c])
+        if g_matrix.size:
             s = 0.0
             for j in range(3):
-                s += force[j] * state.g_matrix[c, j]
+                s += force[j] * g_matrix[c, j]
             v += s
         if offset.size:
             v += offset[c]
-        if rate_noise:
-            v += noise_value(state.rate_noise, row, c)
-        if state.ramp_step > 0:
-            v += state.ramp_step * tick * state.ramp_sign[row, c]
+        if has_rate_noise:
+            v += noise_value(rate_noise, row, c)
+        if ramp_step > 0:
+            v += ramp_step * tick * ramp_sign[row, c]
         out[c] = v
-    if state.b.size:
-        for c in range(3):
-            z = state.zi[row, :, c]
-            if fresh:
-                for k in range(z.size):
-                    z[k] = state.zi_unit[k] * out[c]
-            out[c] = filter_step(state.b, state.a, z, out[c])
-    d = state.decimation
+    if b.size:
+        if fresh:
+            for c in range(3):
+                for k in range(zi_unit.size):
+                    zi[row, k, c] = zi_unit[k] * out[c]
+        filter_row(b, a, zi, row, out)
     sample = d == 1 or fresh or tick % d == d - 1
-    quantized = not noise_silent(state.angle_noise)
+    slot = tick % d
     for c in range(3):
         v = out[c]
         if quantized:
-            slot = tick % d
-            new = noise_value(state.angle_noise, row, c)
-            old = state.angle_history[row, slot, c]
-            state.angle_history[row, slot, c] = new
-            v = v + (new - old) * state.output_rate
+            new = noise_value(angle_noise, row, c)
+            old = history[row, slot, c]
+            history[row, slot, c] = new
+            v = v + (new - old) * output_rate
         if sample:
-            v = _limit(v, state.full_scale, state.lsb, state.code)
-            state.held[row, c] = v
-        out[c] = state.held[row, c]
-    length = state.delay_line.shape[1]
+            held[row, c] = _limit(v, full_scale, lsb, code)
+        out[c] = held[row, c]
+    length = line.shape[1]
     if length:
         slot = tick % length
         for c in range(3):
             if fresh:
-                state.delay_line[row, :, c] = out[c]
-            v = state.delay_line[row, slot, c]
-            state.delay_line[row, slot, c] = out[c]
+                for k in range(length):
+                    line[row, k, c] = out[c]
+            v = line[row, slot, c]
+            line[row, slot, c] = out[c]
             out[c] = v
-    noise_advance(state.rate_noise, row)
-    noise_advance(state.angle_noise, row)
-    state.tick[row] = tick + 1
-    state.fresh[row] = False
+    noise_advance(rate_noise, row)
+    noise_advance(angle_noise, row)
+    ticks[row] = tick + 1
+    fresh_rows[row] = False
     return OK
 
 
@@ -317,20 +336,13 @@ def _run_rows(
     out: np.ndarray,
 ) -> int:
     """:func:`sensor_row` for every row of ``true`` (B, n, 3) and each of its n ticks;
-    ``force`` (B, n, 3) or empty, ``offset`` (B, 3) or empty, ``out`` (B, n, 3)."""
-    nothing = np.empty(0)
+    ``force`` (B, n, 3) or (B, n, 0), ``offset`` (B, 3) or (B, 0), ``out`` (B, n, 3)."""
     for row in range(true.shape[0]):
-        row_offset = offset[row] if offset.size else nothing
         for t in range(true.shape[1]):
-            row_force = force[row, t] if force.size else nothing
-            status = sensor_row(state, row, true[row, t], row_force, row_offset, out[row, t])
+            status = sensor_row(state, row, true[row, t], force[row, t], offset[row], out[row, t])
             if status != OK:
                 return status
     return OK
-
-
-_NO_FORCE = np.empty((0, 0, 3))
-_NO_OFFSET = np.empty((0, 3))
 
 
 def _misalignment_matrix(value) -> np.ndarray:
@@ -525,7 +537,7 @@ class _InertialSensorModel:
         if self._filter is None:
             b = a = zi_unit = np.empty(0)
         else:
-            # one length for both, as lfilter pads a shorter one (filter_step's form)
+            # one length for both, as lfilter pads a shorter one (filter_row's form)
             size = self._zi.shape[1] + 1
             b, a = (np.pad(np.asarray(c, float), (0, size - len(c))) for c in self._filter)
             zi_unit = lfilter_zi(b, a)
@@ -587,10 +599,18 @@ class _InertialSensorModel:
             raise SpecError(f"{type(self).__name__}: reset before stepping")
         true = self._rows_input("true input", true, 3)
         ticks = true.shape[1]
-        force = _NO_FORCE if force is None else self._rows_input("specific force", force, 3)
-        offset = _NO_OFFSET if offset is None else self._rows_input("offset", offset, 2)
-        if force.size and force.shape != true.shape:
-            raise SpecError(f"specific force has shape {force.shape}; {true.shape} is required")
+        # an absent term as rows of no channels, so that the kernel's row views need no branch
+        if force is None:
+            force = np.empty((self.batch, ticks, 0))
+        else:
+            force = self._rows_input("specific force", force, 3)
+            if force.shape != true.shape:
+                raise SpecError(
+                    f"specific force has shape {force.shape}; {true.shape} is required"
+                )
+        offset = (
+            np.empty((self.batch, 0)) if offset is None else self._rows_input("offset", offset, 2)
+        )
         if self.ensure(ticks):
             self._state = self.kernel_state()
         out = np.empty(true.shape)

@@ -360,7 +360,11 @@ def noise_silent(state: NoiseState) -> bool:
 @kernel
 def noise_ready(state: NoiseState, row: int) -> bool:
     """Whether ``row`` has a sample ready (always, for :data:`SILENT`)."""
-    return noise_silent(state) or state.position[row] < state.end[row]
+    # an if, not ``or``: numba keeps reference counts across a short-circuit of array
+    # reads, which would cost more than the rest of a sensor's tick
+    if noise_silent(state):
+        return True
+    return state.position[row] < state.end[row]
 
 
 @kernel
