@@ -525,7 +525,7 @@ class _InertialSensorModel:
         whenever :meth:`ensure` returns True."""
         if self.batch == 0:
             raise SpecError(f"{type(self).__name__}: reset before kernel_state()")
-        return self._state._replace(**self._noise_states())
+        return self._state
 
     def _noise_states(self) -> dict[str, NoiseState]:
         streams = {"rate_noise": self._rate_noise, "angle_noise": self._angle_noise}
@@ -573,8 +573,10 @@ class _InertialSensorModel:
         Returns True when a stream's buffer was replaced, so that a :meth:`kernel_state`
         taken before is stale."""
         streams = (self._rate_noise, self._angle_noise)
-        replaced = [stream.ensure(ticks) for stream in streams if stream is not None]
-        return any(replaced)
+        replaced = any([stream.ensure(ticks) for stream in streams if stream is not None])
+        if replaced:
+            self._state = self._state._replace(**self._noise_states())
+        return replaced
 
     def _draw_rows(self, rows: np.ndarray, rng: np.random.Generator) -> None:
         self.tick[rows] = 0
@@ -611,8 +613,7 @@ class _InertialSensorModel:
         offset = (
             np.empty((self.batch, 0)) if offset is None else self._rows_input("offset", offset, 2)
         )
-        if self.ensure(ticks):
-            self._state = self.kernel_state()
+        self.ensure(ticks)
         out = np.empty(true.shape)
         if _run_rows(self._state, true, force, offset, out) != OK:
             raise RuntimeError("a noise stream ran short after ensure(): a bug")

@@ -205,8 +205,16 @@ class SensorSuite:
     def ensure(self, ticks: int) -> bool:
         """Make the noise samples of every gimbal's next ``ticks`` physics ticks ready
         (:meth:`GyroModel.ensure`); True when :meth:`kernel_state` must be taken again."""
-        replaced = [model.ensure(ticks) for model in (self.gyro, self.accelerometers)]
-        return any(replaced)
+        for model in (self.gyro, self.accelerometers):
+            model.ensure(ticks)
+        # the models' states are replaced on a refill, whoever asked for it
+        stale = (
+            self._state.gyro is not self.gyro.kernel_state()
+            or self._state.accelerometers is not self.accelerometers.kernel_state()
+        )
+        if stale:
+            self._state = self.kernel_state()
+        return stale
 
     def step(self, truth: PlantTruth) -> Measurement:
         """The measurement of this physics tick (:func:`suite_row` for every gimbal)."""
@@ -217,8 +225,7 @@ class SensorSuite:
         imu_force = _truth_rows(truth, "imu_specific_force", (batch, 3))
         accel_force = _truth_rows(truth, "accel_specific_force", (batch, 2, 2, 3))
         joint_angle = _truth_rows(truth, "joint_angle", (batch, 2))
-        if self.ensure(1):
-            self._state = self.kernel_state()
+        self.ensure(1)
         gyro, pairs, encoder = np.empty((batch, 3)), np.empty((batch, 2, 2)), np.empty((batch, 2))
         status = _suite_rows(
             self._state,

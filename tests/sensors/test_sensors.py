@@ -11,6 +11,7 @@ import pytest
 from scipy.signal import butter, lfilter, lfilter_zi
 
 from gimbal_sim.allan import allan_deviation, analyse
+from gimbal_sim.kernels import HAND_OVER, OK
 from gimbal_sim.sensors import (
     AccelerometerModel,
     AccelerometerSpec,
@@ -36,6 +37,7 @@ from gimbal_sim.sensors.noise import (
     gauss_markov_avar,
     row_generators,
 )
+from gimbal_sim.sensors.suite import suite_row
 from gimbal_sim.signals import (
     Measurement,
     PlantTruth,
@@ -677,3 +679,140 @@ def test_suite_partial_reset_restarts_only_the_chosen_gimbals():
     np.testing.assert_array_equal(ma.gyro[[0, 2]], mb.gyro[[0, 2]])
     np.testing.assert_array_equal(ma.accel_pairs[[0, 2]], mb.accel_pairs[[0, 2]])
     assert not np.array_equal(ma.gyro[1], mb.gyro[1])
+
+
+# ---------------------------------------------------------------- the row kernels
+
+
+def latest_output(ticks: int, decimation: int) -> np.ndarray:
+    """The tick whose sample each tick k outputs: the last m ≤ k with m mod D = D − 1
+    (the last tick of each output period), 0 before the first."""
+    k = np.arange(ticks)
+    latest = k - (k + 1) % decimation
+    return np.where(latest >= 0, latest, 0)
+
+
+@pytest.mark.parametrize("delay_ticks", [0, 3])
+def test_decimation_outputs_the_boxcar_mean_at_each_periods_last_tick(delay_ticks):
+    """At D = 4 without a bandwidth: x_k = mean(u_{k−3..k}) (u_j = u_0 before the start),
+    output x_m at the last tick m of each period, held; then a delay of L ticks."""
+    fs, d, ticks = 1000.0, 4, 40
+    gyro = GyroModel(GyroSpec(output_rate=fs / d, delay=delay_ticks / fs))
+    gyro.reset(2, fs, np.random.default_rng(0))
+    u = (np.arange(ticks) + 1.0)[None, :, None] ** 2 * np.array(
+        [[[1e-3, -2e-3, 5e-4]], [[3.0, 1.0, -1.0]]]
+    )
+    padded = np.concatenate([np.repeat(u[:, :1], d - 1, axis=1), u], axis=1)
+    mean = np.mean([padded[:, j : j + ticks] for j in range(d)], axis=0)
+    held = mean[:, latest_output(ticks, d)]
+    expected = held[:, np.maximum(np.arange(ticks) - delay_ticks, 0)]
+    np.testing.assert_allclose(gyro.run(u), expected, rtol=1e-13)
+
+
+def test_angle_quantization_adds_the_difference_of_the_angle_errors_over_a_period():
+    """y_k = x_k + (e_k − e_{k−D})·f_o at the output ticks (held between), with e the
+    model's angle-error stream (its samples read from kernel_state before the run)."""
+    fs, d, ticks, q = 1000.0, 2, 30, 1e-4
+    gyro = GyroModel(GyroSpec(quantization=q, output_rate=fs / d))
+    gyro.reset(3, fs, np.random.default_rng(4))
+    gyro.ensure(ticks)
+    state = gyro.kernel_state()
+    start = int(state.angle_noise.position[0])
+    future = state.angle_noise.buffer[:, start : start + ticks].copy()
+    # e_{−D} … e_{−1}, drawn at reset, then e_0 …: e_k at index k + D
+    angle = np.concatenate([state.angle_history.copy(), future], axis=1)
+    sample = (angle[:, d:] - angle[:, :-d]) * (fs / d)
+    out = gyro.run(np.zeros((3, ticks, 3)))
+    np.testing.assert_allclose(out, sample[:, latest_output(ticks, d)], rtol=1e-14, atol=0)
+    assert np.std(out) == pytest.approx(q * math.sqrt(2) * fs / d, rel=0.5)
+
+
+def test_the_encoders_round_to_the_resolution():
+    spec = SensorSuiteSpec(encoder_resolution=1e-3)
+    suite = SensorSuite(spec, 1000.0)
+    suite.reset(1, np.random.default_rng(0))
+    truth = make_truth(1, np.random.default_rng(0))
+    angles = np.array([[0.0125, -0.0135]])  # halfway: to even, as np.round
+    measured = suite.step(dataclasses.replace(truth, joint_angle=angles)).encoder
+    np.testing.assert_allclose(measured, [[0.012, -0.014]], rtol=1e-12)
+
+
+def every_option_suite() -> SensorSuiteSpec:
+    """:func:`every_term_suite` with decimation, delay and angle quantization in both parts."""
+    spec = every_term_suite()
+    options = {"output_rate": 250.0, "delay": 0.002, "quantization": 1e-5}
+    return dataclasses.replace(
+        spec,
+        gyro=dataclasses.replace(spec.gyro, **options),
+        accelerometer=dataclasses.replace(spec.accelerometer, **options),
+    )
+
+
+def test_a_batch_of_b_equals_b_batch_1_runs_bit_for_bit():
+    """Every option on; gimbal i reset from its own generator (as the loop does) gives
+    what a batch of one reset from that generator gives."""
+    spec, batch, ticks = every_option_suite(), 3, 1100
+    rng = np.random.default_rng(2)
+    truths = [make_truth(batch, rng, t / FS) for t in range(ticks)]
+    together = SensorSuite(spec, FS)
+    together.reset(batch, np.random.default_rng(0))
+    for i in range(batch):
+        together.reset(batch, np.random.default_rng(10 + i), np.array([i]))
+    out = [together.step(truth) for truth in truths]
+    for i in range(batch):
+        alone = suite_run(spec, [truth_rows(x, [i]) for x in truths], seed=10 + i)
+        assert_same_measurements(out, alone, [i])
+
+
+def test_the_row_kernel_run_gimbal_after_gimbal_equals_the_suite_stepped_together():
+    """The fast path's use: ensure(n), then suite_row for each gimbal, each at its own
+    tick (one gimbal's n ticks, then the next's); equal to suite.step bit for bit."""
+    spec, batch, ticks = every_option_suite(), 2, 1100
+    rng = np.random.default_rng(3)
+    truths = [make_truth(batch, rng, t / FS) for t in range(ticks)]
+    expected = suite_run(spec, truths, seed=5)
+    suite = SensorSuite(spec, FS)
+    suite.reset(batch, np.random.default_rng(5))
+    suite.ensure(ticks)
+    state = suite.kernel_state()
+    gyro, pairs, encoder = (np.empty((ticks, batch, *shape)) for shape in ((3,), (2, 2), (2,)))
+    reading = np.empty(3)
+    for i in range(batch):
+        for t, truth in enumerate(truths):
+            status = suite_row(
+                state,
+                i,
+                truth.imu_rate[i],
+                truth.imu_specific_force[i],
+                truth.accel_specific_force[i].reshape(4, 3),
+                truth.joint_angle[i],
+                gyro[t, i],
+                pairs[t, i],
+                encoder[t, i],
+                reading,
+            )
+            assert status == OK
+    for name, got in (("gyro", gyro), ("accel_pairs", pairs), ("encoder", encoder)):
+        want = np.array([getattr(m, name) for m in expected])
+        np.testing.assert_array_equal(got, want, err_msg=name)
+
+
+def test_the_row_kernel_hands_over_untouched_when_no_noise_sample_is_ready():
+    suite = SensorSuite(load_preset("mpu6050"), FS)
+    suite.reset(1, np.random.default_rng(0))
+    state = suite.kernel_state()  # before any ensure(): no sample generated yet
+    truth = make_truth(1, np.random.default_rng(1))
+    out = [np.zeros(3), np.zeros((2, 2)), np.zeros(2), np.zeros(3)]
+    status = suite_row(
+        state,
+        0,
+        truth.imu_rate[0],
+        truth.imu_specific_force[0],
+        truth.accel_specific_force[0].reshape(4, 3),
+        truth.joint_angle[0],
+        *out,
+    )
+    assert status == HAND_OVER
+    assert state.gyro.tick[0] == 0 and state.gyro.fresh[0]
+    assert not np.any(out[0]) and not np.any(state.accelerometers.tick)
+    assert suite.ensure(1)  # the refill replaced the buffers: kernel_state() again
