@@ -1,16 +1,50 @@
-"""What every shipped controller shares: the reset bookkeeping and the input checks.
+"""What every shipped controller shares: the reset bookkeeping, the input checks, the kernels.
 
 A controller (see :class:`gimbal_sim.stages.Controller`) is reset for a batch
 of B gimbals at a control period T, or restarted for some of them only; its
 inputs are checked every step. :class:`ControllerBase` does both once, so that
 each controller writes only its own state: ``_start(batch, dt)`` (a full
 reset) and ``_restart(rows)`` (a partial one).
+
+The controller kernels (the stage-kernel contract of :mod:`gimbal_sim.kernels`)
+---------------------------------------------------------------------------------
+Every shipped controller's ``kernel_state()`` returns a NamedTuple of its live
+arrays (valid until its next full reset), or None where it cannot be
+compiled (a wrapper around a user's controller). Three functions of one row
+(one gimbal) reach any of them, whatever the composition:
+
+- ``controller_row(state, row, command, rate, gyro, encoder, torque) -> status``:
+  one tick of the controller for gimbal ``row``: ``command`` (2,) the rate
+  command (rad/s), ``rate`` (2,) the filter's rate estimate (rad/s), ``gyro``
+  (3,) the IMU gyro (rad/s), ``encoder`` (2,) the encoders (rad); writes
+  ``torque`` (2,) in N·m. Returns :data:`~gimbal_sim.kernels.OK`, or
+  :data:`~gimbal_sim.kernels.NONFINITE_CONTROLLER_INPUT` before changing any
+  state where an input the controller reads is not finite.
+- ``controller_restart_row(state, row)``: restart gimbal ``row`` from rest (a
+  partial reset of that row).
+- ``controller_reads_finite(state, command, rate, gyro, encoder) -> bool``:
+  whether every input the controller (and all it wraps) reads is finite.
+
+Each is dispatched at compile time on the NamedTuple's class to the kernels
+the controller's module registered with :func:`register_kernels`. That is how
+a wrapper (pointing loop, calibration, torque shaping) composes with what it
+wraps: its state holds the inner controller's state, and its row kernel calls
+``controller_row(state.inner, ...)``, which numba resolves to the inner
+module's kernel when it compiles the wrapper for that composition. (A kernel
+calling itself through the dispatch, e.g. a shaping around a shaping, is
+refused by numba; no shipped composition nests a wrapper in its own kind.)
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
+import numpy as np
+from numba.extending import overload
+
+from gimbal_sim.kernels import OK, kernel
 from gimbal_sim.validation import (
     SpecError,
     as_float,
@@ -41,6 +75,92 @@ def checked_input(key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.nda
             f"(first: {float(arr[bad][0])!r}); the controller refuses to propagate them"
         )
     return arr
+
+
+@kernel
+def all_finite(values: np.ndarray) -> bool:
+    """Whether every entry of the 1-D ``values`` is finite."""
+    for value in values:
+        if not math.isfinite(value):
+            return False
+    return True
+
+
+class ControllerKernels(NamedTuple):
+    """The row kernels of one controller state class (module docstring)."""
+
+    step: Callable[..., int]
+    restart: Callable[..., None]
+    reads_finite: Callable[..., bool]
+
+
+_KERNELS: dict[type, ControllerKernels] = {}
+
+
+def register_kernels(
+    state_class: type,
+    step: Callable[..., int],
+    restart: Callable[..., None],
+    reads_finite: Callable[..., bool],
+) -> None:
+    """Make :func:`controller_row` and its siblings reach ``state_class``'s kernels."""
+    _KERNELS[state_class] = ControllerKernels(step, restart, reads_finite)
+
+
+def _dispatched(kind: str, name: str) -> Callable[..., Any]:
+    """The function of the module docstring that calls field ``kind`` of the state class's
+    :class:`ControllerKernels`: from Python by the state's type, and in compiled code
+    resolved once, when the caller is compiled for that state's type."""
+
+    def function(state: Any, *args: Any) -> Any:
+        return getattr(_KERNELS[type(state)], kind)(state, *args)
+
+    @overload(function)
+    def _typed(state: Any, *args: Any) -> Any:
+        kernels = _KERNELS.get(getattr(state, "instance_class", None))
+        if kernels is None:
+            return None
+        target = getattr(kernels, kind)
+
+        def implementation(state: Any, *args: Any) -> Any:
+            return target(state, *args)
+
+        return implementation
+
+    function.__name__ = function.__qualname__ = name
+    return function
+
+
+controller_row = _dispatched("step", "controller_row")
+controller_restart_row = _dispatched("restart", "controller_restart_row")
+controller_reads_finite = _dispatched("reads_finite", "controller_reads_finite")
+
+
+@kernel
+def controller_rows(
+    state: Any,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """:func:`controller_row` of every row of the (B, ...) arrays; the first status that is
+    not OK (its row and those after it untouched), else OK."""
+    for row in range(command.shape[0]):
+        status = controller_row(
+            state, row, command[row], rate[row], gyro[row], encoder[row], torque[row]
+        )
+        if status != OK:
+            return status
+    return OK
+
+
+@kernel
+def restart_rows(state: Any, rows: np.ndarray) -> None:
+    """:func:`controller_restart_row` of every row in ``rows`` (a controller's ``_restart``)."""
+    for row in rows:
+        controller_restart_row(state, row)
 
 
 class ControllerBase:

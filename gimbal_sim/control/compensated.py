@@ -6,20 +6,58 @@ that must share the motor's limit with the PI, and the PI's anti-windup must
 see the saturation of their sum. They are therefore added inside the rate
 loop's clip (:meth:`RateController.step`'s ``feedforward``), and the
 observer is fed the torque actually commanded, after that clip.
+
+Kernels: the state is :class:`CompensatedRateControllerState`
+(``CompensatedRateController.kernel_state()``: the rate loop's, the
+observer's and the feed-forward's states, None for a part left out); the
+registered ``controller_row`` is
+``compensated_row(state, row, command, rate, gyro, encoder, torque) -> status``
+(the contract of :mod:`gimbal_sim.control.base`), which composes the parts'
+row kernels (:func:`~gimbal_sim.control.rate.rate_law_row`,
+:func:`~gimbal_sim.control.dob.observer_estimate_row`, ...). A part left out is
+a None that numba prunes at compile time: one compiled kernel per composition.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import ControllerBase, checked_input
-from gimbal_sim.control.dob import DisturbanceObserver, DisturbanceObserverSpec
-from gimbal_sim.control.friction import FrictionFeedforward, FrictionFeedforwardSpec
-from gimbal_sim.control.rate import RateController, RateControllerSpec
+from gimbal_sim.control.base import (
+    ControllerBase,
+    all_finite,
+    checked_input,
+    controller_rows,
+    register_kernels,
+)
+from gimbal_sim.control.dob import (
+    DisturbanceObserver,
+    DisturbanceObserverSpec,
+    DisturbanceObserverState,
+    observer_estimate_row,
+    observer_record_row,
+    observer_restart_row,
+)
+from gimbal_sim.control.friction import (
+    FrictionFeedforward,
+    FrictionFeedforwardSpec,
+    FrictionFeedforwardState,
+    feedforward_restart_row,
+    feedforward_row,
+)
+from gimbal_sim.control.rate import (
+    RateController,
+    RateControllerSpec,
+    RateControllerState,
+    rate_law_row,
+    rate_reads_finite,
+    rate_restart_row,
+    secant_scale,
+)
 from gimbal_sim.control.tuning import prefixed, unprefixed
+from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, OK, kernel
 from gimbal_sim.signals import GYRO_COMPONENT, Estimate, Measurement
 from gimbal_sim.tunable import Tunable, check_values
 from gimbal_sim.validation import SpecError
@@ -32,6 +70,127 @@ def type_name(rate: RateControllerSpec, dob: bool, feedforward: bool) -> str:
         + ("_dob" if dob else "")
         + ("_ff" if feedforward else "")
     )
+
+
+class CompensatedRateControllerState(NamedTuple):
+    """The parts' states of a :class:`CompensatedRateController` (None: a part left out)."""
+
+    rate: RateControllerState
+    observer: DisturbanceObserverState | None
+    feedforward: FrictionFeedforwardState | None
+
+
+@kernel
+def _compensated_law(
+    rate_state: RateControllerState,
+    observer: DisturbanceObserverState | None,
+    feedforward: FrictionFeedforwardState | None,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> None:
+    """Steps 1 to 4 of :class:`CompensatedRateController` for gimbal ``row``; the parts
+    are arguments so that numba prunes the branches of a part that is None. ``torque``
+    holds τ_ff, then d̂, before the output."""
+    scale = secant_scale(rate_state, encoder)
+    friction = (0.0, 0.0)
+    if feedforward is not None:
+        feedforward_row(feedforward, row, encoder, torque)
+        friction = (torque[0], torque[1])
+    compensation = friction
+    if observer is not None:
+        omega = (
+            (gyro[GYRO_COMPONENT[0]], gyro[GYRO_COMPONENT[1]])
+            if observer.from_gyro
+            else (rate[0], rate[1])
+        )
+        observer_estimate_row(observer, row, omega, torque)
+        # the secant s on azimuth, 1 on elevation
+        compensation = (friction[0] - scale * torque[0], friction[1] - 1.0 * torque[1])
+    rate_law_row(rate_state, row, command, rate, encoder, compensation, torque)
+    if observer is not None:
+        # the observer estimates what the friction feed-forward leaves, so it is
+        # told the torque without it: else it would cancel the friction twice
+        seen = ((torque[0] - friction[0]) / scale, (torque[1] - friction[1]) / 1.0)
+        observer_record_row(observer, row, seen)
+
+
+@kernel
+def _compensation_reads_finite(
+    observer: DisturbanceObserverState | None,
+    feedforward: FrictionFeedforwardState | None,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+) -> bool:
+    if observer is not None:
+        if not all_finite(gyro if observer.from_gyro else rate):
+            return False
+    return feedforward is None or all_finite(encoder)
+
+
+@kernel
+def compensated_reads_finite(
+    state: CompensatedRateControllerState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+) -> bool:
+    """The rate loop's inputs, and the observer's rate (or gyro) and the feed-forward's
+    encoders where present."""
+    return rate_reads_finite(
+        state.rate, command, rate, gyro, encoder
+    ) and _compensation_reads_finite(state.observer, state.feedforward, rate, gyro, encoder)
+
+
+@kernel
+def compensated_row(
+    state: CompensatedRateControllerState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """``controller_row`` of a :class:`CompensatedRateController`."""
+    if not compensated_reads_finite(state, command, rate, gyro, encoder):
+        return NONFINITE_CONTROLLER_INPUT
+    _compensated_law(
+        state.rate, state.observer, state.feedforward, row, command, rate, gyro, encoder, torque
+    )
+    return OK
+
+
+@kernel
+def _restart_parts(
+    observer: DisturbanceObserverState | None,
+    feedforward: FrictionFeedforwardState | None,
+    row: int,
+) -> None:
+    if observer is not None:
+        observer_restart_row(observer, row)
+    if feedforward is not None:
+        feedforward_restart_row(feedforward, row)
+
+
+@kernel
+def compensated_restart_row(state: CompensatedRateControllerState, row: int) -> None:
+    """Every part of gimbal ``row`` from rest."""
+    rate_restart_row(state.rate, row)
+    _restart_parts(state.observer, state.feedforward, row)
+
+
+register_kernels(
+    CompensatedRateControllerState,
+    compensated_row,
+    compensated_restart_row,
+    compensated_reads_finite,
+)
 
 
 class CompensatedRateController(ControllerBase):
@@ -106,31 +265,32 @@ class CompensatedRateController(ControllerBase):
         for part in self._parts().values():
             part.restart(rows)
 
+    def kernel_state(self) -> CompensatedRateControllerState:
+        """The parts' live arrays (module docstring); after a reset, until the next full one."""
+        return CompensatedRateControllerState(
+            self.rate.kernel_state(),
+            None if self.observer is None else self.observer.kernel_state(),
+            None if self.feedforward is None else self.feedforward.kernel_state(),
+        )
+
     def step(
         self, command: np.ndarray, estimate: Estimate, measurement: Measurement
     ) -> np.ndarray:
         """Torque command (B, 2) in N·m for rate ``command`` (B, 2) in rad/s."""
         batch, _ = self._require_started()
-        scale = self.rate.output_scale(measurement)
-        friction = np.zeros((batch, 2))
-        if self.feedforward is not None:
-            encoder = checked_input("measurement.encoder", measurement.encoder, (batch, 2))
-            friction = self.feedforward.torque(encoder)
-        feedforward = friction
-        if self.observer is not None:
-            rate = (
-                checked_input("estimate.rate", estimate.rate, (batch, 2))
-                if self.observer.spec.rate_source == "estimate"
-                else checked_input("measurement.gyro", measurement.gyro, (batch, 3))[
-                    :, GYRO_COMPONENT
-                ]
-            )
-            feedforward = friction - scale * self.observer.estimate(rate)
-        torque = self.rate.step(command, estimate, measurement, feedforward)
-        if self.observer is not None:
-            # the observer estimates what the friction feed-forward leaves, so it is
-            # told the torque without it: else it would cancel the friction twice
-            self.observer.record((torque - friction) / scale)
+        shape = (batch, 2)
+        encoder = (
+            checked_input("measurement.encoder", measurement.encoder, shape)
+            if self.feedforward is not None or self.spec.secant_compensation
+            else np.zeros(shape)
+        )
+        gyro = np.zeros((batch, 3))
+        if self.observer is not None and self.observer.spec.rate_source == "gyro":
+            gyro = checked_input("measurement.gyro", measurement.gyro, (batch, 3))
+        command = checked_input("command", command, shape)
+        rate = checked_input("estimate.rate", estimate.rate, shape)
+        torque = np.empty(shape)
+        controller_rows(self.kernel_state(), command, rate, gyro, encoder, torque)
         return torque
 
     # -- tuning (gimbal_sim.tunable) ---------------------------------------------------

@@ -19,6 +19,17 @@ J s + b whatever the disturbance (a disturbance reaches the rate as
 n ≥ 2 makes Q·(J s + b) strictly proper: the observer never differentiates
 the rate noise without limit. (The sign: d̂ estimates the torque acting on
 the axis, J ω̇ + b ω − τ, and the controller subtracts it.)
+
+Kernels (composed by :mod:`gimbal_sim.control.compensated`), on the state
+:class:`DisturbanceObserverState` (``DisturbanceObserver.kernel_state()``):
+
+``observer_estimate_row(state, row, rate, estimate) -> None``
+    d̂ (2,) written into ``estimate`` from the observer's rate ω̂ (a pair of
+    floats, rad/s: the gyro's or the estimate's, as ``state.from_gyro`` says);
+``observer_record_row(state, row, torque) -> None``
+    the torque (a pair of floats, N·m) commanded this tick;
+``observer_restart_row(state, row) -> None``
+    zero state for gimbal ``row``.
 """
 
 from __future__ import annotations
@@ -26,12 +37,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from gimbal_sim.control.nominal import axis_value
 from gimbal_sim.control.tuning import axis_space, axis_values, spec_table
+from gimbal_sim.kernels import kernel
 from gimbal_sim.tunable import Tunable, check_values
 from gimbal_sim.validation import SpecError, per_axis, require_choice, require_int
 
@@ -137,6 +149,80 @@ def observer_coefficients(
     return torque / lead, rate / lead, denominator / lead
 
 
+class DisturbanceObserverState(NamedTuple):
+    """A :class:`DisturbanceObserver`'s live arrays after a start (module docstring)."""
+
+    torque_numerator: np.ndarray
+    """βᵤ, (B, 2, n + 1)."""
+    rate_numerator: np.ndarray
+    """β_ω, (B, 2, n + 1)."""
+    denominator: np.ndarray
+    """α, (B, 2, n + 1), α₀ = 1."""
+    state: np.ndarray
+    """The direct form II transposed states, (B, 2, n)."""
+    torques: np.ndarray
+    """u_{k−1}, ..., u_{k−1−D}, (B, 2, D + 1)."""
+    from_gyro: bool
+    """Whether ω̂ is the gyro's (``rate_source = "gyro"``) or the estimate's."""
+
+
+@kernel
+def observer_estimate_row(
+    state: DisturbanceObserverState,
+    row: int,
+    rate: tuple[float, float],
+    estimate: np.ndarray,
+) -> None:
+    """d̂ (2,) in N·m of gimbal ``row`` from ω̂ (rad/s), :class:`DisturbanceObserver`'s
+    recursion."""
+    n = state.state.shape[2]
+    for axis in range(2):
+        omega = rate[axis]
+        torque = state.torques[row, axis, -1]
+        bu = state.torque_numerator[row, axis]
+        bw = state.rate_numerator[row, axis]
+        a = state.denominator[row, axis]
+        s = state.state[row, axis]
+        out = bw[0] * omega - bu[0] * torque + s[0]
+        for i in range(n):
+            following = s[i + 1] if i + 1 < n else 0.0
+            s[i] = bw[i + 1] * omega - bu[i + 1] * torque - a[i + 1] * out + following
+        estimate[axis] = out
+
+
+@kernel
+def observer_record_row(
+    state: DisturbanceObserverState, row: int, torque: tuple[float, float]
+) -> None:
+    """Push this tick's commanded torque (N·m) into gimbal ``row``'s delay line."""
+    torques = state.torques[row]
+    for axis in range(2):
+        for k in range(torques.shape[1] - 1, 0, -1):
+            torques[axis, k] = torques[axis, k - 1]
+        torques[axis, 0] = torque[axis]
+
+
+@kernel
+def _estimate_rows(
+    state: DisturbanceObserverState, rate: np.ndarray, estimate: np.ndarray
+) -> None:
+    for row in range(rate.shape[0]):
+        observer_estimate_row(state, row, (rate[row, 0], rate[row, 1]), estimate[row])
+
+
+@kernel
+def _record_rows(state: DisturbanceObserverState, torque: np.ndarray) -> None:
+    for row in range(torque.shape[0]):
+        observer_record_row(state, row, (torque[row, 0], torque[row, 1]))
+
+
+@kernel
+def observer_restart_row(state: DisturbanceObserverState, row: int) -> None:
+    """Gimbal ``row`` from rest: zero states and torques."""
+    state.state[row] = 0.0
+    state.torques[row] = 0.0
+
+
 class DisturbanceObserver:
     """The DOB of the module docstring, for B gimbals, discretized with period T.
 
@@ -156,7 +242,15 @@ class DisturbanceObserver:
     spans ticks k − 1 to k, so the torque of the same interval is u_{k−1−D}
     with D = 1. The recursion is a direct form II transposed with n states
     per axis, elementwise over the batch (no product mixes gimbals), from
-    zero initial conditions at a reset.
+    zero initial conditions at a reset: with d̂ = y,
+
+    .. math::
+
+        y_k = \\beta_{\\omega,0}\\hat\\omega_k - \\beta_{u,0} u_{k-1-D} + s_{0,k},\\qquad
+        s_{i,k+1} = \\beta_{\\omega,i+1}\\hat\\omega_k - \\beta_{u,i+1} u_{k-1-D}
+                    - \\alpha_{i+1} y_k + s_{i+1,k}
+
+    (s_n = 0), in :func:`observer_estimate_row`.
 
     Parameters
     ----------
@@ -187,38 +281,42 @@ class DisturbanceObserver:
             )
         self._dt = dt
         self._bandwidth = np.array(self.spec.bandwidth_hz)
-        self._design()
         n, delay = self.spec.order, self.spec.torque_delay
-        self._state = np.zeros((batch, 2, n))
-        self._torques = np.zeros((batch, 2, delay + 1))
+        coefficients = [np.empty((batch, 2, n + 1)) for _ in range(3)]
+        self._state = DisturbanceObserverState(
+            *coefficients,
+            np.zeros((batch, 2, n)),
+            np.zeros((batch, 2, delay + 1)),
+            self.spec.rate_source == "gyro",
+        )
+        self._design()
 
     def _design(self) -> None:
-        self._bu, self._bw, self._a = observer_coefficients(
+        """The coefficients of the current f_q, written into the live arrays."""
+        designed = observer_coefficients(
             self._bandwidth, self.inertia, self.damping, self.spec.order, self._dt
         )
+        for live, value in zip(self._state[:3], designed, strict=True):
+            live[...] = value
+
+    def kernel_state(self) -> DisturbanceObserverState:
+        """The live arrays (module docstring), valid until the next start."""
+        return self._state
 
     def restart(self, rows: np.ndarray) -> None:
         """Zero the state of the gimbals ``rows``."""
-        self._state[rows] = 0.0
-        self._torques[rows] = 0.0
+        for row in rows:
+            observer_restart_row(self._state, row)
 
     def estimate(self, rate: np.ndarray) -> np.ndarray:
-        """d̂ (B, 2) in N·m from this tick's rate estimate (B, 2), rad/s."""
-        torque = self._torques[..., -1]
-        bu, bw, a, state = self._bu, self._bw, self._a, self._state
-        out = bw[..., 0] * rate - bu[..., 0] * torque + state[..., 0]
-        n = self.spec.order
-        for i in range(n):
-            following = state[..., i + 1] if i + 1 < n else 0.0
-            state[..., i] = (
-                bw[..., i + 1] * rate - bu[..., i + 1] * torque - a[..., i + 1] * out + following
-            )
+        """d̂ (B, 2) in N·m from this tick's observer rate ω̂ (B, 2), rad/s."""
+        out = np.empty(rate.shape)
+        _estimate_rows(self._state, np.asarray(rate, dtype=float), out)
         return out
 
     def record(self, torque: np.ndarray) -> None:
         """The torque (B, 2) in N·m commanded this tick (after its saturation)."""
-        self._torques[..., 1:] = self._torques[..., :-1]
-        self._torques[..., 0] = torque
+        _record_rows(self._state, np.asarray(torque, dtype=float))
 
     # -- tuning (gimbal_sim.tunable) ---------------------------------------------------
     def tunable_parameters(self) -> dict[str, Tunable]:

@@ -5,18 +5,28 @@ rate q̇, the gimbal's rate relative to the carrier (not on the inertial rate
 the gyro measures): a stabilized line of sight means q̇ ≈ −(carrier rate), and
 the friction reverses with the carrier's rate, twice per sway period. The
 joint rate comes from the encoders, which see exactly the relative angle.
+
+Kernels (composed by :mod:`gimbal_sim.control.compensated`), on the state
+:class:`FrictionFeedforwardState` (``FrictionFeedforward.kernel_state()``):
+
+``feedforward_row(state, row, encoder, torque) -> None``
+    τ_ff (2,) written into ``torque`` from the encoders (2,), rad;
+``feedforward_restart_row(state, row) -> None``
+    gimbal ``row`` at rest.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from gimbal_sim.control.nominal import axis_value
 from gimbal_sim.control.tuning import axis_space, axis_values, spec_table
+from gimbal_sim.kernels import kernel
 from gimbal_sim.tunable import Tunable, check_values
 from gimbal_sim.validation import SpecError, as_float, per_axis
 
@@ -63,6 +73,59 @@ class FrictionFeedforwardSpec:
         object.__setattr__(self, "lead_time", lead)
 
 
+class FrictionFeedforwardState(NamedTuple):
+    """A :class:`FrictionFeedforward`'s live arrays after a start (module docstring)."""
+
+    coulomb: np.ndarray
+    """F_c (N·m), (B, 2)."""
+    smoothing_rate: np.ndarray
+    """ω_s (rad/s), (B, 2)."""
+    viscous: np.ndarray
+    """b (N·m·s/rad), (2,)."""
+    angle: np.ndarray
+    """θ_{k−1} (rad), (B, 2)."""
+    rate: np.ndarray
+    """v_{k−1} (rad/s), (B, 2)."""
+    fresh: np.ndarray
+    """(B,) bool: no encoder reading yet since the restart."""
+    dt: float
+    lead_time: float
+
+
+@kernel
+def feedforward_row(
+    state: FrictionFeedforwardState, row: int, encoder: np.ndarray, torque: np.ndarray
+) -> None:
+    """τ_ff (2,) in N·m of gimbal ``row`` from its encoders (:class:`FrictionFeedforward`)."""
+    fresh = state.fresh[row]
+    state.fresh[row] = False
+    for axis in range(2):
+        previous = encoder[axis] if fresh else state.angle[row, axis]
+        rate = (encoder[axis] - previous) / state.dt
+        predicted = rate + (state.lead_time / state.dt) * (rate - state.rate[row, axis])
+        state.angle[row, axis] = encoder[axis]
+        state.rate[row, axis] = rate
+        torque[axis] = (
+            state.coulomb[row, axis] * math.tanh(predicted / state.smoothing_rate[row, axis])
+            + state.viscous[axis] * predicted
+        )
+
+
+@kernel
+def _feedforward_rows(
+    state: FrictionFeedforwardState, encoder: np.ndarray, torque: np.ndarray
+) -> None:
+    for row in range(encoder.shape[0]):
+        feedforward_row(state, row, encoder[row], torque[row])
+
+
+@kernel
+def feedforward_restart_row(state: FrictionFeedforwardState, row: int) -> None:
+    """Gimbal ``row`` at rest: v₋₁ = 0 and θ₋₁ = the next reading."""
+    state.rate[row] = 0.0
+    state.fresh[row] = True
+
+
 class FrictionFeedforward:
     """τ_ff = F_c·tanh(q̂̇/ω_s) + b·q̂̇ per axis, from the encoders, for B gimbals.
 
@@ -104,26 +167,42 @@ class FrictionFeedforward:
         self._viscous = axis_value("damping", self.spec.viscous, damping)
 
     def start(self, batch: int, dt: float) -> None:
-        """Start ``batch`` gimbals at rest, period ``dt`` (s)."""
-        self._dt = dt
-        self._angle = np.zeros((batch, 2))
-        self._rate = np.zeros((batch, 2))
-        self._fresh = np.ones(batch, dtype=bool)
+        """Start ``batch`` gimbals at rest, period ``dt`` (s).
+
+        Per-gimbal values set for a batch of this size are kept; else the built ones.
+        """
+        shape = (batch, 2)
+        self._values = {
+            name: np.broadcast_to(
+                value if np.shape(value) in ((2,), shape) else self._built[name], shape
+            ).copy()
+            for name, value in self._values.items()
+        }
+        self._state = FrictionFeedforwardState(
+            self._values["coulomb"],
+            self._values["smoothing_rate"],
+            self._viscous,
+            np.zeros(shape),
+            np.zeros(shape),
+            np.ones(batch, dtype=bool),
+            dt,
+            self.spec.lead_time,
+        )
+
+    def kernel_state(self) -> FrictionFeedforwardState:
+        """The live arrays (module docstring), valid until the next start."""
+        return self._state
 
     def restart(self, rows: np.ndarray) -> None:
         """Restart the gimbals ``rows`` at rest."""
-        self._rate[rows] = 0.0
-        self._fresh[rows] = True
+        for row in rows:
+            feedforward_restart_row(self._state, row)
 
     def torque(self, encoder: np.ndarray) -> np.ndarray:
         """τ_ff (B, 2) in N·m from this tick's encoder angles (B, 2), rad."""
-        previous = np.where(self._fresh[:, None], encoder, self._angle)
-        self._fresh[:] = False
-        rate = (encoder - previous) / self._dt
-        predicted = rate + (self.spec.lead_time / self._dt) * (rate - self._rate)
-        self._angle, self._rate = encoder.copy(), rate
-        coulomb, smoothing = self._values["coulomb"], self._values["smoothing_rate"]
-        return coulomb * np.tanh(predicted / smoothing) + self._viscous * predicted
+        out = np.empty(encoder.shape)
+        _feedforward_rows(self._state, np.asarray(encoder, dtype=float), out)
+        return out
 
     # -- tuning (gimbal_sim.tunable) ---------------------------------------------------
     def tunable_parameters(self) -> dict[str, Tunable]:
@@ -136,7 +215,7 @@ class FrictionFeedforward:
         """Per-gimbal values (each (B,)) of :meth:`tunable_parameters`."""
         arrays = check_values(values, self.tunable_parameters(), batch)
         for name, current in self._values.items():
-            self._values[name] = axis_values(name, arrays, current, batch)
+            current[...] = axis_values(name, arrays, current, batch)
 
     def tuned_table(self, values: Mapping[str, float]) -> dict[str, Any]:
         """The ``friction`` table of this spec with ``values`` put in (F_c as resolved)."""

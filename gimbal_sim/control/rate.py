@@ -5,6 +5,21 @@ derivative and sec(elevation) compensation of the azimuth loop; it takes an
 optional torque ``feedforward`` inside its saturation, which is how the
 disturbance observer and the friction feed-forward
 (:mod:`gimbal_sim.control.compensated`) join it.
+
+Kernels (the contract of :mod:`gimbal_sim.control.base`): the state is
+:class:`RateControllerState` (``RateController.kernel_state()``); the law of
+one row is
+
+``rate_law_row(state, row, command, rate, encoder, feedforward, torque) -> None``
+    ``command``, ``rate``, ``encoder`` (2,) and ``feedforward`` a pair of
+    floats (N·m), ``torque`` (2,) written; no input check (see
+    :meth:`RateController.step` for the math),
+
+which :meth:`RateController.step` runs through ``rate_law_rows`` and which
+``rate_row(state, row, command, rate, gyro, encoder, torque) -> status`` (the
+registered ``controller_row``) runs with no feed-forward after
+``rate_reads_finite``. ``secant_scale(state, encoder) -> float`` is the
+azimuth's secant sₖ (1 without compensation).
 """
 
 from __future__ import annotations
@@ -12,12 +27,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import ControllerBase, checked_input
+from gimbal_sim.control.base import (
+    ControllerBase,
+    all_finite,
+    checked_input,
+    register_kernels,
+    restart_rows,
+)
 from gimbal_sim.control.tuning import TUNING_SPAN, axis_space, axis_values
+from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, OK, kernel
 from gimbal_sim.signals import AXES, Estimate, Measurement
 from gimbal_sim.tunable import Tunable, check_values
 from gimbal_sim.units import DEG
@@ -124,6 +146,144 @@ class RateControllerSpec:
         return np.divide(ki, kp, out=np.zeros(2), where=kp > 0)
 
 
+class RateControllerState(NamedTuple):
+    """A :class:`RateController`'s live arrays after a reset (kernels in the module docstring).
+
+    Gains and states are (B, 2), the per-axis constants (2,); the scalars are
+    fixed until the next full reset.
+    """
+
+    kp: np.ndarray
+    ki: np.ndarray
+    tracking_gain: np.ndarray
+    """kₜ (1/s)."""
+    derivative_gain: np.ndarray
+    """k_d/(τ + T) (N·m·s/rad)."""
+    decay: np.ndarray
+    """τ/(τ + T), (2,)."""
+    limit: np.ndarray
+    """L (N·m), (2,)."""
+    integral: np.ndarray
+    derivative: np.ndarray
+    previous: np.ndarray
+    """x₋₁, the derivative's last input."""
+    dt: float
+    anti_windup: int
+    """The index of the mode in :data:`ANTI_WINDUP`."""
+    derivative_on_error: bool
+    secant_limit: float
+    """The clamp of |elevation| in the secant (rad); 0 without secant compensation."""
+
+
+@kernel
+def secant_scale(state: RateControllerState, encoder: np.ndarray) -> float:
+    """sₖ = 1/cos(clip(el, ±limit)) from the encoders (2,); 1 without secant compensation."""
+    limit = state.secant_limit
+    if limit == 0.0:
+        return 1.0
+    return 1.0 / math.cos(min(max(encoder[1], -limit), limit))
+
+
+@kernel
+def rate_law_row(
+    state: RateControllerState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    encoder: np.ndarray,
+    feedforward: tuple[float, float],
+    torque: np.ndarray,
+) -> None:
+    """One tick of :class:`RateController`'s law for gimbal ``row`` (its docstring's math)."""
+    scale = secant_scale(state, encoder)
+    for axis in range(2):
+        # the secant acts on azimuth only: s = 1 on elevation (x/1 and x·1 are exact)
+        s = scale if axis == 0 else 1.0
+        error = command[axis] - rate[axis]
+        signal = error if state.derivative_on_error else -rate[axis]
+        derivative = state.decay[axis] * state.derivative[row, axis] + state.derivative_gain[
+            row, axis
+        ] * (signal - state.previous[row, axis])
+        state.derivative[row, axis] = derivative
+        state.previous[row, axis] = signal
+        unsaturated = (
+            state.kp[row, axis] * error + state.integral[row, axis] + derivative
+        ) + feedforward[axis] / s
+        bound = state.limit[axis] / s
+        output = min(max(unsaturated, -bound), bound)
+        ki = state.ki[row, axis]
+        if state.anti_windup == 0:  # back-calculation
+            state.integral[row, axis] += state.dt * (
+                ki * error + state.tracking_gain[row, axis] * (output - unsaturated)
+            )
+        elif state.anti_windup == 1:  # conditional
+            if not (output != unsaturated and error * unsaturated > 0):
+                state.integral[row, axis] += state.dt * ki * error
+        else:
+            state.integral[row, axis] += state.dt * ki * error
+        torque[axis] = output * s
+
+
+@kernel
+def rate_law_rows(
+    state: RateControllerState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    encoder: np.ndarray,
+    feedforward: np.ndarray,
+    torque: np.ndarray,
+) -> None:
+    """:func:`rate_law_row` for every row of the (B, 2) arrays."""
+    for row in range(command.shape[0]):
+        pair = (feedforward[row, 0], feedforward[row, 1])
+        rate_law_row(state, row, command[row], rate[row], encoder[row], pair, torque[row])
+
+
+@kernel
+def rate_reads_finite(
+    state: RateControllerState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+) -> bool:
+    """Whether the command, the rate estimate and (with the secant) the elevation are finite."""
+    return (
+        all_finite(command)
+        and all_finite(rate)
+        and (state.secant_limit == 0.0 or math.isfinite(encoder[1]))
+    )
+
+
+@kernel
+def rate_row(
+    state: RateControllerState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """``controller_row`` of a :class:`RateController` (no feed-forward)."""
+    if not rate_reads_finite(state, command, rate, gyro, encoder):
+        return NONFINITE_CONTROLLER_INPUT
+    rate_law_row(state, row, command, rate, encoder, (0.0, 0.0), torque)
+    return OK
+
+
+@kernel
+def rate_restart_row(state: RateControllerState, row: int) -> None:
+    """Gimbal ``row`` from rest: I = D = x₋₁ = 0."""
+    for axis in range(2):
+        state.integral[row, axis] = 0.0
+        state.derivative[row, axis] = 0.0
+        state.previous[row, axis] = 0.0
+
+
+register_kernels(RateControllerState, rate_row, rate_restart_row, rate_reads_finite)
+
+
 class RateController(ControllerBase):
     """Per-axis PI/PID on the estimated rate, batch-first.
 
@@ -165,7 +325,7 @@ class RateController(ControllerBase):
 
     Inputs are checked every step: a NaN or infinite command, rate estimate
     or elevation encoder raises :class:`NonFiniteInputError` naming the batch
-    elements.
+    elements. The law itself is :func:`rate_law_row`, one gimbal at a time.
     """
 
     def __init__(self, spec: RateControllerSpec | None = None) -> None:
@@ -176,6 +336,13 @@ class RateController(ControllerBase):
         self._kt = s.effective_tracking_gain()
 
     def _start(self, batch: int, dt: float) -> None:
+        shape, s = (batch, 2), self.spec
+        if self._kp.shape != shape:
+            # the spec's gains, or per-gimbal ones of another batch: the spec's, per gimbal
+            gains = (s.kp, s.ki, s.kd, s.effective_tracking_gain())
+            self._kp, self._ki, self._kd, self._kt = (
+                np.broadcast_to(np.array(g, dtype=float), shape).copy() for g in gains
+            )
         if self.spec.anti_windup == "back_calculation" and np.any(self._kt * dt > 1):
             source = (
                 f"tracking_gain = {list(self.spec.tracking_gain)}"
@@ -183,18 +350,39 @@ class RateController(ControllerBase):
                 else f"ki/kp (ki = {list(self.spec.ki)}, kp = {list(self.spec.kp)})"
             )
             raise SpecError(
-                f"tracking gain {self._kt.tolist()} 1/s from {source} with dt = {dt} s gives "
+                f"tracking gain {self._kt.max(axis=0).tolist()} 1/s from {source} "
+                f"with dt = {dt} s gives "
                 "kt·dt > 1, an oscillating back-calculation; allowed: tracking_gain ≤ 1/dt"
             )
-        self._integral = np.zeros((batch, 2))
-        self._derivative = np.zeros((batch, 2))
-        self._previous = np.zeros((batch, 2))
+        self._integral = np.zeros(shape)
+        self._derivative = np.zeros(shape)
+        self._previous = np.zeros(shape)
         self._decay = self._tau / (self._tau + dt)
         self._derivative_gain = self._kd / (self._tau + dt)
+        self._kernel = RateControllerState(
+            self._kp,
+            self._ki,
+            self._kt,
+            self._derivative_gain,
+            self._decay,
+            self._limit,
+            self._integral,
+            self._derivative,
+            self._previous,
+            dt,
+            ANTI_WINDUP.index(s.anti_windup),
+            s.derivative_on == "error",
+            s.secant_elevation_limit if s.secant_compensation else 0.0,
+        )
 
     def _restart(self, rows: np.ndarray) -> None:
-        for state in (self._integral, self._derivative, self._previous):
-            state[rows] = 0.0
+        restart_rows(self.kernel_state(), rows)
+
+    def kernel_state(self) -> RateControllerState:
+        """The live arrays the kernels read and update (module docstring); after a reset,
+        valid until the next full one (:meth:`set_gains` writes into them)."""
+        self._require_started()
+        return self._kernel
 
     def set_gains(
         self,
@@ -207,12 +395,14 @@ class RateController(ControllerBase):
         What a tuner needs to evaluate a population of candidate gains in one
         batched run. The spec's gains stay as they are (a full reset keeps the
         per-gimbal gains; build a new controller to return to the spec's). The
-        back-calculation gain follows ki/kp unless the spec fixes it.
+        back-calculation gain follows ki/kp unless the spec fixes it. Nothing
+        changes where a value is refused; the arrays are written in place, so a
+        :meth:`kernel_state` stays valid.
         """
         if self._batch is None:
             raise SpecError("set_gains before reset: the gains are per gimbal of a batch")
         shape = (self._batch, 2)
-        given = {}
+        given = {"kp": self._kp, "ki": self._ki, "kd": self._kd}
         for key, value in (("kp", kp), ("ki", ki), ("kd", kd)):
             if value is None:
                 continue
@@ -220,19 +410,23 @@ class RateController(ControllerBase):
             require_finite_array(key, arr)
             if (arr < 0).any():
                 raise SpecError(f"{key} holds negative gains; allowed: ≥ 0")
-            given[key] = arr.copy()
-        self._kp = given.get("kp", self._kp)
-        self._ki = given.get("ki", self._ki)
-        self._kd = given.get("kd", self._kd)
+            given[key] = arr
+        tracking = self._kt
         if self.spec.tracking_gain is None:
-            kp, ki = np.broadcast_arrays(self._kp, self._ki)
-            self._kt = np.divide(ki, kp, out=np.zeros(kp.shape), where=kp > 0)
-            if self.spec.anti_windup == "back_calculation" and np.any(self._kt * self._dt > 1):
+            kp, ki = given["kp"], given["ki"]
+            tracking = np.divide(ki, kp, out=np.zeros(shape), where=kp > 0)
+            if self.spec.anti_windup == "back_calculation" and np.any(tracking * self._dt > 1):
                 raise SpecError(
-                    f"ki/kp reaches {self._kt.max():.4g} 1/s with dt = {self._dt} s: kt·dt > 1, "
+                    f"ki/kp reaches {tracking.max():.4g} 1/s with dt = {self._dt} s: kt·dt > 1, "
                     "an oscillating back-calculation; allowed: ki/kp ≤ 1/dt"
                 )
-        self._derivative_gain = self._kd / (self._tau + self._dt)
+        for live, value in zip(
+            (self._kp, self._ki, self._kd, self._kt),
+            (given["kp"], given["ki"], given["kd"], tracking),
+            strict=True,
+        ):
+            live[...] = value
+        np.divide(self._kd, self._tau + self._dt, out=self._derivative_gain)
 
     # -- tuning (gimbal_sim.tunable) ---------------------------------------------------
     TUNING_SPAN = TUNING_SPAN
@@ -283,21 +477,6 @@ class RateController(ControllerBase):
             table[gain][AXES.index(axis)] = float(value)
         return table
 
-    def output_scale(self, measurement: Measurement) -> np.ndarray:
-        """What the output is multiplied by after its clip, (B, 2): sₖ on azimuth, 1 on elevation.
-
-        All ones without secant compensation (see the class docstring).
-        """
-        batch, _ = self._require_started()
-        if not self.spec.secant_compensation:
-            return np.ones((batch, 2))
-        elevation = checked_input("measurement.encoder", measurement.encoder, (batch, 2))[:, 1]
-        limit = self.spec.secant_elevation_limit
-        scale = np.ones((batch, 2))
-        # checked finite: minimum/maximum give np.clip's result, at less cost per tick
-        scale[:, 0] = 1.0 / np.cos(np.minimum(np.maximum(elevation, -limit), limit))
-        return scale
-
     def step(
         self,
         command: np.ndarray,
@@ -311,30 +490,17 @@ class RateController(ControllerBase):
         saturation: the output is clip(s·v + f, ±L) and the anti-windup sees
         that clip (in the recursion above, f/s joins v).
         """
-        batch, dt = self._require_started()
+        batch, _ = self._require_started()
         shape = (batch, 2)
         command = checked_input("command", command, shape)
         rate = checked_input("estimate.rate", estimate.rate, shape)
-        error = command - rate
-        signal = error if self.spec.derivative_on == "error" else -rate
-        # with kd = 0 and a zero term (a PI) the term stays exactly zero
-        if self._derivative_gain.any() or self._derivative.any():
-            self._derivative = self._decay * self._derivative + self._derivative_gain * (
-                signal - self._previous
-            )
-        self._previous = signal
-        unsaturated = self._kp * error + self._integral + self._derivative
-        # without secant compensation s = 1: skipping its products changes no number
-        scale = self.output_scale(measurement) if self.spec.secant_compensation else None
-        if feedforward is not None:
-            unsaturated = unsaturated + (feedforward if scale is None else feedforward / scale)
-        bound = self._limit if scale is None else self._limit / scale
-        output = np.minimum(np.maximum(unsaturated, -bound), bound)
-        if self.spec.anti_windup == "back_calculation":
-            self._integral += dt * (self._ki * error + self._kt * (output - unsaturated))
-        elif self.spec.anti_windup == "conditional":
-            hold = (output != unsaturated) & (error * unsaturated > 0)
-            self._integral += np.where(hold, 0.0, dt * self._ki * error)
-        else:
-            self._integral += dt * self._ki * error
-        return output if scale is None else output * scale
+        encoder = (
+            checked_input("measurement.encoder", measurement.encoder, shape)
+            if self.spec.secant_compensation
+            else np.zeros(shape)  # not read without the secant (rate_law_row)
+        )
+        if feedforward is None:
+            feedforward = np.zeros(shape)
+        torque = np.empty(shape)
+        rate_law_rows(self.kernel_state(), command, rate, encoder, feedforward, torque)
+        return torque
