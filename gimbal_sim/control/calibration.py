@@ -21,18 +21,39 @@ but MuJoCo's friction is a soft constraint and lets the payload creep at
 hold would still leave a displacement of gravity torque/stiffness). A
 moving carrier's mean rate over the period is taken for offset: calibrate at
 rest.
+
+Kernels: the calibration's own state is :class:`CalibrationState`, its math
+``calibration_rate_row(state, row, rate, encoder, corrected) -> phase``
+(``rate``, ``encoder`` (2,); ω̂ − b̂ written into ``corrected`` (2,); the
+phase :data:`AVERAGING`, :data:`DONE` or :data:`RUNNING`), which
+:meth:`ZeroRateCalibration.step` runs whatever the inner controller. Over a
+shipped inner controller, ``ZeroRateCalibration.kernel_state()`` is a
+:class:`CalibrationKernelState` (its own state and the inner's), whose
+registered ``controller_row`` is
+``calibration_row(state, row, command, rate, gyro, encoder, torque) -> status``
+(the contract of :mod:`gimbal_sim.control.base`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import ControllerBase, checked_input
+from gimbal_sim.control.base import (
+    ControllerBase,
+    all_finite,
+    checked_input,
+    controller_reads_finite,
+    controller_restart_row,
+    controller_row,
+    register_kernels,
+)
 from gimbal_sim.control.tuning import TunableWrapper, spec_table
+from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, kernel
 from gimbal_sim.signals import AXES, Estimate, Measurement
 from gimbal_sim.stages import Controller
 from gimbal_sim.validation import SpecError, as_float, require_choice
@@ -68,6 +89,142 @@ class ZeroRateCalibrationSpec:
         if len(set(axes)) != len(axes):
             raise SpecError(f"axes = {list(axes)!r} repeats an axis")
         object.__setattr__(self, "axes", axes)
+
+
+AVERAGING, DONE, RUNNING = range(3)
+"""A gimbal's phase in a tick: averaging (torque 0), the average's last tick (the
+inner controller restarts and runs), running on ω̂ − b̂."""
+
+
+class CalibrationState(NamedTuple):
+    """A :class:`ZeroRateCalibration`'s own live arrays after a reset."""
+
+    ticks: int
+    """N, the ticks averaged."""
+    mask: np.ndarray
+    """(2,): 1 on a calibrated axis, 0 on the others."""
+    total: np.ndarray
+    """Σω̂ (rad/s), (B, 2)."""
+    count: np.ndarray
+    """Ticks averaged so far, (B,)."""
+    offset: np.ndarray
+    """b̂ (rad/s), (B, 2)."""
+    start_angle: np.ndarray
+    """θ₀ (rad), (B, 2)."""
+    corrected: np.ndarray
+    """Room for ω̂ − b̂ in :func:`calibration_row`, (B, 2)."""
+    dt: float
+
+
+@kernel
+def calibration_rate_row(
+    state: CalibrationState,
+    row: int,
+    rate: np.ndarray,
+    encoder: np.ndarray,
+    corrected: np.ndarray,
+) -> int:
+    """One tick of gimbal ``row``'s average (:class:`ZeroRateCalibration`'s b̂); writes
+    ω̂ − b̂ into ``corrected`` and returns the phase."""
+    if state.count[row] == 0:
+        state.start_angle[row] = encoder
+    averaging = state.count[row] < state.ticks
+    if averaging:
+        for axis in range(2):
+            state.total[row, axis] += rate[axis]
+        state.count[row] += 1
+    done = averaging and state.count[row] == state.ticks
+    if done:
+        span = max(1, state.ticks - 1) * state.dt
+        for axis in range(2):
+            moved = encoder[axis] - state.start_angle[row, axis]
+            if axis == 0:
+                # the azimuth gyro measures the cross-elevation rate, cos(el)·α̇
+                moved *= math.cos(encoder[1])
+            state.offset[row, axis] = (
+                state.total[row, axis] / state.ticks - moved / span
+            ) * state.mask[axis]
+    for axis in range(2):
+        corrected[axis] = rate[axis] - state.offset[row, axis]
+    return DONE if done else AVERAGING if averaging else RUNNING
+
+
+@kernel
+def _rate_rows(
+    state: CalibrationState,
+    rate: np.ndarray,
+    encoder: np.ndarray,
+    corrected: np.ndarray,
+    phase: np.ndarray,
+) -> None:
+    for row in range(rate.shape[0]):
+        phase[row] = calibration_rate_row(state, row, rate[row], encoder[row], corrected[row])
+
+
+@kernel
+def calibration_clear_row(state: CalibrationState, row: int) -> None:
+    """Gimbal ``row`` calibrates again from its next tick."""
+    state.total[row] = 0.0
+    state.count[row] = 0
+    state.offset[row] = 0.0
+
+
+class CalibrationKernelState(NamedTuple):
+    """A :class:`ZeroRateCalibration` over a shipped controller: its state and the inner's."""
+
+    own: CalibrationState
+    inner: Any
+
+
+@kernel
+def calibration_reads_finite(
+    state: CalibrationKernelState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+) -> bool:
+    """The rate and encoders, and what the inner controller reads (ω̂ − b̂ is finite with ω̂)."""
+    return (
+        all_finite(rate)
+        and all_finite(encoder)
+        and controller_reads_finite(state.inner, command, rate, gyro, encoder)
+    )
+
+
+@kernel
+def calibration_row(
+    state: CalibrationKernelState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """``controller_row`` of a :class:`ZeroRateCalibration` over a shipped controller."""
+    if not calibration_reads_finite(state, command, rate, gyro, encoder):
+        return NONFINITE_CONTROLLER_INPUT
+    corrected = state.own.corrected[row]
+    phase = calibration_rate_row(state.own, row, rate, encoder, corrected)
+    if phase == DONE:
+        controller_restart_row(state.inner, row)
+    status = controller_row(state.inner, row, command, corrected, gyro, encoder, torque)
+    if phase == AVERAGING:
+        torque[:] = 0.0
+    return status
+
+
+@kernel
+def calibration_restart_row(state: CalibrationKernelState, row: int) -> None:
+    """Gimbal ``row`` calibrates again, the inner controller from rest."""
+    controller_restart_row(state.inner, row)
+    calibration_clear_row(state.own, row)
+
+
+register_kernels(
+    CalibrationKernelState, calibration_row, calibration_restart_row, calibration_reads_finite
+)
 
 
 class ZeroRateCalibration(TunableWrapper, ControllerBase):
@@ -106,22 +263,34 @@ class ZeroRateCalibration(TunableWrapper, ControllerBase):
 
     def _start(self, batch: int, dt: float) -> None:
         self.inner.reset(batch, dt)
-        self._ticks = max(1, round(self.spec.duration / dt))
-        self._sum = np.zeros((batch, 2))
-        self._count = np.zeros(batch, dtype=int)
-        self._offset = np.zeros((batch, 2))
-        self._start_angle = np.zeros((batch, 2))
+        shape = (batch, 2)
+        self._own = CalibrationState(
+            max(1, round(self.spec.duration / dt)),
+            self._mask,
+            np.zeros(shape),
+            np.zeros(batch, dtype=np.int64),
+            np.zeros(shape),
+            np.zeros(shape),
+            np.zeros(shape),
+            dt,
+        )
 
     def _restart(self, rows: np.ndarray) -> None:
         self.inner.reset(self._batch, self._dt, indices=rows)
-        self._sum[rows] = 0.0
-        self._count[rows] = 0
-        self._offset[rows] = 0.0
+        for row in rows:
+            calibration_clear_row(self._own, row)
+
+    def kernel_state(self) -> CalibrationKernelState | None:
+        """Its own live arrays and the inner controller's kernel state, after a reset; None
+        where the inner controller has none."""
+        self._require_started()
+        inner = getattr(self.inner, "kernel_state", lambda: None)()
+        return None if inner is None else CalibrationKernelState(self._own, inner)
 
     @property
     def offset(self) -> np.ndarray:
         """b̂ (B, 2) in rad/s: the offset removed (0 until a gimbal's calibration ends)."""
-        return self._offset.copy()
+        return self._own.offset.copy()
 
     def step(
         self, command: np.ndarray, estimate: Estimate, measurement: Measurement
@@ -130,19 +299,14 @@ class ZeroRateCalibration(TunableWrapper, ControllerBase):
         batch, dt = self._require_started()
         rate = checked_input("estimate.rate", estimate.rate, (batch, 2))
         encoder = checked_input("measurement.encoder", measurement.encoder, (batch, 2))
-        self._start_angle = np.where((self._count == 0)[:, None], encoder, self._start_angle)
-        averaging = self._count < self._ticks
-        self._sum = self._sum + np.where(averaging[:, None], rate, 0.0)
-        self._count = self._count + averaging
-        done = averaging & (self._count == self._ticks)
-        if done.any():
-            moved = encoder[done] - self._start_angle[done]
-            moved[:, 0] *= np.cos(encoder[done, 1])
-            joint_rate = moved / (max(1, self._ticks - 1) * dt)
-            self._offset[done] = (self._sum[done] / self._ticks - joint_rate) * self._mask
-            self.inner.reset(batch, dt, indices=np.flatnonzero(done))
-        torque = self.inner.step(command, replace(estimate, rate=rate - self._offset), measurement)
-        return np.where((averaging & ~done)[:, None], 0.0, torque)
+        corrected = np.empty((batch, 2))
+        phase = np.empty(batch, dtype=np.int64)
+        _rate_rows(self._own, rate, encoder, corrected, phase)
+        done = np.flatnonzero(phase == DONE)
+        if done.size:
+            self.inner.reset(batch, dt, indices=done)
+        torque = self.inner.step(command, replace(estimate, rate=corrected), measurement)
+        return np.where((phase == AVERAGING)[:, None], 0.0, torque)
 
     def _own_table(self, values: Mapping[str, float]) -> dict[str, Any]:
         return spec_table(self.spec, values)

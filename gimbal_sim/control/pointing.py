@@ -7,18 +7,38 @@ rate estimate the inner loop uses (about the elevation axis and the
 cross-elevation axis, as the metrics' ``angle_error``). A rate loop alone lets
 that error wander (every rate error integrates into it, the gyro's bias
 first); the outer loop pulls it back.
+
+Kernels: the loop's own state is :class:`PointingState`, its math
+``pointing_command_row(state, row, command, rate, inner_command) -> None``
+(``command``, ``rate`` (2,) in rad/s, the inner controller's rate command
+written into ``inner_command`` (2,)), which :meth:`PointingController.step`
+runs whatever the inner controller. Over a shipped inner controller,
+``PointingController.kernel_state()`` is a :class:`PointingKernelState` (its
+own state and the inner's), whose registered ``controller_row`` is
+``pointing_row(state, row, command, rate, gyro, encoder, torque) -> status``
+(the contract of :mod:`gimbal_sim.control.base`), calling the inner's through
+``controller_row``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import ControllerBase, checked_input
+from gimbal_sim.control.base import (
+    ControllerBase,
+    all_finite,
+    checked_input,
+    controller_reads_finite,
+    controller_restart_row,
+    controller_row,
+    register_kernels,
+)
 from gimbal_sim.control.tuning import TunableWrapper, axis_space, axis_values, spec_table
+from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, kernel
 from gimbal_sim.signals import Estimate, Measurement
 from gimbal_sim.stages import Controller
 from gimbal_sim.tunable import Tunable
@@ -51,6 +71,109 @@ class PointingSpec:
         for key in ("kp", "ki"):
             object.__setattr__(self, key, per_axis(key, getattr(self, key), minimum=0.0))
         require_bool("rate_feedforward", self.rate_feedforward)
+
+
+class PointingState(NamedTuple):
+    """A :class:`PointingController`'s own live arrays after a reset, each (B, 2)."""
+
+    kp: np.ndarray
+    """k_θ (1/s)."""
+    ki: np.ndarray
+    """k_i (1/s²)."""
+    error: np.ndarray
+    """e (rad)."""
+    integral: np.ndarray
+    """I (rad/s)."""
+    inner_command: np.ndarray
+    """Room for the inner controller's command in :func:`pointing_row`."""
+    dt: float
+    rate_feedforward: bool
+
+
+@kernel
+def pointing_command_row(
+    state: PointingState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    inner_command: np.ndarray,
+) -> None:
+    """r^in (2,) of gimbal ``row`` (:class:`PointingController`'s recursion)."""
+    for axis in range(2):
+        error = state.error[row, axis] + state.dt * (command[axis] - rate[axis])
+        state.error[row, axis] = error
+        inner = state.kp[row, axis] * error + state.integral[row, axis]
+        if state.rate_feedforward:
+            inner = inner + command[axis]
+        state.integral[row, axis] += state.dt * state.ki[row, axis] * error
+        inner_command[axis] = inner
+
+
+@kernel
+def _command_rows(
+    state: PointingState, command: np.ndarray, rate: np.ndarray, inner: np.ndarray
+) -> None:
+    for row in range(command.shape[0]):
+        pointing_command_row(state, row, command[row], rate[row], inner[row])
+
+
+@kernel
+def pointing_clear_row(state: PointingState, row: int) -> None:
+    """The loop's own state of gimbal ``row`` from rest: e = I = 0."""
+    state.error[row] = 0.0
+    state.integral[row] = 0.0
+
+
+class PointingKernelState(NamedTuple):
+    """A :class:`PointingController` over a shipped controller: its state and the inner's."""
+
+    own: PointingState
+    inner: Any
+
+
+@kernel
+def pointing_reads_finite(
+    state: PointingKernelState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+) -> bool:
+    """The command and rate, and what the inner controller reads (the command standing
+    for the inner one, finite with it)."""
+    return (
+        all_finite(command)
+        and all_finite(rate)
+        and controller_reads_finite(state.inner, command, rate, gyro, encoder)
+    )
+
+
+@kernel
+def pointing_row(
+    state: PointingKernelState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """``controller_row`` of a :class:`PointingController` over a shipped controller."""
+    if not pointing_reads_finite(state, command, rate, gyro, encoder):
+        return NONFINITE_CONTROLLER_INPUT
+    inner = state.own.inner_command[row]
+    pointing_command_row(state.own, row, command, rate, inner)
+    return controller_row(state.inner, row, inner, rate, gyro, encoder, torque)
+
+
+@kernel
+def pointing_restart_row(state: PointingKernelState, row: int) -> None:
+    """Gimbal ``row`` from rest, the inner controller's too."""
+    controller_restart_row(state.inner, row)
+    pointing_clear_row(state.own, row)
+
+
+register_kernels(PointingKernelState, pointing_row, pointing_restart_row, pointing_reads_finite)
 
 
 class PointingController(TunableWrapper, ControllerBase):
@@ -86,31 +209,50 @@ class PointingController(TunableWrapper, ControllerBase):
 
     def _start(self, batch: int, dt: float) -> None:
         self.inner.reset(batch, dt)
-        self._error = np.zeros((batch, 2))
-        self._integral = np.zeros((batch, 2))
+        shape = (batch, 2)
+        # per-gimbal gains of the same batch are kept (as RateController.set_gains)
+        self._gains = {
+            name: np.broadcast_to(
+                gain if np.shape(gain) in ((2,), shape) else getattr(self.spec, name), shape
+            ).copy()
+            for name, gain in self._gains.items()
+        }
+        self._own = PointingState(
+            self._gains["kp"],
+            self._gains["ki"],
+            np.zeros(shape),
+            np.zeros(shape),
+            np.zeros(shape),
+            dt,
+            self.spec.rate_feedforward,
+        )
 
     def _restart(self, rows: np.ndarray) -> None:
         self.inner.reset(self._batch, self._dt, indices=rows)
-        self._error[rows] = 0.0
-        self._integral[rows] = 0.0
+        for row in rows:
+            pointing_clear_row(self._own, row)
+
+    def kernel_state(self) -> PointingKernelState | None:
+        """Its own live arrays and the inner controller's kernel state, after a reset; None
+        where the inner controller has none."""
+        self._require_started()
+        inner = getattr(self.inner, "kernel_state", lambda: None)()
+        return None if inner is None else PointingKernelState(self._own, inner)
 
     @property
     def pointing_error(self) -> np.ndarray:
         """e (B, 2) in rad after the last step: θ_ref − θ̂ per axis."""
-        return self._error.copy()
+        return self._own.error.copy()
 
     def step(
         self, command: np.ndarray, estimate: Estimate, measurement: Measurement
     ) -> np.ndarray:
         """Torque command (B, 2) in N·m; ``command`` (B, 2) is the reference's rate (rad/s)."""
-        batch, dt = self._require_started()
+        batch, _ = self._require_started()
         command = checked_input("command", command, (batch, 2))
         rate = checked_input("estimate.rate", estimate.rate, (batch, 2))
-        self._error = self._error + dt * (command - rate)
-        inner = self._gains["kp"] * self._error + self._integral
-        if self.spec.rate_feedforward:
-            inner = inner + command
-        self._integral = self._integral + dt * self._gains["ki"] * self._error
+        inner = np.empty((batch, 2))
+        _command_rows(self._own, command, rate, inner)
         return self.inner.step(inner, estimate, measurement)
 
     # -- tuning: the wrapper's own part (gimbal_sim.control.tuning.TunableWrapper) --------
@@ -119,7 +261,7 @@ class PointingController(TunableWrapper, ControllerBase):
 
     def _set_own(self, values: Mapping[str, np.ndarray]) -> None:
         for gain, current in self._gains.items():
-            self._gains[gain] = axis_values(gain, values, current, self._batch)
+            current[...] = axis_values(gain, values, current, self._batch)
 
     def _own_table(self, values: Mapping[str, float]) -> dict[str, Any]:
         return spec_table(self.spec, values)

@@ -26,6 +26,15 @@ through the chain, per axis, batch-first (direct form II transposed, state
 (B, 2, n, 2)). It acts after the controller's own saturation: the motor
 clamps the shaped torque to its limit; the controller's anti-windup (and a
 disturbance observer inside it) see the torque before shaping.
+
+Kernels: the chain's own state is :class:`ShapingState`, its math
+``shaping_filter_row(state, row, torque) -> None`` (the torque (2,) in N·m
+filtered in place), which :meth:`TorqueShaping.step` runs whatever the inner
+controller. Over a shipped inner controller, ``TorqueShaping.kernel_state()``
+is a :class:`ShapingKernelState` (its own state and the inner's), whose
+registered ``controller_row`` is
+``shaping_row(state, row, command, rate, gyro, encoder, torque) -> status``
+(the contract of :mod:`gimbal_sim.control.base`).
 """
 
 from __future__ import annotations
@@ -33,12 +42,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import ControllerBase
+from gimbal_sim.control.base import (
+    ControllerBase,
+    controller_reads_finite,
+    controller_restart_row,
+    controller_row,
+    register_kernels,
+)
 from gimbal_sim.control.tuning import TunableWrapper
+from gimbal_sim.kernels import OK, kernel
 from gimbal_sim.signals import AXES, Estimate, Measurement
 from gimbal_sim.stages import Controller
 from gimbal_sim.tunable import Tunable
@@ -249,6 +265,89 @@ def shaping_response(
     return np.prod((b[0] @ powers) / (a[0] @ powers), axis=1)
 
 
+class ShapingState(NamedTuple):
+    """A :class:`TorqueShaping`'s own live arrays after a reset."""
+
+    b: np.ndarray
+    """Numerators (B, 2, n, 3), powers z⁰, z⁻¹, z⁻²."""
+    a: np.ndarray
+    """Denominators (B, 2, n, 3), a₀ = 1."""
+    state: np.ndarray
+    """(s₁, s₂) of each section, (B, 2, n, 2)."""
+
+
+@kernel
+def shaping_filter_row(state: ShapingState, row: int, torque: np.ndarray) -> None:
+    """Gimbal ``row``'s torque (2,) through the chain, in place (:class:`TorqueShaping`)."""
+    b, a, s = state.b[row], state.a[row], state.state[row]
+    for axis in range(2):
+        signal = torque[axis]
+        for i in range(b.shape[1]):
+            out = b[axis, i, 0] * signal + s[axis, i, 0]
+            s[axis, i, 0] = b[axis, i, 1] * signal - a[axis, i, 1] * out + s[axis, i, 1]
+            s[axis, i, 1] = b[axis, i, 2] * signal - a[axis, i, 2] * out
+            signal = out
+        torque[axis] = signal
+
+
+@kernel
+def _filter_rows(state: ShapingState, torque: np.ndarray) -> None:
+    for row in range(torque.shape[0]):
+        shaping_filter_row(state, row, torque[row])
+
+
+@kernel
+def shaping_clear_row(state: ShapingState, row: int) -> None:
+    """Gimbal ``row``'s chain at rest."""
+    state.state[row] = 0.0
+
+
+class ShapingKernelState(NamedTuple):
+    """A :class:`TorqueShaping` over a shipped controller: its state and the inner's."""
+
+    own: ShapingState
+    inner: Any
+
+
+@kernel
+def shaping_reads_finite(
+    state: ShapingKernelState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+) -> bool:
+    """What the inner controller reads (the chain reads only its output)."""
+    return controller_reads_finite(state.inner, command, rate, gyro, encoder)
+
+
+@kernel
+def shaping_row(
+    state: ShapingKernelState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """``controller_row`` of a :class:`TorqueShaping` over a shipped controller."""
+    status = controller_row(state.inner, row, command, rate, gyro, encoder, torque)
+    if status == OK:
+        shaping_filter_row(state.own, row, torque)
+    return status
+
+
+@kernel
+def shaping_restart_row(state: ShapingKernelState, row: int) -> None:
+    """Gimbal ``row`` from rest, the inner controller's too."""
+    controller_restart_row(state.inner, row)
+    shaping_clear_row(state.own, row)
+
+
+register_kernels(ShapingKernelState, shaping_row, shaping_restart_row, shaping_reads_finite)
+
+
 class TorqueShaping(TunableWrapper, ControllerBase):
     """A controller whose torque passes through a chain of second-order sections, batch-first.
 
@@ -285,13 +384,21 @@ class TorqueShaping(TunableWrapper, ControllerBase):
         # a full reset keeps per-gimbal values of the same batch, as RateController.set_gains
         if any(np.ndim(v) == 2 and len(v) != batch for e in self._values for v in e.values()):
             self._values = _spec_values(self.sections)
-        self._b, self._a = discretize(self.sections, self._values, batch, dt)
+        b, a = discretize(self.sections, self._values, batch, dt)
         self.inner.reset(batch, dt)
-        self._state = np.zeros((batch, 2, len(self.sections), 2))
+        self._own = ShapingState(b, a, np.zeros((batch, 2, len(self.sections), 2)))
 
     def _restart(self, rows: np.ndarray) -> None:
         self.inner.reset(self._batch, self._dt, indices=rows)
-        self._state[rows] = 0.0
+        for row in rows:
+            shaping_clear_row(self._own, row)
+
+    def kernel_state(self) -> ShapingKernelState | None:
+        """Its own live arrays and the inner controller's kernel state, after a reset; None
+        where the inner controller has none."""
+        self._require_started()
+        inner = getattr(self.inner, "kernel_state", lambda: None)()
+        return None if inner is None else ShapingKernelState(self._own, inner)
 
     def response(self, frequency: np.ndarray, dt: float) -> np.ndarray:
         """:func:`shaping_response` of this chain's spec values, (2, F)."""
@@ -302,14 +409,9 @@ class TorqueShaping(TunableWrapper, ControllerBase):
     ) -> np.ndarray:
         """The inner controller's torque (B, 2) in N·m, through the chain."""
         self._require_started()
-        signal = self.inner.step(command, estimate, measurement)
-        b, a, state = self._b, self._a, self._state
-        for i in range(len(self.sections)):
-            out = b[:, :, i, 0] * signal + state[:, :, i, 0]
-            state[:, :, i, 0] = b[:, :, i, 1] * signal - a[:, :, i, 1] * out + state[:, :, i, 1]
-            state[:, :, i, 1] = b[:, :, i, 2] * signal - a[:, :, i, 2] * out
-            signal = out
-        return signal
+        torque = np.array(self.inner.step(command, estimate, measurement), dtype=float)
+        _filter_rows(self._own, torque)
+        return torque
 
     # -- tuning: the wrapper's own part (gimbal_sim.control.tuning.TunableWrapper) --------
     def _own_space(self) -> dict[str, Tunable]:
@@ -333,7 +435,8 @@ class TorqueShaping(TunableWrapper, ControllerBase):
             entry[key] = np.broadcast_to(entry[key], (self._batch, 2)).copy()
             entry[key][:, AXES.index(axis)] = value
         if values:
-            self._b, self._a = discretize(self.sections, self._values, self._batch, self._dt)
+            b, a = discretize(self.sections, self._values, self._batch, self._dt)
+            self._own.b[...], self._own.a[...] = b, a
 
     def _own_table(self, values: Mapping[str, float]) -> list[dict[str, Any]]:
         tables = [s.table() for s in self.sections]
