@@ -49,6 +49,29 @@ def sensor_columns(sensor: Mapping[str, range | slice]) -> Columns:
     }
 
 
+class SensorColumns(NamedTuple):
+    """The first ``sensordata`` column of each truth the sensors measure (contiguous
+    spans: :func:`sensor_spans`): what a sensor kernel reads of a truth row."""
+
+    imu_rate: int
+    """The IMU's true rate (3)."""
+    imu_force: int
+    """The IMU's specific force (3)."""
+    pairs: int
+    """The pair accelerometers' specific forces (4 × 3)."""
+    angle: int
+    """The gimbal joint angles (2)."""
+
+
+def sensor_spans(columns: Columns) -> SensorColumns | None:
+    """:class:`SensorColumns` of a model, or None where one of those truths is not one
+    contiguous span of ``sensordata``."""
+    spans = [columns[n] for n in ("imu_gyro", "imu_accelerometer", "pairs", "joint_angle")]
+    if not all(isinstance(span, slice) for span in spans):
+        return None
+    return SensorColumns(*(span.start for span in spans))
+
+
 class TruthRows(NamedTuple):
     """A step's truth as a kernel fills it, row by row (``GimbalPlant``'s ``record_row``),
     before :func:`assemble_truth` makes it a :class:`~gimbal_sim.signals.PlantTruth`."""
