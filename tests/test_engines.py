@@ -1,10 +1,10 @@
 """The loop's tick engines: the general engine needs nothing of the fused one, the scenario
 injects the engine, and ``gimbal-sim run`` gives the same metrics through either.
 
-The metrics are compared with the general run's as the reference: the fused engine
-computes the same tick to rounding (``tests/test_fused.py``), so every metric agrees
-to a relative 1e-8 (rounding, amplified by a short run's RMS and fits), and every
-metric the general run leaves undefined is undefined in the fused one too.
+The metrics are compared with the general run's as the reference: both engines run the
+same row kernels (``tests/test_fused.py``: bit for bit), so every metric agrees (to a
+relative 1e-8, the tolerance of a tick computed to rounding), and every metric the
+general run leaves undefined is undefined in the fused one too.
 """
 
 from __future__ import annotations
@@ -91,32 +91,27 @@ def _assert_same_metrics(got, expected, where: str) -> None:
         assert got == expected, where
 
 
-def test_the_fused_path_takes_the_shipped_scenarios_it_is_said_to():
-    assert _fused_scenarios() == [
-        "paper-dynamic",
-        "paper-static",
-        "static",
-        "sway",
-        "torque-stabilize",
-        "vibration",
-    ]
+def test_the_fused_path_takes_every_shipped_scenario():
+    assert _fused_scenarios() == list(shipped_scenarios())
 
 
 @pytest.mark.parametrize("name", _fused_scenarios())
 def test_gimbal_sim_run_gives_the_same_metrics_on_both_engines(tmp_path, name):
-    """``gimbal-sim run`` (0.4 s, metrics after 0.1 s) of every shipped scenario the fused
-    engine takes: the same metrics.json with and without ``--fused``."""
+    """``gimbal-sim run`` (0.3 s, metrics after 0.1 s) of every shipped scenario the fused
+    engine takes: the same metrics.json with and without ``--fused``, and the same
+    record bit for bit (both engines run the same kernels)."""
     summaries = []
     for fused in (False, True):
         out = tmp_path / ("fused" if fused else "general")
-        argv = ["run", "--scenario", name, "--duration", "0.4", "--settle", "0.1"]
+        argv = ["run", "--scenario", name, "--duration", "0.3", "--settle", "0.1"]
         argv += ["--batch", "2", "--seed", "3", "--out", str(out), "--quiet"]
         assert main([*argv, "--fused"] if fused else argv) == 0
         summaries.append(json.loads((out / "metrics.json").read_text()))
     general, fused_summary = summaries
     _assert_same_metrics(fused_summary, general, name)
     records = [np.load(tmp_path / kind / "record.npz") for kind in ("general", "fused")]
-    np.testing.assert_allclose(records[1]["torque_command"], records[0]["torque_command"], 1e-9)
+    for name in records[0].files:
+        assert np.array_equal(records[1][name], records[0][name], equal_nan=True), name
 
 
 def test_the_fused_engine_runs_several_physics_steps_a_tick_on_the_field_plant():

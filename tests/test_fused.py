@@ -1,27 +1,21 @@
 """The fused tick (gimbal_sim.fused) against the general ClosedLoop.step.
 
-Two comparisons over 2000 ticks of the default scenario (``envs/sway.toml``),
-at batch 1 and at batch 3 with a partial reset of gimbal 1 midway (the
-kernels run the sensors' start-up after it, and noise-buffer refills happen
-in between):
-
-- bit for bit, with the general path's operations that the kernels compute
-  differently swapped for the kernels' (libm's asin, atan2, sin and cos
-  instead of NumPy's, whose AVX-512 builds use their own SIMD versions;
-  sequential sums instead of BLAS's small matrix products in the Kalman
-  filter, the sine sums of the profiles and the truth's angular
-  acceleration). Everything else is the same arithmetic in the same order, so
-  every Tick array must be equal. Besides Sway, its variants (a frozen Kalman
-  gain, PID with conditional anti-windup, PI without, no secant) and the
-  other shipped scenarios the kernels support (a random-vibration carrier; a
-  rate command with the paper's sensors and no carrier motion);
-- as shipped, to a tolerance: those last-bit differences feed back through
-  the loop and stay at rounding level, |Δ| ≤ 1e-10·max|x| per field.
+Both engines run the same compiled row kernels of every stage
+(:mod:`gimbal_sim.kernels`), the general one stage by stage, the fused one composed:
+so over 2000 ticks of the default scenario (``envs/sway.toml``), at batch 1
+and at batch 3 with a partial reset of gimbal 1 midway (the sensors' start-up
+after it, noise-buffer refills in between), every Tick array must be equal,
+bit for bit. Besides Sway, its variants (a frozen Kalman gain, PID with
+conditional anti-windup, PI without, no secant) and other shipped scenarios
+(a random-vibration carrier; a rate command with the paper's sensors and no
+carrier motion), and the stages and options the fused path once refused (the
+low-pass filter, the DOB controller, decimating, delayed and angle-quantized
+sensors).
 
 Then what the fused path promises beside: each gimbal of a batch runs as a
-batch-1 fused loop bit for bit (a partial reset included); stages the
-kernels do not implement are refused by name when the loop is built; a
-divergence is flagged and handed to the general path.
+batch-1 fused loop bit for bit (a partial reset included); stages without
+kernels are refused by name when the loop is built; a divergence is flagged
+and handed to the general path.
 """
 
 from __future__ import annotations
@@ -34,10 +28,8 @@ import numpy as np
 import pytest
 
 import gimbal_sim.env.observation as observation
-import gimbal_sim.filters.kalman.filter as kalman_filter
 from gimbal_sim.fused import FusedTick
 from gimbal_sim.loop import ClosedLoop, LoopSpec, Tick
-from gimbal_sim.plant.truth import assemble_truth
 from gimbal_sim.scenario.loader import load_scenario
 from gimbal_sim.sensors.suite import SensorSuite
 from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
@@ -117,78 +109,10 @@ def _run_both(batch: int, case: str = "sway") -> list[tuple[dict, dict]]:
     return pairs
 
 
-def _sequential(x: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """x @ matrix per row (B, n) @ (n, m) as the kernels sum: k = 0, 1, ... from 0.0.
-
-    Each element is the kernels' chain ((0.0 + x₀m₀) + x₁m₁) + ...: the products are
-    single IEEE multiplications and ``np.add.accumulate`` adds strictly left to right
-    (no pairwise or fused multiply-add), so this gives the bits of the scalar loop
-    without its B·n·m Python steps (the random-vibration carrier sums hundreds of sines).
-    """
-    products = x[:, :, None] * matrix[None, :, :]
-    start = np.zeros((x.shape[0], 1, matrix.shape[1]))
-    return np.add.accumulate(np.concatenate([start, products], axis=1), axis=1)[:, -1]
-
-
-def _libm_pair_angle(accel_pairs: np.ndarray, geometry: SensorGeometry):
-    plus, minus = accel_pairs[..., 0], accel_pairs[..., 1]
-    alpha = (plus - minus) / (2.0 * geometry.pair_distance)
-    sine = (plus + minus) * (-0.5 / geometry.gravity)
-    angle = np.vectorize(math.asin)(np.minimum(np.maximum(sine, -1.0), 1.0))
-    angle[..., 0] = np.nan
-    return angle, alpha
-
-
-def _libm_truth(columns, rows: np.ndarray, qacc: np.ndarray, time: np.ndarray):
-    axes = rows[:, columns["axes"]].reshape(-1, 3, 3)
-    angacc = rows[:, columns["angacc"]]
-    angular_acceleration = np.stack(
-        [_sequential(axes[i], angacc[i, :, None])[:, 0] for i in range(rows.shape[0])]
-    )
-    los = np.array(
-        [[math.atan2(a[0, 1], a[0, 0]), -math.asin(min(max(a[0, 2], -1.0), 1.0))] for a in axes]
-    )
-    return assemble_truth(columns, rows, qacc, time, angular_acceleration, los.reshape(-1, 2))
-
-
-def _libm_sine_sum(t: np.ndarray, weights: np.ndarray, omega: np.ndarray):
-    """``sine_sum`` with libm's sin and cos and sequential sums (B, T = 1 only)."""
-    rows = []
-    for i in range(t.shape[0]):
-        wt = [t[i] * w for w in omega]
-        basis = np.array([[math.sin(v) for v in wt] + [math.cos(v) for v in wt]])
-        rows.append(_sequential(basis, weights[i if weights.shape[0] > 1 else 0])[0])
-    out = np.array(rows).reshape(t.shape[0], 3, -1)
-    return out[:, 0], out[:, 1], out[:, 2]
-
-
-@pytest.fixture
-def kernel_arithmetic(monkeypatch):
-    """The general path with libm's asin, atan2, sin, cos and sequential sums, as the
-    kernels compute."""
-    import gimbal_sim.plant.gimbal_plant as plant
-    from gimbal_sim.profiles import periodic, random_vibration
-
-    monkeypatch.setattr(periodic, "sine_sum", _libm_sine_sum)
-    monkeypatch.setattr(random_vibration, "sine_sum", _libm_sine_sum)
-
-    monkeypatch.setattr(kalman_filter, "pair_angle_and_acceleration", _libm_pair_angle)
-    monkeypatch.setattr(observation, "pair_angle_and_acceleration", _libm_pair_angle)
-    monkeypatch.setattr(kalman_filter, "rowwise", _sequential)
-    monkeypatch.setattr(
-        kalman_filter,
-        "apply_gains",
-        lambda gains, v: np.stack(
-            [_sequential(v[i : i + 1], gains[i].T)[0] for i in range(len(v))]
-        ),
-    )
-    monkeypatch.setattr(plant, "plant_truth", _libm_truth)
-
-
 @pytest.mark.parametrize(
     ("batch", "case"), [(1, "sway")] + [(3, case) for case in (*CASES, *SCENARIOS)]
 )
-def test_fused_equals_general_bit_for_bit_with_the_same_operations(kernel_arithmetic, batch, case):
+def test_fused_equals_general_bit_for_bit(batch, case):
     for k, (general, fast) in enumerate(_run_both(batch, case)):
         for name, expected in general.items():
             assert np.array_equal(fast[name], expected, equal_nan=True), (k, name)
@@ -317,28 +241,39 @@ def _with_gyro(**changes) -> ClosedLoop:
     )
 
 
+def _fused_twin(loop: ClosedLoop, make) -> ClosedLoop:
+    """A fused loop of the stages ``make`` builds again (the same kind as ``loop``'s)."""
+    again = make()
+    parts = (again.plant, again.sensors, again.filter, again.controller, again.carrier)
+    return ClosedLoop(*parts, again.command, replace(loop.spec, fused=True))
+
+
 @pytest.mark.parametrize(
-    ("make", "reason"),
+    "make",
     [
-        (lambda: load_scenario("envs/sway.toml").with_stages(filter="lowpass").build(), "filter"),
-        (
-            lambda: load_scenario("envs/sway.toml").with_stages(controller="pi_dob").build(),
-            "controller",
-        ),
-        (lambda: _with_gyro(output_rate=500.0), "decimates"),
-        (lambda: _with_gyro(delay=0.002), "delay"),
-        (lambda: _with_gyro(quantization=1e-6), "quantization"),
+        lambda: load_scenario("envs/sway.toml").with_stages(filter="lowpass").build(),
+        lambda: load_scenario("envs/sway.toml").with_stages(controller="pi_dob").build(),
+        lambda: _with_gyro(output_rate=500.0),
+        lambda: _with_gyro(delay=0.002),
+        lambda: _with_gyro(quantization=1e-6),
     ],
+    ids=["lowpass filter", "DOB controller", "decimating", "delayed", "angle-quantized"],
 )
-def test_supports_refuses_what_the_kernels_do_not_implement(make, reason):
-    loop = make()
-    assert not FusedTick.supports(loop)
-    assert reason in FusedTick.refusal(loop)
-    with pytest.raises(SpecError, match=f"fused = True is refused: .*{reason}"):
-        FusedTick(loop)
+def test_what_the_fused_path_once_refused_runs_bit_for_bit(make):
+    """Stages and options the fused tick refused before they had kernels of their own:
+    now taken, and equal to the general path bit for bit over 400 ticks."""
+    general = make()
+    assert FusedTick.supports(general)
+    fused_loop = _fused_twin(general, make)
+    for each in (general, fused_loop):
+        each.reset(2, np.random.default_rng(6))
+    for k in range(400):
+        expected, got = _arrays(general.step()), _arrays(fused_loop.step())
+        for name, value in expected.items():
+            assert np.array_equal(got[name], value, equal_nan=True), (k, name)
 
 
-def test_fused_step_with_torque_and_rate_offset(kernel_arithmetic):
+def test_fused_step_with_torque_and_rate_offset():
     """An agent's torque or rate offset and a partial reset: bit for bit as the general."""
     general, loop = _both(load_scenario("envs/sway.toml"))
     for each in (general, loop):
@@ -377,14 +312,23 @@ def test_fused_must_be_a_boolean_where_a_user_gives_it():
         LoopSpec(fused=1)
 
 
+def _libm_pair_angle(accel_pairs: np.ndarray, geometry: SensorGeometry):
+    plus, minus = accel_pairs[..., 0], accel_pairs[..., 1]
+    alpha = (plus - minus) / (2.0 * geometry.pair_distance)
+    sine = (plus + minus) * (-0.5 / geometry.gravity)
+    angle = np.vectorize(math.asin)(np.minimum(np.maximum(sine, -1.0), 1.0))
+    angle[..., 0] = np.nan
+    return angle, alpha
+
+
 @pytest.mark.parametrize("env_id", ["gimbal_sim/Sway-v0", "gimbal_sim/TorqueStabilize-v0"])
-def test_a_fused_env_steps_as_the_general_env_bit_for_bit_with_the_same_operations(
-    kernel_arithmetic, env_id
-):
+def test_a_fused_env_steps_as_the_general_env_bit_for_bit(monkeypatch, env_id):
     """``gymnasium.make(id, fused=True)``: the observation and reward come from a kernel
-    too; with the general path's asin, sin, cos and sums swapped for the kernels', every
+    too; with the general observation's asin swapped for the kernel's (libm), every
     observation, reward, termination and info entry equals the general environment's,
     across its resets (TorqueStabilize drives a gimbal into the stop)."""
+    # the general observation's pair angle with libm's asin, as the outcome kernel's
+    monkeypatch.setattr(observation, "pair_angle_and_acceleration", _libm_pair_angle)
     envs = [gymnasium.make(env_id, fused=fused, max_episode_steps=300) for fused in (False, True)]
     results = [env.reset(seed=3) for env in envs]
     np.testing.assert_array_equal(results[0][0], results[1][0])
