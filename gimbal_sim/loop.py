@@ -116,9 +116,9 @@ class LoopSpec:
         Run each tick through the fused engine (:mod:`gimbal_sim.fused`,
         compiled kernels composed into one tick) instead of the stages' own
         ``step`` one after another (:class:`GeneralTick`): the same tick to
-        rounding, several times faster at small batches. Only the shipped
-        stages and options the kernels implement are accepted; building a
-        loop with anything else refuses and names it
+        rounding (bit for bit: both run the stages' kernels), faster at small
+        batches. Only stages with kernels are accepted (every shipped one);
+        building a loop with anything else refuses and names it
         (:meth:`~gimbal_sim.fused.FusedTick.refusal`), so a user's own stage
         runs on the general path (``fused = False``, the default).
     """

@@ -31,8 +31,25 @@ def test_the_message_names_what_the_user_wrote(tmp_path, capsys, argv, named):
     assert not out.exists()
 
 
-def test_a_fused_refusal_names_the_controller_as_given(tmp_path, capsys):
-    argv = ["run", "--fused", "--controller", "pi_dob", "--quiet", "--out", str(tmp_path / "o")]
+USER_CONTROLLER = """
+import numpy as np
+
+
+class ZeroTorque:
+    def reset(self, batch, dt, indices=None):
+        self.batch = batch
+
+    def step(self, command, estimate, measurement):
+        return np.zeros((self.batch, 2))
+"""
+
+
+def test_a_fused_refusal_names_the_controller_as_given(tmp_path, capsys, monkeypatch):
+    """A user's controller (no kernels): the fused path refuses it by the name given."""
+    (tmp_path / "user_stages.py").write_text(USER_CONTROLLER)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    given = "user_stages:ZeroTorque"
+    argv = ["run", "--fused", "--controller", given, "--quiet", "--out", str(tmp_path / "o")]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "controller 'pi_dob' (class CompensatedRateController)" in err, err
+    assert f"controller {given!r} (class ZeroTorque)" in err, err
