@@ -22,7 +22,7 @@ _STAGE_NAMES = ("plant", "sensors", "filter", "controller", "carrier", "command"
 
 
 class FusedRefusal(SpecError):
-    """``fused = True`` with a loop the kernels do not implement; ``reason`` says what.
+    """``fused = True`` with a stage that has no kernels; ``reason`` says which.
 
     :meth:`naming` rewords it with the stage names the user wrote (a scenario
     knows them; the loop has only the built classes).
@@ -31,9 +31,9 @@ class FusedRefusal(SpecError):
     def __init__(self, reason: str) -> None:
         self.reason = reason
         super().__init__(
-            f"fused = True is refused: {reason}. The fused tick takes only the shipped "
-            "stages and options its kernels implement (gimbal_sim.fused.FusedTick."
-            "supports); allowed: fused = false, the general path, for anything else"
+            f"fused = True is refused: {reason}. The fused tick takes only stages with "
+            "kernels of their own, every shipped one (gimbal_sim.fused.FusedTick.supports); "
+            "allowed: fused = false, the general path, for anything else"
         )
 
     def naming(self, names: dict[str, str]) -> FusedRefusal:
@@ -50,10 +50,8 @@ class FusedTick(GeneralTick):
     A loop built with ``LoopSpec(fused=True)`` makes one and steps through
     it. It returns the same :class:`~gimbal_sim.loop.Tick` and leaves every
     stage as the general engine (:class:`~gimbal_sim.loop.GeneralTick`), which
-    it hands back to for what its kernels do not handle, would, to the tolerance
-    ``tests/test_fused.py`` states (operations that differ in the last bit:
-    libm's sin, cos, asin and atan2 against NumPy's SIMD ones, sequential sums
-    against BLAS's small products; with those swapped, bit for bit).
+    it hands back to for what its kernels do not handle, would: bit for bit, both
+    running the stages' own kernels (``tests/test_fused.py``).
 
     Parameters
     ----------

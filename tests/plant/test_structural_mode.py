@@ -312,24 +312,23 @@ def test_notch_restores_the_margins_a_mode_takes():
     assert spread[1] < 1e-5
 
 
-def test_fused_path_refuses_shaping_by_name_and_takes_the_mode():
-    """The structural mode is the plant's (its own kernels run it; tests/test_engines.py
-    runs FieldSway's both ways); the torque shaping is refused by name."""
+def test_fused_path_takes_shaping_and_the_mode():
+    """The torque shaping has kernels of its own (control.shaping) and the structural
+    mode is the plant's (tests/test_engines.py runs FieldSway's plant both ways)."""
     from gimbal_sim.fused import FusedTick
 
-    # the kernels' own stages (the Kalman filter, the PI) around the refused part
     base = Scenario(name="f", duration=0.1).with_stages(filter="kalman")
     shaped = base.with_stages(
         controller={"type": "pi", "shaping": [{"type": "lowpass", "frequency_hz": 200.0}]}
     )
-    assert "torque shaping" in FusedTick.refusal(shaped.build())
+    assert FusedTick.refusal(shaped.build()) is None
     moded = dataclasses.replace(
         base,
         control_rate=4000.0,
         physics_rate=4000.0,
         parameters=GimbalParameters(resonance_hz=150.0, resonance_damping=0.02),
     )
-    assert "structural mode" not in (FusedTick.refusal(moded.build()) or "")
+    assert FusedTick.refusal(moded.build()) is None
 
 
 def test_scenario_tables_reach_the_plant_and_the_controller():
