@@ -83,6 +83,7 @@ from gimbal_sim.control import RateController
 from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.loop import ClosedLoop
 from gimbal_sim.outputs import atomic_output_dir, check_output_dir
+from gimbal_sim.plant.model import MOTORS
 from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.sensors import SensorSuite
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, GYRO_COMPONENT, Estimate, Measurement
@@ -490,7 +491,7 @@ def _linear_for(spec: FrfSpec, responses: dict[str, Any]) -> np.ndarray | None:
 
 
 def _torque_limit(loop: ClosedLoop, axis: str) -> float:
-    return float(loop.plant.model.actuator(f"{axis}_motor").forcerange[1])
+    return float(loop.plant.model.actuator(MOTORS[AXES.index(axis)]).forcerange[1])
 
 
 def _check_saturation(loop: ClosedLoop, spec: FrfSpec, excitation: Excitation) -> None:

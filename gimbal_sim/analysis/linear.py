@@ -97,12 +97,12 @@ from gimbal_sim.filters import (
 from gimbal_sim.filters.kalman import FusionModel, steady_state_gain
 from gimbal_sim.plant.compliance import mode_dofs, two_inertias
 from gimbal_sim.plant.gimbal_plant import GimbalPlant
+from gimbal_sim.plant.model import MOTORS
 from gimbal_sim.signals import NOMINAL_GEOMETRY
 
 AXIS_INDEX = {"azimuth": 0, "elevation": 1}
 GRAVITY = NOMINAL_GEOMETRY.gravity
 _JOINTS = ("azimuth", "elevation")
-_MOTORS = ("azimuth_motor", "elevation_motor")
 
 
 @dataclass(frozen=True)
@@ -170,7 +170,7 @@ class AxisModel:
                 "mode_stiffness": float(model.jnt_stiffness[model.dof_jntid[mode_dof]]),
                 "mode_damping": float(model.dof_damping[mode_dof]),
             }
-        motor = model.actuator(_MOTORS[index])
+        motor = model.actuator(MOTORS[index])
         return cls(
             inertia=float(plant.effective_inertia[index]),
             rotor=float(model.dof_armature[dof]),

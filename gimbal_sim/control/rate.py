@@ -33,6 +33,11 @@ from gimbal_sim.validation import (
 )
 
 ANTI_WINDUP = ("back_calculation", "conditional", "none")
+"""The anti-windup modes of :class:`RateControllerSpec` (the one list of their names)."""
+
+ANTI_WINDUP_CODES = {name: code for code, name in enumerate(ANTI_WINDUP)}
+"""Anti-windup mode → the integer a compiled kernel takes for it (its index in
+:data:`ANTI_WINDUP`)."""
 DERIVATIVE_ON = ("measurement", "error")
 
 

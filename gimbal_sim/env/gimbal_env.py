@@ -6,12 +6,9 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval, has_display
-from gimbal_sim.env.task import GimbalTask, info_row
-from gimbal_sim.scenario.arguments import make_task
+from gimbal_sim.env.task import build_environment, info_row
 from gimbal_sim.validation import SpecError
 
 
@@ -51,19 +48,23 @@ class GimbalEnv(gym.Env):
     ## Observation Space
 
     ``Box(-high, high, (15,), float32)``, SI units, only what a real
-    controller could see (the bounds come from the sensors' ranges; see
-    :mod:`gimbal_sim.env.observation`):
+    controller could see, in fields of an element per axis (azimuth, elevation;
+    the bounds come from the sensors' ranges). ``env.unwrapped.observation_structure``
+    maps each field to its slice, as Gymnasium's MuJoCo v5 environments do
+    (``obs[structure["encoder"]]``), and ``observation_names`` names each element
+    (``"encoder_azimuth"``, ...); both, and this table, come from the one table of
+    :data:`gimbal_sim.env.observation.OBSERVATION_FIELDS`:
 
-    | idx | observation | unit |
-    |-----|-------------|------|
-    | 0–1 | filter's rate estimate, azimuth and elevation | rad/s |
-    | 2–3 | raw gyro rate, azimuth (IMU z) and elevation (IMU y) | rad/s |
-    | 4 | accelerometer-pair angle, elevation | rad |
-    | 5–6 | accelerometer-pair angular acceleration, azimuth and elevation | rad/s² |
-    | 7–8 | encoder angles, azimuth and elevation | rad |
-    | 9–10 | rate command, azimuth and elevation | rad/s |
-    | 11–12 | filter's gyro-drift estimate (0 where the filter has none) | rad/s |
-    | 13–14 | previous action | 1 |
+    | idx | field | observation | unit | bound (±) |
+    |---|---|---|---|---|
+    | 0–1 | ``estimated_rate`` | the filter's rate estimate | rad/s | gyro range |
+    | 2–3 | ``gyro_rate`` | raw gyro rate: az IMU z, el IMU y | rad/s | gyro range |
+    | 4 | ``pair_angle`` | elevation accelerometer pair's angle | rad | π/2 |
+    | 5–6 | ``pair_angular_acceleration`` | accelerometer pair's α | rad/s² | accel. range / d |
+    | 7–8 | ``encoder`` | encoder angle | rad | 2π az (winds), el's stop |
+    | 9–10 | ``rate_command`` | rate command | rad/s | gyro range |
+    | 11–12 | ``gyro_drift_estimate`` | the filter's drift estimate, or 0 | rad/s | gyro range |
+    | 13–14 | ``previous_action`` | previous action | 1 | 1 |
 
     Ground truth is never observed; it is in ``info``.
 
@@ -189,13 +190,16 @@ class GimbalEnv(gym.Env):
     steps (50 at 1 kHz; see Rendering), and "human" is offered only where a display exists."""
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        scenario, task = make_task(**kwargs)
-        self._task = GimbalTask(scenario, task, 1)
-        self.scenario = scenario
-        high = self._task.high
-        self.observation_space = observation_space(high)
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self.observation_names = OBSERVATION_NAMES
+        # the time limit is gymnasium.make's TimeLimit wrapper, not the setup's
+        setup = build_environment(1, **kwargs)
+        self._task, self.scenario = setup.task, setup.scenario
+        self.observation_space = setup.single_observation_space
+        self.action_space = setup.single_action_space
+        self.observation_names = setup.observation_names
+        """The name of each observation element (see Observation Space)."""
+        self.observation_structure = setup.observation_structure
+        """Observation field name → its slice of the observation, as Gymnasium's MuJoCo v5
+        environments give theirs (``obs[env.observation_structure["encoder"]]``)."""
         modes = ["rgb_array", "rgb_array_list"] + (["human"] if has_display() else [])
         step_rate = 1.0 / self._task.step_period
         self.render_every = frame_interval(step_rate)

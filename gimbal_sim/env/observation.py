@@ -1,17 +1,16 @@
 """The observation vector: only what a real controller could see, in SI, float32.
 
-====  ===============================  ==========  =========================================
-idx   element                          unit        bound (±)
-====  ===============================  ==========  =========================================
-0-1   filter's rate estimate az, el    rad/s       the gyro's range
-2-3   raw gyro rate az (IMU z), el (y) rad/s       the gyro's range
-4     pair angle, elevation            rad         π/2 (asin of the pair's mean)
-5-6   pair angular acceleration az,el  rad/s²      accelerometer range / d
-7-8   encoder angle az, el             rad         2π az (it may wind), el's stop
-9-10  rate command az, el              rad/s       the gyro's range
-11-12 filter's gyro-drift estimate     rad/s       the gyro's range (0 where none)
-13-14 previous action                  1           1
-====  ===============================  ==========  =========================================
+:data:`OBSERVATION_FIELDS` is the one definition of its layout: a tuple of
+:class:`ObservationField` records (name, axes, unit, bound, description,
+source), in the order of the vector, in the manner of Gymnasium's MuJoCo v5
+``observation_structure`` and dm_control's named observations. Everything
+else is derived from it: the element names (:data:`OBSERVATION_NAMES`), the
+slice of each field (:data:`OBSERVATION_STRUCTURE`, an environment's
+``observation_structure``), the size, the bounds
+(:func:`observation_bounds`), the concatenation order (:func:`observe`), the
+offsets the fused kernel writes at (:data:`OBSERVATION_OFFSETS`) and the table
+of :class:`~gimbal_sim.env.GimbalEnv`'s docstring
+(:func:`observation_table`, which a test holds the docstring to).
 
 A part without a stated range (ideal presets, a user's sensor stage) gets
 :data:`DEFAULT_RATE_RANGE` and :data:`DEFAULT_ACCEL_RANGE`. Values are
@@ -22,30 +21,136 @@ reads 0, so the observation always lies in its space.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
+from dataclasses import dataclass
 
 import numpy as np
 from gymnasium import spaces
 
-from gimbal_sim.signals import SensorGeometry, pair_angle_and_acceleration
+from gimbal_sim.signals import AXES, SensorGeometry, pair_angle_and_acceleration
 from gimbal_sim.units import DEG, STANDARD_GRAVITY
 
-OBSERVATION_NAMES = (
-    "estimated_rate_azimuth",
-    "estimated_rate_elevation",
-    "gyro_rate_azimuth",
-    "gyro_rate_elevation",
-    "pair_angle_elevation",
-    "pair_angular_acceleration_azimuth",
-    "pair_angular_acceleration_elevation",
-    "encoder_azimuth",
-    "encoder_elevation",
-    "rate_command_azimuth",
-    "rate_command_elevation",
-    "gyro_drift_estimate_azimuth",
-    "gyro_drift_estimate_elevation",
-    "previous_action_azimuth",
-    "previous_action_elevation",
+BOUNDS = {
+    "rate": "gyro range",
+    "pair_angle": "π/2",
+    "pair_angular_acceleration": "accel. range / d",
+    "encoder": "2π az (winds), el's stop",
+    "action": "1",
+}
+"""What each kind of bound (±) of an :class:`ObservationField` is."""
+
+
+@dataclass(frozen=True)
+class ObservationField:
+    """One field of the observation: one element per axis of ``axes``, side by side.
+
+    Attributes
+    ----------
+    name : str
+        The field's name; its elements are ``f"{name}_{axis}"``.
+    axes : tuple of str
+        The axes it has an element for, of :data:`gimbal_sim.signals.AXES`.
+    unit : str
+        SI unit of its elements ("1": dimensionless).
+    bound : str
+        The kind of its bound, a key of :data:`BOUNDS`.
+    description : str
+    source : str
+        Where the values come from in a tick (:class:`gimbal_sim.loop.Tick`).
+    """
+
+    name: str
+    axes: tuple[str, ...]
+    unit: str
+    bound: str
+    description: str
+    source: str
+
+    def __post_init__(self) -> None:
+        # a run of AXES, so that a field is a slice of its value's axis columns
+        runs = [AXES[i:j] for i in range(len(AXES)) for j in range(i + 1, len(AXES) + 1)]
+        if self.axes not in runs or self.bound not in BOUNDS:
+            raise ValueError(f"{self!r}: axes must be a run of {AXES}, bound a key of BOUNDS")
+
+    @property
+    def width(self) -> int:
+        """Number of elements."""
+        return len(self.axes)
+
+    @property
+    def columns(self) -> slice:
+        """Its axes' columns of a per-axis (B, 2) value."""
+        first = AXES.index(self.axes[0])
+        return slice(first, first + self.width)
+
+
+OBSERVATION_FIELDS = (
+    # name, axes, unit, bound, description, source (of a Tick)
+    ObservationField(
+        "estimated_rate", AXES, "rad/s", "rate",
+        "the filter's rate estimate", "estimate.rate",
+    ),
+    ObservationField(
+        "gyro_rate", AXES, "rad/s", "rate",
+        "raw gyro rate: az IMU z, el IMU y", "measurement.axis_rates()",
+    ),
+    ObservationField(
+        "pair_angle", AXES[1:], "rad", "pair_angle",
+        "elevation accelerometer pair's angle",
+        "asin(−(a₊ + a₋)/(2g)) of measurement.accel_pairs (pair_angle_and_acceleration)",
+    ),
+    ObservationField(
+        "pair_angular_acceleration", AXES, "rad/s²", "pair_angular_acceleration",
+        "accelerometer pair's α",
+        "(a₊ − a₋)/(2d) of measurement.accel_pairs (pair_angle_and_acceleration)",
+    ),
+    ObservationField(
+        "encoder", AXES, "rad", "encoder",
+        "encoder angle", "measurement.encoder",
+    ),
+    ObservationField(
+        "rate_command", AXES, "rad/s", "rate",
+        "rate command", "command",
+    ),
+    ObservationField(
+        "gyro_drift_estimate", AXES, "rad/s", "rate",
+        "the filter's drift estimate, or 0", "estimate.gyro_drift (None: zeros)",
+    ),
+    ObservationField(
+        "previous_action", AXES, "1", "action",
+        "previous action", "the action the tick ran with (0 at a reset)",
+    ),
+)  # fmt: skip
+"""The observation's fields in the order of the vector: the one definition of its layout."""
+
+
+def _structure() -> dict[str, slice]:
+    structure, start = {}, 0
+    for field in OBSERVATION_FIELDS:
+        structure[field.name] = slice(start, start + field.width)
+        start += field.width
+    return structure
+
+
+OBSERVATION_STRUCTURE = _structure()
+"""Field name → its slice of the observation vector (an environment's
+``observation_structure``)."""
+
+OBSERVATION_SIZE = sum(field.width for field in OBSERVATION_FIELDS)
+"""Number of elements of the observation vector."""
+
+OBSERVATION_NAMES = tuple(f"{f.name}_{axis}" for f in OBSERVATION_FIELDS for axis in f.axes)
+"""The name of each element of the observation vector (an environment's ``observation_names``)."""
+
+# built from the table so that its fields are the table's names, never written out twice
+ObservationOffsets = namedtuple(
+    "ObservationOffsets", [f.name for f in OBSERVATION_FIELDS], module=__name__
 )
+ObservationOffsets.__doc__ = "The index of each field's first element, by field name."
+
+OBSERVATION_OFFSETS = ObservationOffsets(*(s.start for s in OBSERVATION_STRUCTURE.values()))
+"""Each field's first index, a NamedTuple of ints: what a compiled kernel writes at
+(:mod:`gimbal_sim.fused._outcome_kernel`), handed in as an argument, never literals."""
 
 DEFAULT_RATE_RANGE = 2000.0 * DEG
 """rad/s: the bound of rate elements when the gyro states no range (a MEMS part's widest)."""
@@ -61,27 +166,24 @@ def _range(value: float, default: float) -> float:
 def observation_bounds(
     gyro_range: float, accel_range: float, geometry: SensorGeometry, elevation_stop: float
 ) -> np.ndarray:
-    """The upper bounds (15,) of the table above (the lower ones are their negatives)."""
+    """The upper bounds (:data:`OBSERVATION_SIZE`,) float32 of the fields' :data:`BOUNDS`
+    (the lower ones are their negatives).
+
+    Per axis: a rate field ±(the gyro's range, rad/s), the pair angle ±π/2 (rad), a pair
+    angular acceleration ±(the accelerometers' range)/d (rad/s², d the pair's distance
+    from its axis, m), the encoders ±2π and ±(the elevation's stop) (rad), the action ±1.
+    """
     rate = _range(gyro_range, DEFAULT_RATE_RANGE)
     alpha = _range(accel_range, DEFAULT_ACCEL_RANGE) / np.asarray(geometry.pair_distance)
+    per_axis = {
+        "rate": (rate, rate),
+        "pair_angle": (math.pi / 2, math.pi / 2),
+        "pair_angular_acceleration": tuple(alpha),
+        "encoder": (2 * math.pi, elevation_stop),
+        "action": (1.0, 1.0),
+    }
     return np.array(
-        [
-            rate,
-            rate,
-            rate,
-            rate,
-            math.pi / 2,
-            alpha[0],
-            alpha[1],
-            2 * math.pi,
-            elevation_stop,
-            rate,
-            rate,
-            rate,
-            rate,
-            1.0,
-            1.0,
-        ],
+        [per_axis[f.bound][AXES.index(axis)] for f in OBSERVATION_FIELDS for axis in f.axes],
         dtype=np.float32,
     )
 
@@ -93,24 +195,38 @@ def observation_space(high: np.ndarray) -> spaces.Box:
 def observe(
     tick, previous_action: np.ndarray, geometry: SensorGeometry, low: np.ndarray, high: np.ndarray
 ) -> np.ndarray:
-    """The observations (B, 15) of a loop tick (:class:`gimbal_sim.loop.Tick`), within the
-    bounds ``low`` and ``high`` (15,)."""
+    """The observations (B, :data:`OBSERVATION_SIZE`) of a loop tick
+    (:class:`gimbal_sim.loop.Tick`), the fields' values side by side in the table's
+    order, within the bounds ``low`` and ``high``."""
     m, est = tick.measurement, tick.estimate
     angle, alpha = pair_angle_and_acceleration(m.accel_pairs, geometry)
-    drift = est.gyro_drift if est.gyro_drift is not None else np.zeros_like(est.rate)
-    obs = np.concatenate(
-        [
-            est.rate,
-            m.axis_rates(),
-            angle[:, 1:],
-            alpha,
-            m.encoder,
-            tick.command,
-            drift,
-            previous_action,
-        ],
-        axis=1,
-    )
+    values = {
+        "estimated_rate": est.rate,
+        "gyro_rate": m.axis_rates(),
+        "pair_angle": angle,
+        "pair_angular_acceleration": alpha,
+        "encoder": m.encoder,
+        "rate_command": tick.command,
+        "gyro_drift_estimate": np.zeros_like(est.rate)
+        if est.gyro_drift is None
+        else est.gyro_drift,
+        "previous_action": previous_action,
+    }
+    # each value has a column per axis; a field takes those of its axes
+    obs = np.concatenate([values[f.name][:, f.columns] for f in OBSERVATION_FIELDS], axis=1)
     # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower
     obs = np.minimum(np.maximum(np.where(np.isfinite(obs), obs, 0.0), low), high)
     return obs.astype(np.float32)
+
+
+def observation_table() -> str:
+    """The layout as the Markdown table of :class:`~gimbal_sim.env.GimbalEnv`'s docstring."""
+    lines = ["| idx | field | observation | unit | bound (±) |", "|---|---|---|---|---|"]
+    for field in OBSERVATION_FIELDS:
+        where = OBSERVATION_STRUCTURE[field.name]
+        idx = f"{where.start}" if field.width == 1 else f"{where.start}–{where.stop - 1}"
+        lines.append(
+            f"| {idx} | ``{field.name}`` | {field.description} | {field.unit} "
+            f"| {BOUNDS[field.bound]} |"
+        )
+    return "\n".join(lines)

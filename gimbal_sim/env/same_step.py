@@ -31,9 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_sim.env.task import GimbalTask, info_row
-from gimbal_sim.scenario.arguments import make_task
-from gimbal_sim.validation import SpecError, require_batch
+from gimbal_sim.env.task import GimbalTask, action_array, build_environment, info_row
+from gimbal_sim.validation import SpecError
 
 
 @dataclass(frozen=True)
@@ -91,14 +90,14 @@ class SameStepBatch:
     """
 
     def __init__(self, num_envs: int, max_episode_steps: int | None = None, **kwargs: Any) -> None:
-        self.num_envs = require_batch(num_envs)
-        self.scenario, self._spec = make_task(**kwargs)
-        first = GimbalTask(self.scenario, self._spec, self.num_envs)
-        self.dt, self.high = first.step_period, first.high
-        if max_episode_steps is None:
-            max_episode_steps = round(self.scenario.duration / self.dt)
-        self.max_episode_steps = require_batch(max_episode_steps)
-        self._idle: dict[int, GimbalTask] = {self.num_envs: first}
+        self.setup = build_environment(num_envs, max_episode_steps, **kwargs)
+        """What the batch was built from (:func:`~gimbal_sim.env.task.build_environment`,
+        as :class:`~gimbal_sim.env.GimbalVectorEnv` is): its task is the first cohort's."""
+        setup = self.setup
+        self.num_envs, self.scenario, self._spec = setup.num_envs, setup.scenario, setup.spec
+        self.dt, self.high = setup.task.step_period, setup.task.high
+        self.max_episode_steps = setup.max_episode_steps
+        self._idle: dict[int, GimbalTask] = {self.num_envs: setup.task}
         self._cohorts: list[_Cohort] = []
         self._home: dict[int, tuple[_Cohort, int]] = {}
         """Gimbal index → its cohort and row there."""
@@ -131,12 +130,7 @@ class SameStepBatch:
         """
         if not self._cohorts:
             raise SpecError("SameStepBatch.step before reset")
-        try:
-            actions = np.array(actions, dtype=float).reshape(self.num_envs, 2)
-        except (TypeError, ValueError):
-            raise SpecError(
-                f"actions = {actions!r}; {self.num_envs}×2 finite numbers in [-1, 1] are required"
-            ) from None
+        actions = action_array("actions", actions, self.num_envs)
         # every cohort's actions are checked before any cohort ticks
         checked = [c.task.check_action(actions[c.gimbals], ignore=~c.alive) for c in self._cohorts]
         obs = np.empty((self.num_envs, self.high.size), dtype=np.float32)

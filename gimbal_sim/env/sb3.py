@@ -20,14 +20,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.registration import env_kwargs
 from gimbal_sim.env.same_step import SameStepBatch
+from gimbal_sim.env.task import gimbal_seeds
 from gimbal_sim.validation import SpecError
 
 
@@ -95,14 +94,13 @@ class GimbalVecEnv(VecEnv):
         if render_mode not in (None, "rgb_array"):
             raise SpecError(f"render_mode = {render_mode!r}; allowed: None, 'rgb_array'")
         self._batch = SameStepBatch(num_envs, max_episode_steps, **env_kwargs(env_id, kwargs))
+        setup = self._batch.setup
         # before VecEnv.__init__, which reads it through get_attr
         self.render_mode = render_mode
-        self.observation_names = OBSERVATION_NAMES
-        super().__init__(
-            self._batch.num_envs,
-            observation_space(self._batch.high),
-            spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
-        )
+        self.observation_names = setup.observation_names
+        self.observation_structure = setup.observation_structure
+        """Observation field name → its slice of a gimbal's observation (the last axis)."""
+        super().__init__(setup.num_envs, setup.single_observation_space, setup.single_action_space)
         self._actions: np.ndarray | None = None
         self._renderer = None
 
@@ -119,6 +117,16 @@ class GimbalVecEnv(VecEnv):
     @property
     def max_episode_steps(self) -> int:
         return self._batch.max_episode_steps
+
+    def seed(self, seed: int | Sequence[int | None] | None = None) -> Sequence[int | None]:
+        """Seed the next ``reset()``: gimbal i with ``seed + i`` (SB3's convention), or
+        ``seed[i]`` from a list; None draws ``seed`` at random, as SB3 does. A seed is
+        checked as :class:`~gimbal_sim.env.GimbalVectorEnv`'s (one definition,
+        :func:`~gimbal_sim.env.task.gimbal_seeds`)."""
+        if seed is None:
+            return super().seed(None)
+        self._seeds = gimbal_seeds(seed, self.num_envs)
+        return self._seeds
 
     def reset(self) -> np.ndarray:
         previous = self._batch.rngs

@@ -10,19 +10,30 @@ with the same random stream.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from gimbal_sim.analysis.metrics import EXPOSURE, URAD, jitter_and_smear
-from gimbal_sim.env.observation import observation_bounds, observe
+from gimbal_sim.env.observation import (
+    OBSERVATION_NAMES,
+    OBSERVATION_STRUCTURE,
+    observation_bounds,
+    observation_space,
+    observe,
+)
+from gimbal_sim.limits import MAX_SEED
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant.gimbal_plant import PlantVariation
+from gimbal_sim.plant.model import MOTORS
+from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.scenario.task_spec import TaskSpec
 from gimbal_sim.signals import GYRO_COLUMNS
 from gimbal_sim.tunable import TunableStage, check_values
-from gimbal_sim.validation import SpecError
+from gimbal_sim.validation import SpecError, require_batch, require_int
 
 RESET_OPTIONS = ("controller_parameters",)
 """Keys ``reset(options=...)`` accepts: ``controller_parameters``, values of the controller's
@@ -113,7 +124,7 @@ class GimbalTask:
         self.elevation_stop = (
             float(np.min(np.abs(elevation.range))) if elevation.limited[0] else np.pi / 2
         )
-        limits = model.actuator_ctrlrange[[model.actuator(n).id for n in _MOTORS]]
+        limits = model.actuator_ctrlrange[[model.actuator(n).id for n in MOTORS]]
         self.torque_limit = np.abs(limits).min(axis=1)
         sensors = scenario.sensors
         gyro_range = getattr(getattr(sensors, "gyro", None), "range", 0.0)
@@ -218,12 +229,7 @@ class GimbalTask:
 
         Rows in ``ignore`` (gimbals being reset) are not checked: they act with zero.
         """
-        try:
-            arr = np.array(action, dtype=float).reshape(self.batch, 2)
-        except (TypeError, ValueError):
-            raise SpecError(
-                f"action = {action!r}; {self.batch}×2 finite numbers in [-1, 1] are required"
-            ) from None
+        arr = action_array("action", action, self.batch)
         if ignore is not None and ignore.any():
             arr[ignore] = 0.0
         # one reduction on the happy path: NaN fails the comparison too
@@ -335,9 +341,6 @@ class GimbalTask:
         return np.full((self.batch, 3), np.nan) if bias is None else bias.copy()
 
 
-_MOTORS = ("azimuth_motor", "elevation_motor")
-
-
 def info_row(info: Mapping[str, np.ndarray], row: int) -> dict[str, Any]:
     """Gimbal ``row`` of :meth:`GimbalTask.outcome`'s info arrays as a single environment's
     info: scalars as Python values, vectors as that row of their (new) arrays."""
@@ -345,3 +348,110 @@ def info_row(info: Mapping[str, np.ndarray], row: int) -> dict[str, Any]:
         key: value.item(row) if key in SCALAR_INFO_KEYS else value[row]
         for key, value in info.items()
     }
+
+
+def action_array(key: str, action: Any, batch: int) -> np.ndarray:
+    """``action`` as a new float array (``batch``, 2), or a :class:`SpecError` naming ``key``
+    (the values are checked by :meth:`GimbalTask.check_action`)."""
+    try:
+        return np.array(action, dtype=float).reshape(batch, 2)
+    except (TypeError, ValueError):
+        raise SpecError(
+            f"{key} = {action!r}; {batch}×2 finite numbers in [-1, 1] are required"
+        ) from None
+
+
+def gimbal_seeds(seed: Any, batch: int) -> list[int | None]:
+    """One seed (or None) per gimbal of a vector environment, checked: ``seed + i`` for
+    gimbal i from an int (as Gymnasium seeds the i-th environment of a ``SyncVectorEnv``
+    and Stable-Baselines3 the i-th of a ``DummyVecEnv``), ``batch`` Nones from None, else
+    the list of ``batch`` seeds (or Nones) itself."""
+    if seed is None:
+        return [None] * batch
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        # gimbal i gets seed + i, which must stay a seed too
+        first = require_int("seed", seed, 0, MAX_SEED - (batch - 1))
+        return [first + i for i in range(batch)]
+    if isinstance(seed, str) or not isinstance(seed, Sequence | np.ndarray):
+        raise SpecError(f"seed = {seed!r}; allowed: an int, None, or a list of {batch} (one each)")
+    if len(seed) != batch:
+        raise SpecError(
+            f"seed has {len(seed)} entries; one per environment ({batch}) "
+            "or a single int is required"
+        )
+    return [
+        None if s is None else require_int(f"seed[{i}]", s, 0, MAX_SEED)
+        for i, s in enumerate(seed)
+    ]
+
+
+@dataclass(frozen=True)
+class EnvironmentSetup:
+    """What an environment of N gimbals is built from (:func:`build_environment`): the
+    one construction :class:`~gimbal_sim.env.GimbalEnv`,
+    :class:`~gimbal_sim.env.GimbalVectorEnv` and the same-step batch of
+    :class:`~gimbal_sim.env.sb3.GimbalVecEnv` share.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    spec : TaskSpec
+        The task settings (the scenario's ``[env]`` table over the arguments).
+    task : GimbalTask
+        The batch of all N gimbals.
+    max_episode_steps : int
+        Steps before truncation.
+    single_observation_space, single_action_space : gymnasium.spaces.Box
+        One gimbal's spaces.
+    """
+
+    scenario: Scenario
+    spec: TaskSpec
+    task: GimbalTask
+    max_episode_steps: int
+    single_observation_space: spaces.Box
+    single_action_space: spaces.Box
+
+    @property
+    def num_envs(self) -> int:
+        return self.task.batch
+
+    observation_names = OBSERVATION_NAMES
+    """The name of each observation element."""
+
+    @property
+    def observation_structure(self) -> dict[str, slice]:
+        """Observation field name → its slice (a new dict, as Gymnasium v5's, for the
+        environment to keep)."""
+        return dict(OBSERVATION_STRUCTURE)
+
+
+def build_environment(
+    num_envs: int, max_episode_steps: int | None = None, **kwargs: Any
+) -> EnvironmentSetup:
+    """Build N gimbals of a scenario as an environment, checking every argument first.
+
+    Parameters
+    ----------
+    num_envs : int
+        N ≥ 1.
+    max_episode_steps : int, optional
+        Steps before truncation: the scenario's ``duration`` / (control period ×
+        ``action_repeat``) by default.
+    **kwargs
+        The arguments of :class:`~gimbal_sim.env.GimbalEnv` (scenario, stages, task
+        settings; :func:`~gimbal_sim.scenario.arguments.make_task`), rendering aside.
+    """
+    num_envs = require_batch(num_envs)
+    scenario, spec = make_task(**kwargs)
+    task = GimbalTask(scenario, spec, num_envs)
+    if max_episode_steps is None:
+        max_episode_steps = round(scenario.duration / task.step_period)
+    return EnvironmentSetup(
+        scenario=scenario,
+        spec=spec,
+        task=task,
+        max_episode_steps=require_batch(max_episode_steps),
+        single_observation_space=observation_space(task.high),
+        single_action_space=spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
+    )

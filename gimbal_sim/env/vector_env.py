@@ -7,18 +7,14 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval
-from gimbal_sim.env.task import INFO_KEYS, INFO_METRIC_KEYS, GimbalTask
-from gimbal_sim.limits import MAX_SEED
+from gimbal_sim.env.task import INFO_KEYS, INFO_METRIC_KEYS, build_environment, gimbal_seeds
 from gimbal_sim.loop import Tick
-from gimbal_sim.scenario.arguments import make_task
-from gimbal_sim.validation import SpecError, require_batch, require_int
+from gimbal_sim.validation import SpecError
 
 _MASK_KEYS = {key: f"_{key}" for key in (*INFO_KEYS, *INFO_METRIC_KEYS.values())}
 """The ``_key`` of each info key, as ``SyncVectorEnv`` names its masks."""
@@ -71,18 +67,16 @@ class GimbalVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **kwargs: Any,
     ) -> None:
-        self.num_envs = require_batch(num_envs)
-        scenario, task = make_task(**kwargs)
-        self._task = GimbalTask(scenario, task, self.num_envs)
-        self.scenario = scenario
-        if max_episode_steps is None:
-            max_episode_steps = round(scenario.duration / self._task.step_period)
-        self.max_episode_steps = require_batch(max_episode_steps)
-        self.single_observation_space = observation_space(self._task.high)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        setup = build_environment(num_envs, max_episode_steps, **kwargs)
+        self.num_envs, self._task, self.scenario = setup.num_envs, setup.task, setup.scenario
+        self.max_episode_steps = setup.max_episode_steps
+        self.single_observation_space = setup.single_observation_space
+        self.single_action_space = setup.single_action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.observation_names = OBSERVATION_NAMES
+        self.observation_names = setup.observation_names
+        self.observation_structure = setup.observation_structure
+        """Observation field name → its slice of a gimbal's observation (the last axis)."""
         # the video rate of a frame every k-th step, as GimbalEnv's (see its Rendering)
         step_rate = 1.0 / self._task.step_period
         self.metadata = {**self.metadata, "render_fps": step_rate / frame_interval(step_rate)}
@@ -110,7 +104,7 @@ class GimbalVectorEnv(VectorEnv):
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        seeds = self._seeds(seed)
+        seeds = gimbal_seeds(seed, self.num_envs)
         parameters = self._task.reset_parameters(options)
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._task.reset(self._rngs, parameters=parameters)
@@ -119,27 +113,6 @@ class GimbalVectorEnv(VectorEnv):
         self._steps[:] = 0
         self._autoreset[:] = False
         return obs, _with_masks(info)
-
-    def _seeds(self, seed: Any) -> list[int | None]:
-        """One seed (or None) per gimbal: ``seed + i`` from an int, else the list itself."""
-        n = self.num_envs
-        if seed is None:
-            return [None] * n
-        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            # gimbal i gets seed + i, which must stay a seed too
-            first = require_int("seed", seed, 0, MAX_SEED - (n - 1))
-            return [first + i for i in range(n)]
-        if isinstance(seed, str) or not isinstance(seed, Sequence | np.ndarray):
-            raise SpecError(f"seed = {seed!r}; allowed: an int, None, or a list of {n} (one each)")
-        if len(seed) != n:
-            raise SpecError(
-                f"seed has {len(seed)} entries; one per environment ({n}) "
-                "or a single int is required"
-            )
-        return [
-            None if s is None else require_int(f"seed[{i}]", s, 0, MAX_SEED)
-            for i, s in enumerate(seed)
-        ]
 
     def step(
         self, actions: Any

@@ -23,13 +23,16 @@ import math
 import numpy as np
 from numba import literal_unroll, njit
 
-MAX_CONTROL = 1e10
-"""MuJoCo's bound on a control value (mjMAXVAL); as the plant's."""
+# plain numbers frozen into the cached machine code: MuJoCo's bound, and codes that
+# are positions in control.rate.ANTI_WINDUP (append a mode there, never reorder)
+from gimbal_sim.control.rate import ANTI_WINDUP_CODES
+from gimbal_sim.plant.gimbal_plant import MAX_CONTROL
 
 OK, HAND_OVER, UNSTABLE, NONFINITE_MEASUREMENT, NONFINITE_CONTROLLER_INPUT = range(5)
 """Kernel statuses: done, or where the caller takes over (see each kernel)."""
 
-ANTI_WINDUP_CODES = {"back_calculation": 0, "conditional": 1, "none": 2}
+_BACK_CALCULATION = ANTI_WINDUP_CODES["back_calculation"]
+_CONDITIONAL = ANTI_WINDUP_CODES["conditional"]
 
 
 @njit(cache=True)
@@ -522,11 +525,11 @@ def after_physics(
             s = scale if axis == 0 else 1.0
             bound = limit[axis] / s if secant_limit > 0 else limit[axis]
             output = min(max(unsaturated, -bound), bound)
-            if anti_windup == 0:
+            if anti_windup == _BACK_CALCULATION:
                 integral[i, axis] += dt * (
                     ki2[gi, axis] * error + kt2[gt, axis] * (output - unsaturated)
                 )
-            elif anti_windup == 1:
+            elif anti_windup == _CONDITIONAL:
                 hold = output != unsaturated and error * unsaturated > 0
                 integral[i, axis] += 0.0 if hold else dt * ki2[gi, axis] * error
             else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gimbal_sim.env.observation import OBSERVATION_OFFSETS, OBSERVATION_SIZE
 from gimbal_sim.fused import _numba
 from gimbal_sim.loop import Tick
 from gimbal_sim.signals import GYRO_COLUMNS, SensorGeometry
@@ -18,7 +19,7 @@ class FusedOutcome:
     Parameters
     ----------
     geometry : SensorGeometry
-    low, high : ndarray, shape (15,)
+    low, high : ndarray, shape (:data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`,)
         The observation's bounds.
     scales : ndarray, shape (6,)
         The reward's normalising scales: rate error, pointing error, torque, per axis.
@@ -48,10 +49,11 @@ class FusedOutcome:
         pointing_error: np.ndarray,
         torque: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Observation (B, 15) float32 and reward (B,) before divergence, both new arrays."""
+        """Observation (B, :data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`) float32 and
+        reward (B,) before divergence, both new arrays."""
         m, est = tick.measurement, tick.estimate
         batch = len(error)
-        obs = np.empty((batch, 15), dtype=np.float32)
+        obs = np.empty((batch, OBSERVATION_SIZE), dtype=np.float32)
         reward = np.empty(batch)
         self._k.observe_and_reward(
             est.rate,
@@ -63,6 +65,7 @@ class FusedOutcome:
             self._no_drift if est.gyro_drift is None else est.gyro_drift,
             previous_action,
             self._geometry,
+            OBSERVATION_OFFSETS,
             self._low,
             self._high,
             error,

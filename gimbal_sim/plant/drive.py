@@ -44,7 +44,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from gimbal_sim.plant.model import GimbalParameters, convert_unit_keys
+from gimbal_sim.plant.model import MOTORS, GimbalParameters, convert_unit_keys
 from gimbal_sim.signals import AXES
 from gimbal_sim.validation import (
     SpecError,
@@ -57,9 +57,6 @@ from gimbal_sim.validation import (
 )
 
 DRIVE_TYPES = ("ideal", "dcmotor")
-
-MOTORS = ("azimuth_motor", "elevation_motor")
-"""The MJCF actuators the drive replaces (azimuth, elevation)."""
 
 DRIVE_UNITS = {"inductance": "mh", "cogging_torque": "mnm", "cogging_phase": "deg"}
 """``[plant.drive]`` keys that may also be given in a datasheet unit

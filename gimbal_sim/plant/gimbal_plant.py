@@ -58,8 +58,10 @@ _INSTABILITY = as_slice(
 )
 """Warnings MuJoCo raises when it resets an unstable simulation."""
 
-_MAX_CONTROL = 1e10
-"""MuJoCo's bound on a control value (mjMAXVAL); beyond it a control is zeroed."""
+MAX_CONTROL = float(mujoco.mjMAXVAL)
+"""MuJoCo's bound on a control value (``mjMAXVAL``, 1e10): beyond it MuJoCo zeroes the
+control, so a torque command must be finite and below it (the one definition; the
+compiled kernels check against it too)."""
 
 
 class SimulationDiverged(RuntimeError):
@@ -412,15 +414,15 @@ class GimbalPlant:
         if cmd.shape != (self.batch, 2):
             raise SpecError(f"motor_command has shape {cmd.shape}; expected ({self.batch}, 2)")
         # one reduction on the happy path: NaN fails the comparison too
-        if not np.abs(cmd).max(initial=0.0) < _MAX_CONTROL:
+        if not np.abs(cmd).max(initial=0.0) < MAX_CONTROL:
             require_finite_array("motor_command", cmd)
             # MuJoCo would zero a control beyond its bound with only a warning
             raise SpecError(
                 f"motor_command = {np.abs(cmd).max():.3g} N·m is beyond MuJoCo's control "
-                f"bound {_MAX_CONTROL:g}; a torque command must be finite and below it"
+                f"bound {MAX_CONTROL:g}; a torque command must be finite and below it"
             )
         servo = self.carrier_control(*carrier_reference)
-        if not np.abs(servo).max(initial=0.0) < _MAX_CONTROL:
+        if not np.abs(servo).max(initial=0.0) < MAX_CONTROL:
             self._refuse_servo(servo, carrier_reference)
         self._ctrl[:, self._servo_columns] = servo
         self._ctrl[:, self._motor_columns] = (
@@ -475,12 +477,12 @@ class GimbalPlant:
     def _refuse_servo(
         self, servo: np.ndarray, carrier_reference: tuple[np.ndarray, np.ndarray, np.ndarray]
     ) -> None:
-        row, column = np.argwhere(~(np.abs(servo) < _MAX_CONTROL))[0]
+        row, column = np.argwhere(~(np.abs(servo) < MAX_CONTROL))[0]
         channel = CARRIER_CHANNELS[column]
         position, velocity, acceleration = (np.asarray(r)[row, column] for r in carrier_reference)
         raise SpecError(
             f"the carrier reference of gimbal {row} on {channel} (position {position:.3g}, "
             f"velocity {velocity:.3g}, acceleration {acceleration:.3g}, SI) needs a servo "
-            f"control {servo[row, column]:.3g}, beyond MuJoCo's bound {_MAX_CONTROL:g}: "
+            f"control {servo[row, column]:.3g}, beyond MuJoCo's bound {MAX_CONTROL:g}: "
             "the carrier profile is non-finite or far outside gimbal_sim.limits"
         )

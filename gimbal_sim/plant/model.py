@@ -27,7 +27,10 @@ from gimbal_sim.validation import (
     spec_from_mapping,
 )
 
-_MOTORS = ("azimuth_motor", "elevation_motor")
+MOTORS = ("azimuth_motor", "elevation_motor")
+"""The MJCF actuators of the gimbal motors, one per axis of :data:`~gimbal_sim.signals.AXES`
+(azimuth, elevation): the one list of their names."""
+
 _PAIR_SITES = (
     ("accel_azimuth_plus", "accel_azimuth_minus"),
     ("accel_elevation_plus", "accel_elevation_minus"),
@@ -344,7 +347,7 @@ def _resolve(model: mujoco.MjModel, path: Path) -> _Layout:
     carrier_act = [
         ident(mujoco.mjtObj.mjOBJ_ACTUATOR, f"carrier_{c}", "actuator") for c in CARRIER_CHANNELS
     ]
-    motors = [ident(mujoco.mjtObj.mjOBJ_ACTUATOR, m, "actuator") for m in _MOTORS]
+    motors = [ident(mujoco.mjtObj.mjOBJ_ACTUATOR, m, "actuator") for m in MOTORS]
     sites = [[ident(mujoco.mjtObj.mjOBJ_SITE, s, "site") for s in pair] for pair in _PAIR_SITES]
     return _Layout(
         sensor=sensor,
