@@ -64,8 +64,11 @@ class GimbalVecEnv(VecEnv):
     adapter's attribute once per index, ``set_attr`` sets it for all of them
     (a subset is refused), ``env_method`` calls the method once and returns
     its result per index, and ``env_is_wrapped`` is False (no Gymnasium
-    wrapper inside). Reset ``options`` are accepted and, as in ``GimbalEnv``,
-    unused.
+    wrapper inside). Reset options (SB3's ``set_options``) are refused at the
+    next ``reset()``, before anything changes: ``GimbalEnv``'s
+    ``controller_parameters`` would have to follow each gimbal from cohort to
+    cohort, which the batch does not do (give them to
+    :class:`~gimbal_sim.env.GimbalVectorEnv`, or put them in the scenario).
 
     Parameters
     ----------
@@ -129,6 +132,14 @@ class GimbalVecEnv(VecEnv):
         return self._seeds
 
     def reset(self) -> np.ndarray:
+        if any(self._options):
+            given = self._options
+            self._reset_options()
+            raise SpecError(
+                f"reset options {given!r} (set_options): GimbalVecEnv takes none; "
+                "controller_parameters go to GimbalVectorEnv.reset(options=...) or the "
+                "scenario's [controller] table"
+            )
         previous = self._batch.rngs
         rngs = [
             previous[i] if seed is None and previous else seeding.np_random(seed)[0]

@@ -175,3 +175,7 @@ def test_both_vector_envs_are_built_and_seeded_by_the_same_checks():
         assert str(caught.value) == str(expected.value)
     ours.seed([7, 3])
     np.testing.assert_array_equal(ours.reset(), native.reset(seed=[7, 3])[0])
+    # reset options it cannot apply are refused, not ignored
+    ours.set_options({"controller_parameters": {"kp_azimuth": 1.2}})
+    with pytest.raises(SpecError, match=r"set_options.*GimbalVecEnv takes none"):
+        ours.reset()
