@@ -189,7 +189,12 @@ def observation_bounds(
 
 
 def observation_space(high: np.ndarray) -> spaces.Box:
+    """One gimbal's observation space, ``Box(-high, high)`` float32."""
     return spaces.Box(-high, high, dtype=np.float32)
+
+
+_TAKE = tuple((f.name, None if f.axes == AXES else f.columns) for f in OBSERVATION_FIELDS)
+"""Each field's name and its columns of a per-axis value (None: all of them), in order."""
 
 
 def observe(
@@ -212,8 +217,10 @@ def observe(
         else est.gyro_drift,
         "previous_action": previous_action,
     }
-    # each value has a column per axis; a field takes those of its axes
-    obs = np.concatenate([values[f.name][:, f.columns] for f in OBSERVATION_FIELDS], axis=1)
+    obs = np.concatenate(
+        [values[name] if columns is None else values[name][:, columns] for name, columns in _TAKE],
+        axis=1,
+    )
     # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower
     obs = np.minimum(np.maximum(np.where(np.isfinite(obs), obs, 0.0), low), high)
     return obs.astype(np.float32)
