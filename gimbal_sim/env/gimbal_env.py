@@ -191,7 +191,7 @@ class GimbalEnv(gym.Env):
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         # the time limit is gymnasium.make's TimeLimit wrapper, not the setup's
-        setup = build_environment(1, **kwargs)
+        setup = build_environment(1, None, kwargs)
         self._task, self.scenario = setup.task, setup.scenario
         self.observation_space = setup.single_observation_space
         self.action_space = setup.single_action_space

@@ -41,7 +41,7 @@ class Transition:
 
     Attributes
     ----------
-    observation : ndarray, shape (N, 15), float32
+    observation : ndarray, shape (N, :data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`), float32
         What each gimbal observed at this step (for a gimbal whose episode
         ended, its episode's last observation).
     reward : ndarray, shape (N,)
@@ -90,7 +90,7 @@ class SameStepBatch:
     """
 
     def __init__(self, num_envs: int, max_episode_steps: int | None = None, **kwargs: Any) -> None:
-        self.setup = build_environment(num_envs, max_episode_steps, **kwargs)
+        self.setup = build_environment(num_envs, max_episode_steps, kwargs)
         """What the batch was built from (:func:`~gimbal_sim.env.task.build_environment`,
         as :class:`~gimbal_sim.env.GimbalVectorEnv` is): its task is the first cohort's."""
         setup = self.setup
@@ -107,7 +107,7 @@ class SameStepBatch:
     def reset(
         self, rngs: Sequence[np.random.Generator]
     ) -> tuple[np.ndarray, list[dict[str, Any]]]:
-        """Start every gimbal's episode, gimbal i from ``rngs[i]``: first observations (N, 15)
+        """Start every gimbal's episode, gimbal i from ``rngs[i]``: first observations (N, n)
         and infos."""
         if len(rngs) != self.num_envs:
             raise SpecError(

@@ -277,8 +277,9 @@ class GimbalTask:
     def outcome(
         self, tick: Tick, clipped: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """Observation (B, 15) float32, reward (B,), terminated (B,) and info arrays (B, ...)
-        of the tick just run; every array is new (the caller's to keep), shared with nothing."""
+        """Observation (B, :data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`) float32,
+        reward (B,), terminated (B,) and info arrays (B, ...) of the tick just run; every
+        array is new (the caller's to keep), shared with nothing."""
         truth = tick.truth
         los = truth.imu_rate[:, GYRO_COLUMNS]
         reference = tick.command - self._rate_offset
@@ -427,7 +428,7 @@ class EnvironmentSetup:
 
 
 def build_environment(
-    num_envs: int, max_episode_steps: int | None = None, **kwargs: Any
+    num_envs: int, max_episode_steps: int | None, arguments: Mapping[str, Any]
 ) -> EnvironmentSetup:
     """Build N gimbals of a scenario as an environment, checking every argument first.
 
@@ -435,15 +436,16 @@ def build_environment(
     ----------
     num_envs : int
         N ≥ 1.
-    max_episode_steps : int, optional
-        Steps before truncation: the scenario's ``duration`` / (control period ×
-        ``action_repeat``) by default.
-    **kwargs
-        The arguments of :class:`~gimbal_sim.env.GimbalEnv` (scenario, stages, task
-        settings; :func:`~gimbal_sim.scenario.arguments.make_task`), rendering aside.
+    max_episode_steps : int or None
+        Steps before truncation; None: the scenario's ``duration`` / (control period ×
+        ``action_repeat``).
+    arguments : mapping
+        The keyword arguments of :class:`~gimbal_sim.env.GimbalEnv` (scenario, stages,
+        task settings; :func:`~gimbal_sim.scenario.arguments.make_task`), rendering
+        aside; anything else is refused, ``max_episode_steps`` among them.
     """
     num_envs = require_batch(num_envs)
-    scenario, spec = make_task(**kwargs)
+    scenario, spec = make_task(**arguments)
     task = GimbalTask(scenario, spec, num_envs)
     if max_episode_steps is None:
         max_episode_steps = round(scenario.duration / task.step_period)

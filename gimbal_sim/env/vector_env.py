@@ -67,7 +67,7 @@ class GimbalVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **kwargs: Any,
     ) -> None:
-        setup = build_environment(num_envs, max_episode_steps, **kwargs)
+        setup = build_environment(num_envs, max_episode_steps, kwargs)
         self.num_envs, self._task, self.scenario = setup.num_envs, setup.task, setup.scenario
         self.max_episode_steps = setup.max_episode_steps
         self.single_observation_space = setup.single_observation_space

@@ -152,21 +152,15 @@ def test_get_images_gives_a_frame_per_gimbal():
 
 
 def test_both_vector_envs_are_built_and_seeded_by_the_same_checks():
-    """One builder: the same spaces and structure, the same refusals of the same bad
-    input, and a list of seeds giving what the native environment gives."""
+    """One builder (tests/env/test_builder.py): the same spaces and structure, the same
+    refusals of the same bad seeds, and a list of seeds giving what the native
+    environment gives."""
     ours = GimbalVecEnv(num_envs=2, max_episode_steps=10, **EXACT)
     native = GimbalVectorEnv(num_envs=2, max_episode_steps=10, **EXACT)
     assert ours.observation_space == native.single_observation_space
     assert ours.action_space == native.single_action_space
     assert ours.observation_structure == native.observation_structure
     assert ours.observation_names == native.observation_names
-    for bad in ({"num_envs": 0}, {"num_envs": 2, "max_episode_steps": 0}, {"num_envs": 2.5}):
-        messages = []
-        for make in (GimbalVecEnv, GimbalVectorEnv):
-            with pytest.raises(SpecError) as caught:
-                make(**{**EXACT, **bad})
-            messages.append(str(caught.value))
-        assert messages[0] == messages[1], messages
     for seed in (-1, [0, 1, 2], [0, "1"]):
         with pytest.raises(SpecError) as caught:
             ours.seed(seed)
