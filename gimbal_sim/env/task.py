@@ -24,7 +24,7 @@ from gimbal_sim.env.observation import (
     observation_space,
     observe,
 )
-from gimbal_sim.limits import MAX_SEED
+from gimbal_sim.limits import MAX_BATCH, MAX_SEED, MAX_STEPS
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant.gimbal_plant import PlantVariation
 from gimbal_sim.plant.model import MOTORS
@@ -33,7 +33,7 @@ from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.scenario.task_spec import TaskSpec
 from gimbal_sim.signals import GYRO_COLUMNS
 from gimbal_sim.tunable import TunableStage, check_values
-from gimbal_sim.validation import SpecError, require_batch, require_int
+from gimbal_sim.validation import SpecError, require_int
 
 RESET_OPTIONS = ("controller_parameters",)
 """Keys ``reset(options=...)`` accepts: ``controller_parameters``, values of the controller's
@@ -430,30 +430,34 @@ class EnvironmentSetup:
 def build_environment(
     num_envs: int, max_episode_steps: int | None, arguments: Mapping[str, Any]
 ) -> EnvironmentSetup:
-    """Build N gimbals of a scenario as an environment, checking every argument first.
+    """Build N gimbals of a scenario as an environment, every argument checked before
+    anything is built (each error names its argument).
 
     Parameters
     ----------
     num_envs : int
-        N ≥ 1.
+        N, in [1, :data:`~gimbal_sim.limits.MAX_BATCH`].
     max_episode_steps : int or None
-        Steps before truncation; None: the scenario's ``duration`` / (control period ×
-        ``action_repeat``).
+        Steps before truncation, in [1, :data:`~gimbal_sim.limits.MAX_STEPS`]; None: the
+        scenario's ``duration`` / (control period × ``action_repeat``).
     arguments : mapping
         The keyword arguments of :class:`~gimbal_sim.env.GimbalEnv` (scenario, stages,
         task settings; :func:`~gimbal_sim.scenario.arguments.make_task`), rendering
         aside; anything else is refused, ``max_episode_steps`` among them.
     """
-    num_envs = require_batch(num_envs)
+    num_envs = require_int("num_envs", num_envs, 1, MAX_BATCH)
+    if max_episode_steps is not None:
+        max_episode_steps = require_int("max_episode_steps", max_episode_steps, 1, MAX_STEPS)
     scenario, spec = make_task(**arguments)
     task = GimbalTask(scenario, spec, num_envs)
-    if max_episode_steps is None:
-        max_episode_steps = round(scenario.duration / task.step_period)
+    if max_episode_steps is None:  # a duration shorter than a step leaves 0: refused
+        steps = round(scenario.duration / task.step_period)
+        max_episode_steps = require_int("max_episode_steps", steps, 1, MAX_STEPS)
     return EnvironmentSetup(
         scenario=scenario,
         spec=spec,
         task=task,
-        max_episode_steps=require_batch(max_episode_steps),
+        max_episode_steps=max_episode_steps,
         single_observation_space=observation_space(task.high),
         single_action_space=spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
     )

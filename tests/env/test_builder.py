@@ -25,16 +25,21 @@ def test_the_environments_share_their_spaces_and_time_limit():
 
 
 @pytest.mark.parametrize(
-    "bad",
-    [{"num_envs": 0}, {"num_envs": 2.5}, {"num_envs": 2, "max_episode_steps": -3}],
+    ("bad", "named"),
+    [
+        ({"num_envs": 0}, "num_envs = 0"),
+        ({"num_envs": 2.5}, "num_envs = 2.5"),
+        ({"num_envs": 2, "max_episode_steps": -3}, "max_episode_steps = -3"),
+        ({"num_envs": 2, "max_episode_steps": 10, "scenario": "nope"}, "nope"),
+    ],
 )
-def test_both_batches_refuse_the_same_input_with_the_same_message(bad):
+def test_both_batches_refuse_the_same_input_with_the_same_message(bad, named):
     messages = []
     for make in (GimbalVectorEnv, SameStepBatch):
         with pytest.raises(SpecError) as caught:
             make(**{**EXACT, **bad})
         messages.append(str(caught.value))
-    assert messages[0] == messages[1], messages
+    assert messages[0] == messages[1] and named in messages[0], messages
 
 
 def test_a_single_environment_refuses_a_time_limit_of_its_own():
