@@ -439,7 +439,7 @@ def build_environment(
         N, in [1, :data:`~gimbal_sim.limits.MAX_BATCH`].
     max_episode_steps : int or None
         Steps before truncation, in [1, :data:`~gimbal_sim.limits.MAX_STEPS`]; None: the
-        scenario's ``duration`` / (control period × ``action_repeat``).
+        scenario's ``duration`` / (control period × ``action_repeat``), rounded, at least 1.
     arguments : mapping
         The keyword arguments of :class:`~gimbal_sim.env.GimbalEnv` (scenario, stages,
         task settings; :func:`~gimbal_sim.scenario.arguments.make_task`), rendering
@@ -450,9 +450,9 @@ def build_environment(
         max_episode_steps = require_int("max_episode_steps", max_episode_steps, 1, MAX_STEPS)
     scenario, spec = make_task(**arguments)
     task = GimbalTask(scenario, spec, num_envs)
-    if max_episode_steps is None:  # a duration shorter than a step leaves 0: refused
-        steps = round(scenario.duration / task.step_period)
-        max_episode_steps = require_int("max_episode_steps", steps, 1, MAX_STEPS)
+    if max_episode_steps is None:
+        # at least one: a duration shorter than a step (a long action_repeat) is one step
+        max_episode_steps = max(1, round(scenario.duration / task.step_period))
     return EnvironmentSetup(
         scenario=scenario,
         spec=spec,
