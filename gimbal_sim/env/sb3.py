@@ -20,14 +20,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from gimbal_sim.env.observation import OBSERVATION_NAMES, observation_space
 from gimbal_sim.env.registration import env_kwargs
 from gimbal_sim.env.same_step import SameStepBatch
+from gimbal_sim.env.task import gimbal_seeds
 from gimbal_sim.validation import SpecError
 
 
@@ -65,8 +64,11 @@ class GimbalVecEnv(VecEnv):
     adapter's attribute once per index, ``set_attr`` sets it for all of them
     (a subset is refused), ``env_method`` calls the method once and returns
     its result per index, and ``env_is_wrapped`` is False (no Gymnasium
-    wrapper inside). Reset ``options`` are accepted and, as in ``GimbalEnv``,
-    unused.
+    wrapper inside). Reset options (SB3's ``set_options``) are refused at the
+    next ``reset()``, before anything changes: ``GimbalEnv``'s
+    ``controller_parameters`` would have to follow each gimbal from cohort to
+    cohort, which the batch does not do (give them to
+    :class:`~gimbal_sim.env.GimbalVectorEnv`, or put them in the scenario).
 
     Parameters
     ----------
@@ -95,14 +97,13 @@ class GimbalVecEnv(VecEnv):
         if render_mode not in (None, "rgb_array"):
             raise SpecError(f"render_mode = {render_mode!r}; allowed: None, 'rgb_array'")
         self._batch = SameStepBatch(num_envs, max_episode_steps, **env_kwargs(env_id, kwargs))
+        setup = self._batch.setup
         # before VecEnv.__init__, which reads it through get_attr
         self.render_mode = render_mode
-        self.observation_names = OBSERVATION_NAMES
-        super().__init__(
-            self._batch.num_envs,
-            observation_space(self._batch.high),
-            spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
-        )
+        self.observation_names = setup.observation_names
+        self.observation_structure = setup.observation_structure
+        """Observation field name → its slice of a gimbal's observation (the last axis)."""
+        super().__init__(setup.num_envs, setup.single_observation_space, setup.single_action_space)
         self._actions: np.ndarray | None = None
         self._renderer = None
 
@@ -120,7 +121,25 @@ class GimbalVecEnv(VecEnv):
     def max_episode_steps(self) -> int:
         return self._batch.max_episode_steps
 
+    def seed(self, seed: int | Sequence[int | None] | None = None) -> Sequence[int | None]:
+        """Seed the next ``reset()``: gimbal i with ``seed + i`` (SB3's convention), or
+        ``seed[i]`` from a list; None draws ``seed`` at random, as SB3 does. A seed is
+        checked as :class:`~gimbal_sim.env.GimbalVectorEnv`'s (one definition,
+        :func:`~gimbal_sim.env.task.gimbal_seeds`)."""
+        if seed is None:
+            return super().seed(None)
+        self._seeds = gimbal_seeds(seed, self.num_envs)
+        return self._seeds
+
     def reset(self) -> np.ndarray:
+        if any(self._options):
+            given = self._options
+            self._reset_options()
+            raise SpecError(
+                f"reset options {given!r} (set_options): GimbalVecEnv takes none; "
+                "controller_parameters go to GimbalVectorEnv.reset(options=...) or the "
+                "scenario's [controller] table"
+            )
         previous = self._batch.rngs
         rngs = [
             previous[i] if seed is None and previous else seeding.np_random(seed)[0]
