@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from gimbal_sim.fused.callback import CONTROL_CALLBACK, GimbalProgram
+from gimbal_sim.fused.callback import CONTROL_CALLBACK, Batch, GimbalProgram
 from gimbal_sim.plant import GimbalPlant
 from gimbal_sim.validation import SpecError
 
@@ -145,25 +145,30 @@ def test_step_by_step_equals_the_python_loop(callback, program, substeps):
 
 @pytest.mark.parametrize("substeps", [1, 4])
 def test_nstep_calls_equal_the_python_loop(callback, program, substeps):
-    """A tick per call (mj_step(nstep=n), then complete), and the whole run in one call."""
+    """A tick per call (mj_step(nstep=n), then complete), the same through the compiled
+    Batch.step, and the whole run in one call."""
     ticks = 50
     _, qpos, qvel = _reference(mujoco.MjData(MODEL), substeps, ticks, None)
-    per_tick, whole = mujoco.MjData(MODEL), mujoco.MjData(MODEL)
+    per_tick, compiled, whole = (mujoco.MjData(MODEL) for _ in range(3))
     entries = []
-    for data in (per_tick, whole):
+    for data in (per_tick, compiled, whole):
         _start(data, 0)
         entries.append(callback.register(MODEL, data, program, np.zeros(4), substeps, MOTORS))
+    batch = Batch(entries[1:2])
     for k in range(ticks):
         mujoco.mj_step(MODEL, per_tick, nstep=substeps)
         callback.complete(entries[:1])
-        np.testing.assert_array_equal(per_tick.qpos, qpos[k])
-        np.testing.assert_array_equal(per_tick.qvel, qvel[k])
+        batch.step(substeps)
+        for data in (per_tick, compiled):
+            np.testing.assert_array_equal(data.qpos, qpos[k])
+            np.testing.assert_array_equal(data.qvel, qvel[k])
     mujoco.mj_step(MODEL, whole, nstep=ticks * substeps)
     np.testing.assert_array_equal(whole.qpos, qpos[-1])
     np.testing.assert_array_equal(whole.qvel, qvel[-1])
-    assert entries[1].ticks == ticks - 1  # the last tick's sample is still pending
-    callback.complete(entries[1:])
-    np.testing.assert_array_equal(entries[1].torque, entries[0].torque)
+    assert entries[2].ticks == ticks - 1  # the last tick's sample is still pending
+    callback.complete(entries[2:])
+    for entry in entries[1:]:
+        np.testing.assert_array_equal(entry.torque, entries[0].torque)
 
 
 def test_unregistered_datas_step_as_without_a_callback(callback, program):
@@ -194,23 +199,28 @@ def test_unregistered_datas_step_as_without_a_callback(callback, program):
 
 def test_threads_equal_sequential(callback, program):
     """Eight gimbals (different starts) on two threads, each mj_step(nstep=…) over its
-    half of the batch and completing it: equal to stepping them one after another."""
+    half of the batch and completing it, or Batch.step of its half: equal to stepping
+    them one after another."""
     substeps, ticks = 4, 40
     finals = []
-    for threaded in (False, True):
+    for mode in ("sequential", "threads", "compiled threads"):
         datas = [mujoco.MjData(MODEL) for _ in range(8)]
         entries = []
         for i, data in enumerate(datas):
             _start(data, 10 + i)
             entries.append(callback.register(MODEL, data, program, np.zeros(4), substeps, MOTORS))
 
-        def run(part: slice, datas=datas, entries=entries) -> None:
+        def run(part: slice, datas=datas, entries=entries, mode=mode) -> None:
+            batch = Batch(entries[part])
             for _ in range(ticks):
+                if mode == "compiled threads":
+                    batch.step(substeps)
+                    continue
                 for data in datas[part]:
                     mujoco.mj_step(MODEL, data, nstep=substeps)
-                callback.complete(entries[part])
+                batch.complete()
 
-        if threaded:
+        if mode != "sequential":
             workers = [threading.Thread(target=run, args=(s,)) for s in (slice(0, 4), slice(4, 8))]
             for w in workers:
                 w.start()
@@ -229,6 +239,7 @@ def test_threads_equal_sequential(callback, program):
         for data in datas:
             callback.unregister(data)
     np.testing.assert_array_equal(finals[1], finals[0])
+    np.testing.assert_array_equal(finals[2], finals[0])
     assert np.ptp(finals[0][:, -2:], axis=0).min() > 0  # the gimbals did differ
 
 

@@ -111,3 +111,18 @@ def call_callback(typingctx, function, model, data):
         return context.get_dummy_value()
 
     return types.void(types.int64, types.voidptr, types.voidptr), codegen
+
+
+@intrinsic
+def call_step(typingctx, function, model, data):
+    """Call ``void f(const mjModel*, mjData*)`` (``mj_step``) at address ``function`` on the
+    model and data at integer addresses."""
+
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        kind = ir.FunctionType(ir.VoidType(), [pointer, pointer])
+        arguments = [builder.inttoptr(a, pointer) for a in args[1:]]
+        builder.call(builder.inttoptr(args[0], kind.as_pointer()), arguments)
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64), codegen

@@ -80,6 +80,7 @@ from gimbal_sim.fused._pointers import (
     address_of,
     call_callback,
     call_program,
+    call_step,
     float64_array,
     int64_array,
     load_root,
@@ -90,6 +91,8 @@ from gimbal_sim.validation import SpecError
 # timing state the program keeps
 (
     _PROGRAM,
+    _MODEL,
+    _DATA,
     _SENSORDATA,
     _NSENSORDATA,
     _CTRL,
@@ -110,7 +113,7 @@ from gimbal_sim.validation import SpecError
     _DESYNCHRONIZED,
     _TICKS,
     _HEADER_SIZE,
-) = range(21)
+) = range(23)
 # the float64 block: the time of the step whose callback ran last (NaN after a reset),
 # then the torques τ_k (current), τ_{k−1} (previous) and the kernel's output
 _LAST_TIME = 0
@@ -212,6 +215,27 @@ def _complete(blocks):
     """Complete the pending sample of every block (addresses), in order."""
     for block in blocks:
         call_program(int64_array(block, 1)[0], block, COMPLETE)
+
+
+@njit(cache=True, nogil=True)
+def _step(mj_step, blocks, nstep):
+    """``nstep`` calls of ``mj_step`` (its C address) on each block's data, then the
+    completion of its pending sample: a batch's tick in one compiled call."""
+    for block in blocks:
+        header = int64_array(block, _HEADER_SIZE)
+        for _ in range(nstep):
+            call_step(mj_step, header[_MODEL], header[_DATA])
+        call_program(header[_PROGRAM], block, COMPLETE)
+
+
+def _mj_step_address() -> int:
+    """The C entry point of ``mj_step`` in the library the bindings load."""
+    folder = Path(mujoco.__file__).parent
+    names = [p for p in folder.iterdir() if p.name.startswith(("libmujoco.", "mujoco.dll"))]
+    if not names:
+        raise RuntimeError(f"no MuJoCo shared library found in {folder}")
+    library = ctypes.CDLL(str(sorted(names)[0]))
+    return ctypes.cast(library.mj_step, ctypes.c_void_p).value
 
 
 def _slot_of(key: int, mask: int) -> int:
@@ -358,6 +382,7 @@ class Registration:
         self.header = np.zeros(_HEADER_SIZE, dtype=np.int64)
         h = self.header
         h[_PROGRAM] = program.address
+        h[_MODEL], h[_DATA] = model._address, data._address
         h[_SENSORDATA], h[_NSENSORDATA] = data.sensordata.ctypes.data, model.nsensordata
         h[_CTRL], h[_NCTRL] = data.ctrl.ctypes.data, model.nu
         h[_TIME] = _time_address(data)
@@ -516,9 +541,8 @@ class ControlCallback:
 
     def complete(self, entries: Sequence[Registration]) -> None:
         """Finish the pending sample of each entry after ``mj_step`` returned (module
-        docstring), in one compiled call; releases the GIL, so threads may each complete
-        their own part of a batch."""
-        _complete(np.array([e.address for e in entries], dtype=np.int64))
+        docstring); :meth:`Batch.complete` does it without building the list each time."""
+        Batch(entries).complete()
 
     def _publish(self) -> None:
         """Build the table of the registered datas and swap it in (if installed)."""
@@ -540,6 +564,34 @@ class ControlCallback:
             slots[2 * slot], slots[2 * slot + 1] = key, entry.address
         self._tables.append(table)
         _pointers.set_root(int(table.ctypes.data))
+
+
+class Batch:
+    """Registered gimbals stepped and completed together, in one compiled call each.
+
+    Both calls release the GIL: threads may each run a :class:`Batch` of their own part.
+    """
+
+    _mj_step = 0
+
+    def __init__(self, entries: Sequence[Registration]) -> None:
+        self.entries = tuple(entries)
+        self._blocks = np.array([e.address for e in self.entries], dtype=np.int64)
+
+    def complete(self) -> None:
+        """Finish each gimbal's pending sample after ``mj_step`` returned."""
+        _complete(self._blocks)
+
+    def step(self, nstep: int = 1) -> None:
+        """``mj_step(model, data, nstep)`` of every gimbal, then :meth:`complete`, without
+        returning to Python between gimbals. MuJoCo is called from compiled code here: an
+        error MuJoCo raises inside (``mju_error``) cannot reach Python through it and
+        ends the process, where the bindings' ``mj_step`` would raise."""
+        if isinstance(nstep, bool) or not isinstance(nstep, int | np.integer) or nstep < 1:
+            raise SpecError(f"nstep = {nstep!r}; a whole number ≥ 1 is required")
+        if not Batch._mj_step:
+            Batch._mj_step = _mj_step_address()
+        _step(Batch._mj_step, self._blocks, int(nstep))
 
 
 CONTROL_CALLBACK = ControlCallback()
