@@ -23,7 +23,13 @@ import numpy as np
 import pytest
 from numba import njit
 
-from gimbal_sim.fused.callback import CONTROL_CALLBACK, Batch, GimbalProgram
+from gimbal_sim.fused.callback import (
+    CONTROL_CALLBACK,
+    Batch,
+    GimbalProgram,
+    default_cache_dir,
+    program_key,
+)
 from gimbal_sim.plant import GimbalPlant
 from gimbal_sim.validation import SpecError
 
@@ -68,8 +74,10 @@ def toy_tick(sample, time, tick_end, state, torque):
 
 
 @pytest.fixture(scope="module")
-def program(tmp_path_factory) -> GimbalProgram:
-    return GimbalProgram(toy_tick, cache_dir=tmp_path_factory.mktemp("callback_cache"))
+def program() -> GimbalProgram:
+    # the user-wide cache folder: the file is named by the hash of its sources, so a
+    # warm cache is never stale, and the suite does not recompile it on every run
+    return GimbalProgram(toy_tick)
 
 
 @pytest.fixture
@@ -303,13 +311,11 @@ def test_a_python_callback_is_refused():
         mujoco.set_mjcb_control(None)
 
 
-def test_program_source_keyed_by_its_dependencies(tmp_path):
+def test_program_source_keyed_by_its_dependencies(program):
     """The generated program is named by a hash of what it depends on: the same kernel
-    gives the same file; a further dependency, another."""
-    first = GimbalProgram(toy_tick, cache_dir=tmp_path)
-    again = GimbalProgram(toy_tick, cache_dir=tmp_path)
-    other = GimbalProgram(toy_tick, depends=[threading], cache_dir=tmp_path)
-    assert first.key == again.key != other.key
-    assert sorted(p.name for p in tmp_path.glob("program_*.py")) == sorted(
-        {f"program_{first.key}.py", f"program_{other.key}.py"}
-    )
+    gives the same key; a further dependency, another."""
+    key = program_key(toy_tick)[2]
+    assert program.key == key != program_key(toy_tick, depends=[threading])[2]
+    assert (default_cache_dir() / f"program_{key}.py").is_file()
+    with pytest.raises(SpecError, match="top-level function"):
+        program_key(njit(lambda s, t, e, x, u: None))

@@ -53,7 +53,7 @@ where it writes the motor torques (N·m, one per motor column) when
 ``tick_end``. :class:`GimbalProgram` compiles it into a program; numba's cache
 checks only the file a function is defined in, so the program's source is
 generated into a cache folder under a name keyed by a hash of the sources it
-depends on (this module, its intrinsics, the kernel's module and any listed
+depends on (this module, the kernel's module and any listed
 dependency), and numba caches it there: an edit anywhere in them gives a new
 name and a fresh compile, never stale machine code.
 """
@@ -70,22 +70,136 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
 
+import llvmlite.binding as llvm
 import mujoco
 import numba
 import numpy as np
+from llvmlite import ir
 from numba import cfunc, njit, types
+from numba.extending import intrinsic
 
-from gimbal_sim.fused import _pointers
-from gimbal_sim.fused._pointers import (
-    address_of,
-    call_callback,
-    call_program,
-    call_step,
-    float64_array,
-    int64_array,
-    load_root,
-)
 from gimbal_sim.validation import SpecError
+
+# -- intrinsics: raw addresses as typed arrays, calls through function pointers, and one
+# process-global word that compiled code finds. They stay in this module, beside the
+# cached functions that use them: numba's cache checks only a function's own file.
+# The global word is an external LLVM symbol (ROOT_SYMBOL) bound to a NumPy array's
+# address with llvmlite.binding.add_symbol at import, before anything that uses it is
+# compiled or loaded from the cache: machine code refers to it by name, not by a number
+# frozen in at compile time, so it stays cacheable across processes.
+
+ROOT_SYMBOL = "gimbal_sim_mjcb_root"
+"""Name of the process-global word: the address of the dispatch table, 0 for none."""
+
+_ROOT = np.zeros(1, dtype=np.int64)
+# bound once per process, at import, before any compiled user of the symbol is linked
+llvm.add_symbol(ROOT_SYMBOL, _ROOT.ctypes.data)
+
+_I64 = ir.IntType(64)
+
+
+def set_root(address: int) -> None:
+    """Point the global word at a dispatch table (0: none). One aligned 8-byte store, which
+    x86-64 and AArch64 make atomic: a thread inside ``mj_step`` sees the old table or the
+    new one, never a torn address."""
+    _ROOT[0] = address
+
+
+@intrinsic
+def load_root(typingctx):
+    """The global word, loaded with acquire ordering (it pairs with :func:`set_root`)."""
+
+    def codegen(context, builder, signature, args):
+        module = builder.module
+        word = module.globals.get(ROOT_SYMBOL)
+        if word is None:
+            word = ir.GlobalVariable(module, _I64, ROOT_SYMBOL)
+            word.linkage = "external"
+        return builder.load_atomic(word, "acquire", 8)
+
+    return types.int64(), codegen
+
+
+@intrinsic
+def address_of(typingctx, pointer):
+    """A ``void*`` as an integer address."""
+
+    def codegen(context, builder, signature, args):
+        return builder.ptrtoint(args[0], _I64)
+
+    return types.int64(types.voidptr), codegen
+
+
+@intrinsic
+def _float64_pointer(typingctx, address):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.PointerType(ir.DoubleType()))
+
+    return types.CPointer(types.float64)(types.int64), codegen
+
+
+@intrinsic
+def _int64_pointer(typingctx, address):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.PointerType(_I64))
+
+    return types.CPointer(types.int64)(types.int64), codegen
+
+
+@njit(inline="always")
+def float64_array(address, size):
+    """The ``size`` float64 values at ``address`` as a contiguous array (no copy)."""
+    return numba.carray(_float64_pointer(address), size)
+
+
+@njit(inline="always")
+def int64_array(address, size):
+    """The ``size`` int64 values at ``address`` as a contiguous array (no copy)."""
+    return numba.carray(_int64_pointer(address), size)
+
+
+@intrinsic
+def call_program(typingctx, function, block, mode):
+    """Call the C function ``void f(int64 block, int64 mode)`` at address ``function``."""
+
+    def codegen(context, builder, signature, args):
+        kind = ir.FunctionType(ir.VoidType(), [_I64, _I64])
+        builder.call(builder.inttoptr(args[0], kind.as_pointer()), [args[1], args[2]])
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64), codegen
+
+
+@intrinsic
+def call_callback(typingctx, function, model, data):
+    """Call MuJoCo's callback type ``void f(const mjModel*, mjData*)`` at address
+    ``function``."""
+
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        kind = ir.FunctionType(ir.VoidType(), [pointer, pointer])
+        builder.call(builder.inttoptr(args[0], kind.as_pointer()), [args[1], args[2]])
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.voidptr, types.voidptr), codegen
+
+
+@intrinsic
+def call_step(typingctx, function, model, data):
+    """Call ``void f(const mjModel*, mjData*)`` (``mj_step``) at address ``function`` on the
+    model and data at integer addresses."""
+
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        kind = ir.FunctionType(ir.VoidType(), [pointer, pointer])
+        arguments = [builder.inttoptr(a, pointer) for a in args[1:]]
+        builder.call(builder.inttoptr(args[0], kind.as_pointer()), arguments)
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64), codegen
+
+
+# -- the mechanism
 
 # the per-gimbal block header (int64): addresses and sizes set at registration, then the
 # timing state the program keeps
@@ -266,6 +380,25 @@ def program(block, mode):
 '''
 
 
+def program_key(kernel: Callable, depends: Sequence[ModuleType] = ()) -> tuple:
+    """The kernel's module and name, and the hash of everything its program's machine code
+    depends on: numba's version, this module's source, the kernel's
+    module's and each of ``depends``'."""
+    module = sys.modules.get(getattr(kernel, "__module__", None) or "")
+    name = getattr(kernel, "__name__", "")
+    if module is None or getattr(module, name, None) is not kernel:
+        raise SpecError(
+            f"kernel = {kernel!r} is not a top-level function of an imported module; "
+            "a GimbalProgram's kernel must be importable by its module and name"
+        )
+    sources = [inspect.getsource(m) for m in (sys.modules[__name__], module)]
+    sources += [inspect.getsource(m) for m in depends]
+    digest = hashlib.sha256(
+        "\0".join([numba.__version__, module.__name__, name, *sources]).encode()
+    ).hexdigest()[:16]
+    return module, name, digest
+
+
 class GimbalProgram:
     """A per-gimbal kernel compiled into the program the dispatcher calls.
 
@@ -287,19 +420,9 @@ class GimbalProgram:
         depends: Sequence[ModuleType] = (),
         cache_dir: str | os.PathLike[str] | None = None,
     ) -> None:
-        module = sys.modules.get(getattr(kernel, "__module__", None) or "")
-        name = getattr(kernel, "__name__", "")
-        if module is None or getattr(module, name, None) is not kernel:
-            raise SpecError(
-                f"kernel = {kernel!r} is not a top-level function of an imported module; "
-                "a GimbalProgram's kernel must be importable by its module and name"
-            )
-        sources = [inspect.getsource(m) for m in (sys.modules[__name__], _pointers, module)]
-        sources += [inspect.getsource(m) for m in depends]
-        digest = hashlib.sha256(
-            "\0".join([numba.__version__, module.__name__, name, *sources]).encode()
-        ).hexdigest()[:16]
+        module, name, digest = program_key(kernel, depends)
         self.key = digest
+        """The hash naming the generated source (:func:`program_key`)."""
         folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"program_{digest}.py"
@@ -472,7 +595,7 @@ class ControlCallback:
         if not self._installed:
             return
         mujoco.set_mjcb_control(self._previous)
-        _pointers.set_root(0)
+        set_root(0)
         self._installed = False
         self._previous = None
         self._tables.clear()
@@ -563,7 +686,7 @@ class ControlCallback:
                 slot = (slot + 1) & mask
             slots[2 * slot], slots[2 * slot + 1] = key, entry.address
         self._tables.append(table)
-        _pointers.set_root(int(table.ctypes.data))
+        set_root(int(table.ctypes.data))
 
 
 class Batch:
