@@ -54,6 +54,13 @@ PAIRS = np.array(
         for axis in ("azimuth", "elevation")
     ]
 )
+CARRIER = np.array(
+    [mujoco.mj_name2id(MODEL, mujoco.mjtObj.mjOBJ_ACTUATOR, f"carrier_{c}") for c in "xyz"]
+    + [
+        mujoco.mj_name2id(MODEL, mujoco.mjtObj.mjOBJ_ACTUATOR, f"carrier_{c}")
+        for c in ("roll", "pitch", "yaw")
+    ]
+)
 CONTROL_PERIOD = 1e-3
 GAIN_P, GAIN_I, GAIN_A, LIMIT = 0.8, 40.0, 0.02, 0.05
 
@@ -73,11 +80,18 @@ def toy_tick(sample, time, tick_end, state, torque):
             torque[axis] = min(max(u, -LIMIT), LIMIT)
 
 
+@njit
+def toy_drive(time, state, ctrl):
+    """The carrier servos' position references, a function of time (rad and m)."""
+    for c in range(CARRIER.size):
+        ctrl[CARRIER[c]] = 0.01 * math.sin(20.0 * time + c)
+
+
 @pytest.fixture(scope="module")
 def program() -> GimbalProgram:
     # the user-wide cache folder: the file is named by the hash of its sources, so a
     # warm cache is never stale, and the suite does not recompile it on every run
-    return GimbalProgram(toy_tick)
+    return GimbalProgram(toy_tick, toy_drive)
 
 
 @pytest.fixture
@@ -110,6 +124,7 @@ def _reference(data: mujoco.MjData, substeps: int, ticks: int, reset_at: int | N
             state[:], current[:], previous[:] = 0.0, 0.0, 0.0
         for i in range(substeps):
             data.ctrl[MOTORS] = current if i == substeps - 1 else previous
+            toy_drive(data.time, state, data.ctrl)
             ctrl.append(data.ctrl.copy())
             time = data.time
             mujoco.mj_step(MODEL, data)
@@ -314,8 +329,9 @@ def test_a_python_callback_is_refused():
 def test_program_source_keyed_by_its_dependencies(program):
     """The generated program is named by a hash of what it depends on: the same kernel
     gives the same key; a further dependency, another."""
-    key = program_key(toy_tick)[2]
-    assert program.key == key != program_key(toy_tick, depends=[threading])[2]
+    key = program_key(toy_tick, toy_drive)
+    assert program.key == key != program_key(toy_tick, toy_drive, depends=[threading])
+    assert key != program_key(toy_tick)
     assert (default_cache_dir() / f"program_{key}.py").is_file()
     with pytest.raises(SpecError, match="top-level function"):
         program_key(njit(lambda s, t, e, x, u: None))

@@ -255,8 +255,13 @@ def _process(header, floats, sample, kernel):
     header[_PENDING] = 0
 
 
+@njit
+def no_drive(time, state, ctrl):
+    """The default drive: every other ``ctrl`` column is left as the caller set it."""
+
+
 @njit(inline="always")
-def gimbal_step(block, mode, kernel):
+def gimbal_step(block, mode, kernel, drive):
     """One gimbal's part of a callback (``mode`` :data:`CALLBACK`) or the completion of its
     pending sample after a step (:data:`COMPLETE`); the timing of the module docstring."""
     header = int64_array(block, _HEADER_SIZE)
@@ -293,6 +298,7 @@ def gimbal_step(block, mode, kernel):
     offset = 1 if (header[_STEP] + 1) % header[_SUBSTEPS] == 0 else 1 + nmotor
     for c in range(nmotor):
         ctrl[motors[c]] = floats[offset + c]
+    drive(time, float64_array(header[_STATE], header[_NSTATE]), ctrl)
 
 
 @njit(inline="always")
@@ -372,31 +378,39 @@ from numba import cfunc, types
 
 from gimbal_sim.fused.callback import gimbal_step
 from {module} import {name} as kernel
+from {drive_module} import {drive_name} as drive
 
 
 @cfunc(types.void(types.int64, types.int64), cache=True)
 def program(block, mode):
-    gimbal_step(block, mode, kernel)
+    gimbal_step(block, mode, kernel, drive)
 '''
 
 
-def program_key(kernel: Callable, depends: Sequence[ModuleType] = ()) -> tuple:
-    """The kernel's module and name, and the hash of everything its program's machine code
-    depends on: numba's version, this module's source, the kernel's
-    module's and each of ``depends``'."""
-    module = sys.modules.get(getattr(kernel, "__module__", None) or "")
-    name = getattr(kernel, "__name__", "")
-    if module is None or getattr(module, name, None) is not kernel:
+def _importable(key: str, function: Callable) -> tuple[ModuleType, str]:
+    """The module and name that import ``function``, or a refusal naming it."""
+    module = sys.modules.get(getattr(function, "__module__", None) or "")
+    name = getattr(function, "__name__", "")
+    if module is None or getattr(module, name, None) is not function:
         raise SpecError(
-            f"kernel = {kernel!r} is not a top-level function of an imported module; "
-            "a GimbalProgram's kernel must be importable by its module and name"
+            f"{key} = {function!r} is not a top-level function of an imported module; "
+            "a GimbalProgram's functions must be importable by their module and name"
         )
-    sources = [inspect.getsource(m) for m in (sys.modules[__name__], module)]
-    sources += [inspect.getsource(m) for m in depends]
-    digest = hashlib.sha256(
-        "\0".join([numba.__version__, module.__name__, name, *sources]).encode()
-    ).hexdigest()[:16]
-    return module, name, digest
+    return module, name
+
+
+def program_key(
+    kernel: Callable, drive: Callable = no_drive, depends: Sequence[ModuleType] = ()
+) -> str:
+    """The hash of everything a program's machine code depends on: numba's version, this
+    module's source, the kernel's and the drive's names and modules' source, and each of
+    ``depends``' source."""
+    module, name = _importable("kernel", kernel)
+    drive_module, drive_name = _importable("drive", drive)
+    modules = (sys.modules[__name__], module, drive_module, *depends)
+    names = [module.__name__, name, drive_module.__name__, drive_name]
+    text = "\0".join([numba.__version__, *names, *(inspect.getsource(m) for m in modules)])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 class GimbalProgram:
@@ -407,6 +421,12 @@ class GimbalProgram:
     kernel : numba njit function
         ``kernel(sample, time, tick_end, state, torque)`` (module docstring), defined at
         the top level of an importable module.
+    drive : numba njit function, optional
+        ``drive(time, state, ctrl)``, run at every callback after the motors' columns are
+        written: it writes the data's other ``ctrl`` columns for the step starting at
+        ``time`` (s), e.g. the carrier servos from their profile. It must depend on its
+        arguments only and leave ``state`` alone (the callback runs again at the same time
+        inside a plain ``mj_forward``). :func:`no_drive` by default.
     depends : sequence of modules, optional
         Further modules whose source the kernel's machine code depends on (the modules of
         the kernels it calls); their source enters the cache key.
@@ -417,17 +437,24 @@ class GimbalProgram:
     def __init__(
         self,
         kernel: Callable,
+        drive: Callable = no_drive,
         depends: Sequence[ModuleType] = (),
         cache_dir: str | os.PathLike[str] | None = None,
     ) -> None:
-        module, name, digest = program_key(kernel, depends)
+        digest = program_key(kernel, drive, depends)
         self.key = digest
         """The hash naming the generated source (:func:`program_key`)."""
         folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"program_{digest}.py"
         if not path.exists():
-            text = _PROGRAM_SOURCE.format(key=digest, module=module.__name__, name=name)
+            text = _PROGRAM_SOURCE.format(
+                key=digest,
+                module=kernel.__module__,
+                name=kernel.__name__,
+                drive_module=drive.__module__,
+                drive_name=drive.__name__,
+            )
             # written whole under a temporary name, then renamed: a concurrent process
             # never imports half a file
             temporary = path.with_suffix(f".{os.getpid()}.tmp")
