@@ -266,6 +266,34 @@ def test_threads_equal_sequential(callback, program):
     assert np.ptp(finals[0][:, -2:], axis=0).min() > 0  # the gimbals did differ
 
 
+def test_registering_while_another_thread_steps(callback, program):
+    """Tables swapped in while a thread is inside mj_step: its gimbal runs as alone."""
+    substeps, ticks = 4, 300
+    finals = []
+    for churn in (False, True):
+        data = mujoco.MjData(MODEL)
+        _start(data, 3)
+        entry = callback.register(MODEL, data, program, np.zeros(4), substeps, MOTORS)
+        batch = Batch([entry])
+
+        def run(batch=batch) -> None:
+            for _ in range(ticks):
+                batch.step(substeps)
+
+        worker = threading.Thread(target=run)
+        others = [mujoco.MjData(MODEL) for _ in range(5)]
+        worker.start()
+        while churn and worker.is_alive():
+            for other in others:
+                callback.register(MODEL, other, program, np.zeros(4), 1, MOTORS)
+            for other in others:
+                callback.unregister(other)
+        worker.join()
+        finals.append(np.concatenate([data.qpos, data.qvel, entry.torque]))
+        callback.unregister(data)
+    np.testing.assert_array_equal(finals[1], finals[0])
+
+
 def test_previous_compiled_callback_chained_and_restored(program):
     """A compiled callback installed before gets the datas not registered, and is back
     after uninstall."""
