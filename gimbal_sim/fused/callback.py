@@ -53,9 +53,9 @@ where it writes the motor torques (N·m, one per motor column) when
 ``tick_end``. :class:`GimbalProgram` compiles it into a program; numba's cache
 checks only the file a function is defined in, so the program's source is
 generated into a cache folder under a name keyed by a hash of the sources it
-depends on (this module, the kernel's module and any listed
-dependency), and numba caches it there: an edit anywhere in them gives a new
-name and a fresh compile, never stale machine code.
+depends on (this module and its compiled half, the kernel's and the drive's
+modules and any listed dependency), and numba caches it there: an edit anywhere
+in them gives a new name and a fresh compile, never stale machine code.
 """
 
 from __future__ import annotations
@@ -70,297 +70,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
 
-import llvmlite.binding as llvm
 import mujoco
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import cfunc, njit, types
-from numba.extending import intrinsic
 
+from gimbal_sim.fused import _callback_kernels as kernels
 from gimbal_sim.validation import SpecError
 
-# -- intrinsics: raw addresses as typed arrays, calls through function pointers, and one
-# process-global word that compiled code finds. They stay in this module, beside the
-# cached functions that use them: numba's cache checks only a function's own file.
-# The global word is an external LLVM symbol (ROOT_SYMBOL) bound to a NumPy array's
-# address with llvmlite.binding.add_symbol at import, before anything that uses it is
-# compiled or loaded from the cache: machine code refers to it by name, not by a number
-# frozen in at compile time, so it stays cacheable across processes.
-
-ROOT_SYMBOL = "gimbal_sim_mjcb_root"
-"""Name of the process-global word: the address of the dispatch table, 0 for none."""
-
-_ROOT = np.zeros(1, dtype=np.int64)
-# bound once per process, at import, before any compiled user of the symbol is linked
-llvm.add_symbol(ROOT_SYMBOL, _ROOT.ctypes.data)
-
-_I64 = ir.IntType(64)
-
-
-def set_root(address: int) -> None:
-    """Point the global word at a dispatch table (0: none). One aligned 8-byte store, which
-    x86-64 and AArch64 make atomic: a thread inside ``mj_step`` sees the old table or the
-    new one, never a torn address."""
-    _ROOT[0] = address
-
-
-@intrinsic
-def load_root(typingctx):
-    """The global word, loaded with acquire ordering (it pairs with :func:`set_root`)."""
-
-    def codegen(context, builder, signature, args):
-        module = builder.module
-        word = module.globals.get(ROOT_SYMBOL)
-        if word is None:
-            word = ir.GlobalVariable(module, _I64, ROOT_SYMBOL)
-            word.linkage = "external"
-        return builder.load_atomic(word, "acquire", 8)
-
-    return types.int64(), codegen
-
-
-@intrinsic
-def address_of(typingctx, pointer):
-    """A ``void*`` as an integer address."""
-
-    def codegen(context, builder, signature, args):
-        return builder.ptrtoint(args[0], _I64)
-
-    return types.int64(types.voidptr), codegen
-
-
-@intrinsic
-def _float64_pointer(typingctx, address):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], ir.PointerType(ir.DoubleType()))
-
-    return types.CPointer(types.float64)(types.int64), codegen
-
-
-@intrinsic
-def _int64_pointer(typingctx, address):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], ir.PointerType(_I64))
-
-    return types.CPointer(types.int64)(types.int64), codegen
-
-
-@njit(inline="always")
-def float64_array(address, size):
-    """The ``size`` float64 values at ``address`` as a contiguous array (no copy)."""
-    return numba.carray(_float64_pointer(address), size)
-
-
-@njit(inline="always")
-def int64_array(address, size):
-    """The ``size`` int64 values at ``address`` as a contiguous array (no copy)."""
-    return numba.carray(_int64_pointer(address), size)
-
-
-@intrinsic
-def call_program(typingctx, function, block, mode):
-    """Call the C function ``void f(int64 block, int64 mode)`` at address ``function``."""
-
-    def codegen(context, builder, signature, args):
-        kind = ir.FunctionType(ir.VoidType(), [_I64, _I64])
-        builder.call(builder.inttoptr(args[0], kind.as_pointer()), [args[1], args[2]])
-        return context.get_dummy_value()
-
-    return types.void(types.int64, types.int64, types.int64), codegen
-
-
-@intrinsic
-def call_callback(typingctx, function, model, data):
-    """Call MuJoCo's callback type ``void f(const mjModel*, mjData*)`` at address
-    ``function``."""
-
-    def codegen(context, builder, signature, args):
-        pointer = ir.IntType(8).as_pointer()
-        kind = ir.FunctionType(ir.VoidType(), [pointer, pointer])
-        builder.call(builder.inttoptr(args[0], kind.as_pointer()), [args[1], args[2]])
-        return context.get_dummy_value()
-
-    return types.void(types.int64, types.voidptr, types.voidptr), codegen
-
-
-@intrinsic
-def call_step(typingctx, function, model, data):
-    """Call ``void f(const mjModel*, mjData*)`` (``mj_step``) at address ``function`` on the
-    model and data at integer addresses."""
-
-    def codegen(context, builder, signature, args):
-        pointer = ir.IntType(8).as_pointer()
-        kind = ir.FunctionType(ir.VoidType(), [pointer, pointer])
-        arguments = [builder.inttoptr(a, pointer) for a in args[1:]]
-        builder.call(builder.inttoptr(args[0], kind.as_pointer()), arguments)
-        return context.get_dummy_value()
-
-    return types.void(types.int64, types.int64, types.int64), codegen
-
-
-# -- the mechanism
-
-# the per-gimbal block header (int64): addresses and sizes set at registration, then the
-# timing state the program keeps
-(
-    _PROGRAM,
-    _MODEL,
-    _DATA,
-    _SENSORDATA,
-    _NSENSORDATA,
-    _CTRL,
-    _NCTRL,
-    _TIME,
-    _ACC_COLUMNS,
-    _NACC,
-    _MOTOR_COLUMNS,
-    _NMOTOR,
-    _SAVED,
-    _SAMPLE,
-    _FLOATS,
-    _STATE,
-    _NSTATE,
-    _SUBSTEPS,
-    _STEP,
-    _PENDING,
-    _DESYNCHRONIZED,
-    _TICKS,
-    _HEADER_SIZE,
-) = range(23)
-# the float64 block: the time of the step whose callback ran last (NaN after a reset),
-# then the torques τ_k (current), τ_{k−1} (previous) and the kernel's output
-_LAST_TIME = 0
-
-CALLBACK, COMPLETE = 0, 1
-"""Program modes: called by MuJoCo inside ``mj_forward``, or after ``mj_step`` returned."""
-
-_PROGRAM_SIGNATURE = types.void(types.int64, types.int64)
 _CALLBACK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
-
-
-@njit(inline="always")
-def _process(header, floats, sample, kernel):
-    """Run the kernel on the pending sample; at a tick's end shift τ_{k−1} ← τ_k ← output."""
-    step, substeps, nmotor = header[_STEP], header[_SUBSTEPS], header[_NMOTOR]
-    state = float64_array(header[_STATE], header[_NSTATE])
-    output = floats[1 + 2 * nmotor : 1 + 3 * nmotor]
-    tick_end = (step + 1) % substeps == 0
-    kernel(sample, floats[_LAST_TIME], tick_end, state, output)
-    if tick_end:
-        for c in range(nmotor):
-            floats[1 + nmotor + c] = floats[1 + c]
-            floats[1 + c] = output[c]
-        header[_TICKS] += 1
-    header[_PENDING] = 0
-
-
-@njit
-def no_drive(time, state, ctrl):
-    """The default drive: every other ``ctrl`` column is left as the caller set it."""
-
-
-@njit(inline="always")
-def gimbal_step(block, mode, kernel, drive):
-    """One gimbal's part of a callback (``mode`` :data:`CALLBACK`) or the completion of its
-    pending sample after a step (:data:`COMPLETE`); the timing of the module docstring."""
-    header = int64_array(block, _HEADER_SIZE)
-    nsensor, nmotor = header[_NSENSORDATA], header[_NMOTOR]
-    sensordata = float64_array(header[_SENSORDATA], nsensor)
-    saved = float64_array(header[_SAVED], nsensor)
-    sample = float64_array(header[_SAMPLE], nsensor)
-    floats = float64_array(header[_FLOATS], 1 + 3 * nmotor)
-    if mode == COMPLETE:
-        if header[_PENDING]:
-            for i in range(nsensor):
-                sample[i] = sensordata[i]
-            _process(header, floats, sample, kernel)
-        return
-    time = float64_array(header[_TIME], 1)[0]
-    if time != floats[_LAST_TIME]:  # a new step (always so after a reset: NaN)
-        if time < floats[_LAST_TIME]:
-            header[_DESYNCHRONIZED] = 1
-        if header[_PENDING]:
-            acc = int64_array(header[_ACC_COLUMNS], header[_NACC])
-            for i in range(nsensor):
-                sample[i] = saved[i]
-            for i in acc:
-                sample[i] = sensordata[i]
-            _process(header, floats, sample, kernel)
-        floats[_LAST_TIME] = time
-        header[_STEP] += 1
-        header[_PENDING] = 1
-    for i in range(nsensor):
-        saved[i] = sensordata[i]
-    ctrl = float64_array(header[_CTRL], header[_NCTRL])
-    motors = int64_array(header[_MOTOR_COLUMNS], nmotor)
-    # the tick's last physics step takes the newest torque, the others the one before
-    offset = 1 if (header[_STEP] + 1) % header[_SUBSTEPS] == 0 else 1 + nmotor
-    for c in range(nmotor):
-        ctrl[motors[c]] = floats[offset + c]
-    drive(time, float64_array(header[_STATE], header[_NSTATE]), ctrl)
-
-
-@njit(inline="always")
-def _slot(key, mask):
-    """Fibonacci hash of an address (its low 4 bits are alignment, always zero)."""
-    return np.int64((np.uint64(key >> 4) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(40)) & mask
-
-
-@cfunc(types.void(types.voidptr, types.voidptr), cache=True)
-def _dispatch(model, data):
-    """MuJoCo's control callback: the registered data's program, else the previous
-    callback, else nothing. Table: [mask, previous callback, (data, block) × (mask + 1)],
-    open addressing with linear probing on a Fibonacci hash of the data's address."""
-    table = load_root()
-    if table == 0:
-        return
-    head = int64_array(table, 2)
-    mask = head[0]
-    slots = int64_array(table + 16, 2 * (mask + 1))
-    key = address_of(data)
-    slot = _slot(key, mask)
-    while slots[2 * slot] != 0:
-        if slots[2 * slot] == key:
-            block = slots[2 * slot + 1]
-            call_program(int64_array(block, 1)[0], block, CALLBACK)
-            return
-        slot = (slot + 1) & mask
-    if head[1] != 0:
-        call_callback(head[1], model, data)
-
-
-@njit(cache=True, nogil=True)
-def _complete(blocks):
-    """Complete the pending sample of every block (addresses), in order."""
-    for block in blocks:
-        call_program(int64_array(block, 1)[0], block, COMPLETE)
-
-
-@njit(cache=True, nogil=True)
-def _step(mj_step, blocks, nstep):
-    """``nstep`` calls of ``mj_step`` (its C address) on each block's data, then the
-    completion of its pending sample: a batch's tick in one compiled call."""
-    for block in blocks:
-        header = int64_array(block, _HEADER_SIZE)
-        for _ in range(nstep):
-            call_step(mj_step, header[_MODEL], header[_DATA])
-        call_program(header[_PROGRAM], block, COMPLETE)
-
-
-def _mj_step_address() -> int:
-    """The C entry point of ``mj_step`` in the library the bindings load."""
-    folder = Path(mujoco.__file__).parent
-    names = [p for p in folder.iterdir() if p.name.startswith(("libmujoco.", "mujoco.dll"))]
-    if not names:
-        raise RuntimeError(f"no MuJoCo shared library found in {folder}")
-    library = ctypes.CDLL(str(sorted(names)[0]))
-    return ctypes.cast(library.mj_step, ctypes.c_void_p).value
-
-
-def _slot_of(key: int, mask: int) -> int:
-    """:func:`_slot` in Python, for building the table."""
-    return (((key >> 4) * 0x9E3779B97F4A7C15) % 2**64 >> 40) & mask
 
 
 def default_cache_dir() -> Path:
@@ -376,7 +93,7 @@ def default_cache_dir() -> Path:
 _PROGRAM_SOURCE = '''"""Generated by gimbal_sim.fused.callback (key {key}); do not edit."""
 from numba import cfunc, types
 
-from gimbal_sim.fused.callback import gimbal_step
+from gimbal_sim.fused._callback_kernels import gimbal_step
 from {module} import {name} as kernel
 from {drive_module} import {drive_name} as drive
 
@@ -400,14 +117,14 @@ def _importable(key: str, function: Callable) -> tuple[ModuleType, str]:
 
 
 def program_key(
-    kernel: Callable, drive: Callable = no_drive, depends: Sequence[ModuleType] = ()
+    kernel: Callable, drive: Callable = kernels.no_drive, depends: Sequence[ModuleType] = ()
 ) -> str:
     """The hash of everything a program's machine code depends on: numba's version, this
-    module's source, the kernel's and the drive's names and modules' source, and each of
-    ``depends``' source."""
+    module's and its compiled half's source, the kernel's and the drive's names and
+    modules' source, and each of ``depends``' source."""
     module, name = _importable("kernel", kernel)
     drive_module, drive_name = _importable("drive", drive)
-    modules = (sys.modules[__name__], module, drive_module, *depends)
+    modules = (sys.modules[__name__], kernels, module, drive_module, *depends)
     names = [module.__name__, name, drive_module.__name__, drive_name]
     text = "\0".join([numba.__version__, *names, *(inspect.getsource(m) for m in modules)])
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -426,7 +143,7 @@ class GimbalProgram:
         written: it writes the data's other ``ctrl`` columns for the step starting at
         ``time`` (s), e.g. the carrier servos from their profile. It must depend on its
         arguments only and leave ``state`` alone (the callback runs again at the same time
-        inside a plain ``mj_forward``). :func:`no_drive` by default.
+        inside a plain ``mj_forward``). nothing by default.
     depends : sequence of modules, optional
         Further modules whose source the kernel's machine code depends on (the modules of
         the kernels it calls); their source enters the cache key.
@@ -437,7 +154,7 @@ class GimbalProgram:
     def __init__(
         self,
         kernel: Callable,
-        drive: Callable = no_drive,
+        drive: Callable = kernels.no_drive,
         depends: Sequence[ModuleType] = (),
         cache_dir: str | os.PathLike[str] | None = None,
     ) -> None:
@@ -529,40 +246,44 @@ class Registration:
         self._saved = np.zeros(model.nsensordata)
         self._sample = np.zeros(model.nsensordata)
         self._floats = np.zeros(1 + 3 * nmotor)
-        self.header = np.zeros(_HEADER_SIZE, dtype=np.int64)
-        h = self.header
-        h[_PROGRAM] = program.address
-        h[_MODEL], h[_DATA] = model._address, data._address
-        h[_SENSORDATA], h[_NSENSORDATA] = data.sensordata.ctypes.data, model.nsensordata
-        h[_CTRL], h[_NCTRL] = data.ctrl.ctypes.data, model.nu
-        h[_TIME] = _time_address(data)
-        h[_ACC_COLUMNS], h[_NACC] = self._acc.ctypes.data, self._acc.size
-        h[_MOTOR_COLUMNS], h[_NMOTOR] = self._motors.ctypes.data, nmotor
-        h[_SAVED], h[_SAMPLE] = self._saved.ctypes.data, self._sample.ctypes.data
-        h[_FLOATS] = self._floats.ctypes.data
-        h[_STATE], h[_NSTATE] = state.ctypes.data, state.size
-        h[_SUBSTEPS] = substeps
+        self._header = np.zeros(kernels.HEADER_SIZE, dtype=np.int64)
+        h = self._header
+        h[kernels.PROGRAM] = program.address
+        h[kernels.MODEL], h[kernels.DATA] = model._address, data._address
+        h[kernels.SENSORDATA], h[kernels.NSENSORDATA] = (
+            data.sensordata.ctypes.data,
+            model.nsensordata,
+        )
+        h[kernels.CTRL], h[kernels.NCTRL] = data.ctrl.ctypes.data, model.nu
+        h[kernels.TIME] = _time_address(data)
+        h[kernels.ACC_COLUMNS], h[kernels.NACC] = self._acc.ctypes.data, self._acc.size
+        h[kernels.MOTOR_COLUMNS], h[kernels.NMOTOR] = self._motors.ctypes.data, nmotor
+        h[kernels.SAVED] = self._saved.ctypes.data
+        h[kernels.SAMPLE] = self._sample.ctypes.data
+        h[kernels.FLOATS] = self._floats.ctypes.data
+        h[kernels.STATE], h[kernels.NSTATE] = state.ctypes.data, state.size
+        h[kernels.SUBSTEPS] = substeps
         self.reset()
 
     @property
     def address(self) -> int:
         """The block's address (what the program is handed)."""
-        return int(self.header.ctypes.data)
+        return int(self._header.ctypes.data)
 
     def reset(self) -> None:
         """Restart the timing as after ``mj_resetData``: no pending sample, zero torques,
         the first step next (the caller resets its kernel state and the data)."""
-        self.header[_STEP] = -1
-        self.header[_PENDING] = 0
-        self.header[_DESYNCHRONIZED] = 0
-        self.header[_TICKS] = 0
+        self._header[kernels.STEP] = -1
+        self._header[kernels.PENDING] = 0
+        self._header[kernels.DESYNCHRONIZED] = 0
+        self._header[kernels.TICKS] = 0
         self._floats[:] = 0.0
-        self._floats[_LAST_TIME] = np.nan
+        self._floats[kernels.LAST_TIME] = np.nan
 
     @property
     def ticks(self) -> int:
         """Control ticks completed since the reset."""
-        return int(self.header[_TICKS])
+        return int(self._header[kernels.TICKS])
 
     @property
     def torque(self) -> np.ndarray:
@@ -573,7 +294,7 @@ class Registration:
     @property
     def desynchronized(self) -> bool:
         """The data's clock went back without a :meth:`reset` (see the module docstring)."""
-        return bool(self.header[_DESYNCHRONIZED])
+        return bool(self._header[kernels.DESYNCHRONIZED])
 
 
 class ControlCallback:
@@ -592,7 +313,7 @@ class ControlCallback:
         self._entries: dict[int, Registration] = {}
         self._tables: list[np.ndarray] = []
         self._previous: object = None
-        self._pointer = _CALLBACK_TYPE(_dispatch.address)
+        self._pointer = _CALLBACK_TYPE(kernels.dispatch.address)
         self._installed = False
 
     @property
@@ -622,7 +343,7 @@ class ControlCallback:
         if not self._installed:
             return
         mujoco.set_mjcb_control(self._previous)
-        set_root(0)
+        kernels.set_root(0)
         self._installed = False
         self._previous = None
         self._tables.clear()
@@ -708,12 +429,12 @@ class ControlCallback:
             table[1] = ctypes.cast(self._previous, ctypes.c_void_p).value
         slots = table[2:]
         for key, entry in self._entries.items():
-            slot = _slot_of(key, mask)
+            slot = kernels.slot_of(key, mask)
             while slots[2 * slot] != 0:
                 slot = (slot + 1) & mask
             slots[2 * slot], slots[2 * slot + 1] = key, entry.address
         self._tables.append(table)
-        set_root(int(table.ctypes.data))
+        kernels.set_root(int(table.ctypes.data))
 
 
 class Batch:
@@ -730,7 +451,7 @@ class Batch:
 
     def complete(self) -> None:
         """Finish each gimbal's pending sample after ``mj_step`` returned."""
-        _complete(self._blocks)
+        kernels.complete_blocks(self._blocks)
 
     def step(self, nstep: int = 1) -> None:
         """``mj_step(model, data, nstep)`` of every gimbal, then :meth:`complete`, without
@@ -740,8 +461,8 @@ class Batch:
         if isinstance(nstep, bool) or not isinstance(nstep, int | np.integer) or nstep < 1:
             raise SpecError(f"nstep = {nstep!r}; a whole number ≥ 1 is required")
         if not Batch._mj_step:
-            Batch._mj_step = _mj_step_address()
-        _step(Batch._mj_step, self._blocks, int(nstep))
+            Batch._mj_step = kernels.mj_step_address()
+        kernels.step_blocks(Batch._mj_step, self._blocks, int(nstep))
 
 
 CONTROL_CALLBACK = ControlCallback()
