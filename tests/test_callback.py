@@ -138,7 +138,8 @@ def _reference(data: mujoco.MjData, substeps: int, ticks: int, reset_at: int | N
 @pytest.mark.parametrize("substeps", [1, 4])
 def test_step_by_step_equals_the_python_loop(callback, program, substeps):
     """One mj_step per call (ctrl seen at every physics step), with mj_forward calls in
-    between and a reset midway; the tick completed after each tick's last step."""
+    between and a reset midway; the tick completed after each tick's last step (now and
+    then twice)."""
     ticks, reset_at = 60, 37
     expected = _reference(mujoco.MjData(MODEL), substeps, ticks, reset_at)
     data = mujoco.MjData(MODEL)
@@ -157,6 +158,8 @@ def test_step_by_step_equals_the_python_loop(callback, program, substeps):
             mujoco.mj_step(MODEL, data)
             ctrl.append(data.ctrl.copy())
         callback.complete([entry])
+        if k % 5 == 0:
+            callback.complete([entry])  # nothing pending: nothing done
         qpos.append(data.qpos.copy())
         qvel.append(data.qvel.copy())
     assert entry.ticks == ticks - reset_at
