@@ -145,21 +145,27 @@ Row = tuple[str, Callable[[], tuple[Callable[[int], None], Callable[[], None]]]]
 """A row's name and its set-up: it returns ``run(n)`` (n physics steps) and a clean-up."""
 
 
-def interleaved(rows: list[Row], calls: int, rounds: int) -> list[tuple[str, float, float]]:
-    """Seconds per step of each row, its minimum and median over ``rounds`` blocks of
-    ``calls`` steps, the rows taking turns block by block (each after a short warm-up):
-    on a shared machine a busy spell then slows every row a little, not one row a lot,
-    and the minimum is the row's cost with the least interference."""
-    times: dict[str, list[float]] = {name: [] for name, _ in rows}
+def interleaved(rows: list[Row], calls: int, rounds: int) -> list[tuple]:
+    """Seconds per step of each row over ``rounds`` blocks of ``calls`` steps, the rows
+    taking turns block by block (each after a short warm-up): the wall clock's minimum and
+    median, and the median CPU time of the process (every thread's, MuJoCo's included).
+    On a shared machine a busy spell then slows every row a little, not one row a lot;
+    the CPU time hardly depends on what other processes do, the wall clock does."""
+    wall: dict[str, list[float]] = {name: [] for name, _ in rows}
+    cpu: dict[str, list[float]] = {name: [] for name, _ in rows}
     for _ in range(rounds):
         for name, prepare in rows:
             run, cleanup = prepare()
             run(max(1, calls // 10))
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             run(calls)
-            times[name].append((time.perf_counter() - start) / calls)
+            wall[name].append((time.perf_counter() - start) / calls)
+            cpu[name].append((time.process_time() - start_cpu) / calls)
             cleanup()
-    return [(name, min(t), statistics.median(t)) for name, t in times.items()]
+    return [
+        (name, min(wall[name]), statistics.median(wall[name]), statistics.median(cpu[name]))
+        for name, _ in rows
+    ]
 
 
 def _nothing() -> None:
@@ -426,6 +432,17 @@ def compile_times() -> list[tuple[str, float]]:
     return rows
 
 
+def _print(rows: list, title: str, batch: int, unit: str, reference: tuple) -> None:
+    """A table of :func:`interleaved`'s rows per gimbal, with ratios to ``reference``'s."""
+    ratio = f"÷ {unit}"
+    print(f"\n{title:50s} {'wall min':>8s} {'median':>7s} {'CPU':>7s} {ratio:>7s} {'(CPU)':>7s}")
+    for name, low, middle, work in rows:
+        print(
+            f"{name:50s} {1e6 * low / batch:8.2f} {1e6 * middle / batch:7.2f} "
+            f"{1e6 * work / batch:7.2f} {low / reference[1]:7.2f} {work / reference[3]:7.2f}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps and rounds")
@@ -434,20 +451,10 @@ def main() -> None:
     calls, ticks, rounds = (2000, 20, 3) if args.quick else (10000, 100, 7)
     programs = {"scalar": GimbalProgram(scalar_tick), "array": GimbalProgram(array_tick)}
     single = interleaved(single_rows(moving_physics(1), programs), calls, rounds)
-    bare = single[0][1]
-    print(f"{'one gimbal, µs a physics step':56s} {'min':>7s} {'median':>7s} {'× bare':>7s}")
-    for name, low, middle in single:
-        print(f"{name:56s} {1e6 * low:7.2f} {1e6 * middle:7.2f} {low / bare:7.2f}")
+    _print(single, "one gimbal, µs a physics step", 1, "bare", single[0])
     many = batch_rows(moving_physics(args.batch, warm_ticks=50), programs["scalar"], ticks)
     rows = interleaved(many, ticks, rounds)
-    floor = rows[3][1]  # the rollout's
-    title = f"{args.batch} gimbals, µs a gimbal-step"
-    print(f"\n{title:56s} {'min':>7s} {'median':>7s} {'× roll':>7s}")
-    for name, low, middle in rows:
-        print(
-            f"{name:56s} {1e6 * low / args.batch:7.2f} {1e6 * middle / args.batch:7.2f} "
-            f"{low / floor:7.2f}"
-        )
+    _print(rows, f"{args.batch} gimbals, µs a gimbal-step", args.batch, "roll", rows[3])
     print()
     for name, seconds in compile_times():
         print(f"{name:56s} {seconds:7.2f}")
