@@ -111,9 +111,16 @@ def _start(data: mujoco.MjData, seed: int) -> None:
     data.ctrl[:] = 0.0
 
 
-def _reference(data: mujoco.MjData, substeps: int, ticks: int, reset_at: int | None):
-    """The loop's timing around mj_step in Python: ctrl before every physics step, qpos
-    and qvel after every tick."""
+def _action(k: int) -> np.ndarray | None:
+    """An agent's torque (N·m) for tick k in place of the controller's, on some ticks."""
+    return np.array([0.01 * (k % 5) - 0.02, 0.004 * k - 0.1]) if k % 4 == 1 else None
+
+
+def _reference(
+    data: mujoco.MjData, substeps: int, ticks: int, reset_at: int | None, actions: bool = False
+):
+    """The loop's timing around mj_step in Python (ClosedLoop.step(torque)): ctrl before
+    every physics step, qpos and qvel after every tick."""
     _start(data, 0)
     state, torque = np.zeros(4), np.zeros(2)
     current, previous = np.zeros(2), np.zeros(2)
@@ -122,26 +129,30 @@ def _reference(data: mujoco.MjData, substeps: int, ticks: int, reset_at: int | N
         if k == reset_at:
             _start(data, 1)
             state[:], current[:], previous[:] = 0.0, 0.0, 0.0
+        action = _action(k) if actions else None
+        applied = current if action is None else action
         for i in range(substeps):
-            data.ctrl[MOTORS] = current if i == substeps - 1 else previous
+            data.ctrl[MOTORS] = applied if i == substeps - 1 else previous
             toy_drive(data.time, state, data.ctrl)
             ctrl.append(data.ctrl.copy())
             time = data.time
             mujoco.mj_step(MODEL, data)
             toy_tick(data.sensordata.copy(), time, i == substeps - 1, state, torque)
-        previous, current = current, torque.copy()
+        previous, current = applied, torque.copy()
         qpos.append(data.qpos.copy())
         qvel.append(data.qvel.copy())
     return np.array(ctrl), np.array(qpos), np.array(qvel)
 
 
+@pytest.mark.parametrize("actions", [False, True])
 @pytest.mark.parametrize("substeps", [1, 4])
-def test_step_by_step_equals_the_python_loop(callback, program, substeps):
+def test_step_by_step_equals_the_python_loop(callback, program, substeps, actions):
     """One mj_step per call (ctrl seen at every physics step), with mj_forward calls in
     between and a reset midway; the tick completed after each tick's last step (now and
-    then twice)."""
+    then twice); with an agent's torques on some ticks, given before or after such an
+    mj_forward."""
     ticks, reset_at = 60, 37
-    expected = _reference(mujoco.MjData(MODEL), substeps, ticks, reset_at)
+    expected = _reference(mujoco.MjData(MODEL), substeps, ticks, reset_at, actions)
     data = mujoco.MjData(MODEL)
     _start(data, 0)
     state = np.zeros(4)
@@ -152,9 +163,14 @@ def test_step_by_step_equals_the_python_loop(callback, program, substeps):
             _start(data, 1)
             state[:] = 0.0
             entry.reset()
+        action = _action(k) if actions else None
         for i in range(substeps):
+            if action is not None and i == 0 and k % 8 == 1:
+                entry.apply(action)
             if (k + i) % 3 == 0:
                 mujoco.mj_forward(MODEL, data)  # e.g. a render: it must change nothing
+            if action is not None and i == 0 and k % 8 == 5:
+                entry.apply(action)
             mujoco.mj_step(MODEL, data)
             ctrl.append(data.ctrl.copy())
         callback.complete([entry])
@@ -342,9 +358,12 @@ def test_bad_registrations_are_refused(callback, program):
         arguments = {"state": np.zeros(4), "substeps": 1, "motor_columns": MOTORS} | kwargs
         with pytest.raises(SpecError, match=words.replace("[", r"\[").replace(")", r"\)")):
             callback.register(MODEL, data, program, **arguments)
-    callback.register(MODEL, data, program, np.zeros(4), 1, MOTORS)
+    entry = callback.register(MODEL, data, program, np.zeros(4), 1, MOTORS)
     with pytest.raises(SpecError, match="registered already"):
         callback.register(MODEL, data, program, np.zeros(4), 1, MOTORS)
+    for torque in ([1.0], [0.0, np.nan]):
+        with pytest.raises(SpecError, match="2 finite values"):
+            entry.apply(torque)
 
 
 def test_a_python_callback_is_refused():

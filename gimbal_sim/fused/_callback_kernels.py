@@ -166,10 +166,12 @@ def call_step(typingctx, function, model, data):
     PENDING,
     DESYNCHRONIZED,
     TICKS,
+    OVERRIDE_TICK,
     HEADER_SIZE,
-) = range(23)
+) = range(24)
 # the float64 block: the time of the step whose callback ran last (NaN after a reset),
-# then the torques τ_k (current), τ_{k−1} (previous) and the kernel's output
+# then the torques τ_k (current), the one applied at the last tick's end (previous), the
+# kernel's output, and the torque given for tick OVERRIDE_TICK in place of τ_k
 LAST_TIME = 0
 
 CALLBACK, COMPLETE = 0, 1
@@ -177,16 +179,25 @@ CALLBACK, COMPLETE = 0, 1
 
 
 @njit(inline="always")
+def applied(header, tick):
+    """Offset in the float block of the torque tick ``tick`` switches in at its last
+    physics step: the given one for OVERRIDE_TICK, else the newest τ."""
+    return 1 + 3 * header[NMOTOR] if header[OVERRIDE_TICK] == tick else 1
+
+
+@njit(inline="always")
 def process(header, floats, sample, kernel):
-    """Run the kernel on the pending sample; at a tick's end shift τ_{k−1} ← τ_k ← output."""
+    """Run the kernel on the pending sample; at the end of tick k keep what tick k
+    applied as the torque held over tick k + 1's first steps, and the output as τ_k."""
     step, substeps, nmotor = header[STEP], header[SUBSTEPS], header[NMOTOR]
     state = float64_array(header[STATE], header[NSTATE])
     output = floats[1 + 2 * nmotor : 1 + 3 * nmotor]
     tick_end = (step + 1) % substeps == 0
     kernel(sample, floats[LAST_TIME], tick_end, state, output)
     if tick_end:
+        source = applied(header, step // substeps)
         for c in range(nmotor):
-            floats[1 + nmotor + c] = floats[1 + c]
+            floats[1 + nmotor + c] = floats[source + c]
             floats[1 + c] = output[c]
         header[TICKS] += 1
     header[PENDING] = 0
@@ -206,7 +217,7 @@ def gimbal_step(block, mode, kernel, drive):
     sensordata = float64_array(header[SENSORDATA], nsensor)
     saved = float64_array(header[SAVED], nsensor)
     sample = float64_array(header[SAMPLE], nsensor)
-    floats = float64_array(header[FLOATS], 1 + 3 * nmotor)
+    floats = float64_array(header[FLOATS], 1 + 4 * nmotor)
     if mode == COMPLETE:
         if header[PENDING]:
             for i in range(nsensor):
@@ -231,8 +242,10 @@ def gimbal_step(block, mode, kernel, drive):
         saved[i] = sensordata[i]
     ctrl = float64_array(header[CTRL], header[NCTRL])
     motors = int64_array(header[MOTOR_COLUMNS], nmotor)
-    # the tick's last physics step takes the newest torque, the others the one before
-    offset = 1 if (header[STEP] + 1) % header[SUBSTEPS] == 0 else 1 + nmotor
+    # the tick's last physics step switches the tick's torque in; the others hold the
+    # one applied before
+    step, substeps = header[STEP], header[SUBSTEPS]
+    offset = applied(header, step // substeps) if (step + 1) % substeps == 0 else 1 + nmotor
     for c in range(nmotor):
         ctrl[motors[c]] = floats[offset + c]
     drive(time, float64_array(header[STATE], header[NSTATE]), ctrl)

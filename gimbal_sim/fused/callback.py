@@ -245,7 +245,7 @@ class Registration:
         self._motors = motor_columns
         self._saved = np.zeros(model.nsensordata)
         self._sample = np.zeros(model.nsensordata)
-        self._floats = np.zeros(1 + 3 * nmotor)
+        self._floats = np.zeros(1 + 4 * nmotor)
         self._header = np.zeros(kernels.HEADER_SIZE, dtype=np.int64)
         h = self._header
         h[kernels.PROGRAM] = program.address
@@ -277,8 +277,28 @@ class Registration:
         self._header[kernels.PENDING] = 0
         self._header[kernels.DESYNCHRONIZED] = 0
         self._header[kernels.TICKS] = 0
+        self._header[kernels.OVERRIDE_TICK] = -1
         self._floats[:] = 0.0
         self._floats[kernels.LAST_TIME] = np.nan
+
+    def apply(self, torque: np.ndarray) -> None:
+        """Switch ``torque`` (N·m per motor column) in at the last physics step of the next
+        tick to be stepped, in place of the controller's τ, and hold it over the first
+        steps of the tick after (an agent's action in torque mode: the loop's
+        ``step(torque)``). The kernel still runs; its output is :attr:`torque`."""
+        nmotor = self._motors.size
+        value = np.asarray(torque, dtype=float)
+        if value.shape != (nmotor,) or not np.isfinite(value).all():
+            raise SpecError(
+                f"torque = {torque!r}; {nmotor} finite values (N·m, one per motor column) "
+                "are required"
+            )
+        h, floats = self._header, self._floats
+        # the step next integrated: the last one called back, if its mj_step has not run
+        # yet (a plain mj_forward called back at the present time), else the one after
+        step = h[kernels.STEP] + (self.data.time != floats[kernels.LAST_TIME])
+        floats[1 + 3 * nmotor :] = value
+        h[kernels.OVERRIDE_TICK] = step // h[kernels.SUBSTEPS]
 
     @property
     def ticks(self) -> int:
