@@ -32,16 +32,20 @@ acceleration columns still hold step j's. So the callback of a new step
 4. writes the motors' ``ctrl`` for step j + 1 = (k + 1)·n + i: τ_{k−1} for
    i < n − 1 and τ_k at i = n − 1, the torque switching in at the tick's last
    physics step and held for T = n·h (one control period from sample to
-   actuation). Right after a reset both are zero.
+   actuation). Right after a reset both are zero. A torque given for tick k + 1
+   (:meth:`Registration.apply`, torque mode) takes τ_k's place, and is then the
+   one held; then the program's *drive* writes the other ``ctrl`` columns for
+   the step (the carrier servos, from t_{j+1}).
 
 The last sample of a batch of steps is still pending when ``mj_step`` returns;
 :meth:`ControlCallback.complete` finishes it (all of ``sensordata`` is fresh
 then), so that the tick's outputs are ready to read; the next callback then has
-nothing pending. The callback also runs inside a plain ``mj_forward``; it tells
-a new step by ``d.time`` (which only ``mj_step`` advances): called again at the
-same time it only refreshes its saved columns and rewrites the same ``ctrl``,
-so ``mj_forward`` (rendering, inspection) before or between steps changes
-nothing. A data whose clock went back without :meth:`ControlCallback.reset`
+nothing pending (:class:`Batch` steps and completes a batch in one compiled
+call). The callback also runs inside a plain ``mj_forward``; it tells a new step
+by ``d.time`` (which only ``mj_step`` advances): called again at the same time it
+only refreshes its saved columns and rewrites the same ``ctrl``, so
+``mj_forward`` (rendering, inspection) before or between steps changes nothing.
+A data whose clock went back without :meth:`Registration.reset`
 (``mj_resetData`` behind the registry's back, or MuJoCo's own reset of an
 unstable simulation) is flagged (:attr:`Registration.desynchronized`).
 
