@@ -26,6 +26,7 @@ from numba import njit
 from gimbal_sim.fused.callback import (
     CONTROL_CALLBACK,
     Batch,
+    ControlCallback,
     GimbalProgram,
     default_cache_dir,
     program_key,
@@ -364,6 +365,11 @@ def test_bad_registrations_are_refused(callback, program):
     for torque in ([1.0], [0.0, np.nan]):
         with pytest.raises(SpecError, match="2 finite values"):
             entry.apply(torque)
+
+
+def test_a_second_dispatcher_is_refused(callback):
+    with pytest.raises(SpecError, match="CONTROL_CALLBACK"):
+        ControlCallback().install()
 
 
 def test_a_python_callback_is_refused():

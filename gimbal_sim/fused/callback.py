@@ -227,6 +227,11 @@ def _time_address(data: mujoco.MjData) -> int:
     return address
 
 
+def _address(function: ctypes._CFuncPtr) -> int:
+    """The C address of a ctypes function pointer."""
+    return ctypes.cast(function, ctypes.c_void_p).value
+
+
 class Registration:
     """One registered gimbal: its data, its state block and the arrays the program reads.
 
@@ -357,6 +362,12 @@ class ControlCallback:
                 "gimbal_sim's compiled callback can only chain to a compiled (ctypes) one: "
                 "remove it (mujoco.set_mjcb_control(None)) first"
             )
+        if previous is not None and _address(previous) == kernels.dispatch.address:
+            # chaining the dispatcher to itself would recurse for every unregistered data
+            raise SpecError(
+                "gimbal_sim's control callback is installed by another ControlCallback; "
+                "use gimbal_sim.fused.callback.CONTROL_CALLBACK, the process's one"
+            )
         self._previous = previous
         self._installed = True
         self._publish()
@@ -450,7 +461,7 @@ class ControlCallback:
         table = np.zeros(2 + 2 * capacity, dtype=np.int64)
         table[0] = mask
         if self._previous is not None:
-            table[1] = ctypes.cast(self._previous, ctypes.c_void_p).value
+            table[1] = _address(self._previous)
         slots = table[2:]
         for key, entry in self._entries.items():
             slot = kernels.slot_of(key, mask)
