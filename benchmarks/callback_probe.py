@@ -23,6 +23,11 @@ threads, one step per call (the rollout floor of ``gimbal-sim bench``); two thre
 calling ``mj_step(m, d, nstep=k)`` per gimbal; the same with the callback tick; and a
 two-thread pool stepping one tick per call, as a vector environment would.
 
+Each row gives the wall clock's minimum and median over interleaved blocks and the
+process's CPU time (all threads), with ratios to the first row (one gimbal) or to the
+rollout floor (256): on a busy machine the CPU time is the steadier figure of the work,
+the wall clock at two threads only shows a speed-up when two cores are free.
+
 Then the compile time of a program (:class:`~gimbal_sim.fused.callback.GimbalProgram`)
 in a fresh process with numba's cache empty and warm.
 """
