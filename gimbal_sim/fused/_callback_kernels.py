@@ -311,3 +311,33 @@ def mj_step_address() -> int:
 def slot_of(key: int, mask: int) -> int:
     """:func:`hash_slot` in Python, for building the table."""
     return (((key >> 4) * 0x9E3779B97F4A7C15) % 2**64 >> 40) & mask
+
+
+def acc_columns(model: mujoco.MjModel) -> np.ndarray:
+    """The ``sensordata`` columns MuJoCo computes in its acceleration stage (after the
+    control callback)."""
+    columns = [
+        np.arange(adr, adr + dim)
+        for adr, dim, stage in zip(
+            model.sensor_adr, model.sensor_dim, model.sensor_needstage, strict=True
+        )
+        if stage == mujoco.mjtStage.mjSTAGE_ACC
+    ]
+    return np.concatenate(columns).astype(np.int64) if columns else np.zeros(0, np.int64)
+
+
+def time_address(data: mujoco.MjData) -> int:
+    """Address of ``mjData.time``: the double just before ``energy[2]`` (mjdata.h), checked
+    against the bindings' own ``data.time``."""
+    address = data.energy.ctypes.data - ctypes.sizeof(ctypes.c_double)
+    cell = ctypes.c_double.from_address(address)
+    kept = data.time
+    data.time = 0.5 + kept + 1.0  # a value the cell must take if it is the field
+    matches = cell.value == data.time
+    data.time = kept
+    if not matches:
+        raise RuntimeError(
+            f"mjData.time is not where mujoco {mujoco.__version__}'s mjdata.h puts it "
+            "(before energy); the control callback cannot read the step's time"
+        )
+    return address

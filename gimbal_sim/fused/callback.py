@@ -197,36 +197,6 @@ def _import_file(name: str, path: Path) -> ModuleType:
     return module
 
 
-def _acc_columns(model: mujoco.MjModel) -> np.ndarray:
-    """The ``sensordata`` columns MuJoCo computes in its acceleration stage (after the
-    control callback)."""
-    columns = [
-        np.arange(adr, adr + dim)
-        for adr, dim, stage in zip(
-            model.sensor_adr, model.sensor_dim, model.sensor_needstage, strict=True
-        )
-        if stage == mujoco.mjtStage.mjSTAGE_ACC
-    ]
-    return np.concatenate(columns).astype(np.int64) if columns else np.zeros(0, np.int64)
-
-
-def _time_address(data: mujoco.MjData) -> int:
-    """Address of ``mjData.time``: the double just before ``energy[2]`` (mjdata.h), checked
-    against the bindings' own ``data.time``."""
-    address = data.energy.ctypes.data - ctypes.sizeof(ctypes.c_double)
-    cell = ctypes.c_double.from_address(address)
-    kept = data.time
-    data.time = 0.5 + kept + 1.0  # a value the cell must take if it is the field
-    matches = cell.value == data.time
-    data.time = kept
-    if not matches:
-        raise RuntimeError(
-            f"mjData.time is not where mujoco {mujoco.__version__}'s mjdata.h puts it "
-            "(before energy); the control callback cannot read the step's time"
-        )
-    return address
-
-
 def _address(function: ctypes._CFuncPtr) -> int:
     """The C address of a ctypes function pointer."""
     return ctypes.cast(function, ctypes.c_void_p).value
@@ -250,7 +220,7 @@ class Registration:
     ) -> None:
         self.data, self.program, self.state = data, program, state
         nmotor = motor_columns.size
-        self._acc = _acc_columns(model)
+        self._acc = kernels.acc_columns(model)
         self._motors = motor_columns
         self._saved = np.zeros(model.nsensordata)
         self._sample = np.zeros(model.nsensordata)
@@ -264,7 +234,7 @@ class Registration:
             model.nsensordata,
         )
         h[kernels.CTRL], h[kernels.NCTRL] = data.ctrl.ctypes.data, model.nu
-        h[kernels.TIME] = _time_address(data)
+        h[kernels.TIME] = kernels.time_address(data)
         h[kernels.ACC_COLUMNS], h[kernels.NACC] = self._acc.ctypes.data, self._acc.size
         h[kernels.MOTOR_COLUMNS], h[kernels.NMOTOR] = self._motors.ctypes.data, nmotor
         h[kernels.SAVED] = self._saved.ctypes.data
