@@ -14,6 +14,7 @@ any callback; eight datas stepped on two threads equal the same stepped one by o
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import math
 import threading
@@ -359,6 +360,10 @@ def test_bad_registrations_are_refused(callback, program):
         arguments = {"state": np.zeros(4), "substeps": 1, "motor_columns": MOTORS} | kwargs
         with pytest.raises(SpecError, match=words.replace("[", r"\[").replace(")", r"\)")):
             callback.register(MODEL, data, program, **arguments)
+    rk4 = copy.copy(MODEL)
+    rk4.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    with pytest.raises(SpecError, match="RK4"):
+        callback.register(rk4, mujoco.MjData(rk4), program, np.zeros(4), 1, MOTORS)
     entry = callback.register(MODEL, data, program, np.zeros(4), 1, MOTORS)
     with pytest.raises(SpecError, match="registered already"):
         callback.register(MODEL, data, program, np.zeros(4), 1, MOTORS)

@@ -372,6 +372,12 @@ class ControlCallback:
             )
         if data.sensordata.size != model.nsensordata or data.ctrl.size != model.nu:
             raise SpecError("data was not made for model (its sensordata or ctrl size differ)")
+        if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+            # RK4 runs mj_forward (so the callback) at each of its stages within a step
+            raise SpecError(
+                "model.opt.integrator = RK4; the control callback's timing needs one "
+                "mj_forward per step: Euler, implicit or implicitfast"
+            )
         if data._address in self._entries:
             raise SpecError(f"data {data._address:#x} is registered already; unregister it")
         if not isinstance(program, GimbalProgram):
