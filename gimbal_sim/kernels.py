@@ -29,9 +29,12 @@ the source file the function is defined in, and nothing else).
 
 The cache therefore lives in one folder per *version of the kernels*:
 ``<cache>/<stamp>/<module path>/``, where the stamp hashes the source of
-every module of the package that defines kernels (those whose text holds
-``@kernel``) and numba's version. An edit to any kernel module moves every
-kernel to a fresh folder; nothing stale is ever loaded. ``<cache>`` is
+every module of the package and numba's version. Every module, not only
+those defining kernels: a cache entry also names the types of its
+arguments (a stage's state NamedTuple, defined beside the stage), which
+numba unpickles from their modules, and a kernel may read constants from
+anywhere. An edit to any module moves every kernel to a fresh folder (a
+recompile on the next run, 10–60 s); nothing stale is ever loaded. ``<cache>`` is
 ``$GIMBAL_SIM_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/gimbal_sim/kernels``,
 else ``~/.cache/gimbal_sim/kernels``. Where it cannot be written, the
 kernels go to a folder of the process's own, so they compile once per
@@ -64,7 +67,6 @@ bound, a diverged gimbal), the plant went unstable, a measurement or a controlle
 input is not finite."""
 
 _PACKAGE = Path(__file__).resolve().parent
-_MARK = "@kernel"
 
 
 def cache_root() -> Path:
@@ -77,14 +79,12 @@ def cache_root() -> Path:
 
 
 def source_stamp(package: Path) -> str:
-    """Hash of the source of every module under ``package`` whose text holds ``@kernel``,
-    with its path and numba's version: one value per version of the kernels."""
+    """Hash of the source of every module under ``package``, with its path, and numba's
+    version: one value per version of the package's code."""
     digest = hashlib.sha256(numba.__version__.encode())
     for path in sorted(package.rglob("*.py")):
-        text = path.read_bytes()
-        if _MARK.encode() in text:
-            digest.update(path.relative_to(package).as_posix().encode())
-            digest.update(text)
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 

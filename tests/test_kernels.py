@@ -10,14 +10,19 @@ KERNEL_A = "from gimbal_sim.kernels import kernel\n\n@kernel\ndef a(x):\n    ret
 KERNEL_B = "from gimbal_sim.kernels import kernel\n\n@kernel\ndef b(x):\n    return 2.0 * x\n"
 
 
-def test_stamp_follows_every_kernel_source_and_only_those(tmp_path: Path) -> None:
+def test_stamp_follows_every_module_source(tmp_path: Path) -> None:
     (tmp_path / "sub").mkdir()
     (tmp_path / "a.py").write_text(KERNEL_A)
     (tmp_path / "sub" / "b.py").write_text(KERNEL_B)
     (tmp_path / "plain.py").write_text("X = 1\n")
-    before = source_stamp(tmp_path)
-    (tmp_path / "plain.py").write_text("X = 2\n")
-    assert source_stamp(tmp_path) == before  # not a kernel module
+    (tmp_path / "notes.txt").write_text("not a module")
+    stamps = {source_stamp(tmp_path)}
+    (tmp_path / "notes.txt").write_text("still not a module")
+    assert source_stamp(tmp_path) in stamps
     # a callee's edit changes the stamp of every kernel, its callers' included
     (tmp_path / "sub" / "b.py").write_text(KERNEL_B.replace("2.0", "3.0"))
-    assert source_stamp(tmp_path) != before
+    stamps.add(source_stamp(tmp_path))
+    # a module without kernels may define the types a cached kernel's arguments have
+    (tmp_path / "plain.py").write_text("X = 2\n")
+    stamps.add(source_stamp(tmp_path))
+    assert len(stamps) == 3

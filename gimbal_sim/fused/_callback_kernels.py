@@ -13,10 +13,6 @@ anything that uses it is compiled or loaded from the cache: machine code refers 
 name, not by a number frozen in at compile time, so it stays cacheable across processes.
 """
 
-# Where gimbal_sim.kernels stamps the package's cache with the source of every module whose
-# text holds "@kernel", this module must count among them (its cached functions inline
-# the intrinsics and the timing above them): hence the marker here, @kernel.
-
 from __future__ import annotations
 
 import ctypes
