@@ -200,6 +200,13 @@ def as_float(key: str, value: Any) -> float:
     return out
 
 
+def as_positive_float(key: str, value: Any) -> float:
+    """``value`` as a float > 0 (:func:`as_float`, then :func:`require_positive`)."""
+    out = as_float(key, value)
+    require_positive(key, out)
+    return out
+
+
 def per_axis(key: str, value: Any, *, minimum: float | None = None) -> tuple[float, float]:
     """A per-axis value (azimuth, elevation) from a number or a pair of numbers.
 

@@ -3,6 +3,7 @@
 ======================================  ==============================================
 :class:`GyroSpec`,                      the error terms (SI, every default 0 = absent),
 :class:`AccelerometerSpec`              readable from TOML in datasheet units
+:func:`spec_from_datasheet`             a spec from datasheet-unit keys
 :class:`SensorSuiteSpec`                gyro + pair accelerometers + encoders
 :func:`load_preset`                     a shipped preset (``mpu6050``, ``paper-sim``, ...)
 :class:`GyroModel`,                     batch-first models stepped per physics tick
@@ -16,6 +17,7 @@ from gimbal_sim.sensors.datasheet import (
     DATASHEET_KEYS,
     DATASHEET_OUTPUT_KEYS,
     datasheet_values,
+    spec_from_datasheet,
     to_datasheet,
 )
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel, simulate_static
@@ -37,5 +39,6 @@ __all__ = [
     "datasheet_values",
     "load_preset",
     "simulate_static",
+    "spec_from_datasheet",
     "to_datasheet",
 ]

@@ -10,12 +10,18 @@ from gimbal_sim.sensors.spec import (
     SQRT2,
     AccelerometerSpec,
     GyroSpec,
-    _float_array,
-    _InertialSensorSpec,
-    _per_axis_amplitude,
+    InertialSensorSpec,
+    float_array_or_none,
+    per_axis_amplitude,
 )
 from gimbal_sim.units import UNITS, factor
-from gimbal_sim.validation import SpecError, as_float, require_nonnegative, require_positive
+from gimbal_sim.validation import (
+    SpecError,
+    as_float,
+    as_positive_float,
+    require_nonnegative,
+    spec_from_mapping,
+)
 
 # Datasheet keys: key -> (SI field, factor to SI), the factor that of the unit
 # the key ends in (gimbal_sim.units). Special keys are handled in _convert_datasheet:
@@ -83,12 +89,14 @@ _SENSITIVITY_KEYS = {
     GyroSpec: ("sensitivity_lsb_per_dps", factor("dps")),
     AccelerometerSpec: ("sensitivity_lsb_per_g", factor("g")),
 }
-# White noise given as a variance per sample at a stated rate: key -> SI unit of the std.
-_VARIANCE_KEYS = {
+WHITE_NOISE_VARIANCE_KEYS = {
     GyroSpec: ("white_noise_variance_dps2", factor("dps")),
     AccelerometerSpec: ("white_noise_variance_m2_per_s4", factor("m_per_s2")),
 }
-_VARIANCE_RATE_KEY = "white_noise_sample_rate_hz"
+"""White noise given as a variance σ² per sample at a stated rate f (the N of it is
+σ/√f): for each spec class, (key, factor to SI of the standard deviation σ)."""
+WHITE_NOISE_RATE_KEY = "white_noise_sample_rate_hz"
+"""The key of the sample rate f (Hz) a white-noise variance is stated at."""
 
 # Lists of terms ([[gyro.gauss_markov]] tables): key -> (the term's size field,
 # its time or frequency field and that field's key). The size key is the size field
@@ -143,7 +151,7 @@ def key_unit(key: str) -> str:
 
 
 def _scaled(key: str, value: Any, factor: float) -> Any:
-    arr = _float_array(value)
+    arr = float_array_or_none(value)
     if arr is None:
         raise SpecError(f"{key} = {value!r} is not a number or a list of numbers")
     arr = arr * factor
@@ -155,8 +163,8 @@ def _convert_datasheet(cls: type, mapping: Mapping[str, Any], context: str) -> d
     where = f"{context}: " if context else ""
     table = DATASHEET_KEYS[cls]
     sens_key, sens_unit = _SENSITIVITY_KEYS[cls]
-    var_key, var_unit = _VARIANCE_KEYS[cls]
-    allowed = sorted([*table, sens_key, var_key, _VARIANCE_RATE_KEY, *_TERM_LIST_KEYS])
+    var_key, var_unit = WHITE_NOISE_VARIANCE_KEYS[cls]
+    allowed = sorted([*table, sens_key, var_key, WHITE_NOISE_RATE_KEY, *_TERM_LIST_KEYS])
     out: dict[str, Any] = {}
     origin: dict[str, str] = {}
 
@@ -170,10 +178,10 @@ def _convert_datasheet(cls: type, mapping: Mapping[str, Any], context: str) -> d
         origin[field_name] = key
 
     for key, value in mapping.items():
-        if key in (var_key, _VARIANCE_RATE_KEY):
+        if key in (var_key, WHITE_NOISE_RATE_KEY):
             continue
         if key == sens_key:
-            put("lsb", sens_unit / _positive(f"{where}{key}", value), key)
+            put("lsb", sens_unit / as_positive_float(f"{where}{key}", value), key)
         elif key in _TERM_LIST_KEYS:
             put(key, _datasheet_terms(cls, key, value, f"{where}{key}"), key)
         elif key in table:
@@ -183,14 +191,40 @@ def _convert_datasheet(cls: type, mapping: Mapping[str, Any], context: str) -> d
             raise SpecError(
                 f"{where}unknown key {key!r} for {cls.__name__}; allowed: {', '.join(allowed)}"
             )
-    if (var_key in mapping) != (_VARIANCE_RATE_KEY in mapping):
-        raise SpecError(f"{where}{var_key} and {_VARIANCE_RATE_KEY} must be given together")
+    if (var_key in mapping) != (WHITE_NOISE_RATE_KEY in mapping):
+        raise SpecError(f"{where}{var_key} and {WHITE_NOISE_RATE_KEY} must be given together")
     if var_key in mapping:
         variance = as_float(f"{where}{var_key}", mapping[var_key])
         require_nonnegative(f"{where}{var_key}", variance)
-        rate = _positive(f"{where}{_VARIANCE_RATE_KEY}", mapping[_VARIANCE_RATE_KEY])
-        put(cls._white_name, math.sqrt(variance) * var_unit / math.sqrt(rate), var_key)
+        rate = as_positive_float(f"{where}{WHITE_NOISE_RATE_KEY}", mapping[WHITE_NOISE_RATE_KEY])
+        put(cls.white_noise_field, math.sqrt(variance) * var_unit / math.sqrt(rate), var_key)
     return out
+
+
+def spec_from_datasheet(
+    cls: type[InertialSensorSpec], mapping: Mapping[str, Any], context: str = ""
+) -> InertialSensorSpec:
+    """A ``cls`` (:class:`GyroSpec` or :class:`AccelerometerSpec`) from datasheet-unit keys.
+
+    The keys are those of :data:`DATASHEET_KEYS` ``[cls]``, plus a sensitivity
+    (LSB per unit), a white-noise variance with its sample rate and lists of
+    Gauss–Markov and sinusoid terms; ``context`` (a file and table) prefixes
+    every error.
+    """
+    try:
+        return spec_from_mapping(cls, _convert_datasheet(cls, mapping, context), context)
+    except SpecError as err:
+        # a check of an SI field names the datasheet key the user typed as well
+        typed = [
+            key
+            for key, (name, _) in DATASHEET_KEYS[cls].items()
+            if key in mapping and f" {name} = " in f" {err}"
+        ]
+        if not typed:
+            raise
+        raise SpecError(
+            f"{err} (converted to SI from {typed[0]} = {mapping[typed[0]]!r})"
+        ) from None
 
 
 def _datasheet_terms(cls: type, key: str, value: Any, where: str) -> list[dict[str, Any]]:
@@ -213,19 +247,13 @@ def _datasheet_terms(cls: type, key: str, value: Any, where: str) -> list[dict[s
                 f"and {time_key}" + (f" (unknown: {', '.join(unknown)})" if unknown else "")
             )
         size_key = f"{here}.{given[0]}"
-        _per_axis_amplitude(size_key, entry[given[0]])
+        per_axis_amplitude(size_key, entry[given[0]])
         scaled = _scaled(size_key, entry[given[0]], factor(size_keys[given[0]]))
-        out.append({size: scaled, time: _positive(f"{here}.{time_key}", entry[time_key])})
+        out.append({size: scaled, time: as_positive_float(f"{here}.{time_key}", entry[time_key])})
     return out
 
 
-def _positive(key: str, value: Any) -> float:
-    out = as_float(key, value)
-    require_positive(key, out)
-    return out
-
-
-def to_datasheet(spec: _InertialSensorSpec) -> dict[str, float]:
+def to_datasheet(spec: InertialSensorSpec) -> dict[str, float]:
     """The five Allan terms of ``spec`` under their keys in :data:`DATASHEET_OUTPUT_KEYS`."""
     return datasheet_values(type(spec), spec.allan_coefficients)
 

@@ -39,7 +39,7 @@ from gimbal_sim.sensors.noise import (
     Sinusoid,
     WhiteNoise,
 )
-from gimbal_sim.sensors.spec import AccelerometerSpec, GyroSpec, _InertialSensorSpec
+from gimbal_sim.sensors.spec import AccelerometerSpec, GyroSpec, InertialSensorSpec
 from gimbal_sim.validation import SpecError, require_positive, require_reset_indices
 
 CHANNELS = 3
@@ -107,9 +107,9 @@ def _diagonal_or_matrix(value) -> np.ndarray:
 class _InertialSensorModel:
     """The tick pipeline shared by :class:`GyroModel` and :class:`AccelerometerModel`."""
 
-    spec_type: type = _InertialSensorSpec
+    spec_type: type = InertialSensorSpec
 
-    def __init__(self, spec: _InertialSensorSpec) -> None:
+    def __init__(self, spec: InertialSensorSpec) -> None:
         if not isinstance(spec, self.spec_type):
             wanted = self.spec_type.__name__
             raise SpecError(f"{type(self).__name__} needs a {wanted}, got {spec!r}")

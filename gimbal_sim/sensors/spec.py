@@ -47,7 +47,7 @@ ALLAN_TERMS = ("Q", "N", "B", "K", "R")
 PRESET_PACKAGE = "gimbal_sim.sensors.presets"
 
 
-def _float_array(value: Any) -> np.ndarray | None:
+def float_array_or_none(value: Any) -> np.ndarray | None:
     """``value`` as a float array, or None when it is not numeric (a string, a table, ...)."""
     if isinstance(value, str | Mapping):
         return None
@@ -59,7 +59,7 @@ def _float_array(value: Any) -> np.ndarray | None:
 
 def _vector_or_scalar(key: str, value: Any, *, nonnegative: bool = False) -> float | tuple:
     """A finite scalar, or a 3-vector returned as a tuple (TOML arrays arrive as lists)."""
-    arr = _float_array(value)
+    arr = float_array_or_none(value)
     if arr is None or arr.shape not in ((), (3,)):
         raise SpecError(f"{key} = {value!r} must be a number or a list of 3 numbers (x, y, z)")
     (require_nonnegative if nonnegative else require_finite)(key, value)
@@ -68,7 +68,7 @@ def _vector_or_scalar(key: str, value: Any, *, nonnegative: bool = False) -> flo
 
 def _matrix_like(key: str, value: Any, *, vector_meaning: str) -> float | tuple:
     """A scalar, a 3-vector or a 3×3 matrix (stored as nested tuples)."""
-    arr = _float_array(value)
+    arr = float_array_or_none(value)
     if arr is None or arr.shape not in ((), (3,), (3, 3)):
         raise SpecError(
             f"{key} = {value!r} must be a number, a list of 3 numbers ({vector_meaning}) "
@@ -94,7 +94,7 @@ def _limit_active(value: float) -> bool:
     return 0.0 < value < math.inf
 
 
-def _per_axis_amplitude(key: str, value: Any) -> float | tuple:
+def per_axis_amplitude(key: str, value: Any) -> float | tuple:
     """A term's size: ≥ 0, one number for every axis or [x, y, z]."""
     return _vector_or_scalar(key, value, nonnegative=True)
 
@@ -119,7 +119,7 @@ class GaussMarkovTerm:
     correlation_time: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "sigma", _per_axis_amplitude("gauss_markov sigma", self.sigma))
+        object.__setattr__(self, "sigma", per_axis_amplitude("gauss_markov sigma", self.sigma))
         require_positive("gauss_markov correlation_time", self.correlation_time)
         object.__setattr__(self, "correlation_time", float(self.correlation_time))
 
@@ -142,7 +142,7 @@ class SinusoidTerm:
     frequency: float
 
     def __post_init__(self) -> None:
-        amplitude = _per_axis_amplitude("sinusoid amplitude", self.amplitude)
+        amplitude = per_axis_amplitude("sinusoid amplitude", self.amplitude)
         object.__setattr__(self, "amplitude", amplitude)
         require_positive("sinusoid frequency", self.frequency)
         object.__setattr__(self, "frequency", float(self.frequency))
@@ -174,8 +174,14 @@ def _term_list(key: str, value: Any, cls: type) -> tuple:
 
 
 @dataclass(frozen=True)
-class _InertialSensorSpec:
-    """Fields and checks shared by :class:`GyroSpec` and :class:`AccelerometerSpec`."""
+class InertialSensorSpec:
+    """Fields and checks shared by :class:`GyroSpec` and :class:`AccelerometerSpec`.
+
+    A subclass names its own N, K and R fields in the class attributes
+    ``white_noise_field``, ``random_walk_field`` and ``ramp_field`` (for a gyro
+    ``angle_random_walk``, ``rate_random_walk``, ``rate_ramp``), which
+    :attr:`allan_coefficients` and the datasheet conversion read.
+    """
 
     quantization: float = 0.0
     bias_instability: float = 0.0
@@ -192,17 +198,22 @@ class _InertialSensorSpec:
     gauss_markov: tuple[GaussMarkovTerm, ...] = ()
     sinusoids: tuple[SinusoidTerm, ...] = ()
 
-    _white_name = ""
-    _walk_name = ""
-    _ramp_name = ""
+    white_noise_field = ""
+    random_walk_field = ""
+    ramp_field = ""
 
     def __post_init__(self) -> None:
-        terms = ("quantization", self._white_name, "bias_instability", self._walk_name)
-        for name in (*terms, self._ramp_name, "delay"):
+        terms = (
+            "quantization",
+            self.white_noise_field,
+            "bias_instability",
+            self.random_walk_field,
+        )
+        for name in (*terms, self.ramp_field, "delay"):
             require_nonnegative(name, getattr(self, name))
         set_ = object.__setattr__
         band = self.bias_instability_band
-        arr = _float_array(band)
+        arr = float_array_or_none(band)
         if arr is None or arr.shape != (2,):
             raise SpecError(
                 f"bias_instability_band = {band!r} must be [tau_min, tau_max] in seconds"
@@ -253,40 +264,19 @@ class _InertialSensorSpec:
         """(Q, N, B, K, R) in SI units, whatever this sensor calls them."""
         return (
             self.quantization,
-            getattr(self, self._white_name),
+            getattr(self, self.white_noise_field),
             self.bias_instability,
-            getattr(self, self._walk_name),
-            getattr(self, self._ramp_name),
+            getattr(self, self.random_walk_field),
+            getattr(self, self.ramp_field),
         )
 
     def white_noise_only(self):
         """A copy with only the white rate noise (N) kept and every other term absent."""
-        return type(self)(**{self._white_name: getattr(self, self._white_name)})
-
-    @classmethod
-    def from_datasheet(cls, mapping: Mapping[str, Any], context: str = ""):
-        """Build the spec from datasheet-unit keys (see :data:`DATASHEET_KEYS`)."""
-        # the datasheet tables are keyed by the spec classes, so they import this module
-        from gimbal_sim.sensors.datasheet import DATASHEET_KEYS, _convert_datasheet
-
-        try:
-            return spec_from_mapping(cls, _convert_datasheet(cls, mapping, context), context)
-        except SpecError as err:
-            # a check of an SI field names the datasheet key the user typed as well
-            typed = [
-                key
-                for key, (name, _) in DATASHEET_KEYS[cls].items()
-                if key in mapping and f" {name} = " in f" {err}"
-            ]
-            if not typed:
-                raise
-            raise SpecError(
-                f"{err} (converted to SI from {typed[0]} = {mapping[typed[0]]!r})"
-            ) from None
+        return type(self)(**{self.white_noise_field: getattr(self, self.white_noise_field)})
 
 
 @dataclass(frozen=True)
-class GyroSpec(_InertialSensorSpec):
+class GyroSpec(InertialSensorSpec):
     """Error model of a 3-axis MEMS gyroscope (SI units; every term 0 = absent).
 
     Attributes
@@ -337,9 +327,9 @@ class GyroSpec(_InertialSensorSpec):
     rate_ramp: float = 0.0
     g_sensitivity: float | tuple = 0.0
 
-    _white_name = "angle_random_walk"
-    _walk_name = "rate_random_walk"
-    _ramp_name = "rate_ramp"
+    white_noise_field = "angle_random_walk"
+    random_walk_field = "rate_random_walk"
+    ramp_field = "rate_ramp"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -351,7 +341,7 @@ class GyroSpec(_InertialSensorSpec):
 
 
 @dataclass(frozen=True)
-class AccelerometerSpec(_InertialSensorSpec):
+class AccelerometerSpec(InertialSensorSpec):
     """Error model of a 3-axis MEMS accelerometer (SI units; every term 0 = absent).
 
     The fields are those of :class:`GyroSpec` for a specific force instead of a
@@ -366,6 +356,6 @@ class AccelerometerSpec(_InertialSensorSpec):
     acceleration_random_walk: float = 0.0
     acceleration_ramp: float = 0.0
 
-    _white_name = "velocity_random_walk"
-    _walk_name = "acceleration_random_walk"
-    _ramp_name = "acceleration_ramp"
+    white_noise_field = "velocity_random_walk"
+    random_walk_field = "acceleration_random_walk"
+    ramp_field = "acceleration_ramp"

@@ -11,16 +11,22 @@ from typing import Any
 
 from gimbal_sim.resources import shipped_file
 from gimbal_sim.sensors.datasheet import (
-    _VARIANCE_KEYS,
-    _VARIANCE_RATE_KEY,
     DATASHEET_KEYS,
-    _positive,
+    WHITE_NOISE_RATE_KEY,
+    WHITE_NOISE_VARIANCE_KEYS,
+    spec_from_datasheet,
 )
-from gimbal_sim.sensors.spec import PRESET_PACKAGE, AccelerometerSpec, GyroSpec, _float_array
+from gimbal_sim.sensors.spec import (
+    PRESET_PACKAGE,
+    AccelerometerSpec,
+    GyroSpec,
+    float_array_or_none,
+)
 from gimbal_sim.units import DEG
 from gimbal_sim.validation import (
     SpecError,
     as_float,
+    as_positive_float,
     require_finite,
     require_nonnegative,
     require_positive,
@@ -68,7 +74,7 @@ class SensorSuiteSpec:
             raise SpecError(f"accelerometer = {self.accelerometer!r} is not an AccelerometerSpec")
         require_nonnegative("encoder_resolution", self.encoder_resolution)
         bias = self.pair_bias
-        arr = _float_array(bias)
+        arr = float_array_or_none(bias)
         if arr is None or arr.shape not in ((), (2,)):
             raise SpecError(
                 f"pair_bias = {self.pair_bias!r} must be a number or [azimuth, elevation] (m/s²)"
@@ -115,15 +121,19 @@ class SensorSuiteSpec:
         pair_bias, pair_distance = 0.0, None
         if pairs:
             pair_bias = _pairs_into_accelerometer(pairs, accel_table, f"{where}[pairs]")
-            pair_distance = _positive(f"{where}[pairs] distance_m", pairs["distance_m"])
+            pair_distance = as_positive_float(f"{where}[pairs] distance_m", pairs["distance_m"])
         description = mapping.get("description", "")
         if not isinstance(description, str):
             raise SpecError(f"{where}description = {description!r} is not a string")
         resolution = as_float(
             f"{where}encoder_resolution_deg", mapping.get("encoder_resolution_deg", 0.0)
         )
-        gyro = GyroSpec.from_datasheet(require_table(mapping, "gyro", where), f"{where}[gyro]")
-        accelerometer = AccelerometerSpec.from_datasheet(accel_table, f"{where}[accelerometer]")
+        gyro = spec_from_datasheet(
+            GyroSpec, require_table(mapping, "gyro", where), f"{where}[gyro]"
+        )
+        accelerometer = spec_from_datasheet(
+            AccelerometerSpec, accel_table, f"{where}[accelerometer]"
+        )
         try:
             return cls(
                 gyro, accelerometer, resolution * DEG, pair_bias, description, pair_distance
@@ -165,12 +175,12 @@ def _pairs_into_accelerometer(
         )
     if "distance_m" not in pairs:
         raise SpecError(f"{where}: distance_m (the pair distance d the values assume) is required")
-    d = _positive(f"{where} distance_m", pairs["distance_m"])
+    d = as_positive_float(f"{where} distance_m", pairs["distance_m"])
     if (var_key in pairs) != (rate_key in pairs):
         raise SpecError(f"{where}: {var_key} and {rate_key} must be given together")
     if var_key in pairs:
-        accel_var_key = _VARIANCE_KEYS[AccelerometerSpec][0]
-        white_keys = {accel_var_key, _VARIANCE_RATE_KEY} | {
+        accel_var_key = WHITE_NOISE_VARIANCE_KEYS[AccelerometerSpec][0]
+        white_keys = {accel_var_key, WHITE_NOISE_RATE_KEY} | {
             k
             for k, (name, _) in DATASHEET_KEYS[AccelerometerSpec].items()
             if name == "velocity_random_walk"
@@ -184,7 +194,7 @@ def _pairs_into_accelerometer(
         variance = as_float(f"{where} {var_key}", pairs[var_key])
         require_nonnegative(f"{where} {var_key}", variance)
         accel_table[accel_var_key] = 2.0 * d**2 * variance * DEG**2
-        accel_table[_VARIANCE_RATE_KEY] = pairs[rate_key]
+        accel_table[WHITE_NOISE_RATE_KEY] = pairs[rate_key]
     return d * as_float(f"{where} {bias_key}", pairs.get(bias_key, 0.0)) * DEG
 
 

@@ -21,6 +21,7 @@ from gimbal_sim.sensors import (
     available_presets,
     load_preset,
     simulate_static,
+    spec_from_datasheet,
 )
 from gimbal_sim.sensors.models import filter_sample
 from gimbal_sim.sensors.noise import (
@@ -507,11 +508,13 @@ def test_bad_rates_and_records_are_refused():
 
 def test_datasheet_tables_refuse_unknown_and_ambiguous_keys():
     with pytest.raises(SpecError, match=r"unknown key 'arw_dps'.*arw_deg_per_sqrt_h"):
-        GyroSpec.from_datasheet({"arw_dps": 1.0})
+        spec_from_datasheet(GyroSpec, {"arw_dps": 1.0})
     with pytest.raises(SpecError, match=r"both set GyroSpec.angle_random_walk"):
-        GyroSpec.from_datasheet({"arw_deg_per_sqrt_h": 0.1, "noise_density_dps_per_sqrt_hz": 1})
+        spec_from_datasheet(
+            GyroSpec, {"arw_deg_per_sqrt_h": 0.1, "noise_density_dps_per_sqrt_hz": 1}
+        )
     with pytest.raises(SpecError, match=r"must be given together"):
-        GyroSpec.from_datasheet({"white_noise_variance_dps2": 1.0})
+        spec_from_datasheet(GyroSpec, {"white_noise_variance_dps2": 1.0})
     with pytest.raises(SpecError, match=r"unknown key.*for a sensor preset"):
         SensorSuiteSpec.from_mapping({"gyroscope": {}})
     with pytest.raises(SpecError, match=r"unknown sensor preset 'mpu9250'; available: .*mpu6050"):
@@ -520,18 +523,19 @@ def test_datasheet_tables_refuse_unknown_and_ambiguous_keys():
 
 def test_datasheet_units_convert_as_the_adis16470_data_sheet_states():
     # ADIS16470 data sheet: rate noise density 0.008 °/s/√Hz and angle random walk 0.34 °/√h
-    spec = GyroSpec.from_datasheet({"noise_density_dps_per_sqrt_hz": 0.008})
+    spec = spec_from_datasheet(GyroSpec, {"noise_density_dps_per_sqrt_hz": 0.008})
     assert spec.angle_random_walk / DEG * 60 == pytest.approx(0.34, abs=0.005)
-    spec = GyroSpec.from_datasheet(
+    spec = spec_from_datasheet(
+        GyroSpec,
         {
             "bias_instability_deg_per_h": 8.0,
             "sensitivity_lsb_per_dps": 10.0,
             "bias_instability_band_s": [1, 100],
-        }
+        },
     )
     assert spec.bias_instability == pytest.approx(8 * DEG / 3600)
     assert spec.lsb == pytest.approx(0.1 * DEG)
-    accel = AccelerometerSpec.from_datasheet({"noise_density_ug_per_sqrt_hz": 400.0})
+    accel = spec_from_datasheet(AccelerometerSpec, {"noise_density_ug_per_sqrt_hz": 400.0})
     assert accel.velocity_random_walk == pytest.approx(400e-6 * G / math.sqrt(2))
 
 
