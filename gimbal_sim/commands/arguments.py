@@ -6,15 +6,20 @@ out-of-range value ends the command before anything runs, in one line that
 names the flag (``gimbal-sim run: error: argument --seed: '-1' is outside the
 allowed range [0, 9223372036854775807]``), exit status 2 — never a bug report
 from deep inside NumPy. ``tests/commands/test_cli_arguments.py`` checks every flag of
-every subcommand that uses these.
+every subcommand that uses these. The ``KEY=VALUE`` settings of ``--set``, ``--grid``
+and ``--random`` are split by :func:`key_value` and their values read by
+:func:`toml_value`.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import tomllib
+from typing import Any
 
 from gimbal_sim.limits import MAX_SEED
+from gimbal_sim.validation import SpecError
 
 _INTEGER = re.compile(r"\s*[+-]?[0-9]+\s*")
 """A plain decimal integer in ASCII digits (int() would also take "1_000" and "１２")."""
@@ -55,3 +60,20 @@ def seed(high: int = MAX_SEED) -> WholeNumber:
 def count(low: int, high: int) -> WholeNumber:
     """The type of a count or size flag (``--batch``, ``--samples``, ``--steps``, ...)."""
     return WholeNumber(low, high)
+
+
+def toml_value(text: str) -> Any:
+    """A TOML value (number, array, boolean, quoted string), or the bare text as a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def key_value(entry: str, option: str) -> tuple[str, str]:
+    """``"KEY=VALUE"`` → ``("KEY", "VALUE")``; a SpecError naming ``option`` (``--set``,
+    ``--grid``, ...) when the ``=``, the key or the value is missing."""
+    key, sep, value = entry.partition("=")
+    if not sep or not key or not value:
+        raise SpecError(f"{option} {entry!r}; allowed: KEY=VALUES")
+    return key, value

@@ -8,8 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_sim.commands.arguments import count, seed
-from gimbal_sim.commands.sweep import _key_value, toml_value
+from gimbal_sim.commands.arguments import count, key_value, seed, toml_value
 from gimbal_sim.limits import MAX_POINTS
 from gimbal_sim.validation import SpecError
 
@@ -79,7 +78,7 @@ def main(args: argparse.Namespace) -> int:
     from gimbal_sim.outputs import output_dir
     from gimbal_sim.scenario.edit import with_settings
 
-    settings = dict(_key_value(entry, "--set") for entry in args.set)
+    settings = dict(key_value(entry, "--set") for entry in args.set)
     if len(settings) != len(args.set):
         raise SpecError(f"--set names a key twice: {args.set}")
     spec = FrfSpec(

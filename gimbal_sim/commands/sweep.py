@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tomllib
 from pathlib import Path
-from typing import Any
 
-from gimbal_sim.commands.arguments import count, seed
+from gimbal_sim.commands.arguments import count, key_value, seed, toml_value
 from gimbal_sim.limits import MAX_POINTS, MAX_STEPS
 from gimbal_sim.outputs import output_dir
 from gimbal_sim.validation import SpecError
@@ -66,31 +64,16 @@ def split_values(text: str) -> list[str]:
     return [*parts, current]
 
 
-def toml_value(text: str) -> Any:
-    """A TOML value (number, array, boolean, quoted string), or the bare text as a string."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def _key_value(entry: str, option: str) -> tuple[str, str]:
-    key, sep, value = entry.partition("=")
-    if not sep or not key or not value:
-        raise SpecError(f"{option} {entry!r}; allowed: KEY=VALUES")
-    return key, value
-
-
 def main(args: argparse.Namespace) -> int:
     from gimbal_sim.analysis.sweep import run_sweep, sweep_points
 
     grid = {}
     for entry in args.grid:
-        key, values = _key_value(entry, "--grid")
+        key, values = key_value(entry, "--grid")
         grid[key] = [toml_value(v) for v in split_values(values)]
     random = {}
     for entry in args.random:
-        key, bounds = _key_value(entry, "--random")
+        key, bounds = key_value(entry, "--random")
         low, sep, high = bounds.partition(":")
         value = (toml_value(low), toml_value(high))
         if not sep or not all(isinstance(v, int | float) for v in value):

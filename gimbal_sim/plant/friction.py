@@ -45,7 +45,7 @@ import mujoco
 import numpy as np
 
 from gimbal_sim.indexing import as_slice
-from gimbal_sim.plant.model import GimbalParameters, _Layout, check_breakaway
+from gimbal_sim.plant.model import GimbalParameters, ModelLayout, check_breakaway
 from gimbal_sim.validation import per_axis
 
 NOSLIP_ITERATIONS = 10
@@ -98,7 +98,7 @@ class StribeckFriction:
 
 
 def install_friction(
-    model: mujoco.MjModel, layout: _Layout, p: GimbalParameters
+    model: mujoco.MjModel, layout: ModelLayout, p: GimbalParameters
 ) -> tuple[np.ndarray, StribeckFriction | None]:
     """Turn on stiction and the Stribeck curve in ``model`` where ``p`` asks for them.
 

@@ -29,10 +29,10 @@ from gimbal_sim.plant.friction import install_friction
 from gimbal_sim.plant.model import (
     GimbalParameters,
     PlantVariation,
-    _apply_parameters,
-    _resolve,
+    apply_parameters,
     check_model,
     load_model,
+    resolve_layout,
 )
 from gimbal_sim.plant.truth import plant_truth, sensor_columns
 from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
@@ -118,12 +118,12 @@ class GimbalPlant:
             )
         # read once: MuJoCo's option struct costs microseconds per attribute read
         self._timestep = float(self.model.opt.timestep)
-        self._layout = _resolve(self.model, self.model_file)
+        self._layout = resolve_layout(self.model, self.model_file)
         self._columns = sensor_columns(self._layout.sensor)
         self._acc_dofs = np.concatenate([self._layout.carrier_dof, self._layout.gimbal_dof])
         self._servo_columns = as_slice(self._layout.carrier_actuator)
         self._motor_columns = as_slice(self._layout.motor_actuator)
-        _apply_parameters(self.model, self._layout, parameters, self.model_file)
+        apply_parameters(self.model, self._layout, parameters, self.model_file)
         # the drive and friction features, each a no-op on the ideal plant
         self._command_scale = command_scale(
             self.model, self._layout.motor_actuator, self.drive, parameters

@@ -28,10 +28,11 @@ from gimbal_sim.validation import (
 )
 
 _MOTORS = ("azimuth_motor", "elevation_motor")
-_PAIR_SITES = (
+PAIR_SITES = (
     ("accel_azimuth_plus", "accel_azimuth_minus"),
     ("accel_elevation_plus", "accel_elevation_minus"),
 )
+"""The sites of the accelerometer pairs, (plus, minus) at ±d from the axis, azimuth first."""
 _REQUIRED_SENSORS = (
     "imu_gyro",
     "imu_accelerometer",
@@ -40,7 +41,7 @@ _REQUIRED_SENSORS = (
     "payload_xaxis",
     "payload_yaxis",
     "payload_zaxis",
-    *(name for pair in _PAIR_SITES for name in pair),
+    *(name for pair in PAIR_SITES for name in pair),
     "azimuth_angle",
     "elevation_angle",
     "azimuth_rate",
@@ -251,7 +252,7 @@ def _as_tuples(value: Any) -> Any:
     return tuple(_as_tuples(v) for v in value) if isinstance(value, list) else value
 
 
-def _apply_parameters(m: mujoco.MjModel, lay: _Layout, p: GimbalParameters, path: Path) -> None:
+def apply_parameters(m: mujoco.MjModel, lay: ModelLayout, p: GimbalParameters, path: Path) -> None:
     """Write the overrides ``p`` into the compiled model ``m`` (resolved as ``lay``)."""
     joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, a) for a in AXES]
     for key, target, index in (
@@ -312,8 +313,11 @@ def principal_axes(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @dataclass(frozen=True)
-class _Layout:
-    """Indices into the model, resolved once by name."""
+class ModelLayout:
+    """Indices into the compiled model of everything gimbal_sim reads or drives, resolved
+    once by name (:func:`resolve_layout`): each sensor's slice of ``sensordata``, the
+    gimbal's and the carrier's ``qpos``/``dof`` addresses, the carrier servos' and the
+    motors' actuator ids, and the accelerometer pair sites (axis, plus/minus)."""
 
     sensor: dict[str, slice]
     gimbal_qpos: np.ndarray
@@ -325,7 +329,10 @@ class _Layout:
     pair_site: np.ndarray = field(repr=False)
 
 
-def _resolve(model: mujoco.MjModel, path: Path) -> _Layout:
+def resolve_layout(model: mujoco.MjModel, path: Path) -> ModelLayout:
+    """The :class:`ModelLayout` of ``model``; a SpecError naming the file ``path`` and the
+    missing element when the model lacks a joint, actuator, sensor or site gimbal_sim needs."""
+
     def ident(obj: mujoco.mjtObj, name: str, kind: str) -> int:
         i = mujoco.mj_name2id(model, obj, name)
         if i < 0:
@@ -345,8 +352,8 @@ def _resolve(model: mujoco.MjModel, path: Path) -> _Layout:
         ident(mujoco.mjtObj.mjOBJ_ACTUATOR, f"carrier_{c}", "actuator") for c in CARRIER_CHANNELS
     ]
     motors = [ident(mujoco.mjtObj.mjOBJ_ACTUATOR, m, "actuator") for m in _MOTORS]
-    sites = [[ident(mujoco.mjtObj.mjOBJ_SITE, s, "site") for s in pair] for pair in _PAIR_SITES]
-    return _Layout(
+    sites = [[ident(mujoco.mjtObj.mjOBJ_SITE, s, "site") for s in pair] for pair in PAIR_SITES]
+    return ModelLayout(
         sensor=sensor,
         gimbal_qpos=model.jnt_qposadr[joints].copy(),
         gimbal_dof=model.jnt_dofadr[joints].copy(),

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from gimbal_sim.indexing import as_slice
-from gimbal_sim.plant.model import _PAIR_SITES
+from gimbal_sim.plant.model import PAIR_SITES
 from gimbal_sim.signals import CARRIER_CHANNELS, PlantTruth
 
 Columns = dict[str, slice | np.ndarray]
@@ -36,7 +36,7 @@ def sensor_columns(sensor: Mapping[str, range | slice]) -> Columns:
         "payload_quat": cols("payload_quat"),
         "angacc": cols("payload_angacc"),
         "axes": cols("payload_xaxis", "payload_yaxis", "payload_zaxis"),
-        "pairs": cols(*(name for pair in _PAIR_SITES for name in pair)),
+        "pairs": cols(*(name for pair in PAIR_SITES for name in pair)),
         "joint_angle": cols("azimuth_angle", "elevation_angle"),
         "joint_rate": cols("azimuth_rate", "elevation_rate"),
         "motor_torque": cols("azimuth_torque", "elevation_torque"),

@@ -4,7 +4,8 @@ A :class:`Profile` is a sum of components over named channels. Each component
 acts on one channel or on a set of channels of one kind, and gives position,
 velocity and acceleration that are exactly consistent (analytic derivatives;
 a cubic spline and its derivatives for a replayed recording). The components
-(:data:`COMPONENTS`, by ``type`` :data:`COMPONENT_TYPES`) live by family in
+(:data:`COMPONENTS`, by ``type`` :data:`COMPONENT_TYPES`, the registry of
+:mod:`~gimbal_sim.profiles.registry`) live by family in
 :mod:`~gimbal_sim.profiles.periodic` (constant, sine, multi-sine, square,
 bumps, chirp), :mod:`~gimbal_sim.profiles.random_vibration`,
 :mod:`~gimbal_sim.profiles.standards` (environments after published standards) and
@@ -70,19 +71,13 @@ new one): a frozen dataclass subclassing
 the ``unit_keys`` of its fields that take units, its checks in
 ``__post_init__`` and a ``build()`` that returns its
 :class:`~gimbal_sim.profiles.base.Component` (``evaluate``, and ``reset`` if
-it draws at random). Then import the spec here and add it to
-:data:`COMPONENTS`; :func:`make_profile`, :data:`COMPONENT_TYPES` and the
-exports follow from that tuple.
+it draws at random). Then import the spec in
+:mod:`~gimbal_sim.profiles.registry` and add it to :data:`COMPONENTS`, and
+export it here; :func:`make_profile` and :data:`COMPONENT_TYPES` follow from
+that tuple.
 """
 
-from gimbal_sim.profiles.base import (
-    CHANNEL_KINDS,
-    PSD_DERIVATIVE_ORDER,
-    ComponentSpec,
-    Profile,
-    component_from_mapping,
-    make_profile,
-)
+from gimbal_sim.profiles.base import CHANNEL_KINDS, PSD_DERIVATIVE_ORDER, ComponentSpec, Profile
 from gimbal_sim.profiles.periodic import (
     BumpsSpec,
     ChirpSpec,
@@ -92,33 +87,31 @@ from gimbal_sim.profiles.periodic import (
     SquareSpec,
 )
 from gimbal_sim.profiles.random_vibration import RandomVibrationSpec
+from gimbal_sim.profiles.registry import (
+    COMPONENT_TYPES,
+    COMPONENTS,
+    component_from_mapping,
+    make_profile,
+)
 from gimbal_sim.profiles.replay import CsvReplaySpec
 from gimbal_sim.profiles.standards import StandardVibrationSpec
-
-COMPONENTS: tuple[type[ComponentSpec], ...] = (
-    ConstantSpec,
-    SineSpec,
-    MultiSineSpec,
-    SquareSpec,
-    BumpsSpec,
-    ChirpSpec,
-    RandomVibrationSpec,
-    CsvReplaySpec,
-    StandardVibrationSpec,
-)
-"""The registry: every component spec class, in the order error messages list them."""
-
-COMPONENT_TYPES: dict[str, type[ComponentSpec]] = {cls.type: cls for cls in COMPONENTS}
-"""Component spec class of each ``type`` name accepted by :func:`component_from_mapping`."""
 
 __all__ = [
     "CHANNEL_KINDS",
     "COMPONENTS",
     "COMPONENT_TYPES",
     "PSD_DERIVATIVE_ORDER",
+    "BumpsSpec",
+    "ChirpSpec",
     "ComponentSpec",
+    "ConstantSpec",
+    "CsvReplaySpec",
+    "MultiSineSpec",
     "Profile",
+    "RandomVibrationSpec",
+    "SineSpec",
+    "SquareSpec",
+    "StandardVibrationSpec",
     "component_from_mapping",
     "make_profile",
-    *(cls.__name__ for cls in COMPONENTS),
 ]

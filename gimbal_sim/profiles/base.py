@@ -2,9 +2,9 @@
 
 A component is a spec (a frozen dataclass of SI values, checked when built)
 and an evaluator (:class:`Component`) that its :meth:`ComponentSpec.build`
-returns. :func:`component_from_mapping` turns a TOML table into a spec,
-converting unit-suffixed keys through :mod:`gimbal_sim.units`; the spec
-classes it knows are the registry of :mod:`gimbal_sim.profiles`.
+returns. :meth:`ComponentSpec.from_mapping` reads a spec from a TOML table,
+converting unit-suffixed keys through :mod:`gimbal_sim.units`; which spec a
+table's ``type`` names is the registry's (:mod:`gimbal_sim.profiles.registry`).
 """
 
 from __future__ import annotations
@@ -251,36 +251,6 @@ def _convert_units(items: dict[str, Any], unit_keys: FieldUnits, kind: str) -> d
     return out
 
 
-def _registry() -> dict[str, type[ComponentSpec]]:
-    """:data:`gimbal_sim.profiles.COMPONENT_TYPES`, derived from the registry."""
-    # Looked up when used: the registry lists the waveform modules' specs, and
-    # those modules import this one.
-    from gimbal_sim.profiles import COMPONENT_TYPES
-
-    return COMPONENT_TYPES
-
-
-def component_from_mapping(
-    mapping: Mapping[str, Any], context: str = "", base_dir: str | Path | None = None
-) -> ComponentSpec:
-    """Build a component spec from a TOML table or dict.
-
-    ``type`` selects the component (:data:`~gimbal_sim.profiles.COMPONENT_TYPES`);
-    the spec class reads the rest (:meth:`ComponentSpec.from_mapping`):
-    ``channel`` (one name) or ``channels`` (a list), value keys with a unit
-    suffix (package docstring), a CSV ``path`` relative to ``base_dir`` when
-    given (e.g. the folder of the TOML file).
-    """
-    items = dict(mapping)
-    type_name = items.pop("type", None)
-    types = _registry()
-    try:
-        require_choice("type", type_name, types)
-    except SpecError as err:
-        raise SpecError(f"{context}: {err}" if context else str(err)) from None
-    return types[type_name].from_mapping(items, context, base_dir)
-
-
 # -------------------------------------------------------------------------- profile
 
 
@@ -306,13 +276,12 @@ class Profile:
         for name in self.channels:
             require_choice("channel", name, CHANNEL_KINDS)
         self.specs = tuple(specs)
-        registered = tuple(_registry().values())
         self._components: list[tuple[Component, slice | np.ndarray]] = []
         for i, spec in enumerate(self.specs):
-            if not isinstance(spec, registered):
+            if not isinstance(spec, ComponentSpec):
                 raise SpecError(
-                    f"profile component {i} = {spec!r} is not a component spec; allowed: "
-                    + ", ".join(cls.__name__ for cls in registered)
+                    f"profile component {i} = {spec!r} is not a component spec; allowed: a "
+                    "ComponentSpec (gimbal_sim.profiles.COMPONENTS lists the shipped ones)"
                 )
             missing = [c for c in spec.channels if c not in self.channels]
             if missing:
@@ -373,32 +342,3 @@ class Profile:
             for total, part in zip(out, component.evaluate(t), strict=True):
                 total[..., index] += part
         return out[0], out[1], out[2]
-
-
-def make_profile(
-    components: Sequence[ComponentSpec | Mapping[str, Any]],
-    channels: Sequence[str],
-    base_dir: str | Path | None = None,
-) -> Profile:
-    """A :class:`Profile` from component specs or TOML tables/dicts.
-
-    Parameters
-    ----------
-    components : sequence of specs or mappings
-        E.g. ``[{"type": "sine", "channel": "pitch", "amplitude_deg": 2,
-        "frequency_hz": 1}]``; see :func:`component_from_mapping`. An empty
-        sequence is the zero profile.
-    channels : sequence of str
-        The profile's channels in array order.
-    base_dir : str or Path, optional
-        Folder against which relative CSV paths are resolved.
-    """
-    if isinstance(components, Mapping | str):
-        raise SpecError(f"components = {components!r} is not a list of components")
-    specs = [
-        component_from_mapping(c, f"profile component {i}", base_dir)
-        if isinstance(c, Mapping)
-        else c
-        for i, c in enumerate(components)
-    ]
-    return Profile(specs, channels)

@@ -522,6 +522,7 @@ def test_every_component_spec_is_registered():
     }
     assert defined == set(COMPONENTS)
     assert COMPONENT_TYPES == {cls.type: cls for cls in COMPONENTS}
+    assert {cls.__name__ for cls in COMPONENTS} <= set(profiles.__all__)  # and exported
 
 
 # ---------------------------------------------------------------------- CSV replay
