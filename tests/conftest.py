@@ -1,9 +1,10 @@
 """Test session set-up: a headless OpenGL back end, and two xdist workers by default.
 
-mujoco picks its GL back end when it is first imported; ``import gimbal_sim``
-sets EGL when there is no display, but a test module that imports mujoco
-first (on an xdist worker, whichever file comes first) would leave GLFW in
-place and the rendering tests would fail for want of a display.
+mujoco picks its GL back end when it is first imported. Without a display the
+suite sets EGL here, before any test module imports mujoco, so that every
+renderer of a test (``mujoco.Renderer`` too, not only
+``gimbal_sim.env.rendering.make_renderer``, which would choose EGL itself)
+draws headless.
 
 The suite's budget is 5 minutes on 2 cores, so a plain ``python -m pytest``
 runs on two workers, a file kept on one worker (``--dist loadfile``: a file's

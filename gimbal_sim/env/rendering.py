@@ -1,15 +1,20 @@
 """Pictures of a gimbal: off-screen frames through ``mujoco.Renderer``, or the passive viewer.
 
-Off-screen rendering needs an OpenGL back end; ``import gimbal_sim`` sets
-``MUJOCO_GL=egl`` when neither ``MUJOCO_GL`` nor a display is set (set
-``MUJOCO_GL=osmesa`` yourself where EGL is missing). The shipped model's
+Off-screen rendering needs an OpenGL back end. mujoco chooses it when it is first
+imported, from ``MUJOCO_GL`` (GLFW when unset on Linux), and that choice stands
+except where it is GLFW with no display, which cannot open: there
+:func:`make_renderer` draws through EGL, chosen when rendering starts, so that
+``import gimbal_sim`` leaves the environment alone (set ``MUJOCO_GL=osmesa``
+before the first ``import mujoco`` where EGL is missing). The shipped model's
 ``overview`` camera shows the carrier, both frames and the line of sight (a
 red ray, a site of group 3, which the scene option here turns on).
 """
 
 from __future__ import annotations
 
+import inspect
 import os
+import sys
 
 import mujoco
 import numpy as np
@@ -44,15 +49,40 @@ def scene_option() -> mujoco.MjvOption:
     return option
 
 
-def make_renderer(model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGHT):
-    """An off-screen renderer, or a RuntimeError saying which GL back end failed and why."""
+def make_renderer(
+    model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGHT
+) -> mujoco.Renderer:
+    """An off-screen renderer, or a RuntimeError saying which GL back end failed and why.
+
+    Its GL context is mujoco's choice, except where that is GLFW on Linux with no
+    display, which cannot open: there it is EGL (module docstring).
+    """
+    gl_context = inspect.getmodule(mujoco.Renderer).gl_context
+    chosen = gl_context.GLContext
+    headless = (
+        sys.platform.startswith("linux")
+        and not has_display()
+        and getattr(chosen, "__module__", "").startswith("mujoco.glfw")
+    )
+    backend = "egl (GLFW needs a display)" if headless else repr(os.environ.get("MUJOCO_GL"))
     try:
-        return mujoco.Renderer(model, height, width)
+        if not headless:
+            return mujoco.Renderer(model, height, width)
+        # mujoco.egl sets PYOPENGL_PLATFORM=egl when imported, as EGL needs
+        from mujoco.egl import GLContext
+
+        # mujoco.Renderer builds its context from its gl_context module's GLContext,
+        # the class chosen at mujoco's import, read when a renderer is built: EGL's
+        # stands in for it while this one is, and only then
+        gl_context.GLContext = GLContext
+        try:
+            return mujoco.Renderer(model, height, width)
+        finally:
+            gl_context.GLContext = chosen
     except Exception as err:  # mujoco raises several kinds when no GL context loads
         raise RuntimeError(
-            f"off-screen rendering needs an OpenGL back end; MUJOCO_GL = "
-            f"{os.environ.get('MUJOCO_GL')!r} failed ({type(err).__name__}: {err}); try "
-            "MUJOCO_GL=egl or MUJOCO_GL=osmesa"
+            f"off-screen rendering needs an OpenGL back end; MUJOCO_GL = {backend} failed "
+            f"({type(err).__name__}: {err}); try MUJOCO_GL=egl or MUJOCO_GL=osmesa"
         ) from err
 
 

@@ -1,16 +1,14 @@
 """Frames and videos: what the ``overview`` camera shows, ``record`` and ``run --video``.
 
-Everything that draws needs an OpenGL back end (EGL headless, set by
-``import gimbal_sim``); those tests skip, saying why, only where none loads.
+Everything that draws needs an OpenGL back end (EGL headless: tests/conftest.py
+sets ``MUJOCO_GL`` for the suite, ``make_renderer`` chooses EGL where nothing
+does); those tests skip, saying why, only where none loads.
 """
 
 from __future__ import annotations
 
-# first: importing gimbal_sim sets MUJOCO_GL=egl when headless, and mujoco reads
-# MUJOCO_GL once, when it is first imported
-import gimbal_sim  # noqa: F401  (also registers the ids)
-
-# isort: split
+import os
+import subprocess
 import sys
 
 import gymnasium as gym
@@ -19,6 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 
+import gimbal_sim  # noqa: F401  (registers the ids)
 from gimbal_sim.analysis.video import record
 from gimbal_sim.cli import main
 from gimbal_sim.env.rendering import CAMERA, HEIGHT, WIDTH, make_renderer
@@ -134,3 +133,39 @@ def test_run_video_with_a_bad_suffix_fails_before_running(tmp_path, capsys):
     assert main([*argv, "--video", "episode.avi"]) == 2
     assert "'.avi'" in capsys.readouterr().err
     assert not out.exists()
+
+
+_HEADLESS_IMPORT_AND_FRAME = """
+import os
+
+import gymnasium as gym
+import mujoco
+
+before = dict(os.environ)  # after the dependencies, which may set their own variables
+import gimbal_sim
+
+assert dict(os.environ) == before, "import gimbal_sim changed os.environ"
+with gym.make("gimbal_sim/Sway-v0", render_mode="rgb_array") as env:
+    env.reset(seed=0)
+    frame = env.render()
+assert frame.shape == (360, 480, 3) and frame.astype(float).var() > 100.0, frame.shape
+"""
+
+
+def test_import_leaves_the_environment_alone_and_headless_frames_still_draw(gl):
+    # conftest.py chose EGL for this process when headless; elsewhere EGL may be missing
+    if os.environ.get("MUJOCO_GL") != "egl":
+        pytest.skip("the suite does not render through EGL here")
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")
+    }
+    done = subprocess.run(
+        [sys.executable, "-c", _HEADLESS_IMPORT_AND_FRAME],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr

@@ -3,10 +3,6 @@
 
 from __future__ import annotations
 
-# first: importing gimbal_sim sets MUJOCO_GL=egl when headless (mujoco reads it once)
-import gimbal_sim  # noqa: F401  (also registers the ids)
-
-# isort: split
 import gymnasium as gym
 import mujoco
 import numpy as np
