@@ -224,33 +224,63 @@ def loop_metrics(
     speed_rms = np.sqrt(np.mean(s["carrier_speed"] ** 2, axis=1))  # (B,)
     with np.errstate(divide="ignore", invalid="ignore"):
         isolation = 20 * np.log10(rate_rms / carrier_rms)
+    still, undefined = _undisturbed_axes(carrier_rms, speed_rms)
+    t = s["time"] - s["time"].mean(axis=1, keepdims=True)  # (B, T)
+    drift = np.einsum("bt,bta->ba", t, s["angle_error"]) / np.sum(t**2, axis=1)[:, None]
+    offset, significance = _rate_estimate_offset(record, settle)
+    span = s["time"][:, -1] - s["time"][:, 0]  # (B,)
+    ramp_share = (drift * span[:, None]) ** 2 / 12 / np.maximum(angle_var, np.finfo(float).tiny)
+    notes = _drift_notes(drift, offset, significance, ramp_share, span)
+    los = s["angle_error"] - s["angle_error"].mean(axis=1, keepdims=True)  # (B, T, 2)
+    los_rms = np.sqrt(np.mean(los**2, axis=1))
+    jitter_rms, smear_rms = _jitter_and_smear_rms(los, s["time"][0], exposure)
+    deg = np.rad2deg(1.0)
+    return {
+        "los_error_rms_urad": _per_axis(los_rms, URAD),
+        "los_error_peak_urad": _per_axis(np.abs(los).max(axis=1), URAD),
+        "los_error_percentiles_urad": {
+            axis: percentiles(los_rms[:, i] * URAD) for i, axis in enumerate(AXES)
+        },
+        "jitter_rms_urad": jitter_rms,
+        "smear_rms_urad": smear_rms,
+        "exposure_s": exposure,
+        "los_rate_rms_rad_per_s": _per_axis(rate_rms),
+        "los_rate_rms_deg_per_s": _per_axis(rate_rms, deg),
+        "angle_error_variance_rad2": _per_axis(angle_var),
+        "angle_error_variance_deg2": _per_axis(angle_var, deg**2),
+        "carrier_rate_rms_deg_per_s": _per_axis(carrier_rms, deg),
+        "isolation_db": _per_axis(isolation, drop=still),
+        "pointing_drift_deg_per_s": _per_axis(drift, deg),
+        "rate_estimate_offset_deg_per_s": _per_axis(offset, deg),
+        "rejected_measurements": {
+            "count": int(record.arrays["rejected"].sum()),
+            "fraction": float(record.arrays["rejected"].mean()),
+        },
+        "undefined": {"isolation_db": undefined} if undefined else {},
+        "notes": notes,
+    }
+
+
+def _per_axis(
+    values: np.ndarray, scale: float = 1.0, drop: np.ndarray | None = None
+) -> dict[str, float | None]:
+    """{axis: batch mean of ``values`` (B, 2) · ``scale``}, None where ``drop`` is set."""
+    return {
+        axis: None if drop is not None and drop[i] else float(np.mean(values[:, i]) * scale)
+        for i, axis in enumerate(AXES)
+    }
+
+
+def _undisturbed_axes(
+    carrier_rms: np.ndarray, speed_rms: np.ndarray
+) -> tuple[np.ndarray, dict[str, str]]:
+    """The axes (2,) about which some gimbal's carrier barely turns (below
+    ISOLATION_MIN_RATE, or below ISOLATION_MIN_SHARE of its angular speed), where an
+    isolation ratio is undefined, and for each the sentence saying why."""
     undisturbed = (carrier_rms < ISOLATION_MIN_SHARE * speed_rms[:, None]) | (
         carrier_rms < ISOLATION_MIN_RATE
     )
     still = undisturbed.any(axis=0)
-    t = s["time"] - s["time"].mean(axis=1, keepdims=True)  # (B, T)
-    drift = np.einsum("bt,bta->ba", t, s["angle_error"]) / np.sum(t**2, axis=1)[:, None]
-    keep = record.arrays["time"][0] >= settle
-    difference = (
-        record.arrays["estimated_rate"][:, keep]
-        - record.arrays["true_rate"][:, keep][..., GYRO_COMPONENT]
-    )  # (B, T, 2)
-    offset = difference.mean(axis=1)
-    offset_series = difference.mean(axis=0)  # (T, 2), the batch's mean
-    blocks = np.array_split(offset_series, OFFSET_BLOCKS)
-    block_means = np.array([b.mean(axis=0) for b in blocks])  # (K, 2)
-    significance = np.abs(offset_series.mean(axis=0)) / np.maximum(
-        block_means.std(axis=0, ddof=1) / np.sqrt(OFFSET_BLOCKS), np.finfo(float).tiny
-    )
-    span = s["time"][:, -1] - s["time"][:, 0]  # (B,)
-    ramp_share = (drift * span[:, None]) ** 2 / 12 / np.maximum(angle_var, np.finfo(float).tiny)
-
-    def per_axis(values: np.ndarray, scale: float = 1.0, drop: np.ndarray | None = None):
-        return {
-            axis: None if drop is not None and drop[i] else float(np.mean(values[:, i]) * scale)
-            for i, axis in enumerate(AXES)
-        }
-
     deg = np.rad2deg(1.0)
     share = carrier_rms / np.maximum(speed_rms[:, None], np.finfo(float).tiny)
 
@@ -267,7 +297,38 @@ def loop_metrics(
             "the ratio would measure sensor noise and cross-coupling, not isolation"
         )
 
-    undefined = {axis: why_undefined(i) for i, axis in enumerate(AXES) if still[i]}
+    return still, {axis: why_undefined(i) for i, axis in enumerate(AXES) if still[i]}
+
+
+def _rate_estimate_offset(record: Record, settle: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rate estimate's mean offset from the true rate after ``settle`` s (B, 2), rad/s,
+    and per axis (2,) the batch mean's significance: |mean| over the standard error of
+    OFFSET_BLOCKS block means."""
+    keep = record.arrays["time"][0] >= settle
+    difference = (
+        record.arrays["estimated_rate"][:, keep]
+        - record.arrays["true_rate"][:, keep][..., GYRO_COMPONENT]
+    )  # (B, T, 2)
+    offset_series = difference.mean(axis=0)  # (T, 2), the batch's mean
+    blocks = np.array_split(offset_series, OFFSET_BLOCKS)
+    block_means = np.array([b.mean(axis=0) for b in blocks])  # (K, 2)
+    significance = np.abs(offset_series.mean(axis=0)) / np.maximum(
+        block_means.std(axis=0, ddof=1) / np.sqrt(OFFSET_BLOCKS), np.finfo(float).tiny
+    )
+    return difference.mean(axis=1), significance
+
+
+def _drift_notes(
+    drift: np.ndarray,
+    offset: np.ndarray,
+    significance: np.ndarray,
+    ramp_share: np.ndarray,
+    span: np.ndarray,
+) -> dict[str, str]:
+    """For each axis whose pointing error is mostly a drift (ramp share ≥ DRIFT_DOMINATES)
+    caused by a significant rate-estimate offset (the drift ≈ −offset), the sentence that
+    says so and what removes it."""
+    deg = np.rad2deg(1.0)
     notes: dict[str, str] = {}
     for i, axis in enumerate(AXES):
         d, b = deg * drift[:, i].mean(), deg * offset[:, i].mean()
@@ -289,37 +350,20 @@ def loop_metrics(
                 "the carrier is still while it averages"
             )
         notes[axis] = text
+    return notes
 
-    los = s["angle_error"] - s["angle_error"].mean(axis=1, keepdims=True)  # (B, T, 2)
-    los_rms = np.sqrt(np.mean(los**2, axis=1))
-    dt = float(np.mean(np.diff(s["time"][0])))
-    if exposure / dt <= los.shape[1]:
-        jitter, smear = jitter_and_smear(np.moveaxis(los, 1, -1), dt, exposure)  # (B, 2, W)
-        jitter_rms = per_axis(np.sqrt(np.mean(jitter**2, axis=-1)), URAD)
-        smear_rms = per_axis(np.sqrt(np.mean(smear**2, axis=-1)), URAD)
-    else:  # the analysed window is shorter than one exposure
-        jitter_rms = smear_rms = dict.fromkeys(AXES)
-    return {
-        "los_error_rms_urad": per_axis(los_rms, URAD),
-        "los_error_peak_urad": per_axis(np.abs(los).max(axis=1), URAD),
-        "los_error_percentiles_urad": {
-            axis: percentiles(los_rms[:, i] * URAD) for i, axis in enumerate(AXES)
-        },
-        "jitter_rms_urad": jitter_rms,
-        "smear_rms_urad": smear_rms,
-        "exposure_s": exposure,
-        "los_rate_rms_rad_per_s": per_axis(rate_rms),
-        "los_rate_rms_deg_per_s": per_axis(rate_rms, deg),
-        "angle_error_variance_rad2": per_axis(angle_var),
-        "angle_error_variance_deg2": per_axis(angle_var, deg**2),
-        "carrier_rate_rms_deg_per_s": per_axis(carrier_rms, deg),
-        "isolation_db": per_axis(isolation, drop=still),
-        "pointing_drift_deg_per_s": per_axis(drift, deg),
-        "rate_estimate_offset_deg_per_s": per_axis(offset, deg),
-        "rejected_measurements": {
-            "count": int(record.arrays["rejected"].sum()),
-            "fraction": float(record.arrays["rejected"].mean()),
-        },
-        "undefined": {"isolation_db": undefined} if undefined else {},
-        "notes": notes,
-    }
+
+def _jitter_and_smear_rms(
+    los: np.ndarray, time: np.ndarray, exposure: float
+) -> tuple[dict[str, float | None], dict[str, float | None]]:
+    """Per axis, the RMS over gimbals and windows of :func:`jitter_and_smear` of the
+    centred LOS error ``los`` (B, T, 2) sampled at ``time`` (T,), µrad; None when the
+    record is shorter than one exposure."""
+    dt = float(np.mean(np.diff(time)))
+    if exposure / dt > los.shape[1]:  # the analysed window is shorter than one exposure
+        return dict.fromkeys(AXES), dict.fromkeys(AXES)
+    jitter, smear = jitter_and_smear(np.moveaxis(los, 1, -1), dt, exposure)  # (B, 2, W)
+    return (
+        _per_axis(np.sqrt(np.mean(jitter**2, axis=-1)), URAD),
+        _per_axis(np.sqrt(np.mean(smear**2, axis=-1)), URAD),
+    )

@@ -30,7 +30,7 @@ from gimbal_sim.reproduce.records import ELEVATION
 from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
 from gimbal_sim.reproduce.spectra import db_at, welch_db
 from gimbal_sim.reproduce.timing import rise_to
-from gimbal_sim.sensors import load_preset
+from gimbal_sim.sensors import SensorSuiteSpec, load_preset
 from gimbal_sim.signals import NOMINAL_GEOMETRY
 from gimbal_sim.units import DEG
 from gimbal_sim.validation import require_int
@@ -75,6 +75,35 @@ def run(ctx: StudyContext, tuning_budget: int = 30) -> StudyResult:
     sensors = load_preset("paper-experiment")
     result = StudyResult(NAME)
     duration = ctx.pick(quick=2.0, full=10.0)
+    same = _same_gains(ctx, sensors, duration)
+    tuned = _retune(ctx, sensors, budget)
+    _plot(result, ctx, same, tuned)
+    result.parameters = {
+        "same_gains_seconds": duration,
+        "tuning_budget": budget,
+        "tuning": "gimbal_sim.tuning.tune, CMA-ES over kp_elevation, ki_elevation, 2 seeds, "
+        "angle_weight 0",
+        "settling_band": BAND,
+    }
+    result.chosen = {
+        "same gains": "the paper's are lost: the shipped defaults, crossover 25 Hz",
+        "retuned gains": (
+            "the paper's are lost: found by gimbal_sim.tuning (CMA-ES) on the track scenario's "
+            "rate-error cost"
+        ),
+    }
+    for record in (same, tuned):
+        for v in record.values():
+            v.pop("_plot", None)
+            v.pop("_curve", None)
+    result.data = {"same_gains": same, "retuned": tuned}
+    result.add(*_comparisons(same, tuned))
+    return result
+
+
+def _same_gains(ctx: StudyContext, sensors: SensorSuiteSpec, duration: float) -> dict:
+    """Both systems (unfiltered, filtered) at the shipped gains on a still platform:
+    rate variances (deg²/s²), α_acc's and the true α's PSD at 250 Hz (dB), the gains."""
     same = {}
     for system, filt in loops.SYSTEMS.items():
         scn = loops.scenario("static", sensors, filt)
@@ -103,32 +132,17 @@ def run(ctx: StudyContext, tuning_budget: int = 30) -> StudyResult:
             "gains": {"kp": loops.gains(scn).kp[1], "ki": loops.gains(scn).ki[1]},
             "_plot": (a["time"][0, keep], true[0] / DEG, f, alpha_db, true_alpha_db),
         }
-    tuned = _retune(ctx, sensors, budget)
-    _plot(result, ctx, same, tuned)
-    result.parameters = {
-        "same_gains_seconds": duration,
-        "tuning_budget": budget,
-        "tuning": "gimbal_sim.tuning.tune, CMA-ES over kp_elevation, ki_elevation, 2 seeds, "
-        "angle_weight 0",
-        "settling_band": BAND,
-    }
-    result.chosen = {
-        "same gains": "the paper's are lost: the shipped defaults, crossover 25 Hz",
-        "retuned gains": (
-            "the paper's are lost: found by gimbal_sim.tuning (CMA-ES) on the track scenario's "
-            "rate-error cost"
-        ),
-    }
-    for record in (same, tuned):
-        for v in record.values():
-            v.pop("_plot", None)
-            v.pop("_curve", None)
-    result.data = {"same_gains": same, "retuned": tuned}
+    return same
+
+
+def _comparisons(same: dict, tuned: dict) -> list[Comparison]:
+    """The paper's §4.2 claims: little rate difference and a lower α PSD at the same
+    gains, and the retuned filtered system's faster step."""
     u, fl = same["unfiltered"], same["filtered"]
     reduction = u["alpha_db_250"] - fl["alpha_db_250"]
     ratio = u["measured_rate_variance"] / fl["measured_rate_variance"]
     tu, tf = tuned["unfiltered"], tuned["filtered"]
-    result.add(
+    return [
         Comparison(
             "exp.loop.rate_difference",
             f"gyro rate variance {u['measured_rate_variance']:.3g} vs "
@@ -163,8 +177,7 @@ def run(ctx: StudyContext, tuning_budget: int = 30) -> StudyResult:
             f"{tu['overshoot']:.1%}, settling {tf['settling_s'] * 1e3:.3g} vs "
             f"{tu['settling_s'] * 1e3:.3g} ms",
         ),
-    )
-    return result
+    ]
 
 
 def _retune(ctx: StudyContext, sensors, budget: int) -> dict:

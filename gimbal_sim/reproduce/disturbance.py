@@ -35,12 +35,15 @@ import numpy as np
 
 from gimbal_sim.analysis import linear
 from gimbal_sim.analysis.metrics import axis_signals, loop_metrics
+from gimbal_sim.control import RateControllerSpec
 from gimbal_sim.filters import make_filter
+from gimbal_sim.filters.kalman import FusionKalmanSpec
 from gimbal_sim.reproduce import loops
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import ELEVATION
 from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
-from gimbal_sim.sensors import load_preset
+from gimbal_sim.scenario.loader import Scenario
+from gimbal_sim.sensors import SensorSuiteSpec, load_preset
 from gimbal_sim.signals import CARRIER_CHANNELS
 from gimbal_sim.units import DEG
 from gimbal_sim.validation import require_int
@@ -143,58 +146,13 @@ def run(
             "frequency_hz": frequency_hz,
         }
     ]
-    sway = {}
     fig, axes = figure(1, 2, (11.0, 4.0))
     moving = replace(loops.kalman_for(sensors), angle_noise=moving_base_angle_noise_deg * DEG)
-    filters = {"unfiltered": "passthrough", "filtered": moving}
-    scenarios = {
-        name: loops.scenario("static", sensors, "passthrough", carrier=carrier).with_stages(
-            filter=value
-        )
-        for name, value in filters.items()
-    }
-    retuned = {
-        name: loops.retuned_gains(scn, ctx.quick, tuning_budget, ctx.seed)
-        for name, scn in scenarios.items()
-    }
-    systems = {
-        "unfiltered": (scenarios["unfiltered"], None),
-        "filtered": (scenarios["filtered"], None),
-        "filtered, still-base angle noise": (
-            loops.scenario("static", sensors, "kalman", carrier=carrier),
-            None,
-        ),
-        "unfiltered, retuned": (scenarios["unfiltered"], retuned["unfiltered"]),
-        "filtered, retuned": (scenarios["filtered"], retuned["filtered"]),
-    }
-    for system, (scn, gains) in systems.items():
-        per_gimbal = {} if gains is None else {k: np.full(2, v) for k, v in gains.items()}
-        record = loops.run(
-            scn.build(),
-            duration,
-            2,
-            ctx.rng(system.split(",")[0] if gains else system),
-            progress=ctx.progress,
-            label=f"{NAME} {system}",
-            **per_gimbal,
-        )
-        metrics = loop_metrics(record, settle=SETTLE)
-        s = axis_signals(record, SETTLE)
-        angle = s["angle_error"][:, :, ELEVATION]
-        t = s["time"][0]
-        residual, slope = detrend(angle, t)
-        keep = record.arrays["time"][0] >= SETTLE
-        estimate_error = (
-            record.arrays["estimated_rate"][:, keep, ELEVATION] - s["rate_error"][:, :, ELEVATION]
-        )
-        believed, _ = detrend(np.cumsum(estimate_error, axis=1) * loops_dt(record), t)
-        sway[system] = {
-            "estimate_error_angle_variance_deg2": float(np.var(believed, axis=1).mean() / DEG**2),
-            "angle_error_variance_deg2": metrics["angle_error_variance_deg2"]["elevation"],
-            "detrended_variance_deg2": float(np.var(residual, axis=1).mean() / DEG**2),
-            "drift_rate_deg_per_s": float(slope.mean() / DEG),
-            "gains": gains or {"kp": loops.gains(scn).kp[1], "ki": loops.gains(scn).ki[1]},
-        }
+    sway = {}
+    for system, (scn, gains) in _sway_systems(
+        ctx, sensors, carrier, moving, tuning_budget
+    ).items():
+        sway[system], t, residual = _sway_case(ctx, system, scn, gains, duration)
         axes[0, 0].plot(t, residual[0] / DEG, lw=0.8, label=system)
     axes[0, 0].set(
         xlabel="t (s)",
@@ -227,29 +185,107 @@ def run(
     }
     result.data = {"sway": sway, "isolation": isolation}
     result.add(*_sway_comparisons(sway, duration - SETTLE))
-    for name, v in isolation.items():
-        result.add(
-            Comparison(
-                f"beyond.isolation.{name}",
-                v["worst_deviation_db"],
-                "stepped-sine isolation within 2 dB of the linear model (f ≤ 30 Hz)",
-                v["worst_deviation_db"] <= 2.0,
-                "largest |simulated − linear| (dB)"
-                + (
-                    f"; the cause: the Kalman's drift gains fall like 1/k (its drifts are "
-                    "near-constants) and are far from K∞ within the run, so its angle column "
-                    "H_θ, which lets θ_acc's reading of the carrier's acceleration (lever "
-                    f"{v['angle_lever_m']:.3g} m, measured on the pair's common mode) into the "
-                    f"loop, is much larger than at K∞. At K∞ the model is "
-                    f"{v['worst_deviation_steady_gain_db']:.3g} dB off; with the gain of the "
-                    "age at the middle of each lock-in window, the value here; the rest is the "
-                    "gain changing across the window"
-                    if name == "kalman"
-                    else ""
-                ),
-            )
-        )
+    result.add(*_isolation_comparisons(isolation))
     return result
+
+
+def _sway_systems(
+    ctx: StudyContext,
+    sensors: SensorSuiteSpec,
+    carrier: list[dict],
+    moving: FusionKalmanSpec,
+    tuning_budget: int,
+) -> dict[str, tuple[Scenario, dict[str, float] | None]]:
+    """The five systems of the sway test, each a scenario and its retuned gains (None: the
+    shipped defaults): unfiltered and filtered (the Kalman told the moving-base angle noise
+    ``moving``), the Kalman with its still-base angle noise, and the first two retuned."""
+    filters = {"unfiltered": "passthrough", "filtered": moving}
+    scenarios = {
+        name: loops.scenario("static", sensors, "passthrough", carrier=carrier).with_stages(
+            filter=value
+        )
+        for name, value in filters.items()
+    }
+    retuned = {
+        name: loops.retuned_gains(scn, ctx.quick, tuning_budget, ctx.seed)
+        for name, scn in scenarios.items()
+    }
+    return {
+        "unfiltered": (scenarios["unfiltered"], None),
+        "filtered": (scenarios["filtered"], None),
+        "filtered, still-base angle noise": (
+            loops.scenario("static", sensors, "kalman", carrier=carrier),
+            None,
+        ),
+        "unfiltered, retuned": (scenarios["unfiltered"], retuned["unfiltered"]),
+        "filtered, retuned": (scenarios["filtered"], retuned["filtered"]),
+    }
+
+
+def _sway_case(
+    ctx: StudyContext,
+    system: str,
+    scn: Scenario,
+    gains: dict[str, float] | None,
+    duration: float,
+) -> tuple[dict, np.ndarray, np.ndarray]:
+    """One system on the swaying carrier: its pointing-error variances (deg², raw and
+    detrended), drift rate and the detrended angle its own rate estimate implies; with the
+    time (T,) and the detrended elevation angle error (B, T) after settling, rad."""
+    per_gimbal = {} if gains is None else {k: np.full(2, v) for k, v in gains.items()}
+    record = loops.run(
+        scn.build(),
+        duration,
+        2,
+        ctx.rng(system.split(",")[0] if gains else system),
+        progress=ctx.progress,
+        label=f"{NAME} {system}",
+        **per_gimbal,
+    )
+    metrics = loop_metrics(record, settle=SETTLE)
+    s = axis_signals(record, SETTLE)
+    angle = s["angle_error"][:, :, ELEVATION]
+    t = s["time"][0]
+    residual, slope = detrend(angle, t)
+    keep = record.arrays["time"][0] >= SETTLE
+    estimate_error = (
+        record.arrays["estimated_rate"][:, keep, ELEVATION] - s["rate_error"][:, :, ELEVATION]
+    )
+    believed, _ = detrend(np.cumsum(estimate_error, axis=1) * loops_dt(record), t)
+    case = {
+        "estimate_error_angle_variance_deg2": float(np.var(believed, axis=1).mean() / DEG**2),
+        "angle_error_variance_deg2": metrics["angle_error_variance_deg2"]["elevation"],
+        "detrended_variance_deg2": float(np.var(residual, axis=1).mean() / DEG**2),
+        "drift_rate_deg_per_s": float(slope.mean() / DEG),
+        "gains": gains or {"kp": loops.gains(scn).kp[1], "ki": loops.gains(scn).ki[1]},
+    }
+    return case, t, residual
+
+
+def _isolation_comparisons(isolation: dict) -> list[Comparison]:
+    """Each filter's stepped-sine isolation against the linear model's (f ≤ 30 Hz)."""
+    return [
+        Comparison(
+            f"beyond.isolation.{name}",
+            v["worst_deviation_db"],
+            "stepped-sine isolation within 2 dB of the linear model (f ≤ 30 Hz)",
+            v["worst_deviation_db"] <= 2.0,
+            "largest |simulated − linear| (dB)"
+            + (
+                f"; the cause: the Kalman's drift gains fall like 1/k (its drifts are "
+                "near-constants) and are far from K∞ within the run, so its angle column "
+                "H_θ, which lets θ_acc's reading of the carrier's acceleration (lever "
+                f"{v['angle_lever_m']:.3g} m, measured on the pair's common mode) into the "
+                f"loop, is much larger than at K∞. At K∞ the model is "
+                f"{v['worst_deviation_steady_gain_db']:.3g} dB off; with the gain of the "
+                "age at the middle of each lock-in window, the value here; the rest is the "
+                "gain changing across the window"
+                if name == "kalman"
+                else ""
+            ),
+        )
+        for name, v in isolation.items()
+    ]
 
 
 def _sway_comparisons(sway: dict, seconds: float) -> list[Comparison]:
@@ -316,6 +352,8 @@ def _per_gimbal_db(
 
 
 def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
+    """Each filter's isolation |ω_LOS/ω_carrier| (dB) on the linear plant, one gimbal per
+    stepped-sine frequency, beside the linear model's; drawn on ``ax``."""
     frequency = np.geomspace(
         *ctx.pick(quick=(0.5, 100.0), full=(0.1, 100.0)), ctx.pick(quick=5, full=10)
     )
@@ -354,37 +392,9 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
             ]
         )
         lever = carrier_lever(a, keep, frequency)
-        axis = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
-        spec = loops.gains(scn)
-        kp, ki = spec.kp[ELEVATION], spec.ki[ELEVATION]
-        dense = np.geomspace(frequency[0], frequency[-1], 200)
-        if name == "flp":
-            weights = loop.filter.weights[:, ELEVATION]
-            rows = [
-                linear.fir_row(w, np.array([f]), loop.dt)
-                for w, f in zip(weights, frequency, strict=True)
-            ]
-            predicted = _per_gimbal_db(axis, kp, ki, rows, frequency, lever)
-            curve = None
-        else:
-            row = linear.filter_row(loop.filter, ELEVATION, dense, loop.dt)
-            response = linear.isolation(axis, kp, ki, row, dense, angle_lever=lever)
-            curve = 20 * np.log10(np.abs(response))
-            predicted = np.interp(np.log(frequency), np.log(dense), curve)
-            steady = predicted
-            if name == "kalman":
-                # the gain of the age at the middle of each gimbal's lock-in window
-                rows = [
-                    linear.kalman_row(
-                        loop.filter.model,
-                        ELEVATION,
-                        np.array([f]),
-                        loop.dt,
-                        loop.filter.schedule.gain(window_age(t, f, loop.dt)),
-                    )
-                    for f in frequency
-                ]
-                predicted = _per_gimbal_db(axis, kp, ki, rows, frequency, lever)
+        predicted, steady, dense, curve = _linear_isolation(
+            name, loop, loops.gains(scn), frequency, t, lever
+        )
         low = frequency <= 30.0
         out[name] = {
             "frequency_hz": frequency,
@@ -392,9 +402,7 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
             "linear_db": predicted,
             "worst_deviation_db": float(np.max(np.abs(simulated - predicted)[low])),
             "angle_lever_m": lever,
-            "worst_deviation_steady_gain_db": float(
-                np.max(np.abs(simulated - (predicted if name == "flp" else steady))[low])
-            ),
+            "worst_deviation_steady_gain_db": float(np.max(np.abs(simulated - steady)[low])),
         }
         color = f"C{index}"
         ax.semilogx(frequency, simulated, "o", color=color, label=f"{name} simulated")
@@ -409,3 +417,45 @@ def _isolation(ctx: StudyContext, noise_of, ax, angle_noise: float) -> dict:
     )
     ax.legend(fontsize=6)
     return out
+
+
+def _linear_isolation(
+    name: str,
+    loop,
+    gains: RateControllerSpec,
+    frequency: np.ndarray,
+    t: np.ndarray,
+    lever: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """The linear model's isolation (dB) at each gimbal's ``frequency`` with the filter
+    row that gimbal had (the FLP's weights; the Kalman's gain of the age at the middle of
+    its lock-in window), the same at the steady filter (the FLP's: its own), and the dense
+    frequencies and steady curve to draw (None for the FLP, whose rows differ by gimbal)."""
+    axis = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
+    kp, ki = gains.kp[ELEVATION], gains.ki[ELEVATION]
+    dense = np.geomspace(frequency[0], frequency[-1], 200)
+    if name == "flp":
+        weights = loop.filter.weights[:, ELEVATION]
+        rows = [
+            linear.fir_row(w, np.array([f]), loop.dt)
+            for w, f in zip(weights, frequency, strict=True)
+        ]
+        predicted = _per_gimbal_db(axis, kp, ki, rows, frequency, lever)
+        return predicted, predicted, dense, None
+    row = linear.filter_row(loop.filter, ELEVATION, dense, loop.dt)
+    response = linear.isolation(axis, kp, ki, row, dense, angle_lever=lever)
+    curve = 20 * np.log10(np.abs(response))
+    steady = np.interp(np.log(frequency), np.log(dense), curve)
+    if name != "kalman":
+        return steady, steady, dense, curve
+    rows = [
+        linear.kalman_row(
+            loop.filter.model,
+            ELEVATION,
+            np.array([f]),
+            loop.dt,
+            loop.filter.schedule.gain(window_age(t, f, loop.dt)),
+        )
+        for f in frequency
+    ]
+    return _per_gimbal_db(axis, kp, ki, rows, frequency, lever), steady, dense, curve

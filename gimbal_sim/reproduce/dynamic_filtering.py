@@ -37,6 +37,7 @@ from gimbal_sim.reproduce import in_loop
 from gimbal_sim.reproduce.context import StudyContext
 from gimbal_sim.reproduce.records import (
     ELEVATION,
+    Motion,
     error_variance,
     filtered,
     make_filters,
@@ -153,40 +154,7 @@ def run(
     fig, axes = figure(3, 2, (12.0, 9.0))
     data = {}
     for row, (key, (preset, motion)) in enumerate(cases.items()):
-        sensors = load_preset(preset)
-        record = sensor_record(sensors, motion, ctx.rng(key))
-        outputs = filtered(make_filters(sensors, flp_order, flp_step), record, DT)
-        half = ticks // 2
-        raw = record.gyro[:, :, 1]
-        case = {
-            "preset": preset,
-            "variance_deg2_per_s2": {"raw": error_variance(raw, motion.rate, half) / DEG**2},
-        }
-        show = motion.time <= 2.0
-        axes[row, 0].plot(
-            motion.time[show], raw[0, show] / DEG, color="0.75", lw=0.5, label="raw gyro"
-        )
-        for name, e in outputs.items():
-            rate = e.rate[:, :, ELEVATION]
-            case["variance_deg2_per_s2"][name] = error_variance(rate, motion.rate, half) / DEG**2
-            axes[row, 0].plot(motion.time[show], rate[0, show] / DEG, lw=0.8, label=name)
-            power = (
-                ndimage.uniform_filter1d(
-                    np.mean((rate - motion.rate) ** 2, axis=0), int(WINDOW / DT)
-                )
-                / DEG**2
-            )
-            axes[row, 1].semilogy(motion.time, power, lw=0.8, label=name)
-        axes[row, 0].plot(
-            motion.time[show], motion.rate[0, show] / DEG, "k", lw=1, label="true rate"
-        )
-        axes[row, 0].set(xlabel="t (s)", ylabel="deg/s", title=f"{key}: {preset}")
-        axes[row, 1].set(
-            xlabel="t (s)", ylabel="error power ((deg/s)², 250 ms window)", title="error power"
-        )
-        axes[row, 0].legend(fontsize=6, loc="upper right")
-        axes[row, 1].legend(fontsize=6)
-        data[key] = case
+        data[key] = _filter_case(ctx, key, preset, motion, flp_order, flp_step, axes[row])
     result.save(fig, ctx.out, "dynamic.png")
     seconds = ctx.pick(quick=LOOP_SECONDS[0], full=LOOP_SECONDS[1])
     for key in ("sim", "exp"):
@@ -199,6 +167,49 @@ def run(
     result.data = data
     result.add(*_comparisons(data))
     return result
+
+
+def _filter_case(
+    ctx: StudyContext,
+    key: str,
+    preset: str,
+    motion: Motion,
+    flp_order: int,
+    flp_step: float,
+    axes_row,
+) -> dict:
+    """Case ``key``: the ``preset`` sensors' record of ``motion`` through every filter, its
+    error variances (deg²/s², second half) and its row of the figure (the rates over the
+    first 2 s, the error power over a sliding window)."""
+    ticks = len(motion.time)
+    sensors = load_preset(preset)
+    record = sensor_record(sensors, motion, ctx.rng(key))
+    outputs = filtered(make_filters(sensors, flp_order, flp_step), record, DT)
+    half = ticks // 2
+    raw = record.gyro[:, :, 1]
+    case = {
+        "preset": preset,
+        "variance_deg2_per_s2": {"raw": error_variance(raw, motion.rate, half) / DEG**2},
+    }
+    show = motion.time <= 2.0
+    axes_row[0].plot(motion.time[show], raw[0, show] / DEG, color="0.75", lw=0.5, label="raw gyro")
+    for name, e in outputs.items():
+        rate = e.rate[:, :, ELEVATION]
+        case["variance_deg2_per_s2"][name] = error_variance(rate, motion.rate, half) / DEG**2
+        axes_row[0].plot(motion.time[show], rate[0, show] / DEG, lw=0.8, label=name)
+        power = (
+            ndimage.uniform_filter1d(np.mean((rate - motion.rate) ** 2, axis=0), int(WINDOW / DT))
+            / DEG**2
+        )
+        axes_row[1].semilogy(motion.time, power, lw=0.8, label=name)
+    axes_row[0].plot(motion.time[show], motion.rate[0, show] / DEG, "k", lw=1, label="true rate")
+    axes_row[0].set(xlabel="t (s)", ylabel="deg/s", title=f"{key}: {preset}")
+    axes_row[1].set(
+        xlabel="t (s)", ylabel="error power ((deg/s)², 250 ms window)", title="error power"
+    )
+    axes_row[0].legend(fontsize=6, loc="upper right")
+    axes_row[1].legend(fontsize=6)
+    return case
 
 
 def _plot_convergence(result: StudyResult, ctx: StudyContext, ensemble: dict) -> None:

@@ -39,6 +39,8 @@ SNAPSHOT_EVERY = 250
 
 
 def run(ctx: StudyContext) -> StudyResult:
+    """The study: the LOS rate variance of each filter's loop under gyro white noise alone,
+    simulated on the linear plant and predicted by eq. (7) from the loop's response."""
     duration = ctx.pick(quick=4.0, full=30.0)
     settle, batch = 1.0, ctx.pick(quick=6, full=6)
     noise_of = load_preset("paper-experiment")
@@ -62,49 +64,13 @@ def run(ctx: StudyContext) -> StudyResult:
     fig, axes = figure(1, 2, (10.0, 4.0))
     rows = {}
     for name in FILTERS:
-        scn = loops.scenario(
-            "static", sensors, "passthrough" if name == "kalman" else name, parameters=loops.LINEAR
-        )
-        spec = loops.gains(scn)
-        kp, ki = spec.kp[ELEVATION], spec.ki[ELEVATION]
-        loop = scn.build()
-        if name == "kalman":
-            loops.with_filter(loop, "kalman", noise_of)
-        snapshots: list[np.ndarray] = []
         start = int(settle * fs)
-
-        def observe(k: int, lp, snapshots=snapshots, start=start) -> None:
-            if k >= start and k % SNAPSHOT_EVERY == 0:
-                snapshots.append(lp.filter.weights[:, ELEVATION])
-
-        record = loops.run(
-            loop,
-            duration,
-            batch,
-            ctx.rng(name),
-            progress=ctx.progress,
-            label=f"{NAME} {name}",
-            observe=observe if name == "flp" else None,
+        loop, kp, ki, record, snapshots = _simulate(
+            ctx, name, sensors, noise_of, duration, batch, start
         )
         rate = record.arrays["true_rate"][:, start:, 1]
         simulated = float(np.var(rate, axis=1).mean())
-        axis = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
-        if name == "flp":
-            weights = np.concatenate(snapshots)  # (snapshots·B, K)
-            responses = [
-                linear.noise_to_output(
-                    axis, kp, ki, linear.fir_row(w, frequency, loop.dt), frequency
-                )
-                for w in weights
-            ]
-            formula = float(
-                np.mean([linear.output_variance(frequency, psd, t) for t in responses])
-            )
-            response = np.sqrt(np.mean(np.abs(responses) ** 2, axis=0))
-        else:
-            row = linear.filter_row(loop.filter, ELEVATION, frequency, loop.dt)
-            response = linear.noise_to_output(axis, kp, ki, row, frequency)
-            formula = linear.output_variance(frequency, psd, response)
+        formula, response = _eq7(name, loop, kp, ki, snapshots, frequency, psd)
         ratio = simulated / formula
         rows[name] = {
             "simulated_deg2_per_s2": simulated / DEG**2,
@@ -122,22 +88,7 @@ def run(ctx: StudyContext) -> StudyResult:
                 f"simulated/formula = {ratio:.3f}",
             )
         )
-        axes[0, 0].loglog(frequency, np.abs(response), label=name)
-        axes[0, 1].bar(
-            name,
-            simulated / DEG**2,
-            color="C0",
-            alpha=0.6,
-            label="simulated" if name == FILTERS[0] else None,
-        )
-        axes[0, 1].plot(
-            name,
-            formula / DEG**2,
-            "k_",
-            ms=30,
-            mew=2,
-            label="eq. (7)" if name == FILTERS[0] else None,
-        )
+        _plot_filter(axes, name, frequency, response, simulated, formula)
     axes[0, 0].set(
         xlabel="frequency (Hz)", ylabel="|ω / n|", title="noise-to-output response (elevation)"
     )
@@ -152,3 +103,89 @@ def run(ctx: StudyContext) -> StudyResult:
         "gyro_noise_std_deg_per_s": noise_of.gyro.angle_random_walk * math.sqrt(fs) / DEG,
     }
     return result
+
+
+def _simulate(
+    ctx: StudyContext,
+    name: str,
+    sensors: SensorSuiteSpec,
+    noise_of: SensorSuiteSpec,
+    duration: float,
+    batch: int,
+    start: int,
+) -> tuple:
+    """Filter ``name``'s loop on the linear plant, run for ``duration`` s: the loop, its
+    elevation kp and ki, the record and (FLP) the weights every SNAPSHOT_EVERY ticks from
+    tick ``start`` on."""
+    scn = loops.scenario(
+        "static", sensors, "passthrough" if name == "kalman" else name, parameters=loops.LINEAR
+    )
+    spec = loops.gains(scn)
+    kp, ki = spec.kp[ELEVATION], spec.ki[ELEVATION]
+    loop = scn.build()
+    if name == "kalman":
+        loops.with_filter(loop, "kalman", noise_of)
+    snapshots: list[np.ndarray] = []
+
+    def observe(k: int, lp) -> None:
+        if k >= start and k % SNAPSHOT_EVERY == 0:
+            snapshots.append(lp.filter.weights[:, ELEVATION])
+
+    record = loops.run(
+        loop,
+        duration,
+        batch,
+        ctx.rng(name),
+        progress=ctx.progress,
+        label=f"{NAME} {name}",
+        observe=observe if name == "flp" else None,
+    )
+    return loop, kp, ki, record, snapshots
+
+
+def _eq7(
+    name: str,
+    loop,
+    kp: float,
+    ki: float,
+    snapshots: list[np.ndarray],
+    frequency: np.ndarray,
+    psd: np.ndarray,
+) -> tuple[float, np.ndarray]:
+    """Eq. (7): the LOS rate variance (rad²/s²) ∫ S_n |T_n→ω|² df and the noise-to-output
+    response |T| over ``frequency``; for the FLP, whose FIR adapts, the mean over the
+    weight snapshots (and the rms response)."""
+    axis = linear.AxisModel.of_plant(loop.plant, "elevation", loop.dt)
+    if name == "flp":
+        weights = np.concatenate(snapshots)  # (snapshots·B, K)
+        responses = [
+            linear.noise_to_output(axis, kp, ki, linear.fir_row(w, frequency, loop.dt), frequency)
+            for w in weights
+        ]
+        formula = float(np.mean([linear.output_variance(frequency, psd, t) for t in responses]))
+        return formula, np.sqrt(np.mean(np.abs(responses) ** 2, axis=0))
+    row = linear.filter_row(loop.filter, ELEVATION, frequency, loop.dt)
+    response = linear.noise_to_output(axis, kp, ki, row, frequency)
+    return linear.output_variance(frequency, psd, response), response
+
+
+def _plot_filter(
+    axes, name: str, frequency: np.ndarray, response: np.ndarray, simulated: float, formula: float
+) -> None:
+    """Filter ``name``'s response curve and its simulated and predicted variance bars."""
+    axes[0, 0].loglog(frequency, np.abs(response), label=name)
+    axes[0, 1].bar(
+        name,
+        simulated / DEG**2,
+        color="C0",
+        alpha=0.6,
+        label="simulated" if name == FILTERS[0] else None,
+    )
+    axes[0, 1].plot(
+        name,
+        formula / DEG**2,
+        "k_",
+        ms=30,
+        mew=2,
+        label="eq. (7)" if name == FILTERS[0] else None,
+    )

@@ -32,7 +32,7 @@ from gimbal_sim.reproduce.records import (
 )
 from gimbal_sim.reproduce.results import Comparison, StudyResult, figure
 from gimbal_sim.reproduce.timing import correlation_lag, rise_to
-from gimbal_sim.sensors import load_preset
+from gimbal_sim.sensors import SensorSuiteSpec, load_preset
 from gimbal_sim.units import DEG
 
 NAME = "response"
@@ -63,19 +63,12 @@ def step_motion(batch: int, ticks: int, start: int) -> Motion:
 def run(
     ctx: StudyContext, flp_order: int = DEFAULT_ORDER, flp_step: float = DEFAULT_STEP_SIZE
 ) -> StudyResult:
+    """The study: each filter's lag behind a random rate (cross-correlation) and its 63 %
+    rise after a rate step, against the 20 Hz low-pass and a low-pass matched to the
+    Kalman's noise gain."""
     sensors = load_preset("paper-experiment")
     result = StudyResult(NAME)
-    # the Kalman's static noise gain, for the matched low-pass
-    ticks = int(ctx.pick(quick=4.0, full=20.0) / DT)
-    rest = still(2, ticks, DT)
-    record = sensor_record(sensors, rest, ctx.rng("static"))
-    (kalman_rest,) = filtered(
-        {"kalman": make_filters(sensors, flp_order, flp_step)["kalman"]}, record, DT
-    ).values()
-    ratio = error_variance(kalman_rest.rate[:, :, ELEVATION], rest.rate, ticks // 2) / (
-        error_variance(record.gyro[:, :, 1], rest.rate, ticks // 2)
-    )
-    matched = float(optimize.brentq(lambda f: white_noise_gain(f) - ratio, 0.2, 450.0))
+    ratio, matched = _matched_cutoff(ctx, sensors, flp_order, flp_step)
 
     def all_filters():
         out = make_filters(sensors, flp_order, flp_step)
@@ -109,6 +102,59 @@ def run(
         "kalman_static_variance_ratio": ratio,
     }
     result.data = {"correlation_lag_s": lags, "rise_63_s": rise, "lead_over_lowpass_s": lead}
+    _plot(result, ctx, responses, rise, batch, motion, outputs, lags)
+    result.add(
+        Comparison(
+            "setup.lowpass_bandwidth",
+            20.0,
+            "2nd-order 20 Hz low-pass (used as given)",
+            None,
+            f"also a matched low-pass at {matched:.3g} Hz (the Kalman's noise gain)",
+        ),
+        Comparison(
+            "exp.response.lead",
+            lead["kalman"],
+            "Kalman and FLP lead the 20 Hz low-pass",
+            lead["kalman"] > 0 and lead["flp"] > 0,
+            f"Kalman lead by cross-correlation; FLP lead {lead['flp']:.3g} s; 63 % step "
+            f"times: Kalman {rise['kalman'] * 1e3:.3g} ms, FLP {rise['flp'] * 1e3:.3g} ms, "
+            f"20 Hz low-pass {rise['lowpass'] * 1e3:.3g} ms, matched "
+            f"{matched:.3g} Hz low-pass {rise['lowpass matched'] * 1e3:.3g} ms",
+        ),
+    )
+    return result
+
+
+def _matched_cutoff(
+    ctx: StudyContext, sensors: SensorSuiteSpec, flp_order: int, flp_step: float
+) -> tuple[float, float]:
+    """The Kalman's static noise gain (its error variance over the raw gyro's, at rest)
+    and the cutoff (Hz) of the 2nd-order low-pass with the same white-noise gain."""
+    ticks = int(ctx.pick(quick=4.0, full=20.0) / DT)
+    rest = still(2, ticks, DT)
+    record = sensor_record(sensors, rest, ctx.rng("static"))
+    (kalman_rest,) = filtered(
+        {"kalman": make_filters(sensors, flp_order, flp_step)["kalman"]}, record, DT
+    ).values()
+    ratio = error_variance(kalman_rest.rate[:, :, ELEVATION], rest.rate, ticks // 2) / (
+        error_variance(record.gyro[:, :, 1], rest.rate, ticks // 2)
+    )
+    return ratio, float(optimize.brentq(lambda f: white_noise_gain(f) - ratio, 0.2, 450.0))
+
+
+def _plot(
+    result: StudyResult,
+    ctx: StudyContext,
+    responses: dict,
+    rise: dict,
+    batch: int,
+    motion: Motion,
+    outputs: dict,
+    lags: dict,
+) -> None:
+    """response.png: the mean step responses, and a second of the random motion with each
+    filter's output (from the middle of the record, where the lags are measured)."""
+    half = len(motion.time) // 2
     fig, axes = figure(1, 2, (11.0, 4.0))
     t = (np.arange(responses["kalman"].size) - 20) * DT
     for name, y in responses.items():
@@ -134,23 +180,3 @@ def run(
     axes[0, 1].set(xlabel="t (s)", ylabel="deg/s", title="random motion (paper-experiment)")
     axes[0, 1].legend(fontsize=7)
     result.save(fig, ctx.out, "response.png")
-    result.add(
-        Comparison(
-            "setup.lowpass_bandwidth",
-            20.0,
-            "2nd-order 20 Hz low-pass (used as given)",
-            None,
-            f"also a matched low-pass at {matched:.3g} Hz (the Kalman's noise gain)",
-        ),
-        Comparison(
-            "exp.response.lead",
-            lead["kalman"],
-            "Kalman and FLP lead the 20 Hz low-pass",
-            lead["kalman"] > 0 and lead["flp"] > 0,
-            f"Kalman lead by cross-correlation; FLP lead {lead['flp']:.3g} s; 63 % step "
-            f"times: Kalman {rise['kalman'] * 1e3:.3g} ms, FLP {rise['flp'] * 1e3:.3g} ms, "
-            f"20 Hz low-pass {rise['lowpass'] * 1e3:.3g} ms, matched "
-            f"{matched:.3g} Hz low-pass {rise['lowpass matched'] * 1e3:.3g} ms",
-        ),
-    )
-    return result
