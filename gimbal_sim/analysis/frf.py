@@ -8,7 +8,7 @@ analysed, in segments of one period with a rectangular window: the loop's
 response to a periodic input is periodic, so the spectra have no leakage and
 need no taper.
 
-Injection points (:data:`INJECTIONS`):
+Injection points (:data:`~gimbal_sim.analysis.frf_excitation.INJECTIONS`):
 
 ==================  ==========================================  ===========================
 injection           x (input), what d is added to               default output y → FRF
@@ -25,11 +25,13 @@ output is −U_c, U_c the wrapped controller's own output, so that
 −U_c/U = L is the open loop broken at the plant input (the broken-loop
 method: u = u_c + d). ``torque`` and ``controller`` are the same physical
 injection (the motor follows the controller), read at two outputs; both
-give the margins. Other outputs (:data:`OUTPUTS`): ``measured_rate`` (the
-gyro), ``estimated_rate`` (the filter's).
+give the margins. Other outputs (:data:`~gimbal_sim.analysis.frf_excitation.OUTPUTS`):
+``measured_rate`` (the gyro), ``estimated_rate`` (the filter's). What is injected,
+and how, is :mod:`~gimbal_sim.analysis.frf_excitation`'s; what is written,
+:mod:`~gimbal_sim.analysis.frf_output`'s.
 
-Excitations (:data:`METHODS`), each of peak ``amplitude`` (N·m for torque,
-rad/s for a command, a carrier rate or gyro noise):
+Excitations (:data:`~gimbal_sim.analysis.frf_excitation.METHODS`), each of peak
+``amplitude`` (N·m for torque, rad/s for a command, a carrier rate or gyro noise):
 
 * ``sine``: stepped sine, one frequency per gimbal of one batch, each a bin
   m/(N T) of the period (so lock-in over whole periods is exact: the
@@ -66,55 +68,31 @@ which is where a measured FRF departs from it.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 import time
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy import signal
 
 from gimbal_sim.analysis import linear
+from gimbal_sim.analysis.frf_excitation import (
+    Excitation,
+    ExcitationCarrier,
+    FrfSpec,
+    InjectingController,
+    InjectingSensors,
+    design_excitation,
+)
 from gimbal_sim.control import RateController
 from gimbal_sim.control.shaping import TorqueShaping
 from gimbal_sim.loop import ClosedLoop
-from gimbal_sim.outputs import atomic_output_dir, check_output_dir
 from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.sensors import SensorSuite
-from gimbal_sim.signals import AXES, CARRIER_CHANNELS, GYRO_COMPONENT, Estimate, Measurement
-from gimbal_sim.validation import (
-    SpecError,
-    require_choice,
-    require_int,
-    require_positive,
-    require_range,
-)
-
-INJECTIONS = (
-    "torque",
-    "controller",
-    "command",
-    "noise",
-    *(f"carrier.{c}" for c in CARRIER_CHANNELS),
-)
-OUTPUTS = ("rate", "measured_rate", "estimated_rate", "controller")
-DEFAULT_OUTPUT = {"torque": "rate", "controller": "controller"}
-"""The output of an injection when none is given (``rate`` for the others)."""
-
-METHODS = {"sine": 0.1, "multisine": 0.1, "chirp": 0.3, "prbs": 0.3}
-"""Each method's stated tolerance (dB, and ×10 in degrees) against the linear plant on an
-ideal, friction-free loop over its band (what ``tests/analysis/test_frf.py`` checks)."""
-
-ESTIMATORS = ("h1", "h2")
-DEFAULT_AMPLITUDE = {"torque": 0.2, "controller": 0.2, "command": 0.05, "noise": 0.01}
-"""Peak excitation by injection: N·m, or rad/s (a carrier channel: 0.05 rad/s or m/s).
-The torque is a fifth of the shipped motors' limit and ten times their bearings' Coulomb
-friction (0.03, 0.02 N·m), so the joints slide: at 0.02 N·m the shipped elevation bearing
-sticks and the measured open loop loses its crossover."""
+from gimbal_sim.signals import AXES, CARRIER_CHANNELS, GYRO_COMPONENT
+from gimbal_sim.validation import SpecError
 
 SATURATION_SHARE = 0.5
 """An excitation may use at most this share of the motor's torque limit (the controller
@@ -122,276 +100,6 @@ needs the rest)."""
 
 CARRIER_AXIS_CHANNEL = {"azimuth": "yaw", "elevation": "pitch"}
 """The carrier channel whose rotation each axis isolates (at zero gimbal angles)."""
-
-AMPLITUDE_NOTE = (
-    "friction, saturation and anti-windup make the loop nonlinear: an FRF measured with "
-    "friction holds for this excitation amplitude only"
-)
-
-
-@dataclass(frozen=True)
-class FrfSpec:
-    """What to measure and how.
-
-    Attributes
-    ----------
-    axis : {"azimuth", "elevation"}
-    injection : str
-        One of :data:`INJECTIONS`.
-    output : str or None
-        One of :data:`OUTPUTS`; None takes the injection's default (module docstring).
-    method : {"sine", "multisine", "chirp", "prbs"}
-    min_frequency_hz, max_frequency_hz : float
-        The band (Hz), 0 < f_min < f_max < Nyquist (checked against the loop's rate).
-    resolution_hz : float or None
-        Bin spacing 1/(N T) (Hz); f_min by default. PRBS rounds N up to 2ⁿ − 1.
-    points : int
-        Stepped-sine frequencies, log-spaced over the band (snapped to bins; duplicates
-        merge), one gimbal each.
-    amplitude : float or None
-        Peak excitation (N·m or rad/s); :data:`DEFAULT_AMPLITUDE` by default.
-    periods : int
-        Whole periods analysed (≥ 2, so that the coherence means something).
-    settle : float
-        Seconds run before the analysed periods (rounded up to whole periods).
-    realizations : int
-        Gimbals of one batch with independent excitations (random multisine phases,
-        shifted PRBS), averaged; the stepped sine uses one gimbal per frequency instead.
-    phases : {"schroeder", "random"}
-        Multisine phases.
-    estimator : {"h1", "h2"}
-    keep_carrier : bool
-        Keep the scenario's carrier motion (a disturbance during the measurement); by
-        default the carrier is still, so the FRF is the loop's alone. A carrier injection
-        always replaces it.
-    """
-
-    axis: str = "elevation"
-    injection: str = "controller"
-    output: str | None = None
-    method: str = "sine"
-    min_frequency_hz: float = 1.0
-    max_frequency_hz: float = 300.0
-    resolution_hz: float | None = None
-    points: int = 20
-    amplitude: float | None = None
-    periods: int = 3
-    settle: float = 0.5
-    realizations: int = 1
-    phases: str = "schroeder"
-    estimator: str = "h1"
-    keep_carrier: bool = False
-
-    def __post_init__(self) -> None:
-        require_choice("axis", self.axis, AXES)
-        require_choice("injection", self.injection, INJECTIONS)
-        if self.output is not None:
-            require_choice("output", self.output, OUTPUTS)
-        require_choice("method", self.method, tuple(METHODS))
-        require_choice("estimator", self.estimator, ESTIMATORS)
-        require_choice("phases", self.phases, ("schroeder", "random"))
-        require_positive("min_frequency_hz", self.min_frequency_hz)
-        require_positive("max_frequency_hz", self.max_frequency_hz)
-        if self.min_frequency_hz >= self.max_frequency_hz:
-            raise SpecError(
-                f"min_frequency_hz = {self.min_frequency_hz!r} ≥ max_frequency_hz = "
-                f"{self.max_frequency_hz!r}; allowed: min < max"
-            )
-        if self.resolution_hz is not None:
-            require_range(
-                "resolution_hz", self.resolution_hz, 0.0, self.min_frequency_hz, low_open=True
-            )
-        if self.amplitude is not None:
-            require_positive("amplitude", self.amplitude)
-        require_int("points", self.points, 1, 1000)
-        require_int("periods", self.periods, 2, 10_000)
-        require_int("realizations", self.realizations, 1, 10_000)
-        require_range("settle", self.settle, 0.0, 1e4)
-        if self.injection.startswith("carrier.") and self.method not in ("sine", "multisine"):
-            raise SpecError(
-                f"method = {self.method!r} with injection = {self.injection!r}: a carrier "
-                "excitation needs smooth position, rate and acceleration; allowed: 'sine', "
-                "'multisine'"
-            )
-        if self.output == "controller" and self.injection not in ("torque", "controller"):
-            raise SpecError(
-                f"output = 'controller' with injection = {self.injection!r}: −U_c/U is the "
-                "open loop of an injection at the plant input; allowed with 'torque', "
-                "'controller'"
-            )
-
-    @property
-    def response_output(self) -> str:
-        """The output actually measured (the default filled in)."""
-        return self.output or DEFAULT_OUTPUT.get(self.injection, "rate")
-
-    @property
-    def peak(self) -> float:
-        """The excitation's peak (N·m or rad/s)."""
-        return self.amplitude or DEFAULT_AMPLITUDE.get(self.injection, 0.05)
-
-
-@dataclass(frozen=True)
-class Excitation:
-    """A periodic excitation of B gimbals.
-
-    Sinusoidal ones (sine, multisine) keep their lines, ``frequency`` (B, M) Hz,
-    ``amplitude`` (B, M) and ``phase`` (B, M) rad, so that a carrier profile can
-    evaluate them (and their derivatives) at any time; every excitation keeps one
-    period of tick samples, ``period`` (B, N).
-    """
-
-    period: np.ndarray
-    dt: float
-    bins: np.ndarray
-    """The analysed bin of each gimbal (sine, (B,)) or the analysed bins (others, (F,))."""
-    frequency: np.ndarray | None = None
-    amplitude: np.ndarray | None = None
-    phase: np.ndarray | None = None
-
-    @property
-    def length(self) -> int:
-        return self.period.shape[1]
-
-    def at(self, tick: int) -> np.ndarray:
-        """d at tick ``tick`` for every gimbal, (B,)."""
-        return self.period[:, tick % self.length]
-
-    def derivatives(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """∫d, d, ḋ at ``time`` (B,) s: position, rate, acceleration of a carrier channel
-        whose rate is d = Σ a cos(2πft + φ)."""
-        w = 2 * np.pi * self.frequency
-        arg = w * np.asarray(time)[:, None] + self.phase
-        return (
-            np.sum(self.amplitude / w * np.sin(arg), axis=1),
-            np.sum(self.amplitude * np.cos(arg), axis=1),
-            np.sum(-self.amplitude * w * np.sin(arg), axis=1),
-        )
-
-
-def design_excitation(spec: FrfSpec, dt: float, rng: np.random.Generator) -> Excitation:
-    """The excitation of ``spec`` at control period ``dt`` (s), Nyquist checked."""
-    nyquist = 0.5 / dt
-    if spec.max_frequency_hz >= nyquist:
-        raise SpecError(
-            f"max_frequency_hz = {spec.max_frequency_hz!r} is at or above the loop's Nyquist "
-            f"frequency {nyquist:g} Hz; allowed: (min_frequency_hz, {nyquist:g})"
-        )
-    resolution = spec.resolution_hz or spec.min_frequency_hz
-    length = round(1.0 / (resolution * dt))
-    if spec.method == "prbs":
-        bits = max(2, math.ceil(math.log2(length + 1)))
-        length = 2**bits - 1
-    require_int("period ticks (1 / (resolution_hz · dt))", length, 4, 10**7)
-    step = 1.0 / (length * dt)
-    k = np.arange(length)
-    low, high = (
-        math.ceil(spec.min_frequency_hz / step - 1e-9),
-        math.floor(spec.max_frequency_hz / step + 1e-9),
-    )
-    band = np.arange(max(low, 1), high + 1)
-    if band.size == 0:
-        raise SpecError(
-            f"no bin of spacing {step:g} Hz lies in [{spec.min_frequency_hz}, "
-            f"{spec.max_frequency_hz}] Hz; lower resolution_hz"
-        )
-    if spec.method == "sine":
-        wanted = np.geomspace(spec.min_frequency_hz, spec.max_frequency_hz, spec.points)
-        bins = np.unique(np.clip(np.round(wanted / step).astype(int), band[0], band[-1]))
-        lines = bins[:, None].astype(float)
-        amplitude = np.full(lines.shape, spec.peak)
-        phase = np.zeros(lines.shape)
-        return _sinusoids(bins, lines * step, amplitude, phase, k, dt, spec.peak)
-    batch = spec.realizations
-    if spec.method == "multisine":
-        count = band.size
-        if spec.phases == "schroeder":
-            m = np.arange(1, count + 1)
-            phase = np.broadcast_to(-np.pi * m * (m - 1) / count, (batch, count))
-        else:
-            phase = rng.uniform(-np.pi, np.pi, (batch, count))
-        frequency = np.broadcast_to(band * step, (batch, count))
-        return _sinusoids(band, frequency, np.ones((batch, count)), phase, k, dt, spec.peak)
-    if spec.method == "chirp":
-        t = k * dt
-        span = length * dt / math.log(spec.max_frequency_hz / spec.min_frequency_hz)
-        one = np.cos(2 * np.pi * spec.min_frequency_hz * span * np.expm1(t / span))
-        period = np.broadcast_to(spec.peak * one, (batch, length)).copy()
-        return Excitation(period, dt, band)
-    sequence = 2.0 * signal.max_len_seq(bits)[0] - 1.0
-    shifts = rng.integers(0, length, batch)
-    period = spec.peak * np.stack([np.roll(sequence, s) for s in shifts])
-    return Excitation(period, dt, band)
-
-
-def _sinusoids(
-    bins: np.ndarray,
-    frequency: np.ndarray,
-    amplitude: np.ndarray,
-    phase: np.ndarray,
-    k: np.ndarray,
-    dt: float,
-    peak: float,
-) -> Excitation:
-    """Σ a cos(2πf t_k + φ) over one period, scaled so its peak is ``peak``."""
-    arg = 2 * np.pi * frequency[:, :, None] * (k * dt) + phase[:, :, None]
-    period = np.einsum("bm,bmk->bk", amplitude, np.cos(arg))
-    scale = peak / np.abs(period).max(axis=1, keepdims=True)
-    return Excitation(period * scale, dt, bins, frequency, amplitude * scale, phase)
-
-
-class InjectingController:
-    """The loop's controller with the excitation added at its output: u = u_c + d.
-
-    Keeps u_c (``own``) and u (``applied``) of the last step, (B, 2) N·m.
-    """
-
-    def __init__(self, inner: Any, excitation: Excitation | None, axis: int) -> None:
-        self.inner, self.excitation, self.axis = inner, excitation, axis
-        self.tick = 0
-
-    def reset(self, batch: int, dt: float, indices: np.ndarray | None = None) -> None:
-        self.inner.reset(batch, dt, indices)
-
-    def step(self, command: np.ndarray, estimate: Estimate, measurement: Measurement):
-        self.own = np.asarray(self.inner.step(command, estimate, measurement), dtype=float)
-        self.applied = self.own.copy()
-        if self.excitation is not None:
-            self.applied[:, self.axis] += self.excitation.at(self.tick)
-        return self.applied
-
-
-class InjectingSensors:
-    """The loop's sensors with the excitation added to one axis's gyro (rad/s)."""
-
-    def __init__(self, inner: Any, excitation: Excitation, component: int) -> None:
-        self.inner, self.excitation, self.component = inner, excitation, component
-        self.tick = 0
-
-    def reset(self, batch: int, rng: np.random.Generator, indices=None) -> None:
-        self.inner.reset(batch, rng, indices)
-
-    def step(self, truth: Any) -> Measurement:
-        measured = self.inner.step(truth)
-        gyro = measured.gyro.copy()
-        gyro[:, self.component] += self.excitation.at(self.tick)
-        return dataclasses.replace(measured, gyro=gyro)
-
-
-class ExcitationCarrier:
-    """A carrier profile whose ``channel`` turns (or moves) at the excitation's rate."""
-
-    def __init__(self, excitation: Excitation, channel: int) -> None:
-        self.excitation, self.channel = excitation, channel
-
-    def reset(self, batch: int, rng: np.random.Generator, indices=None) -> None:
-        """Deterministic: nothing to draw."""
-
-    def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        out = [np.zeros((np.size(time), len(CARRIER_CHANNELS))) for _ in range(3)]
-        for array, values in zip(out, self.excitation.derivatives(time), strict=True):
-            array[:, self.channel] = values
-        return out[0], out[1], out[2]
 
 
 @dataclass(frozen=True)
@@ -593,12 +301,54 @@ def measure_frf(scenario: Scenario, spec: FrfSpec, rng: np.random.Generator) -> 
     still = scenario if spec.keep_carrier else scenario.with_stages(carrier=[])
     loop = dataclasses.replace(still, fused=False).build()
     excitation = design_excitation(spec, loop.dt, rng)
-    axis = AXES.index(spec.axis)
     _check_saturation(loop, spec, excitation)
-    injection = spec.injection
     inner = loop.controller
+    started = time.perf_counter()
+    x, y, own, saturated = _excite(loop, spec, excitation, rng)
+    wall = time.perf_counter() - started
+    if saturated:
+        warnings.warn(
+            f"the {spec.axis} motor reached its {_torque_limit(loop, spec.axis):g} N·m limit "
+            "during the measurement; the FRF is not that of the linear loop (lower --amplitude)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    frequency, response, coherence = _spectra(x, y, excitation, spec)
+    loop_response = None
+    if spec.injection in ("torque", "controller"):
+        _, loop_response, _ = _spectra(x, own, excitation, spec)
+    model = linear_responses(loop, inner, spec, frequency)
+    dense = np.geomspace(min(0.1, spec.min_frequency_hz), 0.98 * 0.5 / loop.dt, 2000)
+    dense_model = linear_responses(loop, inner, spec, dense).get("open_loop")
+    measured = loop_margins(frequency, loop_response) if loop_response is not None else {}
+    modelled = loop_margins(dense, dense_model) if dense_model is not None else {}
+    margins = {m: {"measured": measured.get(m), "linear": modelled.get(m)} for m in MARGINS}
+    return FrequencyResponse(
+        spec=spec,
+        frequency_hz=frequency,
+        response=response,
+        coherence=coherence,
+        linear=_linear_for(spec, model),
+        margins=margins,
+        open_loop=loop_response,
+        linear_open_loop=model.get("open_loop"),
+        saturated=saturated,
+        wall_time_s=wall,
+        description=scenario.summary(),
+    )
+
+
+def _excite(
+    loop: ClosedLoop, spec: FrfSpec, excitation: Excitation, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Wrap ``loop``'s stages so that they inject ``excitation`` where ``spec`` says, run
+    the settling and the analysed periods, and return over the analysed ticks x (the
+    signal at the injection point), y (the output), the controller's own output −U_c
+    (each (B, K)), and whether the motor reached its torque limit."""
+    axis = AXES.index(spec.axis)
+    injection = spec.injection
     controller = InjectingController(
-        inner, excitation if injection in ("torque", "controller") else None, axis
+        loop.controller, excitation if injection in ("torque", "controller") else None, axis
     )
     loop.controller = controller
     sensors = None
@@ -621,7 +371,6 @@ def measure_frf(scenario: Scenario, spec: FrfSpec, rng: np.random.Generator) -> 
         "estimated_rate": lambda t: t.estimate.rate[:, axis],
         "controller": lambda t: -controller.own[:, axis],
     }[spec.response_output]
-    started = time.perf_counter()
     loop.reset(batch, rng)
     saturated = False
     limit = _torque_limit(loop, spec.axis)
@@ -646,37 +395,7 @@ def measure_frf(scenario: Scenario, spec: FrfSpec, rng: np.random.Generator) -> 
             x[:, j] = excitation.at(k)
         own[:, j] = -controller.own[:, axis]
         y[:, j] = read(tick)
-    wall = time.perf_counter() - started
-    if saturated:
-        warnings.warn(
-            f"the {spec.axis} motor reached its {limit:g} N·m limit during the measurement; "
-            "the FRF is not that of the linear loop (lower --amplitude)",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-    frequency, response, coherence = _spectra(x, y, excitation, spec)
-    loop_response = None
-    if injection in ("torque", "controller"):
-        _, loop_response, _ = _spectra(x, own, excitation, spec)
-    model = linear_responses(loop, inner, spec, frequency)
-    dense = np.geomspace(min(0.1, spec.min_frequency_hz), 0.98 * 0.5 / loop.dt, 2000)
-    dense_model = linear_responses(loop, inner, spec, dense).get("open_loop")
-    measured = loop_margins(frequency, loop_response) if loop_response is not None else {}
-    modelled = loop_margins(dense, dense_model) if dense_model is not None else {}
-    margins = {m: {"measured": measured.get(m), "linear": modelled.get(m)} for m in MARGINS}
-    return FrequencyResponse(
-        spec=spec,
-        frequency_hz=frequency,
-        response=response,
-        coherence=coherence,
-        linear=_linear_for(spec, model),
-        margins=margins,
-        open_loop=loop_response,
-        linear_open_loop=model.get("open_loop"),
-        saturated=saturated,
-        wall_time_s=wall,
-        description=scenario.summary(),
-    )
+    return x, y, own, saturated
 
 
 def _spectra(
@@ -693,123 +412,3 @@ def _spectra(
     response = sxy / sxx if spec.estimator == "h1" else syy / np.conj(sxy)
     coherence = np.abs(sxy) ** 2 / (sxx * syy)
     return excitation.bins * step, response, coherence
-
-
-def _db(h: np.ndarray) -> list[float]:
-    return (20 * np.log10(np.abs(h))).tolist()
-
-
-def _deg(h: np.ndarray) -> list[float]:
-    return np.rad2deg(np.angle(h)).tolist()
-
-
-def frf_document(result: FrequencyResponse) -> dict[str, Any]:
-    """The JSON document of ``frf.json``."""
-    spec = result.spec
-    doc: dict[str, Any] = {
-        "scenario": result.description,
-        "axis": spec.axis,
-        "injection": spec.injection,
-        "output": spec.response_output,
-        "method": spec.method,
-        "estimator": spec.estimator,
-        "amplitude": spec.peak,
-        "amplitude_unit": "N·m" if spec.injection in ("torque", "controller") else "rad/s",
-        "note": AMPLITUDE_NOTE,
-        "saturated": result.saturated,
-        "wall_time_s": result.wall_time_s,
-        "settings": dataclasses.asdict(spec),
-        "frequency_hz": result.frequency_hz.tolist(),
-        "magnitude_db": _db(result.response),
-        "phase_deg": _deg(result.response),
-        "coherence": result.coherence.tolist(),
-        "linear": None
-        if result.linear is None
-        else {"magnitude_db": _db(result.linear), "phase_deg": _deg(result.linear)},
-        "margins": result.margins,
-    }
-    return doc
-
-
-def write_frf(result: FrequencyResponse, out: str | os.PathLike[str]) -> Path:
-    """``frf.json``, ``bode.png`` and (when L was measured) ``nyquist.png`` in ``out``."""
-    check_output_dir(out)
-    with atomic_output_dir(out) as work:
-        text = json.dumps(frf_document(result), indent=2, allow_nan=False)
-        (work / "frf.json").write_text(text + "\n", encoding="utf-8")
-        plot_bode(result, work / "bode.png")
-        if result.open_loop is not None:
-            plot_nyquist(result, work / "nyquist.png")
-    return Path(out)
-
-
-def _margin_text(margins: dict[str, dict[str, float | None]]) -> str:
-    def show(v: float | None) -> str:
-        return "—" if v is None else f"{v:.3g}"
-
-    return "\n".join(
-        f"{name}: {show(v['measured'])} measured, {show(v['linear'])} linear"
-        for name, v in margins.items()
-    )
-
-
-def plot_bode(result: FrequencyResponse, path: Path) -> None:
-    """Magnitude, phase and coherence of the measured FRF over the linear model's."""
-    import matplotlib.pyplot as plt
-
-    spec = result.spec
-    fig, (mag, ph, coh) = plt.subplots(
-        3, 1, figsize=(8, 8), sharex=True, height_ratios=[3, 3, 1.3], constrained_layout=True
-    )
-    f = result.frequency_hz
-    style = "o" if spec.method == "sine" else "."
-    for h, label, fmt in ((result.response, "measured", style), (result.linear, "linear", "-")):
-        if h is None:
-            continue
-        mag.semilogx(f, 20 * np.log10(np.abs(h)), fmt, label=label, ms=4)
-        ph.semilogx(f, np.rad2deg(np.unwrap(np.angle(h))), fmt, label=label, ms=4)
-    coh.semilogx(f, result.coherence, style, ms=3)
-    mag.set_ylabel("magnitude (dB)")
-    ph.set_ylabel("phase (°)")
-    coh.set_ylabel("coherence γ²")
-    coh.set_ylim(0, 1.05)
-    coh.set_xlabel("frequency (Hz)")
-    for ax in (mag, ph, coh):
-        ax.grid(True, which="both", alpha=0.3)
-    mag.legend()
-    if any(v["measured"] is not None or v["linear"] is not None for v in result.margins.values()):
-        mag.text(
-            0.01, 0.02, _margin_text(result.margins), transform=mag.transAxes, fontsize=7,
-            va="bottom", family="monospace",
-        )  # fmt: skip
-    fig.suptitle(
-        f"{result.description}\n{spec.axis}: {spec.injection} → {spec.response_output}, "
-        f"{spec.method}, peak {spec.peak:g}",
-        fontsize=9,
-    )
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def plot_nyquist(result: FrequencyResponse, path: Path) -> None:
-    """The measured open loop L in the complex plane, the linear model's beside it."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 6), constrained_layout=True)
-    circle = np.exp(1j * np.linspace(0, 2 * np.pi, 200))
-    ax.plot(circle.real, circle.imag, ":", color="0.6", lw=1, label="|L| = 1")
-    ax.plot(result.open_loop.real, result.open_loop.imag, ".", ms=4, label="measured L")
-    model = result.linear_open_loop
-    if model is not None:
-        ax.plot(model.real, model.imag, "-", lw=1, label="linear L")
-    ax.plot([-1], [0], "r+", ms=12, label="−1")
-    ax.set_xlim(-3, 1.5)
-    ax.set_ylim(-3, 1.5)
-    ax.set_aspect("equal")
-    ax.grid(True, alpha=0.3)
-    ax.set_xlabel("Re L")
-    ax.set_ylabel("Im L")
-    ax.legend(fontsize=8)
-    ax.set_title(f"{result.description}\n{result.spec.axis} open loop", fontsize=9)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

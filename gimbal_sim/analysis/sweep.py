@@ -153,26 +153,7 @@ def run_sweep(
     if ray is not None:
         connect(ray)
     keys = list(dict.fromkeys(k for p in points for k in p))
-    groups: dict[str, list[int]] = {}
-    mappings: dict[str, dict[str, Any]] = {}
-    for i, point in enumerate(points):
-        mapping = data
-        for key, value in point.items():
-            if key != SEED:
-                mapping = set_dotted(mapping, key, value)
-        text = json.dumps(mapping, sort_keys=True, default=str)
-        if text not in mappings:
-            scenario = scenario_from_mapping(
-                mapping, base.name, base.source
-            )  # every point is checked before any runs
-            steps = _steps(scenario, max_episode_steps)
-            if not 0.0 <= settle < steps / scenario.control_rate:
-                raise SpecError(
-                    f"settle = {settle!r} s; allowed: [0, {steps / scenario.control_rate}) s, "
-                    "shorter than the run"
-                )
-            mappings[text] = mapping
-        groups.setdefault(text, []).append(i)
+    groups, mappings = _group_points(base, data, points, max_episode_steps, settle)
     seeds = [require_int(SEED, p.get(SEED, 0), 0, MAX_SEED) for p in points]
     calls = [
         (
@@ -193,18 +174,7 @@ def run_sweep(
             for c in tqdm(calls, desc="sweep", unit="batch", disable=None if progress else True)
         ]
     frequency = _frequency_key(keys)
-    rows: list[dict[str, Any]] = [{} for _ in points]
-    curves: list[LinearCurve | None] = [None for _ in points]
-    for (text, members), results in zip(groups.items(), measured, strict=True):
-        curve = None
-        if frequency is not None:
-            curve = linear_curve(scenario_from_mapping(mappings[text], base.name, base.source))
-        for i, result in zip(members, results, strict=True):
-            rows[i] = {**points[i], **result}
-            curves[i] = curve
-            if curve is not None:
-                at = curve(np.array([float(points[i][frequency])]))
-                rows[i].update({f"linear_isolation_db.{a}": float(at[a][0]) for a in AXES})
+    rows, curves = _rows(base, points, groups, mappings, measured, frequency)
     result = Sweep(keys, rows)
     if out is not None:
         with atomic_output_dir(out) as work:
@@ -222,6 +192,63 @@ def run_sweep(
             }
             (work / "sweep.json").write_text(json.dumps(settings, indent=2, default=str) + "\n")
     return result
+
+
+def _group_points(
+    base: Scenario,
+    data: dict[str, Any],
+    points: Sequence[Mapping[str, Any]],
+    max_episode_steps: int | None,
+    settle: float,
+) -> tuple[dict[str, list[int]], dict[str, dict[str, Any]]]:
+    """The points grouped by the scenario they make (its mapping as canonical JSON → the
+    point indices; the seed aside), and each group's scenario mapping; every scenario is
+    built and ``settle`` checked against its run length before any runs."""
+    groups: dict[str, list[int]] = {}
+    mappings: dict[str, dict[str, Any]] = {}
+    for i, point in enumerate(points):
+        mapping = data
+        for key, value in point.items():
+            if key != SEED:
+                mapping = set_dotted(mapping, key, value)
+        text = json.dumps(mapping, sort_keys=True, default=str)
+        if text not in mappings:
+            scenario = scenario_from_mapping(mapping, base.name, base.source)
+            steps = _steps(scenario, max_episode_steps)
+            if not 0.0 <= settle < steps / scenario.control_rate:
+                raise SpecError(
+                    f"settle = {settle!r} s; allowed: [0, {steps / scenario.control_rate}) s, "
+                    "shorter than the run"
+                )
+            mappings[text] = mapping
+        groups.setdefault(text, []).append(i)
+    return groups, mappings
+
+
+def _rows(
+    base: Scenario,
+    points: Sequence[Mapping[str, Any]],
+    groups: dict[str, list[int]],
+    mappings: dict[str, dict[str, Any]],
+    measured: list[list[dict[str, Any]]],
+    frequency: str | None,
+) -> tuple[list[dict[str, Any]], list[LinearCurve | None]]:
+    """One row per point (its settings and metrics, in the points' order) and its group's
+    linear isolation curve; with a swept ``frequency`` key, each row also gets the curve's
+    value at its frequency (``linear_isolation_db.<axis>``)."""
+    rows: list[dict[str, Any]] = [{} for _ in points]
+    curves: list[LinearCurve | None] = [None for _ in points]
+    for (text, members), results in zip(groups.items(), measured, strict=True):
+        curve = None
+        if frequency is not None:
+            curve = linear_curve(scenario_from_mapping(mappings[text], base.name, base.source))
+        for i, result in zip(members, results, strict=True):
+            rows[i] = {**points[i], **result}
+            curves[i] = curve
+            if curve is not None:
+                at = curve(np.array([float(points[i][frequency])]))
+                rows[i].update({f"linear_isolation_db.{a}": float(at[a][0]) for a in AXES})
+    return rows, curves
 
 
 def _steps(scenario: Scenario, max_episode_steps: int | None) -> int:
@@ -362,28 +389,7 @@ def isolation_figure(
         1, max(1, len(shown)), figsize=(max(8, 6 * len(shown)), 5), squeeze=False
     )
     for ax, axis in zip(axes[0], shown, strict=False):
-        key = f"isolation_db.{axis}"
-        for color, (label, members) in enumerate(series.items()):
-            rows = [result.rows[i] for i in members]
-            f = np.array(sorted({float(r[frequency]) for r in rows}))
-            mean = [_mean(r[key] for r in rows if float(r[frequency]) == x) for x in f]
-            prefix = f"{label}: " if label else ""
-            ax.semilogx(f, mean, "o", color=f"C{color}", label=f"{prefix}simulated (RMS ratio)")
-            curve = curves[members[0]] if curves is not None else None
-            if curve is not None:
-                ax.semilogx(
-                    dense,
-                    curve(dense)[axis],
-                    "-",
-                    color=f"C{color}",
-                    lw=1,
-                    label=f"{prefix}linear model |ω/ω_c|",
-                )
-        ax.set_xlabel(f"{frequency} (Hz)")
-        ax.set_ylabel("isolation (dB)")
-        ax.set_title(axis)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        _isolation_panel(ax, axis, result, frequency, series, curves, dense)
     if not shown:
         axes[0, 0].set_axis_off()
         axes[0, 0].text(
@@ -393,7 +399,50 @@ def isolation_figure(
             ha="center",
             va="center",
         )
-    missing = [axis for axis in AXES if axis not in shown]
+    caption = _isolation_caption(settle, [axis for axis in AXES if axis not in shown])
+    fig.suptitle(f"{title}: base-motion isolation")
+    fig.text(0.01, 0.01, caption, fontsize=7, ha="left", va="bottom", wrap=True)
+    fig.tight_layout(rect=(0, 0.04 + 0.035 * caption.count("\n"), 1, 1))
+    return fig
+
+
+def _isolation_panel(
+    ax: plt.Axes,
+    axis: str,
+    result: Sweep,
+    frequency: str,
+    series: dict[str, list[int]],
+    curves: Sequence[LinearCurve | None] | None,
+    dense: np.ndarray,
+) -> None:
+    """The panel of ``axis``: per series (its row indices) the seeds' mean simulated
+    isolation at each frequency as points, and its linear curve over ``dense``."""
+    key = f"isolation_db.{axis}"
+    for color, (label, members) in enumerate(series.items()):
+        rows = [result.rows[i] for i in members]
+        f = np.array(sorted({float(r[frequency]) for r in rows}))
+        mean = [_mean(r[key] for r in rows if float(r[frequency]) == x) for x in f]
+        prefix = f"{label}: " if label else ""
+        ax.semilogx(f, mean, "o", color=f"C{color}", label=f"{prefix}simulated (RMS ratio)")
+        curve = curves[members[0]] if curves is not None else None
+        if curve is not None:
+            ax.semilogx(
+                dense,
+                curve(dense)[axis],
+                "-",
+                color=f"C{color}",
+                lw=1,
+                label=f"{prefix}linear model |ω/ω_c|",
+            )
+    ax.set_xlabel(f"{frequency} (Hz)")
+    ax.set_ylabel("isolation (dB)")
+    ax.set_title(axis)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+
+
+def _isolation_caption(settle: float, missing: list[str]) -> str:
+    """What each line of the isolation figure measures, and why an axis has no panel."""
     caption = (
         f"simulated: 20·log10(RMS line-of-sight rate / RMS carrier rate about the axis) over "
         f"the run after {settle:g} s, with everything the run has: bearing (Coulomb) "
@@ -407,10 +456,7 @@ def isolation_figure(
             f"\nNo panel for {', '.join(missing)}: the carrier hardly turns about "
             f"{'it' if len(missing) == 1 else 'them'} (isolation undefined)."
         )
-    fig.suptitle(f"{title}: base-motion isolation")
-    fig.text(0.01, 0.01, caption, fontsize=7, ha="left", va="bottom", wrap=True)
-    fig.tight_layout(rect=(0, 0.04 + 0.035 * caption.count("\n"), 1, 1))
-    return fig
+    return caption
 
 
 def _mean(values: Any) -> float:

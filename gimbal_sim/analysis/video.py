@@ -130,28 +130,38 @@ def record(
         act = policy or _zero_action(env.action_space)
         obs, info = env.reset(seed=seed)
         path.parent.mkdir(parents=True, exist_ok=True)
-        with (
-            _writer(path, fps) as writer,
-            tqdm(
-                total=steps,
-                disable=not progress or None,
-                unit="step",
-                desc="recording",
-                leave=False,
-            ) as bar,
-        ):
-            for k in range(steps):
-                if k % every == 0:
-                    frame = env.render()
-                    writer.append_data(_annotate(frame, info) if overlay else frame)
-                obs, _, terminated, truncated, info = env.step(act(obs))
-                bar.update()
-                if terminated or truncated:
-                    break
+        with _writer(path, fps) as writer:
+            _write_episode(env, act, obs, info, writer, steps, every, overlay, progress)
     finally:
         if owned:
             env.close()
     return path
+
+
+def _write_episode(
+    env: gym.Env,
+    act: Policy,
+    obs: Any,
+    info: dict[str, Any],
+    writer: Any,
+    steps: int,
+    every: int,
+    overlay: bool,
+    progress: bool,
+) -> None:
+    """Step the reset ``env`` up to ``steps`` times under ``act``, a frame to ``writer``
+    every ``every`` steps (before the step, so frame i is at t = i·every·dt)."""
+    with tqdm(
+        total=steps, disable=not progress or None, unit="step", desc="recording", leave=False
+    ) as bar:
+        for k in range(steps):
+            if k % every == 0:
+                frame = env.render()
+                writer.append_data(_annotate(frame, info) if overlay else frame)
+            obs, _, terminated, truncated, info = env.step(act(obs))
+            bar.update()
+            if terminated or truncated:
+                break
 
 
 def _writer(path: Path, fps: int):

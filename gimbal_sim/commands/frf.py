@@ -14,7 +14,7 @@ from gimbal_sim.validation import SpecError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from gimbal_sim.analysis.frf import INJECTIONS, METHODS, OUTPUTS
+    from gimbal_sim.analysis.frf_excitation import INJECTIONS, METHODS, OUTPUTS
 
     p = sub.add_parser(
         "frf",
@@ -73,7 +73,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from gimbal_sim.analysis.frf import FrfSpec, measure_frf, write_frf
+    from gimbal_sim.analysis.frf import measure_frf
+    from gimbal_sim.analysis.frf_excitation import FrfSpec
+    from gimbal_sim.analysis.frf_output import write_frf
     from gimbal_sim.env.episodes import resolve_scenario
     from gimbal_sim.outputs import output_dir
     from gimbal_sim.scenario.edit import with_settings

@@ -351,7 +351,8 @@ def verify_margins(
     simulated loop: an open-loop FRF per constrained axis
     (:func:`gimbal_sim.analysis.frf.measure_frf`, PRBS at the controller output, the
     scenario's sensors, filter and plant)."""
-    from gimbal_sim.analysis.frf import FrfSpec, measure_frf
+    from gimbal_sim.analysis.frf import measure_frf
+    from gimbal_sim.analysis.frf_excitation import FrfSpec
 
     table = constraints.table(best["parameters"])
     measured: dict[str, dict[str, float | None]] = {}

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from gimbal_sim.analysis import linear
-from gimbal_sim.analysis.frf import METHODS, FrfSpec, loop_margins, measure_frf
+from gimbal_sim.analysis.frf import loop_margins, measure_frf
+from gimbal_sim.analysis.frf_excitation import METHODS, FrfSpec
 from gimbal_sim.cli import main
 from gimbal_sim.plant.gimbal_plant import GimbalParameters
 from gimbal_sim.scenario.loader import load_scenario
