@@ -121,12 +121,7 @@ def record(
                 f"env.render_mode = {env.render_mode!r}; record needs an environment made "
                 'with render_mode="rgb_array"'
             )
-        control_rate = 1.0 / env.unwrapped.dt
-        every = _steps_per_frame(control_rate, fps)
-        if seconds is None:
-            seconds = env.unwrapped.scenario.duration
-        require_positive("seconds", seconds)
-        steps = round(seconds * control_rate)
+        steps, every = _schedule(env, seconds, fps)
         act = policy or _zero_action(env.action_space)
         obs, info = env.reset(seed=seed)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -175,6 +170,17 @@ def _writer(path: Path, fps: int):
             path, format="FFMPEG", fps=fps, macro_block_size=2, ffmpeg_log_level="error"
         )
     return imageio.get_writer(path, mode="I", duration=1000 / fps, loop=0)
+
+
+def _schedule(env: gym.Env, seconds: float | None, fps: int) -> tuple[int, int]:
+    """The steps of a ``seconds`` (default: the scenario's duration) long recording of
+    ``env``, and the steps between its frames at ``fps``."""
+    control_rate = 1.0 / env.unwrapped.dt
+    every = _steps_per_frame(control_rate, fps)
+    if seconds is None:
+        seconds = env.unwrapped.scenario.duration
+    require_positive("seconds", seconds)
+    return round(seconds * control_rate), every
 
 
 def _steps_per_frame(control_rate: float, fps: int) -> int:

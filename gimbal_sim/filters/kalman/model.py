@@ -196,70 +196,13 @@ def fusion_model(
 ) -> FusionModel:
     """Build and check the model of both axes (see the module doc; noise: :mod:`.noise`)."""
     noise = noise_levels(spec, dt, geometry, gyro, accelerometer)
-    full_a, full_c, full_d = axis_matrices(dt)
-    full_a_unit, full_c_unit, full_d_unit = axis_matrices(1.0)
+    full, unit = axis_matrices(dt), axis_matrices(1.0)
     blocks = []
     states: list[tuple[int, str]] = []
     rows: list[tuple[int, str]] = []
     for axis in range(2):
-        s = [STATES.index(n) for n in spec.states(axis)]
-        m = [MEASUREMENTS.index(n) for n in spec.measurements(axis)]
-        names = tuple(STATES[i] for i in s)
-        c_axis = full_c[np.ix_(m, s)]
-        for row, meas in zip(c_axis, spec.measurements(axis), strict=True):
-            if not row.any():
-                raise SpecError(
-                    f"{AXES[axis]}_measurements includes {meas!r}, but none of the states it "
-                    f"measures is in {AXES[axis]}_states = {list(names)}"
-                )
-        w_full = np.array(
-            [
-                noise.angular_jerk**2 / dt,
-                noise.gyro_drift[axis] ** 2 * dt,
-                noise.accel_drift[axis] ** 2 * dt,
-            ]
-        )
-        d_axis = full_d[s]
-        keep = [j for j in range(3) if d_axis[:, j].any() and w_full[j] > 0]
-        r_full = np.array([noise.angle[axis], noise.gyro[axis], noise.angular_acceleration[axis]])[
-            m
-        ]
-        for value, meas in zip(r_full, spec.measurements(axis), strict=True):
-            if not value > 0:
-                raise SpecError(
-                    f"{AXES[axis]}: the noise of the {meas!r} measurement is {float(value)!r}; "
-                    "R must be positive definite (give a std > 0 or a sensor spec with a "
-                    "white-noise term)"
-                )
-        p0 = np.array(
-            [
-                spec.initial_angle_std,
-                spec.initial_rate_std,
-                noise.initial_gyro_drift[axis],
-                spec.initial_angular_acceleration_std,
-                noise.initial_accel_drift[axis],
-            ]
-        )[s]
-        # rank checks on the T-free model: x̃ = diag(T^order)·x
-        _rank_check(
-            AXES[axis],
-            names,
-            full_a_unit[np.ix_(s, s)],
-            full_c_unit[np.ix_(m, s)],
-            full_d_unit[s][:, keep],
-            spec.measurements(axis),
-            spec,
-        )
-        blocks.append(
-            (
-                full_a[np.ix_(s, s)],
-                c_axis,
-                d_axis[:, keep],
-                w_full[keep],
-                np.diag(r_full**2),
-                p0**2,
-            )
-        )
+        block, names = _axis_block(spec, noise, axis, dt, full, unit)
+        blocks.append(block)
         states += [(axis, n) for n in names]
         rows += [(axis, n) for n in spec.measurements(axis)]
     a = scipy.linalg.block_diag(*(b[0] for b in blocks))
@@ -283,3 +226,74 @@ def fusion_model(
         measurements=tuple(rows[i] for i in order),
         noise=noise,
     )
+
+
+def _axis_block(
+    spec: FusionKalmanSpec,
+    noise: NoiseLevels,
+    axis: int,
+    dt: float,
+    full: tuple[np.ndarray, np.ndarray, np.ndarray],
+    unit: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[tuple[np.ndarray, ...], tuple[str, ...]]:
+    """Axis ``axis``'s block of the model, (A, C, D, W, R, P0 diagonal), cut from the full
+    matrices ``full`` (at ``dt``) to the spec's states and measurements, and its state
+    names; a SpecError for a measurement of no kept state, a noise that is not positive or
+    a model that fails the rank checks (on ``unit``, the matrices at T = 1)."""
+    full_a, full_c, full_d = full
+    s = [STATES.index(n) for n in spec.states(axis)]
+    m = [MEASUREMENTS.index(n) for n in spec.measurements(axis)]
+    names = tuple(STATES[i] for i in s)
+    c_axis = full_c[np.ix_(m, s)]
+    for row, meas in zip(c_axis, spec.measurements(axis), strict=True):
+        if not row.any():
+            raise SpecError(
+                f"{AXES[axis]}_measurements includes {meas!r}, but none of the states it "
+                f"measures is in {AXES[axis]}_states = {list(names)}"
+            )
+    w_full = np.array(
+        [
+            noise.angular_jerk**2 / dt,
+            noise.gyro_drift[axis] ** 2 * dt,
+            noise.accel_drift[axis] ** 2 * dt,
+        ]
+    )
+    d_axis = full_d[s]
+    keep = [j for j in range(3) if d_axis[:, j].any() and w_full[j] > 0]
+    r_full = np.array([noise.angle[axis], noise.gyro[axis], noise.angular_acceleration[axis]])[m]
+    for value, meas in zip(r_full, spec.measurements(axis), strict=True):
+        if not value > 0:
+            raise SpecError(
+                f"{AXES[axis]}: the noise of the {meas!r} measurement is {float(value)!r}; "
+                "R must be positive definite (give a std > 0 or a sensor spec with a "
+                "white-noise term)"
+            )
+    p0 = np.array(
+        [
+            spec.initial_angle_std,
+            spec.initial_rate_std,
+            noise.initial_gyro_drift[axis],
+            spec.initial_angular_acceleration_std,
+            noise.initial_accel_drift[axis],
+        ]
+    )[s]
+    # rank checks on the T-free model: x̃ = diag(T^order)·x
+    full_a_unit, full_c_unit, full_d_unit = unit
+    _rank_check(
+        AXES[axis],
+        names,
+        full_a_unit[np.ix_(s, s)],
+        full_c_unit[np.ix_(m, s)],
+        full_d_unit[s][:, keep],
+        spec.measurements(axis),
+        spec,
+    )
+    block = (
+        full_a[np.ix_(s, s)],
+        c_axis,
+        d_axis[:, keep],
+        w_full[keep],
+        np.diag(r_full**2),
+        p0**2,
+    )
+    return block, names
