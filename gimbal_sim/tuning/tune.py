@@ -179,15 +179,20 @@ def tune(
     }
     folder = None if out is None else check_output_dir(out)
     run = _Run(target, settings, ray)
-    settings = run.settings  # the space and population resolved
     if folder is None:
         return run.execute(None, None, progress)
+    return run.execute(folder, _new_journal(folder, run.settings), progress)  # space resolved
+
+
+def _new_journal(folder: Path, settings: dict[str, Any]) -> Journal:
+    """The journal of a new run in ``folder`` (created), opening with ``settings``; a
+    SpecError, before anything is written, when they are not JSON-like."""
     try:
         text = json.dumps(settings)
     except TypeError as err:
         raise SpecError(f"tune arguments must be JSON-like to be journalled: {err}") from None
     folder.mkdir(parents=True, exist_ok=True)
-    return run.execute(folder, Journal.create(folder, json.loads(text)), progress)
+    return Journal.create(folder, json.loads(text))
 
 
 def resume(folder: str | os.PathLike[str], ray: str | None = None, progress: bool = True):
