@@ -16,7 +16,10 @@ zero-rate calibration      :class:`ZeroRateCalibration`                :mod:`~.c
 torque shaping (biquads)   :class:`TorqueShaping`                      :mod:`~.shaping`
 =========================  ==========================================  ===========================
 
-Every shipped controller offers the tuning contract of :mod:`gimbal_sim.tunable`.
+Every shipped controller offers the tuning contract of :mod:`gimbal_sim.tunable`,
+and its per-tick math is compiled row kernels that its ``step`` runs and that
+the fast path composes through ``kernel_state()`` and
+:func:`~gimbal_sim.control.base.controller_row` (see :mod:`gimbal_sim.control.base`).
 """
 
 from gimbal_sim.control.base import ControllerBase, NonFiniteInputError, checked_input

@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
+import numba
 import numpy as np
 from numba.extending import overload
 
@@ -77,13 +78,26 @@ def checked_input(key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.nda
     return arr
 
 
-@kernel
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def kernel_inline(function: F) -> F:
+    """:func:`~gimbal_sim.kernels.kernel` (cached the same way), inlined into every compiled
+    caller: what a row kernel is made with. Why: a row kernel called through a row loop or
+    a composition is a call per gimbal and tick, and a call that takes a stage's
+    NamedTuple of arrays costs more than the row's arithmetic; inlined, the loop over rows
+    of a whole composition compiles to one function."""
+    return numba.njit(cache=True, inline="always")(function)
+
+
+@kernel_inline
 def all_finite(values: np.ndarray) -> bool:
     """Whether every entry of the 1-D ``values`` is finite."""
-    for value in values:
-        if not math.isfinite(value):
-            return False
-    return True
+    # one return and no branch per entry: numba inlines it into compact code
+    finite = True
+    for i in range(values.shape[0]):
+        finite &= math.isfinite(values[i])
+    return finite
 
 
 class ControllerKernels(NamedTuple):
@@ -107,33 +121,71 @@ def register_kernels(
     _KERNELS[state_class] = ControllerKernels(step, restart, reads_finite)
 
 
-def _dispatched(kind: str, name: str) -> Callable[..., Any]:
-    """The function of the module docstring that calls field ``kind`` of the state class's
-    :class:`ControllerKernels`: from Python by the state's type, and in compiled code
-    resolved once, when the caller is compiled for that state's type."""
-
-    def function(state: Any, *args: Any) -> Any:
-        return getattr(_KERNELS[type(state)], kind)(state, *args)
-
-    @overload(function)
-    def _typed(state: Any, *args: Any) -> Any:
-        kernels = _KERNELS.get(getattr(state, "instance_class", None))
-        if kernels is None:
-            return None
-        target = getattr(kernels, kind)
-
-        def implementation(state: Any, *args: Any) -> Any:
-            return target(state, *args)
-
-        return implementation
-
-    function.__name__ = function.__qualname__ = name
-    return function
+def _target(state: Any, kind: str) -> Callable[..., Any] | None:
+    """Field ``kind`` of the kernels registered for the numba type ``state``, or None."""
+    kernels = _KERNELS.get(getattr(state, "instance_class", None))
+    return None if kernels is None else getattr(kernels, kind)
 
 
-controller_row = _dispatched("step", "controller_row")
-controller_restart_row = _dispatched("restart", "controller_restart_row")
-controller_reads_finite = _dispatched("reads_finite", "controller_reads_finite")
+def controller_row(
+    state: Any,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """One tick of gimbal ``row`` of any shipped controller's state (module docstring)."""
+    return _KERNELS[type(state)].step(state, row, command, rate, gyro, encoder, torque)
+
+
+@overload(controller_row, inline="always")
+def _controller_row(state, row, command, rate, gyro, encoder, torque):
+    step = _target(state, "step")
+    if step is None:
+        return None
+
+    def implementation(state, row, command, rate, gyro, encoder, torque):
+        return step(state, row, command, rate, gyro, encoder, torque)
+
+    return implementation
+
+
+def controller_restart_row(state: Any, row: int) -> None:
+    """Gimbal ``row`` of any shipped controller's state from rest (module docstring)."""
+    _KERNELS[type(state)].restart(state, row)
+
+
+@overload(controller_restart_row, inline="always")
+def _controller_restart_row(state, row):
+    restart = _target(state, "restart")
+    if restart is None:
+        return None
+
+    def implementation(state, row):
+        restart(state, row)
+
+    return implementation
+
+
+def controller_reads_finite(
+    state: Any, command: np.ndarray, rate: np.ndarray, gyro: np.ndarray, encoder: np.ndarray
+) -> bool:
+    """Whether every input any shipped controller's state reads is finite (module docstring)."""
+    return _KERNELS[type(state)].reads_finite(state, command, rate, gyro, encoder)
+
+
+@overload(controller_reads_finite, inline="always")
+def _controller_reads_finite(state, command, rate, gyro, encoder):
+    reads_finite = _target(state, "reads_finite")
+    if reads_finite is None:
+        return None
+
+    def implementation(state, command, rate, gyro, encoder):
+        return reads_finite(state, command, rate, gyro, encoder)
+
+    return implementation
 
 
 @kernel

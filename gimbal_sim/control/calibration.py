@@ -50,6 +50,7 @@ from gimbal_sim.control.base import (
     controller_reads_finite,
     controller_restart_row,
     controller_row,
+    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.tuning import TunableWrapper, spec_table
@@ -116,7 +117,7 @@ class CalibrationState(NamedTuple):
     dt: float
 
 
-@kernel
+@kernel_inline
 def calibration_rate_row(
     state: CalibrationState,
     row: int,
@@ -161,7 +162,7 @@ def _rate_rows(
         phase[row] = calibration_rate_row(state, row, rate[row], encoder[row], corrected[row])
 
 
-@kernel
+@kernel_inline
 def calibration_clear_row(state: CalibrationState, row: int) -> None:
     """Gimbal ``row`` calibrates again from its next tick."""
     state.total[row] = 0.0
@@ -176,7 +177,7 @@ class CalibrationKernelState(NamedTuple):
     inner: Any
 
 
-@kernel
+@kernel_inline
 def calibration_reads_finite(
     state: CalibrationKernelState,
     command: np.ndarray,
@@ -187,12 +188,12 @@ def calibration_reads_finite(
     """The rate and encoders, and what the inner controller reads (ω̂ − b̂ is finite with ω̂)."""
     return (
         all_finite(rate)
-        and all_finite(encoder)
-        and controller_reads_finite(state.inner, command, rate, gyro, encoder)
+        & all_finite(encoder)
+        & controller_reads_finite(state.inner, command, rate, gyro, encoder)
     )
 
 
-@kernel
+@kernel_inline
 def calibration_row(
     state: CalibrationKernelState,
     row: int,
@@ -215,7 +216,7 @@ def calibration_row(
     return status
 
 
-@kernel
+@kernel_inline
 def calibration_restart_row(state: CalibrationKernelState, row: int) -> None:
     """Gimbal ``row`` calibrates again, the inner controller from rest."""
     controller_restart_row(state.inner, row)

@@ -9,13 +9,14 @@ observer is fed the torque actually commanded, after that clip.
 
 Kernels: the state is :class:`CompensatedRateControllerState`
 (``CompensatedRateController.kernel_state()``: the rate loop's, the
-observer's and the feed-forward's states, None for a part left out); the
-registered ``controller_row`` is
+observer's and the feed-forward's states, a state of no gimbals for a part
+left out); the registered ``controller_row`` is
 ``compensated_row(state, row, command, rate, gyro, encoder, torque) -> status``
-(the contract of :mod:`gimbal_sim.control.base`), which composes the parts'
-row kernels (:func:`~gimbal_sim.control.rate.rate_law_row`,
-:func:`~gimbal_sim.control.dob.observer_estimate_row`, ...). A part left out is
-a None that numba prunes at compile time: one compiled kernel per composition.
+(the contract of :mod:`gimbal_sim.control.base`): ``compensated_reads_finite``,
+then ``compensated_law_row`` (same arguments, no check, returns nothing), which
+composes the parts' row kernels (:func:`~gimbal_sim.control.rate.rate_law_row`,
+:func:`~gimbal_sim.control.dob.observer_estimate_row`, ...), all inlined into
+it: one compiled kernel serves every composition (a part left out is skipped).
 """
 
 from __future__ import annotations
@@ -29,13 +30,14 @@ from gimbal_sim.control.base import (
     ControllerBase,
     all_finite,
     checked_input,
-    controller_rows,
+    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.dob import (
     DisturbanceObserver,
     DisturbanceObserverSpec,
     DisturbanceObserverState,
+    no_observer_state,
     observer_estimate_row,
     observer_record_row,
     observer_restart_row,
@@ -46,6 +48,7 @@ from gimbal_sim.control.friction import (
     FrictionFeedforwardState,
     feedforward_restart_row,
     feedforward_row,
+    no_feedforward_state,
 )
 from gimbal_sim.control.rate import (
     RateController,
@@ -73,66 +76,21 @@ def type_name(rate: RateControllerSpec, dob: bool, feedforward: bool) -> str:
 
 
 class CompensatedRateControllerState(NamedTuple):
-    """The parts' states of a :class:`CompensatedRateController` (None: a part left out)."""
+    """The parts' states of a :class:`CompensatedRateController`.
+
+    A part left out is held by a state of no gimbals (``no_observer_state()``,
+    ``no_feedforward_state()``) that the kernels skip: every composition then has
+    one numba type, so one compiled kernel serves them all.
+    """
 
     rate: RateControllerState
-    observer: DisturbanceObserverState | None
-    feedforward: FrictionFeedforwardState | None
+    observer: DisturbanceObserverState
+    feedforward: FrictionFeedforwardState
+    has_observer: bool
+    has_feedforward: bool
 
 
-@kernel
-def _compensated_law(
-    rate_state: RateControllerState,
-    observer: DisturbanceObserverState | None,
-    feedforward: FrictionFeedforwardState | None,
-    row: int,
-    command: np.ndarray,
-    rate: np.ndarray,
-    gyro: np.ndarray,
-    encoder: np.ndarray,
-    torque: np.ndarray,
-) -> None:
-    """Steps 1 to 4 of :class:`CompensatedRateController` for gimbal ``row``; the parts
-    are arguments so that numba prunes the branches of a part that is None. ``torque``
-    holds τ_ff, then d̂, before the output."""
-    scale = secant_scale(rate_state, encoder)
-    friction = (0.0, 0.0)
-    if feedforward is not None:
-        feedforward_row(feedforward, row, encoder, torque)
-        friction = (torque[0], torque[1])
-    compensation = friction
-    if observer is not None:
-        omega = (
-            (gyro[GYRO_COMPONENT[0]], gyro[GYRO_COMPONENT[1]])
-            if observer.from_gyro
-            else (rate[0], rate[1])
-        )
-        observer_estimate_row(observer, row, omega, torque)
-        # the secant s on azimuth, 1 on elevation
-        compensation = (friction[0] - scale * torque[0], friction[1] - 1.0 * torque[1])
-    rate_law_row(rate_state, row, command, rate, encoder, compensation, torque)
-    if observer is not None:
-        # the observer estimates what the friction feed-forward leaves, so it is
-        # told the torque without it: else it would cancel the friction twice
-        seen = ((torque[0] - friction[0]) / scale, (torque[1] - friction[1]) / 1.0)
-        observer_record_row(observer, row, seen)
-
-
-@kernel
-def _compensation_reads_finite(
-    observer: DisturbanceObserverState | None,
-    feedforward: FrictionFeedforwardState | None,
-    rate: np.ndarray,
-    gyro: np.ndarray,
-    encoder: np.ndarray,
-) -> bool:
-    if observer is not None:
-        if not all_finite(gyro if observer.from_gyro else rate):
-            return False
-    return feedforward is None or all_finite(encoder)
-
-
-@kernel
+@kernel_inline
 def compensated_reads_finite(
     state: CompensatedRateControllerState,
     command: np.ndarray,
@@ -142,12 +100,16 @@ def compensated_reads_finite(
 ) -> bool:
     """The rate loop's inputs, and the observer's rate (or gyro) and the feed-forward's
     encoders where present."""
-    return rate_reads_finite(
-        state.rate, command, rate, gyro, encoder
-    ) and _compensation_reads_finite(state.observer, state.feedforward, rate, gyro, encoder)
+    # & and | rather than and/or: branch-free, as all_finite
+    observed = all_finite(gyro if state.observer.from_gyro else rate)
+    return (
+        rate_reads_finite(state.rate, command, rate, gyro, encoder)
+        & (observed | (not state.has_observer))
+        & (all_finite(encoder) | (not state.has_feedforward))
+    )
 
 
-@kernel
+@kernel_inline
 def compensated_row(
     state: CompensatedRateControllerState,
     row: int,
@@ -160,29 +122,69 @@ def compensated_row(
     """``controller_row`` of a :class:`CompensatedRateController`."""
     if not compensated_reads_finite(state, command, rate, gyro, encoder):
         return NONFINITE_CONTROLLER_INPUT
-    _compensated_law(
-        state.rate, state.observer, state.feedforward, row, command, rate, gyro, encoder, torque
-    )
+    compensated_law_row(state, row, command, rate, gyro, encoder, torque)
     return OK
 
 
-@kernel
-def _restart_parts(
-    observer: DisturbanceObserverState | None,
-    feedforward: FrictionFeedforwardState | None,
+@kernel_inline
+def compensated_law_row(
+    state: CompensatedRateControllerState,
     row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
 ) -> None:
-    if observer is not None:
-        observer_restart_row(observer, row)
-    if feedforward is not None:
-        feedforward_restart_row(feedforward, row)
+    """Steps 1 to 4 of :class:`CompensatedRateController` for gimbal ``row``, no input
+    check (``torque`` holds τ_ff, then d̂, before the output)."""
+    scale = secant_scale(state.rate, encoder)
+    friction = (0.0, 0.0)
+    if state.has_feedforward:
+        feedforward_row(state.feedforward, row, encoder, torque)
+        friction = (torque[0], torque[1])
+    compensation = friction
+    observer = state.observer
+    if state.has_observer:
+        omega = (
+            (gyro[GYRO_COMPONENT[0]], gyro[GYRO_COMPONENT[1]])
+            if observer.from_gyro
+            else (rate[0], rate[1])
+        )
+        observer_estimate_row(observer, row, omega, torque)
+        # the secant s on azimuth, 1 on elevation
+        compensation = (friction[0] - scale * torque[0], friction[1] - 1.0 * torque[1])
+    rate_law_row(state.rate, row, command, rate, encoder, compensation, torque)
+    if state.has_observer:
+        # the observer estimates what the friction feed-forward leaves, so it is
+        # told the torque without it: else it would cancel the friction twice
+        seen = ((torque[0] - friction[0]) / scale, (torque[1] - friction[1]) / 1.0)
+        observer_record_row(observer, row, seen)
 
 
 @kernel
+def _law_rows(
+    state: CompensatedRateControllerState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> None:
+    for row in range(command.shape[0]):
+        compensated_law_row(
+            state, row, command[row], rate[row], gyro[row], encoder[row], torque[row]
+        )
+
+
+@kernel_inline
 def compensated_restart_row(state: CompensatedRateControllerState, row: int) -> None:
     """Every part of gimbal ``row`` from rest."""
     rate_restart_row(state.rate, row)
-    _restart_parts(state.observer, state.feedforward, row)
+    if state.has_observer:
+        observer_restart_row(state.observer, row)
+    if state.has_feedforward:
+        feedforward_restart_row(state.feedforward, row)
 
 
 register_kernels(
@@ -267,10 +269,13 @@ class CompensatedRateController(ControllerBase):
 
     def kernel_state(self) -> CompensatedRateControllerState:
         """The parts' live arrays (module docstring); after a reset, until the next full one."""
+        observer, feedforward = self.observer, self.feedforward
         return CompensatedRateControllerState(
             self.rate.kernel_state(),
-            None if self.observer is None else self.observer.kernel_state(),
-            None if self.feedforward is None else self.feedforward.kernel_state(),
+            no_observer_state() if observer is None else observer.kernel_state(),
+            no_feedforward_state() if feedforward is None else feedforward.kernel_state(),
+            observer is not None,
+            feedforward is not None,
         )
 
     def step(
@@ -290,7 +295,8 @@ class CompensatedRateController(ControllerBase):
         command = checked_input("command", command, shape)
         rate = checked_input("estimate.rate", estimate.rate, shape)
         torque = np.empty(shape)
-        controller_rows(self.kernel_state(), command, rate, gyro, encoder, torque)
+        # the inputs are checked above, so the law runs without its own check
+        _law_rows(self.kernel_state(), command, rate, gyro, encoder, torque)
         return torque
 
     # -- tuning (gimbal_sim.tunable) ---------------------------------------------------

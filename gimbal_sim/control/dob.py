@@ -41,6 +41,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from gimbal_sim.control.base import kernel_inline
 from gimbal_sim.control.nominal import axis_value
 from gimbal_sim.control.tuning import axis_space, axis_values, spec_table
 from gimbal_sim.kernels import kernel
@@ -166,7 +167,14 @@ class DisturbanceObserverState(NamedTuple):
     """Whether ω̂ is the gyro's (``rate_source = "gyro"``) or the estimate's."""
 
 
-@kernel
+def no_observer_state() -> DisturbanceObserverState:
+    """A state of no gimbals, of the observer's numba type: what a composition without an
+    observer holds in its place (:mod:`gimbal_sim.control.compensated`)."""
+    empty = np.zeros((0, 2, 1))
+    return DisturbanceObserverState(empty, empty, empty, empty, empty, False)
+
+
+@kernel_inline
 def observer_estimate_row(
     state: DisturbanceObserverState,
     row: int,
@@ -176,30 +184,32 @@ def observer_estimate_row(
     """d̂ (2,) in N·m of gimbal ``row`` from ω̂ (rad/s), :class:`DisturbanceObserver`'s
     recursion."""
     n = state.state.shape[2]
+    bu, bw, a, s = state.torque_numerator, state.rate_numerator, state.denominator, state.state
     for axis in range(2):
         omega = rate[axis]
         torque = state.torques[row, axis, -1]
-        bu = state.torque_numerator[row, axis]
-        bw = state.rate_numerator[row, axis]
-        a = state.denominator[row, axis]
-        s = state.state[row, axis]
-        out = bw[0] * omega - bu[0] * torque + s[0]
+        out = bw[row, axis, 0] * omega - bu[row, axis, 0] * torque + s[row, axis, 0]
         for i in range(n):
-            following = s[i + 1] if i + 1 < n else 0.0
-            s[i] = bw[i + 1] * omega - bu[i + 1] * torque - a[i + 1] * out + following
+            following = s[row, axis, i + 1] if i + 1 < n else 0.0
+            s[row, axis, i] = (
+                bw[row, axis, i + 1] * omega
+                - bu[row, axis, i + 1] * torque
+                - a[row, axis, i + 1] * out
+                + following
+            )
         estimate[axis] = out
 
 
-@kernel
+@kernel_inline
 def observer_record_row(
     state: DisturbanceObserverState, row: int, torque: tuple[float, float]
 ) -> None:
     """Push this tick's commanded torque (N·m) into gimbal ``row``'s delay line."""
-    torques = state.torques[row]
+    torques = state.torques
     for axis in range(2):
-        for k in range(torques.shape[1] - 1, 0, -1):
-            torques[axis, k] = torques[axis, k - 1]
-        torques[axis, 0] = torque[axis]
+        for k in range(torques.shape[2] - 1, 0, -1):
+            torques[row, axis, k] = torques[row, axis, k - 1]
+        torques[row, axis, 0] = torque[axis]
 
 
 @kernel
@@ -216,7 +226,7 @@ def _record_rows(state: DisturbanceObserverState, torque: np.ndarray) -> None:
         observer_record_row(state, row, (torque[row, 0], torque[row, 1]))
 
 
-@kernel
+@kernel_inline
 def observer_restart_row(state: DisturbanceObserverState, row: int) -> None:
     """Gimbal ``row`` from rest: zero states and torques."""
     state.state[row] = 0.0

@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from gimbal_sim.control.base import kernel_inline
 from gimbal_sim.control.nominal import axis_value
 from gimbal_sim.control.tuning import axis_space, axis_values, spec_table
 from gimbal_sim.kernels import kernel
@@ -92,7 +93,16 @@ class FrictionFeedforwardState(NamedTuple):
     lead_time: float
 
 
-@kernel
+def no_feedforward_state() -> FrictionFeedforwardState:
+    """A state of no gimbals, of the feed-forward's numba type: what a composition without
+    one holds in its place (:mod:`gimbal_sim.control.compensated`)."""
+    empty = np.zeros((0, 2))
+    return FrictionFeedforwardState(
+        empty, empty, np.zeros(2), empty, empty, np.zeros(0, dtype=bool), 1.0, 0.0
+    )
+
+
+@kernel_inline
 def feedforward_row(
     state: FrictionFeedforwardState, row: int, encoder: np.ndarray, torque: np.ndarray
 ) -> None:
@@ -119,7 +129,7 @@ def _feedforward_rows(
         feedforward_row(state, row, encoder[row], torque[row])
 
 
-@kernel
+@kernel_inline
 def feedforward_restart_row(state: FrictionFeedforwardState, row: int) -> None:
     """Gimbal ``row`` at rest: v₋₁ = 0 and θ₋₁ = the next reading."""
     state.rate[row] = 0.0

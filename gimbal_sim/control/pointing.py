@@ -35,6 +35,7 @@ from gimbal_sim.control.base import (
     controller_reads_finite,
     controller_restart_row,
     controller_row,
+    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.tuning import TunableWrapper, axis_space, axis_values, spec_table
@@ -90,7 +91,7 @@ class PointingState(NamedTuple):
     rate_feedforward: bool
 
 
-@kernel
+@kernel_inline
 def pointing_command_row(
     state: PointingState,
     row: int,
@@ -117,7 +118,7 @@ def _command_rows(
         pointing_command_row(state, row, command[row], rate[row], inner[row])
 
 
-@kernel
+@kernel_inline
 def pointing_clear_row(state: PointingState, row: int) -> None:
     """The loop's own state of gimbal ``row`` from rest: e = I = 0."""
     state.error[row] = 0.0
@@ -131,7 +132,7 @@ class PointingKernelState(NamedTuple):
     inner: Any
 
 
-@kernel
+@kernel_inline
 def pointing_reads_finite(
     state: PointingKernelState,
     command: np.ndarray,
@@ -143,12 +144,12 @@ def pointing_reads_finite(
     for the inner one, finite with it)."""
     return (
         all_finite(command)
-        and all_finite(rate)
-        and controller_reads_finite(state.inner, command, rate, gyro, encoder)
+        & all_finite(rate)
+        & controller_reads_finite(state.inner, command, rate, gyro, encoder)
     )
 
 
-@kernel
+@kernel_inline
 def pointing_row(
     state: PointingKernelState,
     row: int,
@@ -166,7 +167,7 @@ def pointing_row(
     return controller_row(state.inner, row, inner, rate, gyro, encoder, torque)
 
 
-@kernel
+@kernel_inline
 def pointing_restart_row(state: PointingKernelState, row: int) -> None:
     """Gimbal ``row`` from rest, the inner controller's too."""
     controller_restart_row(state.inner, row)

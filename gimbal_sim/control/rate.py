@@ -35,6 +35,7 @@ from gimbal_sim.control.base import (
     ControllerBase,
     all_finite,
     checked_input,
+    kernel_inline,
     register_kernels,
     restart_rows,
 )
@@ -175,7 +176,7 @@ class RateControllerState(NamedTuple):
     """The clamp of |elevation| in the secant (rad); 0 without secant compensation."""
 
 
-@kernel
+@kernel_inline
 def secant_scale(state: RateControllerState, encoder: np.ndarray) -> float:
     """sₖ = 1/cos(clip(el, ±limit)) from the encoders (2,); 1 without secant compensation."""
     limit = state.secant_limit
@@ -184,7 +185,7 @@ def secant_scale(state: RateControllerState, encoder: np.ndarray) -> float:
     return 1.0 / math.cos(min(max(encoder[1], -limit), limit))
 
 
-@kernel
+@kernel_inline
 def rate_law_row(
     state: RateControllerState,
     row: int,
@@ -239,7 +240,7 @@ def rate_law_rows(
         rate_law_row(state, row, command[row], rate[row], encoder[row], pair, torque[row])
 
 
-@kernel
+@kernel_inline
 def rate_reads_finite(
     state: RateControllerState,
     command: np.ndarray,
@@ -248,14 +249,12 @@ def rate_reads_finite(
     encoder: np.ndarray,
 ) -> bool:
     """Whether the command, the rate estimate and (with the secant) the elevation are finite."""
-    return (
-        all_finite(command)
-        and all_finite(rate)
-        and (state.secant_limit == 0.0 or math.isfinite(encoder[1]))
-    )
+    # & rather than and/or: branch-free, as all_finite
+    elevation = math.isfinite(encoder[1]) | (state.secant_limit == 0.0)
+    return all_finite(command) & all_finite(rate) & elevation
 
 
-@kernel
+@kernel_inline
 def rate_row(
     state: RateControllerState,
     row: int,
@@ -272,7 +271,7 @@ def rate_row(
     return OK
 
 
-@kernel
+@kernel_inline
 def rate_restart_row(state: RateControllerState, row: int) -> None:
     """Gimbal ``row`` from rest: I = D = x₋₁ = 0."""
     for axis in range(2):

@@ -51,6 +51,7 @@ from gimbal_sim.control.base import (
     controller_reads_finite,
     controller_restart_row,
     controller_row,
+    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.tuning import TunableWrapper
@@ -276,16 +277,18 @@ class ShapingState(NamedTuple):
     """(s₁, s₂) of each section, (B, 2, n, 2)."""
 
 
-@kernel
+@kernel_inline
 def shaping_filter_row(state: ShapingState, row: int, torque: np.ndarray) -> None:
     """Gimbal ``row``'s torque (2,) through the chain, in place (:class:`TorqueShaping`)."""
-    b, a, s = state.b[row], state.a[row], state.state[row]
+    b, a, s = state.b, state.a, state.state
     for axis in range(2):
         signal = torque[axis]
-        for i in range(b.shape[1]):
-            out = b[axis, i, 0] * signal + s[axis, i, 0]
-            s[axis, i, 0] = b[axis, i, 1] * signal - a[axis, i, 1] * out + s[axis, i, 1]
-            s[axis, i, 1] = b[axis, i, 2] * signal - a[axis, i, 2] * out
+        for i in range(b.shape[2]):
+            out = b[row, axis, i, 0] * signal + s[row, axis, i, 0]
+            s[row, axis, i, 0] = (
+                b[row, axis, i, 1] * signal - a[row, axis, i, 1] * out + s[row, axis, i, 1]
+            )
+            s[row, axis, i, 1] = b[row, axis, i, 2] * signal - a[row, axis, i, 2] * out
             signal = out
         torque[axis] = signal
 
@@ -296,7 +299,7 @@ def _filter_rows(state: ShapingState, torque: np.ndarray) -> None:
         shaping_filter_row(state, row, torque[row])
 
 
-@kernel
+@kernel_inline
 def shaping_clear_row(state: ShapingState, row: int) -> None:
     """Gimbal ``row``'s chain at rest."""
     state.state[row] = 0.0
@@ -309,7 +312,7 @@ class ShapingKernelState(NamedTuple):
     inner: Any
 
 
-@kernel
+@kernel_inline
 def shaping_reads_finite(
     state: ShapingKernelState,
     command: np.ndarray,
@@ -321,7 +324,7 @@ def shaping_reads_finite(
     return controller_reads_finite(state.inner, command, rate, gyro, encoder)
 
 
-@kernel
+@kernel_inline
 def shaping_row(
     state: ShapingKernelState,
     row: int,
@@ -338,7 +341,7 @@ def shaping_row(
     return status
 
 
-@kernel
+@kernel_inline
 def shaping_restart_row(state: ShapingKernelState, row: int) -> None:
     """Gimbal ``row`` from rest, the inner controller's too."""
     controller_restart_row(state.inner, row)
