@@ -30,8 +30,8 @@ stage-kernel contract of :mod:`gimbal_sim.kernels`)::
 
 ``state`` is the model's :meth:`~GyroModel.kernel_state` (an
 :class:`InertialSensorState`), ``true`` (3,) the true input, ``force`` (3,)
-the specific force (read only where the gyro has a g-sensitivity; may be
-empty otherwise), ``offset`` (3,) added with the bias (empty: none), ``out``
+the specific force for the gyro's g-sensitivity (empty: no such term, as
+without a g-sensitivity), ``offset`` (3,) added with the bias (empty: none), ``out``
 (3,) the measurement, written; every array float64, ``out`` distinct from the
 inputs. It returns :data:`~gimbal_sim.kernels.OK`, or
 :data:`~gimbal_sim.kernels.HAND_OVER` with nothing changed where a noise
@@ -115,11 +115,9 @@ def filter_row(b: np.ndarray, a: np.ndarray, zi: np.ndarray, row: int, x: np.nda
 
 
 @kernel
-def _filter_rows(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    out = x.copy()
+def _filter_rows(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
     for row in range(x.shape[0]):
-        filter_row(b, a, z, row, out[row, 0])
-    return out
+        filter_row(b, a, z, row, x[row, 0])
 
 
 def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -147,7 +145,9 @@ def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) ->
         )
     if z.dtype != np.float64 or x.shape[0::2] != z.shape[0::2]:
         raise SpecError(f"filter_sample: z {z.dtype} {z.shape} must be float64 (B, M, C)")
-    return _filter_rows(b, a, np.asarray(x, dtype=float), z)
+    out = np.array(x, dtype=float)
+    _filter_rows(b, a, out, z)
+    return out
 
 
 class InertialSensorState(NamedTuple):
@@ -272,6 +272,8 @@ def sensor_row(
     fresh, tick = fresh_rows[row], ticks[row]
     has_rate_noise = not noise_silent(rate_noise)
     quantized = not noise_silent(angle_noise)
+    # & of the two tests, not ``and``: no branch between array reads (above)
+    g_term = (g_matrix.size > 0) & (force.size > 0)
     for c in range(3):
         if matrix.size:
             v = 0.0
@@ -280,7 +282,7 @@ def sensor_row(
         else:
             v = true[c]
         v = v + (bias[c] + turn_on_bias[row, c])
-        if g_matrix.size:
+        if g_term:
             s = 0.0
             for j in range(3):
                 s += force[j] * g_matrix[c, j]

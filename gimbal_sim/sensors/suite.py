@@ -104,9 +104,9 @@ def _suite_rows(
     gyro: np.ndarray,
     pairs: np.ndarray,
     encoder: np.ndarray,
+    reading: np.ndarray,
 ) -> int:
-    """:func:`suite_row` for every gimbal of the (B, ...) arrays."""
-    reading = np.empty(3)
+    """:func:`suite_row` for every gimbal of the (B, ...) arrays (``reading`` (3,) scratch)."""
     for i in range(imu_rate.shape[0]):
         status = suite_row(
             state,
@@ -236,6 +236,7 @@ class SensorSuite:
             gyro,
             pairs,
             encoder,
+            np.empty(3),
         )
         if status != OK:
             raise RuntimeError("a noise stream ran short after ensure(): a bug")
