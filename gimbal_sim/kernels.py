@@ -157,14 +157,27 @@ if _KernelCacheLocator not in CacheImpl._locator_classes:
     CacheImpl._locator_classes.insert(0, _KernelCacheLocator)
 
 
-def kernel(function: F) -> F:
+def kernel(function: F | None = None, *, counted: bool = True) -> Any:
     """``numba.njit(cache=True)`` with the package's kernel cache (module docstring).
 
     Kernels take and return numbers, NumPy arrays and tuples (NamedTuples of
     arrays for a stage's state); they raise nothing, returning a status where
     the caller must take over.
+
+    ``@kernel(counted=False)`` is for a kernel that allocates no array: it is
+    compiled without numba's reference counting (``_nrt=False``) and inlined
+    into the kernels that call it (``inline="always"``). numba updates the count
+    of every array of a NamedTuple where a branch reads one of them or where the
+    tuple is passed to a call: with a stage state of ~20 arrays that cost ~1 µs
+    per sensor row and tick (24× NumPy's whole batch at B = 256), against
+    ~0.1 µs without it. A counted caller that inlines such a kernel counts again.
     """
-    return numba.njit(cache=True)(function)
+    options: dict[str, Any] = {"cache": True}
+    if not counted:
+        options |= {"_nrt": False, "inline": "always"}
+    if function is None:
+        return numba.njit(**options)
+    return numba.njit(**options)(function)
 
 
 __all__ = [
