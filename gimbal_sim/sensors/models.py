@@ -86,7 +86,7 @@ def whole_ratio(name: str, numerator: float, denominator: float, what: str) -> i
     return int(whole)
 
 
-@kernel
+@kernel(counted=False)
 def filter_row(b: np.ndarray, a: np.ndarray, zi: np.ndarray, row: int, x: np.ndarray) -> None:
     """One sample x (C,) of the IIR filter (b, a) per channel, in transposed direct form
     II, replaced by the output; the state z = ``zi[row, :, c]`` (lfilter's ``zi`` layout,
@@ -114,7 +114,7 @@ def filter_row(b: np.ndarray, a: np.ndarray, zi: np.ndarray, row: int, x: np.nda
         x[c] = y
 
 
-@kernel
+@kernel(counted=False)
 def _filter_rows(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
     for row in range(x.shape[0]):
         filter_row(b, a, z, row, x[row, 0])
@@ -203,7 +203,7 @@ class InertialSensorState(NamedTuple):
     """The angle-error stream of the quantization Q (SILENT: none)."""
 
 
-@kernel
+@kernel(counted=False)
 def sensor_ready(state: InertialSensorState, row: int) -> bool:
     """Whether both noise streams have a sample ready for ``row``."""
     if not noise_ready(state.rate_noise, row):
@@ -211,7 +211,7 @@ def sensor_ready(state: InertialSensorState, row: int) -> bool:
     return noise_ready(state.angle_noise, row)
 
 
-@kernel
+@kernel(counted=False)
 def _limit(v: float, full_scale: float, lsb: float, code: float) -> float:
     """Saturation at ±range and rounding to the LSB (half to even, as ``np.round``), the
     code clamped to ±code; a NaN stays NaN (as through ``np.minimum``/``np.maximum``)."""
@@ -230,7 +230,7 @@ def _limit(v: float, full_scale: float, lsb: float, code: float) -> float:
     return v
 
 
-@kernel
+@kernel(counted=False)
 def sensor_row(
     state: InertialSensorState,
     row: int,
@@ -329,7 +329,7 @@ def sensor_row(
     return OK
 
 
-@kernel
+@kernel(counted=False)
 def _run_rows(
     state: InertialSensorState,
     true: np.ndarray,

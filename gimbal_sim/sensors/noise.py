@@ -351,13 +351,13 @@ SILENT = NoiseState(np.empty((0, 0, 0)), np.zeros(0, np.intp), np.zeros(0, np.in
 """The :class:`NoiseState` of no stream (a sensor model without those terms)."""
 
 
-@kernel
+@kernel(counted=False)
 def noise_silent(state: NoiseState) -> bool:
     """Whether ``state`` is :data:`SILENT` (a model without the stream)."""
     return state.end.size == 0
 
 
-@kernel
+@kernel(counted=False)
 def noise_ready(state: NoiseState, row: int) -> bool:
     """Whether ``row`` has a sample ready (always, for :data:`SILENT`)."""
     # an if, not ``or``: numba keeps reference counts across a short-circuit of array
@@ -367,20 +367,20 @@ def noise_ready(state: NoiseState, row: int) -> bool:
     return state.position[row] < state.end[row]
 
 
-@kernel
+@kernel(counted=False)
 def noise_value(state: NoiseState, row: int, channel: int) -> float:
     """Channel ``channel`` of ``row``'s next sample (check :func:`noise_ready` first)."""
     return state.buffer[row, state.position[row], channel]
 
 
-@kernel
+@kernel(counted=False)
 def noise_advance(state: NoiseState, row: int) -> None:
     """Mark ``row``'s next sample taken (nothing for :data:`SILENT`)."""
     if not noise_silent(state):
         state.position[row] += 1
 
 
-@kernel
+@kernel(counted=False)
 def _short(position: np.ndarray, end: np.ndarray, n: int) -> bool:
     """Whether a row has fewer than ``n`` samples ready (a loop: no temporaries per tick)."""
     for row in range(position.size):

@@ -59,7 +59,7 @@ class SensorSuiteState(NamedTuple):
     """rad (0: exact)."""
 
 
-@kernel
+@kernel(counted=False)
 def suite_row(
     state: SensorSuiteState,
     gimbal: int,
@@ -94,7 +94,7 @@ def suite_row(
     return OK
 
 
-@kernel
+@kernel(counted=False)
 def _suite_rows(
     state: SensorSuiteState,
     imu_rate: np.ndarray,
