@@ -152,7 +152,7 @@ def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) ->
 
 class InertialSensorState(NamedTuple):
     """The live arrays of a :class:`GyroModel` or :class:`AccelerometerModel` (B rows) that
-    :func:`sensor_row` reads and updates; the first eleven are fixed between full resets.
+    :func:`sensor_row` reads and updates; those up to ``decimation`` are fixed between full resets.
 
     SI units as the model's input (rad/s or m/s²); a zero-sized array turns its term off.
     """
@@ -231,48 +231,22 @@ def _limit(v: float, full_scale: float, lsb: float, code: float) -> float:
 
 
 @kernel(counted=False)
-def sensor_row(
+def _error_terms(
     state: InertialSensorState,
     row: int,
     true: np.ndarray,
     force: np.ndarray,
     offset: np.ndarray,
     out: np.ndarray,
-) -> int:
-    """One input tick of sensor ``row`` (the module docstring's steps 1–4); see there for
-    the arguments and statuses.
-
-    With k the row's tick and the terms in this order (the summation order of
-    the general path before it was compiled):
-    x = M·u + (b + b₀) + G·f + offset + n_k + (R/f)·k·ε_R; the filter
-    (:func:`filter_row`, its state set to ``zi_unit``·x on a fresh row);
-    at an output tick (k mod D = D − 1, or a fresh row's first) the sample
-    y = limit(x + (e_k − e_{k−D})·f_o), held between outputs; then the delay
-    line of L ticks (filled with the first sample on a fresh row).
-    """
-    # every field is read here, before any branch: numba would otherwise update the
-    # reference count of every array of the state at each branch that reads one, which
-    # costs more than the arithmetic (and no ``and``/``or`` between array reads)
-    matrix, g_matrix, bias, b, a = state.matrix, state.g_matrix, state.bias, state.b, state.a
-    zi_unit, zi, history, held, line = (
-        state.zi_unit,
-        state.zi,
-        state.angle_history,
-        state.held,
-        state.delay_line,
-    )
+) -> None:
+    """Step 1 into ``out``: x = M·u + (b + b₀) + G·f + offset + n_k + (R/f)·k·ε_R, the
+    terms in this order (the summation order of the NumPy models before the kernel)."""
+    matrix, g_matrix, bias = state.matrix, state.g_matrix, state.bias
     turn_on_bias, ramp_sign, ramp_step = state.turn_on_bias, state.ramp_sign, state.ramp_step
-    full_scale, lsb, code, output_rate = state.full_scale, state.lsb, state.code, state.output_rate
-    ticks, fresh_rows, d = state.tick, state.fresh, state.decimation
-    rate_noise, angle_noise = state.rate_noise, state.angle_noise
-    if not noise_ready(rate_noise, row):
-        return HAND_OVER
-    if not noise_ready(angle_noise, row):
-        return HAND_OVER
-    fresh, tick = fresh_rows[row], ticks[row]
-    has_rate_noise = not noise_silent(rate_noise)
-    quantized = not noise_silent(angle_noise)
-    # & of the two tests, not ``and``: no branch between array reads (above)
+    rate_noise, tick = state.rate_noise, state.tick[row]
+    has_noise = not noise_silent(rate_noise)
+    # & of the two tests, not ``and``: no branch between array reads, where numba would
+    # count references if a counted caller compiles this
     g_term = (g_matrix.size > 0) & (force.size > 0)
     for c in range(3):
         if matrix.size:
@@ -289,43 +263,91 @@ def sensor_row(
             v += s
         if offset.size:
             v += offset[c]
-        if has_rate_noise:
+        if has_noise:
             v += noise_value(rate_noise, row, c)
         if ramp_step > 0:
             v += ramp_step * tick * ramp_sign[row, c]
         out[c] = v
+
+
+@kernel(counted=False)
+def _output_sample(state: InertialSensorState, row: int, fresh: bool, x: np.ndarray) -> None:
+    """Step 3 on ``x`` (in place): at an output tick (k mod D = D − 1, or a fresh row's
+    first) y = limit(x + (e_k − e_{k−D})·f_o), held until the next; e_k is taken every
+    tick (the angle history keeps e_{k−D} at slot k mod D)."""
+    d, held, history, angle_noise = (
+        state.decimation,
+        state.held,
+        state.angle_history,
+        state.angle_noise,
+    )
+    tick = state.tick[row]
+    sample = d == 1 or fresh or tick % d == d - 1
+    quantized = not noise_silent(angle_noise)
+    slot = tick % d
+    for c in range(3):
+        v = x[c]
+        if quantized:
+            new = noise_value(angle_noise, row, c)
+            old = history[row, slot, c]
+            history[row, slot, c] = new
+            v = v + (new - old) * state.output_rate
+        if sample:
+            held[row, c] = _limit(v, state.full_scale, state.lsb, state.code)
+        x[c] = held[row, c]
+
+
+@kernel(counted=False)
+def _delay(state: InertialSensorState, row: int, fresh: bool, x: np.ndarray) -> None:
+    """Step 4 on ``x`` (in place): y_{k−L} out of the line of L = delay·f ticks (slot k mod
+    L), x in; a fresh row's line is filled with its first sample."""
+    line = state.delay_line
+    length = line.shape[1]
+    if length == 0:
+        return
+    slot = state.tick[row] % length
+    for c in range(3):
+        if fresh:
+            for k in range(length):
+                line[row, k, c] = x[c]
+        v = line[row, slot, c]
+        line[row, slot, c] = x[c]
+        x[c] = v
+
+
+@kernel(counted=False)
+def sensor_row(
+    state: InertialSensorState,
+    row: int,
+    true: np.ndarray,
+    force: np.ndarray,
+    offset: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """One input tick of sensor ``row`` (the module docstring's steps 1–4); see there for
+    the arguments and statuses: the error terms (:func:`_error_terms`), the filter
+    (:func:`filter_row`, its state set to ``zi_unit``·x on a fresh row), the output
+    sample and hold (:func:`_output_sample`), the delay (:func:`_delay`)."""
+    rate_noise, angle_noise = state.rate_noise, state.angle_noise
+    if not noise_ready(rate_noise, row):
+        return HAND_OVER
+    if not noise_ready(angle_noise, row):
+        return HAND_OVER
+    fresh = state.fresh[row]
+    _error_terms(state, row, true, force, offset, out)
+    b, zi, zi_unit = state.b, state.zi, state.zi_unit
     if b.size:
         if fresh:
             for c in range(3):
                 for k in range(zi_unit.size):
                     zi[row, k, c] = zi_unit[k] * out[c]
-        filter_row(b, a, zi, row, out)
-    sample = d == 1 or fresh or tick % d == d - 1
-    slot = tick % d
-    for c in range(3):
-        v = out[c]
-        if quantized:
-            new = noise_value(angle_noise, row, c)
-            old = history[row, slot, c]
-            history[row, slot, c] = new
-            v = v + (new - old) * output_rate
-        if sample:
-            held[row, c] = _limit(v, full_scale, lsb, code)
-        out[c] = held[row, c]
-    length = line.shape[1]
-    if length:
-        slot = tick % length
-        for c in range(3):
-            if fresh:
-                for k in range(length):
-                    line[row, k, c] = out[c]
-            v = line[row, slot, c]
-            line[row, slot, c] = out[c]
-            out[c] = v
+        filter_row(b, state.a, zi, row, out)
+    _output_sample(state, row, fresh, out)
+    _delay(state, row, fresh, out)
     noise_advance(rate_noise, row)
     noise_advance(angle_noise, row)
-    ticks[row] = tick + 1
-    fresh_rows[row] = False
+    state.tick[row] += 1
+    state.fresh[row] = False
     return OK
 
 
