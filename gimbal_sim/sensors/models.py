@@ -41,7 +41,10 @@ Python, from the same generators, and says when :meth:`~GyroModel.kernel_state`
 must be taken again). The model's own :meth:`~GyroModel.run` is that, over
 rows and ticks; :class:`~gimbal_sim.sensors.suite.SensorSuite` composes it
 with the encoders into ``suite_row``. Every per-row array is the row's own, so
-rows may run on different threads and at different ticks.
+rows may run on different threads and at different ticks. The sensor kernels
+allocate nothing and are ``@kernel(counted=False)`` (inlined, no reference
+counting): a composed tick that calls them should be too, or it pays numba's
+reference counting of every array of the state at each of their branches.
 """
 
 from __future__ import annotations
