@@ -30,8 +30,8 @@ stage-kernel contract of :mod:`gimbal_sim.kernels`)::
 
 ``state`` is the model's :meth:`~GyroModel.kernel_state` (an
 :class:`InertialSensorState`), ``true`` (3,) the true input, ``force`` (3,)
-the specific force (read only where the gyro has a g-sensitivity; may be
-empty otherwise), ``offset`` (3,) added with the bias (empty: none), ``out``
+the specific force for the gyro's g-sensitivity (empty: no such term, as
+without a g-sensitivity), ``offset`` (3,) added with the bias (empty: none), ``out``
 (3,) the measurement, written; every array float64, ``out`` distinct from the
 inputs. It returns :data:`~gimbal_sim.kernels.OK`, or
 :data:`~gimbal_sim.kernels.HAND_OVER` with nothing changed where a noise
@@ -41,7 +41,10 @@ Python, from the same generators, and says when :meth:`~GyroModel.kernel_state`
 must be taken again). The model's own :meth:`~GyroModel.run` is that, over
 rows and ticks; :class:`~gimbal_sim.sensors.suite.SensorSuite` composes it
 with the encoders into ``suite_row``. Every per-row array is the row's own, so
-rows may run on different threads and at different ticks.
+rows may run on different threads and at different ticks. The sensor kernels
+allocate nothing and are ``@kernel(counted=False)`` (inlined, no reference
+counting): a composed tick that calls them should be too, or it pays numba's
+reference counting of every array of the state at each of their branches.
 """
 
 from __future__ import annotations
@@ -86,7 +89,7 @@ def whole_ratio(name: str, numerator: float, denominator: float, what: str) -> i
     return int(whole)
 
 
-@kernel
+@kernel(counted=False)
 def filter_row(b: np.ndarray, a: np.ndarray, zi: np.ndarray, row: int, x: np.ndarray) -> None:
     """One sample x (C,) of the IIR filter (b, a) per channel, in transposed direct form
     II, replaced by the output; the state z = ``zi[row, :, c]`` (lfilter's ``zi`` layout,
@@ -114,12 +117,10 @@ def filter_row(b: np.ndarray, a: np.ndarray, zi: np.ndarray, row: int, x: np.nda
         x[c] = y
 
 
-@kernel
-def _filter_rows(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    out = x.copy()
+@kernel(counted=False)
+def _filter_rows(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> None:
     for row in range(x.shape[0]):
-        filter_row(b, a, z, row, out[row, 0])
-    return out
+        filter_row(b, a, z, row, x[row, 0])
 
 
 def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -147,12 +148,14 @@ def filter_sample(b: np.ndarray, a: np.ndarray, x: np.ndarray, z: np.ndarray) ->
         )
     if z.dtype != np.float64 or x.shape[0::2] != z.shape[0::2]:
         raise SpecError(f"filter_sample: z {z.dtype} {z.shape} must be float64 (B, M, C)")
-    return _filter_rows(b, a, np.asarray(x, dtype=float), z)
+    out = np.array(x, dtype=float)
+    _filter_rows(b, a, out, z)
+    return out
 
 
 class InertialSensorState(NamedTuple):
     """The live arrays of a :class:`GyroModel` or :class:`AccelerometerModel` (B rows) that
-    :func:`sensor_row` reads and updates; the first eleven are fixed between full resets.
+    :func:`sensor_row` reads and updates; those up to ``decimation`` are fixed between full resets.
 
     SI units as the model's input (rad/s or m/s²); a zero-sized array turns its term off.
     """
@@ -203,7 +206,7 @@ class InertialSensorState(NamedTuple):
     """The angle-error stream of the quantization Q (SILENT: none)."""
 
 
-@kernel
+@kernel(counted=False)
 def sensor_ready(state: InertialSensorState, row: int) -> bool:
     """Whether both noise streams have a sample ready for ``row``."""
     if not noise_ready(state.rate_noise, row):
@@ -211,7 +214,7 @@ def sensor_ready(state: InertialSensorState, row: int) -> bool:
     return noise_ready(state.angle_noise, row)
 
 
-@kernel
+@kernel(counted=False)
 def _limit(v: float, full_scale: float, lsb: float, code: float) -> float:
     """Saturation at ±range and rounding to the LSB (half to even, as ``np.round``), the
     code clamped to ±code; a NaN stays NaN (as through ``np.minimum``/``np.maximum``)."""
@@ -230,7 +233,92 @@ def _limit(v: float, full_scale: float, lsb: float, code: float) -> float:
     return v
 
 
-@kernel
+@kernel(counted=False)
+def _error_terms(
+    state: InertialSensorState,
+    row: int,
+    true: np.ndarray,
+    force: np.ndarray,
+    offset: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Step 1 into ``out``: x = M·u + (b + b₀) + G·f + offset + n_k + (R/f)·k·ε_R, the
+    terms in this order (the summation order of the NumPy models before the kernel)."""
+    matrix, g_matrix, bias = state.matrix, state.g_matrix, state.bias
+    turn_on_bias, ramp_sign, ramp_step = state.turn_on_bias, state.ramp_sign, state.ramp_step
+    rate_noise, tick = state.rate_noise, state.tick[row]
+    has_noise = not noise_silent(rate_noise)
+    # & of the two tests, not ``and``: no branch between array reads, where numba would
+    # count references if a counted caller compiles this
+    g_term = (g_matrix.size > 0) & (force.size > 0)
+    for c in range(3):
+        if matrix.size:
+            v = 0.0
+            for j in range(3):
+                v += true[j] * matrix[c, j]
+        else:
+            v = true[c]
+        v = v + (bias[c] + turn_on_bias[row, c])
+        if g_term:
+            s = 0.0
+            for j in range(3):
+                s += force[j] * g_matrix[c, j]
+            v += s
+        if offset.size:
+            v += offset[c]
+        if has_noise:
+            v += noise_value(rate_noise, row, c)
+        if ramp_step > 0:
+            v += ramp_step * tick * ramp_sign[row, c]
+        out[c] = v
+
+
+@kernel(counted=False)
+def _output_sample(state: InertialSensorState, row: int, fresh: bool, x: np.ndarray) -> None:
+    """Step 3 on ``x`` (in place): at an output tick (k mod D = D − 1, or a fresh row's
+    first) y = limit(x + (e_k − e_{k−D})·f_o), held until the next; e_k is taken every
+    tick (the angle history keeps e_{k−D} at slot k mod D)."""
+    d, held, history, angle_noise = (
+        state.decimation,
+        state.held,
+        state.angle_history,
+        state.angle_noise,
+    )
+    tick = state.tick[row]
+    sample = d == 1 or fresh or tick % d == d - 1
+    quantized = not noise_silent(angle_noise)
+    slot = tick % d
+    for c in range(3):
+        v = x[c]
+        if quantized:
+            new = noise_value(angle_noise, row, c)
+            old = history[row, slot, c]
+            history[row, slot, c] = new
+            v = v + (new - old) * state.output_rate
+        if sample:
+            held[row, c] = _limit(v, state.full_scale, state.lsb, state.code)
+        x[c] = held[row, c]
+
+
+@kernel(counted=False)
+def _delay(state: InertialSensorState, row: int, fresh: bool, x: np.ndarray) -> None:
+    """Step 4 on ``x`` (in place): y_{k−L} out of the line of L = delay·f ticks (slot k mod
+    L), x in; a fresh row's line is filled with its first sample."""
+    line = state.delay_line
+    length = line.shape[1]
+    if length == 0:
+        return
+    slot = state.tick[row] % length
+    for c in range(3):
+        if fresh:
+            for k in range(length):
+                line[row, k, c] = x[c]
+        v = line[row, slot, c]
+        line[row, slot, c] = x[c]
+        x[c] = v
+
+
+@kernel(counted=False)
 def sensor_row(
     state: InertialSensorState,
     row: int,
@@ -240,94 +328,33 @@ def sensor_row(
     out: np.ndarray,
 ) -> int:
     """One input tick of sensor ``row`` (the module docstring's steps 1–4); see there for
-    the arguments and statuses.
-
-    With k the row's tick and the terms in this order (the summation order of
-    the general path before it was compiled):
-    x = M·u + (b + b₀) + G·f + offset + n_k + (R/f)·k·ε_R; the filter
-    (:func:`filter_row`, its state set to ``zi_unit``·x on a fresh row);
-    at an output tick (k mod D = D − 1, or a fresh row's first) the sample
-    y = limit(x + (e_k − e_{k−D})·f_o), held between outputs; then the delay
-    line of L ticks (filled with the first sample on a fresh row).
-    """
-    # every field is read here, before any branch: numba would otherwise update the
-    # reference count of every array of the state at each branch that reads one, which
-    # costs more than the arithmetic (and no ``and``/``or`` between array reads)
-    matrix, g_matrix, bias, b, a = state.matrix, state.g_matrix, state.bias, state.b, state.a
-    zi_unit, zi, history, held, line = (
-        state.zi_unit,
-        state.zi,
-        state.angle_history,
-        state.held,
-        state.delay_line,
-    )
-    turn_on_bias, ramp_sign, ramp_step = state.turn_on_bias, state.ramp_sign, state.ramp_step
-    full_scale, lsb, code, output_rate = state.full_scale, state.lsb, state.code, state.output_rate
-    ticks, fresh_rows, d = state.tick, state.fresh, state.decimation
+    the arguments and statuses: the error terms (:func:`_error_terms`), the filter
+    (:func:`filter_row`, its state set to ``zi_unit``·x on a fresh row), the output
+    sample and hold (:func:`_output_sample`), the delay (:func:`_delay`)."""
     rate_noise, angle_noise = state.rate_noise, state.angle_noise
     if not noise_ready(rate_noise, row):
         return HAND_OVER
     if not noise_ready(angle_noise, row):
         return HAND_OVER
-    fresh, tick = fresh_rows[row], ticks[row]
-    has_rate_noise = not noise_silent(rate_noise)
-    quantized = not noise_silent(angle_noise)
-    for c in range(3):
-        if matrix.size:
-            v = 0.0
-            for j in range(3):
-                v += true[j] * matrix[c, j]
-        else:
-            v = true[c]
-        v = v + (bias[c] + turn_on_bias[row, c])
-        if g_matrix.size:
-            s = 0.0
-            for j in range(3):
-                s += force[j] * g_matrix[c, j]
-            v += s
-        if offset.size:
-            v += offset[c]
-        if has_rate_noise:
-            v += noise_value(rate_noise, row, c)
-        if ramp_step > 0:
-            v += ramp_step * tick * ramp_sign[row, c]
-        out[c] = v
+    fresh = state.fresh[row]
+    _error_terms(state, row, true, force, offset, out)
+    b, zi, zi_unit = state.b, state.zi, state.zi_unit
     if b.size:
         if fresh:
             for c in range(3):
                 for k in range(zi_unit.size):
                     zi[row, k, c] = zi_unit[k] * out[c]
-        filter_row(b, a, zi, row, out)
-    sample = d == 1 or fresh or tick % d == d - 1
-    slot = tick % d
-    for c in range(3):
-        v = out[c]
-        if quantized:
-            new = noise_value(angle_noise, row, c)
-            old = history[row, slot, c]
-            history[row, slot, c] = new
-            v = v + (new - old) * output_rate
-        if sample:
-            held[row, c] = _limit(v, full_scale, lsb, code)
-        out[c] = held[row, c]
-    length = line.shape[1]
-    if length:
-        slot = tick % length
-        for c in range(3):
-            if fresh:
-                for k in range(length):
-                    line[row, k, c] = out[c]
-            v = line[row, slot, c]
-            line[row, slot, c] = out[c]
-            out[c] = v
+        filter_row(b, state.a, zi, row, out)
+    _output_sample(state, row, fresh, out)
+    _delay(state, row, fresh, out)
     noise_advance(rate_noise, row)
     noise_advance(angle_noise, row)
-    ticks[row] = tick + 1
-    fresh_rows[row] = False
+    state.tick[row] += 1
+    state.fresh[row] = False
     return OK
 
 
-@kernel
+@kernel(counted=False)
 def _run_rows(
     state: InertialSensorState,
     true: np.ndarray,
