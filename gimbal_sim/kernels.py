@@ -157,14 +157,27 @@ if _KernelCacheLocator not in CacheImpl._locator_classes:
     CacheImpl._locator_classes.insert(0, _KernelCacheLocator)
 
 
-def kernel(function: F) -> F:
+def kernel(function: F | None = None, *, inline: bool = False) -> Any:
     """``numba.njit(cache=True)`` with the package's kernel cache (module docstring).
 
     Kernels take and return numbers, NumPy arrays and tuples (NamedTuples of
     arrays for a stage's state); they raise nothing, returning a status where
-    the caller must take over.
+    the caller must take over. ``@kernel(inline=True)`` makes numba inline the
+    function into every kernel that calls it (``inline="always"``): meant for
+    row kernels and their helpers, since an outlined call that hands on a
+    slice of a state's array measured 0.3–1 µs where the inlined one is
+    ~10 ns.
     """
-    return numba.njit(cache=True)(function)
+
+    def make(f: F) -> F:
+        # error_model "numpy": a kernel raises nothing, so x/0 is ±inf or NaN as in
+        # NumPy, not a ZeroDivisionError; without raising paths numba can also drop
+        # the reference counting of a call's array arguments
+        return numba.njit(cache=True, error_model="numpy", inline="always" if inline else "never")(
+            f
+        )
+
+    return make if function is None else make(function)
 
 
 __all__ = [

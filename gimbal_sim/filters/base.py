@@ -30,14 +30,22 @@ Its module defines two row kernels and registers them with
 :func:`register_row_kernels` for its state class:
 
 - ``measure(state, row, gyro, pairs) -> bool``: the measurements the filter
-  uses, from one gimbal's gyro (3,) (rad/s) and accelerometer pairs (2, 2)
-  (m/s²), into ``state.work[row]``; True when they are all acceptable
-  (finite, and within the filter's bounds);
+  uses, from row ``row`` of the gyro (B, 3) (rad/s) and accelerometer pairs
+  (B, 2, 2) (m/s²), into ``state.work[row]``; True when they are all
+  acceptable (finite, and within the filter's bounds);
 - ``step(state, row, gyro, pairs, estimate, rejected) -> status``: one tick
-  of gimbal ``row``: writes its estimate columns ``estimate`` (2F,) (the
-  filter's :attr:`FilterBase.fields`, two columns each) and ``rejected[row]``;
-  returns :data:`~gimbal_sim.kernels.NONFINITE_MEASUREMENT`, changing
-  nothing, for an unacceptable measurement when ``state.skip`` is False.
+  of gimbal ``row``: writes its estimate columns ``estimate[row]`` (of
+  (B, 2F): the filter's :attr:`FilterBase.fields`, two columns each) and
+  ``rejected[row]``; returns :data:`~gimbal_sim.kernels.NONFINITE_MEASUREMENT`,
+  changing nothing, for an unacceptable measurement when ``state.skip`` is
+  False.
+
+Inputs and outputs are whole-batch arrays indexed by ``row``, as the state
+is, and the kernels index them element by element: a view made per call
+would cost two atomic reference counts per array and call. The row kernels
+are ``@kernel(inline=True)``; a kernel composing them is compiled by
+:func:`~gimbal_sim.kernels.kernel` too (NumPy's error model), or the inlined
+code keeps the raising paths that make numba count references per row.
 
 :func:`filter_measure` and :func:`filter_row` call the registered kernels of
 whatever state they are given (resolved when compiled), and
@@ -122,13 +130,13 @@ def filter_row(
     raise TypeError("filter_row is called from compiled kernels only")
 
 
-@overload(filter_measure, jit_options={"cache": True})
+@overload(filter_measure, inline="always", jit_options={"cache": True})
 def _filter_measure(state, row, gyro, pairs):
     measure = _ROW_KERNELS[state.instance_class][0]
     return lambda state, row, gyro, pairs: measure(state, row, gyro, pairs)
 
 
-@overload(filter_row, jit_options={"cache": True})
+@overload(filter_row, inline="always", jit_options={"cache": True})
 def _filter_row(state, row, gyro, pairs, estimate, rejected):
     step = _ROW_KERNELS[state.instance_class][1]
     return lambda state, row, gyro, pairs, estimate, rejected: step(
@@ -149,38 +157,38 @@ def filter_rows(state, gyro, pairs, estimate, rejected):
     if not state.skip:
         refused = False
         for i in range(batch):
-            rejected[i] = not filter_measure(state, i, gyro[i], pairs[i])
+            rejected[i] = not filter_measure(state, i, gyro, pairs)
             refused |= rejected[i]
         if refused:
             return NONFINITE_MEASUREMENT
     for i in range(batch):
-        status = filter_row(state, i, gyro[i], pairs[i], estimate[i], rejected)
+        status = filter_row(state, i, gyro, pairs, estimate, rejected)
         if status != OK:
             return status
     return OK
 
 
-@kernel
-def axis_rate(gyro, axis):
+@kernel(inline=True)
+def axis_rate(gyro, row, axis):
     """The gyro rate (rad/s) of gimbal axis ``axis`` (IMU z for azimuth, y for elevation)."""
-    return gyro[GYRO_COMPONENT[axis]]
+    return gyro[row, GYRO_COMPONENT[axis]]
 
 
-@kernel
-def pair_angle(pairs, geometry, axis):
+@kernel(inline=True)
+def pair_angle(pairs, row, geometry, axis):
     """θ = asin(clip(−(a₊ + a₋)/(2g), ±1)) (rad) of a pair, NaN on the azimuth axis
     (:func:`~gimbal_sim.signals.pair_angle_and_acceleration`); ``geometry`` is
     :func:`geometry_array`'s."""
     if axis == 0:
         return math.nan
-    sine = (pairs[axis, 0] + pairs[axis, 1]) * (-0.5 / geometry[2])
+    sine = (pairs[row, axis, 0] + pairs[row, axis, 1]) * (-0.5 / geometry[2])
     return math.asin(min(max(sine, -1.0), 1.0))
 
 
-@kernel
-def pair_acceleration(pairs, geometry, axis):
+@kernel(inline=True)
+def pair_acceleration(pairs, row, geometry, axis):
     """α = (a₊ − a₋)/(2d) (rad/s²) of the pair of axis ``axis``."""
-    return (pairs[axis, 0] - pairs[axis, 1]) / (2.0 * geometry[axis])
+    return (pairs[row, axis, 0] - pairs[row, axis, 1]) / (2.0 * geometry[axis])
 
 
 def geometry_array(geometry: SensorGeometry) -> np.ndarray:

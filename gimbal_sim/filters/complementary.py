@@ -81,47 +81,48 @@ class ComplementaryState(NamedTuple):
     """(B, 5) the row's ω_az, ω_el (gyro), θ_el, α_az, α_el (pair)."""
 
 
-@kernel
+@kernel(inline=True)
 def complementary_measure(state, row, gyro, pairs):
     """Gyro rates, pair angle and pair α into ``work[row]``; True when the ones used
     (the rates, θ_el, and α with ``blend_rate``) are finite."""
-    z = state.work[row]
-    z[0], z[1] = axis_rate(gyro, 0), axis_rate(gyro, 1)
-    z[2] = pair_angle(pairs, state.geometry, 1)
-    z[3] = pair_acceleration(pairs, state.geometry, 0)
-    z[4] = pair_acceleration(pairs, state.geometry, 1)
+    z, g = state.work, state.geometry
+    z[row, 0], z[row, 1] = axis_rate(gyro, row, 0), axis_rate(gyro, row, 1)
+    z[row, 2] = pair_angle(pairs, row, g, 1)
+    z[row, 3] = pair_acceleration(pairs, row, g, 0)
+    z[row, 4] = pair_acceleration(pairs, row, g, 1)
     used = 5 if state.blend_rate else 3
     accepted = True
     for j in range(used):
-        accepted &= math.isfinite(z[j])
+        accepted &= math.isfinite(z[row, j])
     return accepted
 
 
-@kernel
+@kernel(inline=True)
 def complementary_step(state, row, gyro, pairs, estimate, rejected):
     """The blends of the class docstring for one gimbal; estimate (ω_az, ω_el, NaN, θ_el)."""
     accepted = complementary_measure(state, row, gyro, pairs)
     if not accepted and not state.skip:
         return NONFINITE_MEASUREMENT
-    z, rate = state.work[row], state.rate[row]
+    z, rate = state.work, state.rate
     a_angle, a_rate, dt = state.weights[0], state.weights[1], state.weights[2]
     if not accepted:
-        state.angle[row] = state.angle[row] + dt * rate[1]
+        state.angle[row] = state.angle[row] + dt * rate[row, 1]
     elif not state.started[row]:
-        state.angle[row] = z[2]
-        rate[0], rate[1] = z[0], z[1]
+        state.angle[row] = z[row, 2]
+        rate[row, 0], rate[row, 1] = z[row, 0], z[row, 1]
     else:
-        state.angle[row] = a_angle * (state.angle[row] + dt * z[1]) + (1.0 - a_angle) * z[2]
+        angle = state.angle[row] + dt * z[row, 1]
+        state.angle[row] = a_angle * angle + (1.0 - a_angle) * z[row, 2]
         for axis in range(2):
             if state.blend_rate:
-                blended = rate[axis] + dt * z[3 + axis]
-                rate[axis] = a_rate * blended + (1.0 - a_rate) * z[axis]
+                blended = rate[row, axis] + dt * z[row, 3 + axis]
+                rate[row, axis] = a_rate * blended + (1.0 - a_rate) * z[row, axis]
             else:
-                rate[axis] = z[axis]
+                rate[row, axis] = z[row, axis]
     state.started[row] |= accepted
     rejected[row] = not accepted
-    estimate[0], estimate[1] = rate[0], rate[1]
-    estimate[2], estimate[3] = math.nan, state.angle[row]
+    estimate[row, 0], estimate[row, 1] = rate[row, 0], rate[row, 1]
+    estimate[row, 2], estimate[row, 3] = math.nan, state.angle[row]
     return OK
 
 

@@ -76,7 +76,7 @@ class LowPassState(NamedTuple):
     """(B, 2) the row's measured rates."""
 
 
-@kernel
+@kernel(inline=True)
 def lowpass_step(state, row, gyro, pairs, estimate, rejected):
     """The cascade of sections (class docstring) on each axis's rate; a rejected
     measurement keeps the state and outputs the last output."""
@@ -85,23 +85,23 @@ def lowpass_step(state, row, gyro, pairs, estimate, rejected):
         return NONFINITE_MEASUREMENT
     rejected[row] = not accepted
     if accepted:
-        sos, z = state.sos, state.sections[row]
+        sos, z = state.sos, state.sections
         fresh = state.first_sample and not state.started[row]
         state.started[row] = True
         for axis in range(2):
             y = state.work[row, axis]
             if fresh:
                 for s in range(sos.shape[0]):
-                    z[axis, s, 0] = state.unit_state[s, 0] * y
-                    z[axis, s, 1] = state.unit_state[s, 1] * y
+                    z[row, axis, s, 0] = state.unit_state[s, 0] * y
+                    z[row, axis, s, 1] = state.unit_state[s, 1] * y
             for s in range(sos.shape[0]):
-                out = sos[s, 0] * y + z[axis, s, 0]
-                z[axis, s, 0] = sos[s, 1] * y - sos[s, 4] * out + z[axis, s, 1]
-                z[axis, s, 1] = sos[s, 2] * y - sos[s, 5] * out
+                out = sos[s, 0] * y + z[row, axis, s, 0]
+                z[row, axis, s, 0] = sos[s, 1] * y - sos[s, 4] * out + z[row, axis, s, 1]
+                z[row, axis, s, 1] = sos[s, 2] * y - sos[s, 5] * out
                 y = out
             state.last[row, axis] = y
     for axis in range(2):
-        estimate[axis] = state.last[row, axis]
+        estimate[row, axis] = state.last[row, axis]
     return OK
 
 

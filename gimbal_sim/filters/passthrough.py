@@ -43,17 +43,17 @@ class PassThroughState(NamedTuple):
     """(B, 2) the row's measured rates."""
 
 
-@kernel
+@kernel(inline=True)
 def pass_through_measure(state, row, gyro, pairs):
     """The two axis rates into ``work[row]``; True when both are finite."""
     accepted = True
     for axis in range(2):
-        state.work[row, axis] = axis_rate(gyro, axis)
+        state.work[row, axis] = axis_rate(gyro, row, axis)
         accepted &= math.isfinite(state.work[row, axis])
     return accepted
 
 
-@kernel
+@kernel(inline=True)
 def pass_through_step(state, row, gyro, pairs, estimate, rejected):
     """ω̂ = the measured rate, or the last accepted one for a rejected measurement."""
     accepted = pass_through_measure(state, row, gyro, pairs)
@@ -62,7 +62,7 @@ def pass_through_step(state, row, gyro, pairs, estimate, rejected):
     for axis in range(2):
         if accepted:
             state.last[row, axis] = state.work[row, axis]
-        estimate[axis] = state.last[row, axis]
+        estimate[row, axis] = state.last[row, axis]
     rejected[row] = not accepted
     return OK
 

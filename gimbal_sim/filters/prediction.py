@@ -105,7 +105,7 @@ class PredictorState(NamedTuple):
     """(B, 2) the row's measured rates."""
 
 
-@kernel
+@kernel(inline=True)
 def predictor_measure(state, row, gyro, pairs):
     """The two axis rates into ``work[row]``; True when both are finite (and, for LMS,
     within the input bound)."""
@@ -117,7 +117,7 @@ def predictor_measure(state, row, gyro, pairs):
     return accepted
 
 
-@kernel
+@kernel(inline=True)
 def predictor_step(state, row, gyro, pairs, estimate, rejected):
     """ŷ = wᵀu per axis, then the (N)LMS update and the tap shift (class docstring)."""
     accepted = predictor_measure(state, row, gyro, pairs)
@@ -128,27 +128,28 @@ def predictor_step(state, row, gyro, pairs, estimate, rejected):
     if first:
         state.started[row] = True
     order = state.taps.shape[2]
+    u, w = state.taps, state.weights
     for axis in range(2):
         y = state.work[row, axis]
-        u, w = state.taps[row, axis], state.weights[row, axis]
         if first:
-            u[:] = y
+            for k in range(order):
+                u[row, axis, k] = y
         prediction = 0.0
         for k in range(order):
-            prediction += w[k] * u[k]
-        estimate[axis] = prediction
+            prediction += w[row, axis, k] * u[row, axis, k]
+        estimate[row, axis] = prediction
         if accepted and not first:
             error = y - prediction
             if state.normalized:
                 power = 0.0
                 for k in range(order):
-                    power += u[k] * u[k]
+                    power += u[row, axis, k] * u[row, axis, k]
                 error = error / (regularization + power)
             for k in range(order):
-                w[k] += step_size * error * u[k]
+                w[row, axis, k] += step_size * error * u[row, axis, k]
             for k in range(order - 1, 0, -1):
-                u[k] = u[k - 1]
-            u[0] = y
+                u[row, axis, k] = u[row, axis, k - 1]
+            u[row, axis, 0] = y
     rejected[row] = not accepted
     return OK
 

@@ -409,10 +409,13 @@ class Profile:
             )
         require_finite_array("time", t)
         rows = np.ascontiguousarray(t.reshape(t.shape[0], -1))
-        out = np.empty((3, *rows.shape, len(self.channels)))
+        out = np.empty((3, rows.shape[1], rows.shape[0], len(self.channels)))
         profile_rows(self._state, rows, out[0], out[1], out[2])
-        shape = (*t.shape, len(self.channels))
-        return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)
+        if t.ndim == 1:
+            return out[0, 0], out[1, 0], out[2, 0]
+        # the kernels fill (T, B, C): a time's rows side by side, the batch's layout
+        out = np.ascontiguousarray(out.transpose(0, 2, 1, 3))
+        return out[0], out[1], out[2]
 
 
 def _offsets(sizes: Sequence[int]) -> np.ndarray:

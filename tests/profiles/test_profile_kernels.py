@@ -115,9 +115,9 @@ def test_the_kernel_state_is_live_through_partial_resets():
     np.testing.assert_array_equal(state.weights[[0, 2]], before[[0, 2]])
     t = np.array([0.37, 1.1, 2.5])
     position, velocity, acceleration = profile.evaluate(t)
-    row = [np.empty(len(CARRIER_CHANNELS)) for _ in range(3)]
+    rows = [np.empty((3, len(CARRIER_CHANNELS))) for _ in range(3)]
     for b in range(3):
-        profile_row(state, b, t[b], *row)
-        for got, want in zip(row, (position, velocity, acceleration), strict=True):
-            np.testing.assert_array_equal(got, want[b])
+        profile_row(state, b, t[b], *rows)
+        for got, want in zip(rows, (position, velocity, acceleration), strict=True):
+            np.testing.assert_array_equal(got[b], want[b])
     assert math.isfinite(position.sum())

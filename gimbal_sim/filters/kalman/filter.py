@@ -41,47 +41,47 @@ from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
 _ESTIMATE_FIELDS = ("rate", "angle", "gyro_drift", "angular_acceleration", "accel_drift")
 
 
-@kernel
-def measurement_row(z_columns, geometry, gyro, pairs, z):
-    """z (m,), the candidate rows ``z_columns`` of [θ_acc, ω_gyro, α_acc] (each az, el;
-    :data:`~gimbal_sim.filters.kalman.model.CANDIDATE_ROW`) of one gimbal; True when
-    all are finite."""
+@kernel(inline=True)
+def measurement_row(z_columns, geometry, gyro, pairs, row, z, offset):
+    """z[row, offset + j] = candidate row ``z_columns[j]`` of [θ_acc, ω_gyro, α_acc]
+    (each az, el; :data:`~gimbal_sim.filters.kalman.model.CANDIDATE_ROW`) of gimbal
+    ``row``; True when all are finite."""
     finite = True
     for j in range(z_columns.size):
-        row = z_columns[j]
-        kind, axis = row // 2, row % 2
+        kind, axis = z_columns[j] // 2, z_columns[j] % 2
         if kind == 0:
-            z[j] = pair_angle(pairs, geometry, axis)
+            value = pair_angle(pairs, row, geometry, axis)
         elif kind == 1:
-            z[j] = axis_rate(gyro, axis)
+            value = axis_rate(gyro, row, axis)
         else:
-            z[j] = pair_acceleration(pairs, geometry, axis)
-        finite &= math.isfinite(z[j])
+            value = pair_acceleration(pairs, row, geometry, axis)
+        z[row, offset + j] = value
+        finite &= math.isfinite(value)
     return finite
 
 
-@kernel
-def estimate_row(select, blank, x, out):
-    """The estimate columns out = x·S + blank of one gimbal's state x (n,)."""
-    for c in range(out.size):
+@kernel(inline=True)
+def estimate_row(select, blank, x, row, out):
+    """The estimate columns out[row] = x[row]·S + blank of gimbal ``row``."""
+    for c in range(blank.size):
         total = 0.0
-        for k in range(x.size):
-            total += x[k] * select[k, c]
-        out[c] = total + blank[c]
+        for k in range(x.shape[1]):
+            total += x[row, k] * select[k, c]
+        out[row, c] = total + blank[c]
 
 
 @kernel
 def measurement_rows(z_columns, geometry, gyro, pairs, z):
     """:func:`measurement_row` of every gimbal: gyro (B, 3), pairs (B, 2, 2) → z (B, m)."""
     for i in range(gyro.shape[0]):
-        measurement_row(z_columns, geometry, gyro[i], pairs[i], z[i])
+        measurement_row(z_columns, geometry, gyro, pairs, i, z, 0)
 
 
 @kernel
 def estimate_rows(select, blank, x, out):
     """:func:`estimate_row` of every gimbal: x (B, n) → out (B, 2F)."""
     for i in range(x.shape[0]):
-        estimate_row(select, blank, x[i], out[i])
+        estimate_row(select, blank, x, i, out)
 
 
 class FusionLayout:
@@ -162,15 +162,14 @@ class FusionKalmanState(NamedTuple):
     """(B, n + 2m) the row's prior x⁻, z and innovation ν."""
 
 
-@kernel
+@kernel(inline=True)
 def fusion_measure(state, row, gyro, pairs):
     """z of gimbal ``row`` (:func:`measurement_row`) into its ``work`` columns n … n+m."""
-    n, m = state.x.shape[1], state.z_columns.size
-    z = state.work[row, n : n + m]
-    return measurement_row(state.z_columns, state.geometry, gyro, pairs, z)
+    n = state.x.shape[1]
+    return measurement_row(state.z_columns, state.geometry, gyro, pairs, row, state.work, n)
 
 
-@kernel
+@kernel(inline=True)
 def fusion_step(state, row, gyro, pairs, estimate, rejected):
     """x⁻ = A x, ν = z − C x⁻ (0 for a rejected z), x ← x⁻ + K_age ν, age + 1; the
     estimate x·S + blank. :data:`~gimbal_sim.kernels.HAND_OVER`, changing nothing,
@@ -181,27 +180,27 @@ def fusion_step(state, row, gyro, pairs, estimate, rejected):
     accepted = fusion_measure(state, row, gyro, pairs)
     if not accepted and not state.skip:
         return NONFINITE_MEASUREMENT
-    x, work = state.x[row], state.work[row]
-    n, m = x.size, state.z_columns.size
-    prior, z, innovation = work[:n], work[n : n + m], work[n + m :]
+    x, work, at, ct = state.x, state.work, state.at, state.ct
+    # work[row] holds the prior x⁻ (0 … n), z (n … n+m) and the innovation ν (n+m …)
+    n, m = x.shape[1], state.z_columns.size
     for j in range(n):
         total = 0.0
         for k in range(n):
-            total += x[k] * state.at[k, j]
-        prior[j] = total
+            total += x[row, k] * at[k, j]
+        work[row, j] = total
     for j in range(m):
         total = 0.0
         for k in range(n):
-            total += prior[k] * state.ct[k, j]
-        innovation[j] = z[j] - total if accepted else 0.0
+            total += work[row, k] * ct[k, j]
+        work[row, n + m + j] = work[row, n + j] - total if accepted else 0.0
     knot = gain_knot(state.gains, age)
     for j in range(n):
         total = 0.0
         for k in range(m):
-            total += gain_entry(state.gains, knot, age, j, k) * innovation[k]
-        x[j] = prior[j] + total
+            total += gain_entry(state.gains, knot, age, j, k) * work[row, n + m + k]
+        x[row, j] = work[row, j] + total
     state.age[row] = age + 1
-    estimate_row(state.select, state.blank, x, estimate)
+    estimate_row(state.select, state.blank, x, row, estimate)
     rejected[row] = not accepted
     return OK
 

@@ -106,7 +106,7 @@ class GainTable(NamedTuple):
     """(n, m) K∞ (zeros before the freeze)."""
 
 
-@kernel
+@kernel(inline=True)
 def gain_knot(table, age):
     """The knot whose segment holds ``age`` (bisect_right − 1), or −1 from the freeze on."""
     if age >= table.frozen_age:
@@ -121,7 +121,7 @@ def gain_knot(table, age):
     return low - 1
 
 
-@kernel
+@kernel(inline=True)
 def gain_entry(table, knot, age, j, k):
     """Entry (j, k) of the gain of ``age`` in the segment of ``knot`` (:func:`gain_knot`)."""
     if knot < 0:
