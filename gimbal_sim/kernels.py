@@ -157,25 +157,32 @@ if _KernelCacheLocator not in CacheImpl._locator_classes:
     CacheImpl._locator_classes.insert(0, _KernelCacheLocator)
 
 
-def kernel(function: F | None = None, *, inline: bool = False) -> Any:
+def kernel(function: F | None = None, *, inline: bool = False, allocates: bool = True) -> Any:
     """``numba.njit(cache=True)`` with the package's kernel cache (module docstring).
 
     Kernels take and return numbers, NumPy arrays and tuples (NamedTuples of
     arrays for a stage's state); they raise nothing, returning a status where
-    the caller must take over. ``@kernel(inline=True)`` makes numba inline the
-    function into every kernel that calls it (``inline="always"``): meant for
-    row kernels and their helpers, since an outlined call that hands on a
-    slice of a state's array measured 0.3–1 µs where the inlined one is
-    ~10 ns.
+    the caller must take over, and are compiled with NumPy's error model
+    (x/0 is ±inf or NaN, not a ZeroDivisionError).
+
+    ``@kernel(inline=True)`` makes numba inline the function into every kernel
+    that calls it (``inline="always"``): meant for row kernels and their
+    helpers. ``@kernel(allocates=False)`` compiles without numba's runtime
+    (``_nrt=False``): the kernel, and all it inlines, may make no array, and
+    numba then counts no references to the arrays it is handed; meant for the
+    loops over rows. Measured on a loop over 256 rows of the low-pass
+    filter: 94 ns a row with reference counting, 11 ns without; views made
+    per row or local names for a state's arrays cost the same atomic counts,
+    so row kernels index the state's and the batch's arrays element by
+    element.
     """
 
     def make(f: F) -> F:
-        # error_model "numpy": a kernel raises nothing, so x/0 is ±inf or NaN as in
-        # NumPy, not a ZeroDivisionError; without raising paths numba can also drop
-        # the reference counting of a call's array arguments
-        return numba.njit(cache=True, error_model="numpy", inline="always" if inline else "never")(
-            f
-        )
+        options: dict[str, Any] = {"cache": True, "error_model": "numpy"}
+        options["inline"] = "always" if inline else "never"
+        if not allocates:
+            options["_nrt"] = False
+        return numba.njit(**options)(f)
 
     return make if function is None else make(function)
 

@@ -144,7 +144,7 @@ def _filter_row(state, row, gyro, pairs, estimate, rejected):
     )
 
 
-@kernel
+@kernel(allocates=False)
 def filter_rows(state, gyro, pairs, estimate, rejected):
     """One tick of every gimbal: gyro (B, 3), pairs (B, 2, 2) → estimate (B, 2F), rejected (B,).
 

@@ -85,15 +85,16 @@ class ComplementaryState(NamedTuple):
 def complementary_measure(state, row, gyro, pairs):
     """Gyro rates, pair angle and pair α into ``work[row]``; True when the ones used
     (the rates, θ_el, and α with ``blend_rate``) are finite."""
-    z, g = state.work, state.geometry
-    z[row, 0], z[row, 1] = axis_rate(gyro, row, 0), axis_rate(gyro, row, 1)
-    z[row, 2] = pair_angle(pairs, row, g, 1)
-    z[row, 3] = pair_acceleration(pairs, row, g, 0)
-    z[row, 4] = pair_acceleration(pairs, row, g, 1)
+    # no local names for the state's arrays: each would be reference-counted per row
+    state.work[row, 0] = axis_rate(gyro, row, 0)
+    state.work[row, 1] = axis_rate(gyro, row, 1)
+    state.work[row, 2] = pair_angle(pairs, row, state.geometry, 1)
+    state.work[row, 3] = pair_acceleration(pairs, row, state.geometry, 0)
+    state.work[row, 4] = pair_acceleration(pairs, row, state.geometry, 1)
     used = 5 if state.blend_rate else 3
     accepted = True
     for j in range(used):
-        accepted &= math.isfinite(z[row, j])
+        accepted &= math.isfinite(state.work[row, j])
     return accepted
 
 
@@ -103,25 +104,25 @@ def complementary_step(state, row, gyro, pairs, estimate, rejected):
     accepted = complementary_measure(state, row, gyro, pairs)
     if not accepted and not state.skip:
         return NONFINITE_MEASUREMENT
-    z, rate = state.work, state.rate
     a_angle, a_rate, dt = state.weights[0], state.weights[1], state.weights[2]
     if not accepted:
-        state.angle[row] = state.angle[row] + dt * rate[row, 1]
+        state.angle[row] = state.angle[row] + dt * state.rate[row, 1]
     elif not state.started[row]:
-        state.angle[row] = z[row, 2]
-        rate[row, 0], rate[row, 1] = z[row, 0], z[row, 1]
+        state.angle[row] = state.work[row, 2]
+        state.rate[row, 0], state.rate[row, 1] = state.work[row, 0], state.work[row, 1]
     else:
-        angle = state.angle[row] + dt * z[row, 1]
-        state.angle[row] = a_angle * angle + (1.0 - a_angle) * z[row, 2]
+        angle = state.angle[row] + dt * state.work[row, 1]
+        state.angle[row] = a_angle * angle + (1.0 - a_angle) * state.work[row, 2]
         for axis in range(2):
+            gyro_rate = state.work[row, axis]
             if state.blend_rate:
-                blended = rate[row, axis] + dt * z[row, 3 + axis]
-                rate[row, axis] = a_rate * blended + (1.0 - a_rate) * z[row, axis]
+                blended = state.rate[row, axis] + dt * state.work[row, 3 + axis]
+                state.rate[row, axis] = a_rate * blended + (1.0 - a_rate) * gyro_rate
             else:
-                rate[row, axis] = z[row, axis]
+                state.rate[row, axis] = gyro_rate
     state.started[row] |= accepted
     rejected[row] = not accepted
-    estimate[row, 0], estimate[row, 1] = rate[row, 0], rate[row, 1]
+    estimate[row, 0], estimate[row, 1] = state.rate[row, 0], state.rate[row, 1]
     estimate[row, 2], estimate[row, 3] = math.nan, state.angle[row]
     return OK
 

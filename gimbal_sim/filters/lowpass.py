@@ -85,19 +85,23 @@ def lowpass_step(state, row, gyro, pairs, estimate, rejected):
         return NONFINITE_MEASUREMENT
     rejected[row] = not accepted
     if accepted:
-        sos, z = state.sos, state.sections
+        # no local names for the state's arrays: each would be reference-counted per row
         fresh = state.first_sample and not state.started[row]
         state.started[row] = True
         for axis in range(2):
             y = state.work[row, axis]
-            if fresh:
-                for s in range(sos.shape[0]):
-                    z[row, axis, s, 0] = state.unit_state[s, 0] * y
-                    z[row, axis, s, 1] = state.unit_state[s, 1] * y
-            for s in range(sos.shape[0]):
-                out = sos[s, 0] * y + z[row, axis, s, 0]
-                z[row, axis, s, 0] = sos[s, 1] * y - sos[s, 4] * out + z[row, axis, s, 1]
-                z[row, axis, s, 1] = sos[s, 2] * y - sos[s, 5] * out
+            for s in range(state.sos.shape[0]):
+                if fresh:
+                    state.sections[row, axis, s, 0] = state.unit_state[s, 0] * y
+                    state.sections[row, axis, s, 1] = state.unit_state[s, 1] * y
+            for s in range(state.sos.shape[0]):
+                b0, b1, b2 = state.sos[s, 0], state.sos[s, 1], state.sos[s, 2]
+                a1, a2 = state.sos[s, 4], state.sos[s, 5]
+                out = b0 * y + state.sections[row, axis, s, 0]
+                state.sections[row, axis, s, 0] = (
+                    b1 * y - a1 * out + state.sections[row, axis, s, 1]
+                )
+                state.sections[row, axis, s, 1] = b2 * y - a2 * out
                 y = out
             state.last[row, axis] = y
     for axis in range(2):

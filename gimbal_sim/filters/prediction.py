@@ -128,28 +128,28 @@ def predictor_step(state, row, gyro, pairs, estimate, rejected):
     if first:
         state.started[row] = True
     order = state.taps.shape[2]
-    u, w = state.taps, state.weights
+    # no local names for the state's arrays: each would be reference-counted per row
     for axis in range(2):
         y = state.work[row, axis]
         if first:
             for k in range(order):
-                u[row, axis, k] = y
+                state.taps[row, axis, k] = y
         prediction = 0.0
         for k in range(order):
-            prediction += w[row, axis, k] * u[row, axis, k]
+            prediction += state.weights[row, axis, k] * state.taps[row, axis, k]
         estimate[row, axis] = prediction
         if accepted and not first:
             error = y - prediction
             if state.normalized:
                 power = 0.0
                 for k in range(order):
-                    power += u[row, axis, k] * u[row, axis, k]
+                    power += state.taps[row, axis, k] * state.taps[row, axis, k]
                 error = error / (regularization + power)
             for k in range(order):
-                w[row, axis, k] += step_size * error * u[row, axis, k]
+                state.weights[row, axis, k] += step_size * error * state.taps[row, axis, k]
             for k in range(order - 1, 0, -1):
-                u[row, axis, k] = u[row, axis, k - 1]
-            u[row, axis, 0] = y
+                state.taps[row, axis, k] = state.taps[row, axis, k - 1]
+            state.taps[row, axis, 0] = y
     rejected[row] = not accepted
     return OK
 

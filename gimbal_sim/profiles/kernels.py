@@ -107,15 +107,21 @@ def sine_sum_add(state, c, row, t, position, velocity, acceleration):
         co = math.cos(t * state.omega[first + k])
         sin_row = base + k * width
         cos_row = base + (tones + k) * width
+        # no local name for the weights: it would be reference-counted per tone
         for ch in range(n):
-            col = ch if columns > 1 else 0
+            sin_col = sin_row + (ch if columns > 1 else 0)
+            cos_col = cos_row + (ch if columns > 1 else 0)
             out = state.channels[start + ch]
-            w = state.weights
-            position[row, out] += s * w[row, sin_row + col] + co * w[row, cos_row + col]
-            col += columns
-            velocity[row, out] += s * w[row, sin_row + col] + co * w[row, cos_row + col]
-            col += columns
-            acceleration[row, out] += s * w[row, sin_row + col] + co * w[row, cos_row + col]
+            for kind in range(3):
+                term = s * state.weights[row, sin_col] + co * state.weights[row, cos_col]
+                if kind == 0:
+                    position[row, out] += term
+                elif kind == 1:
+                    velocity[row, out] += term
+                else:
+                    acceleration[row, out] += term
+                sin_col += columns
+                cos_col += columns
 
 
 @kernel(inline=True)
@@ -300,7 +306,7 @@ def profile_row(state, row, t, position, velocity, acceleration):
     return OK
 
 
-@kernel
+@kernel(allocates=False)
 def profile_rows(state, time, position, velocity, acceleration):
     """:func:`profile_row` of every row i and time j of ``time`` (B, T) into [j, i] of
     the outputs (T, B, C)."""

@@ -70,14 +70,14 @@ def estimate_row(select, blank, x, row, out):
         out[row, c] = total + blank[c]
 
 
-@kernel
+@kernel(allocates=False)
 def measurement_rows(z_columns, geometry, gyro, pairs, z):
     """:func:`measurement_row` of every gimbal: gyro (B, 3), pairs (B, 2, 2) → z (B, m)."""
     for i in range(gyro.shape[0]):
         measurement_row(z_columns, geometry, gyro, pairs, i, z, 0)
 
 
-@kernel
+@kernel(allocates=False)
 def estimate_rows(select, blank, x, out):
     """:func:`estimate_row` of every gimbal: x (B, n) → out (B, 2F)."""
     for i in range(x.shape[0]):
@@ -180,27 +180,27 @@ def fusion_step(state, row, gyro, pairs, estimate, rejected):
     accepted = fusion_measure(state, row, gyro, pairs)
     if not accepted and not state.skip:
         return NONFINITE_MEASUREMENT
-    x, work, at, ct = state.x, state.work, state.at, state.ct
-    # work[row] holds the prior x⁻ (0 … n), z (n … n+m) and the innovation ν (n+m …)
-    n, m = x.shape[1], state.z_columns.size
+    # work[row] holds the prior x⁻ (0 … n), z (n … n+m) and the innovation ν (n+m …);
+    # no local names for the state's arrays: each would be reference-counted per row
+    n, m = state.x.shape[1], state.z_columns.size
     for j in range(n):
         total = 0.0
         for k in range(n):
-            total += x[row, k] * at[k, j]
-        work[row, j] = total
+            total += state.x[row, k] * state.at[k, j]
+        state.work[row, j] = total
     for j in range(m):
         total = 0.0
         for k in range(n):
-            total += work[row, k] * ct[k, j]
-        work[row, n + m + j] = work[row, n + j] - total if accepted else 0.0
+            total += state.work[row, k] * state.ct[k, j]
+        state.work[row, n + m + j] = state.work[row, n + j] - total if accepted else 0.0
     knot = gain_knot(state.gains, age)
     for j in range(n):
         total = 0.0
         for k in range(m):
-            total += gain_entry(state.gains, knot, age, j, k) * work[row, n + m + k]
-        x[row, j] = work[row, j] + total
+            total += gain_entry(state.gains, knot, age, j, k) * state.work[row, n + m + k]
+        state.x[row, j] = state.work[row, j] + total
     state.age[row] = age + 1
-    estimate_row(state.select, state.blank, x, row, estimate)
+    estimate_row(state.select, state.blank, state.x, row, estimate)
     rejected[row] = not accepted
     return OK
 

@@ -129,7 +129,7 @@ def gain_entry(table, knot, age, j, k):
     return table.knots[knot, 0, j, k] + (age - table.ages[knot]) * table.knots[knot, 1, j, k]
 
 
-@kernel
+@kernel(allocates=False)
 def gains_at(table, ages, out):
     """The gain (n, m) of each of ``ages`` (B,) into ``out`` (B, n, m)."""
     for i in range(ages.size):
