@@ -35,9 +35,10 @@ component ``c``, in the channels' SI units; each reads its parameters from
   last sample (n,)), a piecewise cubic p = ((c₀ s + c₁) s + c₂) s + c₃,
   s = t − xᵢ, held outside [x₀, x_{N−1}] (:class:`~gimbal_sim.profiles.CsvReplaySpec`).
 
-They are compiled apart (not inlined into :func:`profile_row`): inlined, the
-compiler evaluates the sines of every kind's branch for every row whatever
-the row's components (measured: 0.2–1 µs a row).
+They are inlined into :func:`profile_row`, which is inlined into the kernels
+that call it, and read the table element by element: a view of a state's
+array made per call, or a raising path, makes numba count references per
+call, which measured 0.3–1.5 µs a row where the row now costs 20–50 ns.
 
 The profile (the stage's contract, :mod:`gimbal_sim.kernels`):
 
