@@ -157,27 +157,45 @@ if _KernelCacheLocator not in CacheImpl._locator_classes:
     CacheImpl._locator_classes.insert(0, _KernelCacheLocator)
 
 
-def kernel(function: F | None = None, *, counted: bool = True) -> Any:
+def kernel(
+    function: F | None = None,
+    *,
+    inline: bool = False,
+    allocates: bool = True,
+    counted: bool = True,
+) -> Any:
     """``numba.njit(cache=True)`` with the package's kernel cache (module docstring).
 
     Kernels take and return numbers, NumPy arrays and tuples (NamedTuples of
     arrays for a stage's state); they raise nothing, returning a status where
-    the caller must take over.
+    the caller must take over, and are compiled with NumPy's error model
+    (x/0 is ±inf or NaN, not a ZeroDivisionError).
 
-    ``@kernel(counted=False)`` is for a kernel that allocates no array: it is
-    compiled without numba's reference counting (``_nrt=False``) and inlined
-    into the kernels that call it (``inline="always"``). numba updates the count
-    of every array of a NamedTuple where a branch reads one of them or where the
-    tuple is passed to a call: with a stage state of ~20 arrays that cost ~1 µs
-    per sensor row and tick (24× NumPy's whole batch at B = 256), against
-    ~0.1 µs without it. A counted caller that inlines such a kernel counts again.
+    ``@kernel(inline=True)`` makes numba inline the function into every kernel
+    that calls it (``inline="always"``): meant for row kernels and their
+    helpers. ``@kernel(allocates=False)`` compiles without numba's runtime
+    (``_nrt=False``): the kernel, and all it inlines, may make no array, and
+    numba then counts no references to the arrays it is handed; meant for the
+    loops over rows. Measured on a loop over 256 rows of the low-pass
+    filter: 94 ns a row with reference counting, 11 ns without; views made
+    per row or local names for a state's arrays cost the same atomic counts,
+    so row kernels index the state's and the batch's arrays element by
+    element. ``@kernel(counted=False)`` is both: a kernel that allocates no
+    array, inlined into its callers (numba updates the count of every array of
+    a NamedTuple where a branch reads one of them or where the tuple is passed
+    to a call: with a stage state of ~20 arrays ~1 µs per sensor row and tick,
+    against ~0.1 µs without). A counted caller that inlines such a kernel counts
+    again.
     """
-    options: dict[str, Any] = {"cache": True}
-    if not counted:
-        options |= {"_nrt": False, "inline": "always"}
-    if function is None:
-        return numba.njit(**options)
-    return numba.njit(**options)(function)
+
+    def make(f: F) -> F:
+        options: dict[str, Any] = {"cache": True, "error_model": "numpy"}
+        options["inline"] = "always" if inline or not counted else "never"
+        if not allocates or not counted:
+            options["_nrt"] = False
+        return numba.njit(**options)(f)
+
+    return make if function is None else make(function)
 
 
 __all__ = [

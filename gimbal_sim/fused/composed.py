@@ -50,11 +50,11 @@ def before_physics(plant, carrier, applied):
     for i in range(batch):
         if plant.diverged[i]:
             return HAND_OVER
-    width = plant.servo_columns.size
-    p, v, acc = np.empty(width), np.empty(width), np.empty(width)
+    shape = (batch, plant.servo_columns.size)
+    p, v, acc = np.empty(shape), np.empty(shape), np.empty(shape)
     for i in range(batch):
         profile_row(carrier, i, plant.time[i], p, v, acc)
-        status = controls_row(plant, i, p, v, acc, applied[i])
+        status = controls_row(plant, i, p[i], v[i], acc[i], applied[i])
         if status != OK:
             return status
     return OK
@@ -119,11 +119,11 @@ def decide(filter_state, command, offset, controller, time, out):
     if status != OK:
         return status
     batch, width = out.command.shape
-    p, v, acc = np.empty(width), np.empty(width), np.empty(width)
+    p, v, acc = np.empty((batch, width)), np.empty((batch, width)), np.empty((batch, width))
     for i in range(batch):
         profile_row(command, i, time[i], p, v, acc)
         for axis in range(width):
-            out.command[i, axis] = p[axis] + offset[i, axis] if offset.size else p[axis]
+            out.command[i, axis] = p[i, axis] + offset[i, axis] if offset.size else p[i, axis]
         rate = out.estimate[i, 0:2]
         if not controller_reads_finite(
             controller, out.command[i], rate, out.gyro[i], out.encoder[i]
