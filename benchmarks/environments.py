@@ -22,7 +22,7 @@ row                                what is timed, per control tick
 ``SyncVectorEnv``                  N single environments, per gimbal-tick
 ``InvertedPendulum-v5``            Gymnasium's own, and its bare ``mj_step`` loop
 ``…, fused``                       the same rows with ``fused = True``: the compiled
-                                   tick (:mod:`gimbal_sim.fused`; when numba is there)
+                                   tick (:mod:`gimbal_sim.fused`)
 ``… (field-sway)``                 the floor, the loop and the vector env on the
                                    realistic plant (``FieldSway-v0``: noslip,
                                    Stribeck torque, dcmotor; not fused)
@@ -64,7 +64,6 @@ from gymnasium.envs.registration import EnvSpec
 from benchmarks.floors import bare_mj_step, resting_physics, rollout_floor, scenario_physics
 from benchmarks.timing import repeated, text_table, warm_timed
 from gimbal_sim.filters import FILTERS
-from gimbal_sim.fused import numba_available
 from gimbal_sim.loop import ClosedLoop
 from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, load_scenario
 
@@ -382,8 +381,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
     schedule_seconds = build_gain_schedule(schedule_ages)
     rows = floor_rows(5 * ticks, max(10, ticks // 10), batches, repeat)
     rows.append(wrappers_row(5 * ticks, repeat))
-    fusing = (False, True) if numba_available() else (False,)
-    for fused in fusing:
+    for fused in (False, True):
         rows += path_rows(fused, ticks, batches, repeat, quick)
     rows += field_rows(ticks, batches, repeat)
     rows += reference_rows(ticks, sync_batches, repeat)
@@ -395,8 +393,7 @@ def env_rows(quick: bool, repeat: int) -> tuple[list[dict], dict]:
         "memory": memory,
         "gain_schedule": {"ages_built_ahead": schedule_ages, "us_per_age": 1e6 * schedule_seconds},
     }
-    if True in fusing:
-        summary.update(path_ratios(rows, batches, ", fused"), fused_start=fused_start())
+    summary.update(path_ratios(rows, batches, ", fused"), fused_start=fused_start())
     return rows, summary
 
 

@@ -6,20 +6,61 @@ that must share the motor's limit with the PI, and the PI's anti-windup must
 see the saturation of their sum. They are therefore added inside the rate
 loop's clip (:meth:`RateController.step`'s ``feedforward``), and the
 observer is fed the torque actually commanded, after that clip.
+
+Kernels: the state is :class:`CompensatedRateControllerState`
+(``CompensatedRateController.kernel_state()``: the rate loop's, the
+observer's and the feed-forward's states, a state of no gimbals for a part
+left out); the registered ``controller_row`` is
+``compensated_row(state, row, command, rate, gyro, encoder, torque) -> status``
+(the contract of :mod:`gimbal_sim.control.base`): ``compensated_reads_finite``,
+then ``compensated_law_row`` (same arguments, no check, returns nothing), which
+composes the parts' row kernels (:func:`~gimbal_sim.control.rate.rate_law_row`,
+:func:`~gimbal_sim.control.dob.observer_estimate_row`, ...), all inlined into
+it: one compiled kernel serves every composition (a part left out is skipped).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import ControllerBase, checked_input
-from gimbal_sim.control.dob import DisturbanceObserver, DisturbanceObserverSpec
-from gimbal_sim.control.friction import FrictionFeedforward, FrictionFeedforwardSpec
-from gimbal_sim.control.rate import RateController, RateControllerSpec
+from gimbal_sim.control.base import (
+    ControllerBase,
+    all_finite,
+    checked_input,
+    kernel_inline,
+    register_kernels,
+)
+from gimbal_sim.control.dob import (
+    DisturbanceObserver,
+    DisturbanceObserverSpec,
+    DisturbanceObserverState,
+    no_observer_state,
+    observer_estimate_row,
+    observer_record_row,
+    observer_restart_row,
+)
+from gimbal_sim.control.friction import (
+    FrictionFeedforward,
+    FrictionFeedforwardSpec,
+    FrictionFeedforwardState,
+    feedforward_restart_row,
+    feedforward_row,
+    no_feedforward_state,
+)
+from gimbal_sim.control.rate import (
+    RateController,
+    RateControllerSpec,
+    RateControllerState,
+    rate_law_row,
+    rate_reads_finite,
+    rate_restart_row,
+    secant_scale,
+)
 from gimbal_sim.control.tuning import prefixed, unprefixed
+from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, OK, kernel
 from gimbal_sim.signals import GYRO_COMPONENT, Estimate, Measurement
 from gimbal_sim.tunable import Tunable, check_values
 from gimbal_sim.validation import SpecError
@@ -32,6 +73,126 @@ def type_name(rate: RateControllerSpec, dob: bool, feedforward: bool) -> str:
         + ("_dob" if dob else "")
         + ("_ff" if feedforward else "")
     )
+
+
+class CompensatedRateControllerState(NamedTuple):
+    """The parts' states of a :class:`CompensatedRateController`.
+
+    A part left out is held by a state of no gimbals (``no_observer_state()``,
+    ``no_feedforward_state()``) that the kernels skip: every composition then has
+    one numba type, so one compiled kernel serves them all.
+    """
+
+    rate: RateControllerState
+    observer: DisturbanceObserverState
+    feedforward: FrictionFeedforwardState
+    has_observer: bool
+    has_feedforward: bool
+
+
+@kernel_inline
+def compensated_reads_finite(
+    state: CompensatedRateControllerState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+) -> bool:
+    """The rate loop's inputs, and the observer's rate (or gyro) and the feed-forward's
+    encoders where present."""
+    # & and | rather than and/or: branch-free, as all_finite
+    observed = all_finite(gyro if state.observer.from_gyro else rate)
+    return (
+        rate_reads_finite(state.rate, command, rate, gyro, encoder)
+        & (observed | (not state.has_observer))
+        & (all_finite(encoder) | (not state.has_feedforward))
+    )
+
+
+@kernel_inline
+def compensated_row(
+    state: CompensatedRateControllerState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> int:
+    """``controller_row`` of a :class:`CompensatedRateController`."""
+    if not compensated_reads_finite(state, command, rate, gyro, encoder):
+        return NONFINITE_CONTROLLER_INPUT
+    compensated_law_row(state, row, command, rate, gyro, encoder, torque)
+    return OK
+
+
+@kernel_inline
+def compensated_law_row(
+    state: CompensatedRateControllerState,
+    row: int,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> None:
+    """Steps 1 to 4 of :class:`CompensatedRateController` for gimbal ``row``, no input
+    check (``torque`` holds τ_ff, then d̂, before the output)."""
+    scale = secant_scale(state.rate, encoder)
+    friction = (0.0, 0.0)
+    if state.has_feedforward:
+        feedforward_row(state.feedforward, row, encoder, torque)
+        friction = (torque[0], torque[1])
+    compensation = friction
+    observer = state.observer
+    if state.has_observer:
+        omega = (
+            (gyro[GYRO_COMPONENT[0]], gyro[GYRO_COMPONENT[1]])
+            if observer.from_gyro
+            else (rate[0], rate[1])
+        )
+        observer_estimate_row(observer, row, omega, torque)
+        # the secant s on azimuth, 1 on elevation
+        compensation = (friction[0] - scale * torque[0], friction[1] - 1.0 * torque[1])
+    rate_law_row(state.rate, row, command, rate, encoder, compensation, torque)
+    if state.has_observer:
+        # the observer estimates what the friction feed-forward leaves, so it is
+        # told the torque without it: else it would cancel the friction twice
+        seen = ((torque[0] - friction[0]) / scale, (torque[1] - friction[1]) / 1.0)
+        observer_record_row(observer, row, seen)
+
+
+@kernel
+def _law_rows(
+    state: CompensatedRateControllerState,
+    command: np.ndarray,
+    rate: np.ndarray,
+    gyro: np.ndarray,
+    encoder: np.ndarray,
+    torque: np.ndarray,
+) -> None:
+    for row in range(command.shape[0]):
+        compensated_law_row(
+            state, row, command[row], rate[row], gyro[row], encoder[row], torque[row]
+        )
+
+
+@kernel_inline
+def compensated_restart_row(state: CompensatedRateControllerState, row: int) -> None:
+    """Every part of gimbal ``row`` from rest."""
+    rate_restart_row(state.rate, row)
+    if state.has_observer:
+        observer_restart_row(state.observer, row)
+    if state.has_feedforward:
+        feedforward_restart_row(state.feedforward, row)
+
+
+register_kernels(
+    CompensatedRateControllerState,
+    compensated_row,
+    compensated_restart_row,
+    compensated_reads_finite,
+)
 
 
 class CompensatedRateController(ControllerBase):
@@ -106,31 +267,36 @@ class CompensatedRateController(ControllerBase):
         for part in self._parts().values():
             part.restart(rows)
 
+    def kernel_state(self) -> CompensatedRateControllerState:
+        """The parts' live arrays (module docstring); after a reset, until the next full one."""
+        observer, feedforward = self.observer, self.feedforward
+        return CompensatedRateControllerState(
+            self.rate.kernel_state(),
+            no_observer_state() if observer is None else observer.kernel_state(),
+            no_feedforward_state() if feedforward is None else feedforward.kernel_state(),
+            observer is not None,
+            feedforward is not None,
+        )
+
     def step(
         self, command: np.ndarray, estimate: Estimate, measurement: Measurement
     ) -> np.ndarray:
         """Torque command (B, 2) in N·m for rate ``command`` (B, 2) in rad/s."""
         batch, _ = self._require_started()
-        scale = self.rate.output_scale(measurement)
-        friction = np.zeros((batch, 2))
-        if self.feedforward is not None:
-            encoder = checked_input("measurement.encoder", measurement.encoder, (batch, 2))
-            friction = self.feedforward.torque(encoder)
-        feedforward = friction
-        if self.observer is not None:
-            rate = (
-                checked_input("estimate.rate", estimate.rate, (batch, 2))
-                if self.observer.spec.rate_source == "estimate"
-                else checked_input("measurement.gyro", measurement.gyro, (batch, 3))[
-                    :, GYRO_COMPONENT
-                ]
-            )
-            feedforward = friction - scale * self.observer.estimate(rate)
-        torque = self.rate.step(command, estimate, measurement, feedforward)
-        if self.observer is not None:
-            # the observer estimates what the friction feed-forward leaves, so it is
-            # told the torque without it: else it would cancel the friction twice
-            self.observer.record((torque - friction) / scale)
+        shape = (batch, 2)
+        encoder = (
+            checked_input("measurement.encoder", measurement.encoder, shape)
+            if self.feedforward is not None or self.spec.secant_compensation
+            else np.zeros(shape)
+        )
+        gyro = np.zeros((batch, 3))
+        if self.observer is not None and self.observer.spec.rate_source == "gyro":
+            gyro = checked_input("measurement.gyro", measurement.gyro, (batch, 3))
+        command = checked_input("command", command, shape)
+        rate = checked_input("estimate.rate", estimate.rate, shape)
+        torque = np.empty(shape)
+        # the inputs are checked above, so the law runs without its own check
+        _law_rows(self.kernel_state(), command, rate, gyro, encoder, torque)
         return torque
 
     # -- tuning (gimbal_sim.tunable) ---------------------------------------------------

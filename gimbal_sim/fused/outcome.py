@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gimbal_sim.env.observation import OBSERVATION_OFFSETS, OBSERVATION_SIZE
-from gimbal_sim.fused import _numba
+from gimbal_sim.fused._outcome_kernel import observe_and_reward
 from gimbal_sim.loop import Tick
 from gimbal_sim.signals import GYRO_COLUMNS, SensorGeometry
 
@@ -35,7 +35,6 @@ class FusedOutcome:
         scales: np.ndarray,
         weights: np.ndarray,
     ) -> None:
-        self._k = _numba.kernels("_outcome_kernel")
         self._geometry = np.array([*geometry.pair_distance, geometry.gravity])
         self._low, self._high = low, high
         self._scales, self._weights = scales, weights
@@ -55,7 +54,7 @@ class FusedOutcome:
         batch = len(error)
         obs = np.empty((batch, OBSERVATION_SIZE), dtype=np.float32)
         reward = np.empty(batch)
-        self._k.observe_and_reward(
+        observe_and_reward(
             est.rate,
             m.gyro,
             GYRO_COLUMNS,

@@ -27,7 +27,6 @@ from gimbal_sim.env.observation import (
     observation_table,
     observe,
 )
-from gimbal_sim.fused import numba_available
 
 # the layout users index by name (README, trained policies): a change is a new version
 PUBLISHED_NAMES = (
@@ -130,8 +129,6 @@ def _expected_fields(tick, action):
 @pytest.mark.parametrize("fused", [False, True])
 def test_each_field_holds_its_value_at_its_slice(fused):
     """A reset's zero-action observation, then a known rate command through the action."""
-    if fused and not numba_available():
-        pytest.skip("numba is not installed")
     env = gymnasium.make("gimbal_sim/Sway-v0", fused=fused).unwrapped
     obs, _ = env.reset(seed=0)
     s = env.observation_structure
@@ -150,7 +147,6 @@ def test_each_field_holds_its_value_at_its_slice(fused):
     env.close()
 
 
-@pytest.mark.skipif(not numba_available(), reason="numba is not installed")
 def test_the_kernel_writes_each_field_at_the_offsets_it_is_handed(sway):
     """The fields in the reverse order: the kernel's observation, read through that
     layout, is the environment's (the offsets are an argument, not literals)."""

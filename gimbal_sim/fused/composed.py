@@ -1,0 +1,165 @@
+"""The fused control tick as a composition of the stages' own row kernels.
+
+Every piece of per-tick math here is a stage's (:mod:`gimbal_sim.kernels`, the
+stage-kernel contract): the plant's
+(:func:`~gimbal_sim.plant.gimbal_plant.controls_row`,
+:func:`~gimbal_sim.plant.gimbal_plant.unstable_row`,
+:func:`~gimbal_sim.plant.gimbal_plant.record_row`), the profiles'
+(:func:`~gimbal_sim.profiles.kernels.profile_row`), the sensors'
+(:func:`~gimbal_sim.sensors.suite.suite_row`), the filters'
+(:func:`~gimbal_sim.filters.base.filter_rows`) and the controllers'
+(:func:`~gimbal_sim.control.base.controller_row`), each called with the
+stage's ``kernel_state()``. The filters' and controllers' row kernels are
+resolved, when these are compiled, from the class of the state they are given,
+so one composition serves every shipped filter and controller. What this
+module adds is the order, and where a stage's kernel may refuse, the checks
+that let the tick hand over before anything of that stage changed.
+
+Kernels run around each of a tick's physics steps
+(:meth:`~gimbal_sim.plant.gimbal_plant.GimbalPlant.step_gimbals`):
+:func:`before_physics` before each, :func:`sense` (plant, then sensors) after
+each but the last, :func:`after_physics` (:func:`sense`, then :func:`decide`:
+filter, command, controller) after the last. Each loops over the rows
+(gimbals), every row computed alone, so that gimbal i of a batch equals a
+batch-1 loop of it bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gimbal_sim.control.base import controller_reads_finite, controller_row
+from gimbal_sim.filters.base import filter_rows
+from gimbal_sim.kernels import HAND_OVER, NONFINITE_CONTROLLER_INPUT, OK, UNSTABLE, kernel
+from gimbal_sim.plant.gimbal_plant import controls_row, record_row, unstable_row
+from gimbal_sim.profiles.kernels import profile_row
+from gimbal_sim.sensors.suite import PAIR_MEMBERS, suite_row
+
+
+@kernel
+def before_physics(plant, carrier, applied):
+    """Servo and motor controls of every gimbal into ``plant.ctrl`` (B, nu), before
+    ``mj_step``: the carrier profile's reference (q_r, q̇_r, q̈_r) at the plant's time,
+    then the plant's :func:`controls_row` with the torques ``applied`` (B, 2) N·m.
+
+    Returns :data:`HAND_OVER` for a diverged gimbal or a control not below
+    MuJoCo's bound: the general engine then runs the physics step (and names the
+    offending control), rewriting every control.
+    """
+    batch = applied.shape[0]
+    for i in range(batch):
+        if plant.diverged[i]:
+            return HAND_OVER
+    shape = (batch, plant.servo_columns.size)
+    p, v, acc = np.empty(shape), np.empty(shape), np.empty(shape)
+    for i in range(batch):
+        profile_row(carrier, i, plant.time[i], p, v, acc)
+        status = controls_row(plant, i, p[i], v[i], acc[i], applied[i])
+        if status != OK:
+            return status
+    return OK
+
+
+@kernel
+def plant_rows(plant, sensordata, qacc, warnings, truth):
+    """The plant's end of a step: :data:`UNSTABLE`, changing nothing, where a gimbal went
+    unstable (:func:`unstable_row`); else every row's truth (:func:`record_row`) from
+    ``sensordata``, ``qacc`` and ``warnings`` (B, n) each."""
+    batch = sensordata.shape[0]
+    for i in range(batch):
+        if unstable_row(plant, i, sensordata[i], warnings[i]) != OK:
+            return UNSTABLE
+    for i in range(batch):
+        record_row(plant, i, sensordata[i], qacc[i], warnings[i], truth)
+    return OK
+
+
+@kernel
+def sense(plant, sensordata, qacc, warnings, truth, columns, sensors, out):
+    """The plant and the sensors after one ``mj_step``: :data:`UNSTABLE`, nothing changed
+    (:func:`plant_rows`), or :data:`OK` with ``truth`` and every gimbal's measurement
+    (:func:`suite_row` on its truth row, ``columns`` a
+    :class:`~gimbal_sim.plant.truth.SensorColumns`) in ``out``. The noise streams
+    must have this step's samples ready (``SensorSuite.ensure``)."""
+    status = plant_rows(plant, sensordata, qacc, warnings, truth)
+    if status != OK:
+        return status
+    reading = np.empty(3)
+    gyro, force, pairs, angle = columns.imu_rate, columns.imu_force, columns.pairs, columns.angle
+    for i in range(truth.rows.shape[0]):
+        r = truth.rows[i]
+        status = suite_row(
+            sensors,
+            i,
+            r[gyro : gyro + 3],
+            r[force : force + 3],
+            r[pairs : pairs + 3 * PAIR_MEMBERS].reshape((PAIR_MEMBERS, 3)),
+            r[angle : angle + 2],
+            out.gyro[i],
+            out.pairs[i],
+            out.encoder[i],
+            reading,
+        )
+        if status != OK:
+            return status
+    return OK
+
+
+@kernel
+def decide(filter_state, command, offset, controller, time, out):
+    """The filter, the rate command and the controller on the measurement in ``out``.
+
+    The filter's :func:`filter_rows` (its status, the filter untouched, where it
+    refuses a measurement); the command: the command profile at ``time`` (B,) plus
+    ``offset`` (B, 2, or empty); the controller's :func:`controller_row` on the
+    estimate's rate (its first two columns). :data:`NONFINITE_CONTROLLER_INPUT`,
+    the controller untouched, where an input it reads is not finite.
+    """
+    status = filter_rows(filter_state, out.gyro, out.pairs, out.estimate, out.rejected)
+    if status != OK:
+        return status
+    batch, width = out.command.shape
+    p, v, acc = np.empty((batch, width)), np.empty((batch, width)), np.empty((batch, width))
+    for i in range(batch):
+        profile_row(command, i, time[i], p, v, acc)
+        for axis in range(width):
+            out.command[i, axis] = p[i, axis] + offset[i, axis] if offset.size else p[i, axis]
+        rate = out.estimate[i, 0:2]
+        if not controller_reads_finite(
+            controller, out.command[i], rate, out.gyro[i], out.encoder[i]
+        ):
+            return NONFINITE_CONTROLLER_INPUT
+    for i in range(batch):
+        controller_row(
+            controller,
+            i,
+            out.command[i],
+            out.estimate[i, 0:2],
+            out.gyro[i],
+            out.encoder[i],
+            out.torque[i],
+        )
+    return OK
+
+
+@kernel
+def after_physics(
+    plant,
+    sensordata,
+    qacc,
+    warnings,
+    truth,
+    columns,
+    sensors,
+    filter_state,
+    command,
+    offset,
+    controller,
+    out,
+):
+    """A tick's last physics step's end: :func:`sense`, then :func:`decide`; :data:`OK`
+    or the status of the one that stopped."""
+    status = sense(plant, sensordata, qacc, warnings, truth, columns, sensors, out)
+    if status != OK:
+        return status
+    return decide(filter_state, command, offset, controller, truth.time, out)
