@@ -36,7 +36,6 @@ pytest.importorskip("numba", reason="the fused tick needs numba (optional)")
 
 import gymnasium
 
-import gimbal_sim.env.observation as observation
 import gimbal_sim.filters.kalman.filter as kalman_filter
 import gimbal_sim.fused as fused
 from gimbal_sim.fused import FusedTick
@@ -177,7 +176,6 @@ def kernel_arithmetic(monkeypatch):
     monkeypatch.setattr(random_vibration, "sine_sum", _libm_sine_sum)
 
     monkeypatch.setattr(kalman_filter, "pair_angle_and_acceleration", _libm_pair_angle)
-    monkeypatch.setattr(observation, "pair_angle_and_acceleration", _libm_pair_angle)
     monkeypatch.setattr(kalman_filter, "rowwise", _sequential)
     monkeypatch.setattr(
         kalman_filter,

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from gimbal_sim.env.rendering import VIDEO_FPS, frame_interval, has_display
-from gimbal_sim.env.task import build_environment, info_row
+from gimbal_sim.env.task import build_environment
 from gimbal_sim.validation import SpecError
 
 
@@ -237,14 +237,14 @@ class GimbalEnv(gym.Env):
         self._steps = 0
         self._frames = []
         self._render_frame()
-        return obs[0], info_row(info, 0)
+        return obs[0], info.row(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         clipped_action, clipped = self._task.check_action(action)
         obs, reward, terminated, info = self._task.step(clipped_action, clipped)
         self._steps += 1
         self._render_frame()
-        return obs[0], reward.item(), terminated.item(), False, info_row(info, 0)
+        return obs[0], reward.item(), terminated.item(), False, info.row(0)
 
     # -- rendering ----------------------------------------------------------------------
     def render(self) -> np.ndarray | list[np.ndarray] | None:

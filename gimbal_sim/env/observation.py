@@ -7,9 +7,9 @@ source), in the order of the vector, in the manner of Gymnasium's MuJoCo v5
 else is derived from it: the element names (:data:`OBSERVATION_NAMES`), the
 slice of each field (:data:`OBSERVATION_STRUCTURE`, an environment's
 ``observation_structure``), the size, the bounds
-(:func:`observation_bounds`), the concatenation order (:func:`observe`), the
-offsets the fused kernel writes at (:data:`OBSERVATION_OFFSETS`) and the table
-of :class:`~gimbal_sim.env.GimbalEnv`'s docstring
+(:func:`observation_bounds`), the offsets the outcome kernel
+(:func:`gimbal_sim.env.outcome.outcome_row`) writes each field at
+(:data:`OBSERVATION_OFFSETS`) and the table of :class:`~gimbal_sim.env.GimbalEnv`'s docstring
 (:func:`observation_table`, which a test holds the docstring to).
 
 A part without a stated range (ideal presets, a user's sensor stage) gets
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
-from gimbal_sim.signals import AXES, SensorGeometry, pair_angle_and_acceleration
+from gimbal_sim.signals import AXES, SensorGeometry
 from gimbal_sim.units import DEG, STANDARD_GRAVITY
 
 BOUNDS = {
@@ -150,7 +150,7 @@ ObservationOffsets.__doc__ = "The index of each field's first element, by field 
 
 OBSERVATION_OFFSETS = ObservationOffsets(*(s.start for s in OBSERVATION_STRUCTURE.values()))
 """Each field's first index, a NamedTuple of ints: what a compiled kernel writes at
-(:mod:`gimbal_sim.fused._outcome_kernel`), handed in as an argument, never literals."""
+(:func:`gimbal_sim.env.outcome.outcome_row`), handed in as an argument, never literals."""
 
 DEFAULT_RATE_RANGE = 2000.0 * DEG
 """rad/s: the bound of rate elements when the gyro states no range (a MEMS part's widest)."""
@@ -191,39 +191,6 @@ def observation_bounds(
 def observation_space(high: np.ndarray) -> spaces.Box:
     """One gimbal's observation space, ``Box(-high, high)`` float32."""
     return spaces.Box(-high, high, dtype=np.float32)
-
-
-_TAKE = tuple((f.name, None if f.axes == AXES else f.columns) for f in OBSERVATION_FIELDS)
-"""Each field's name and its columns of a per-axis value (None: all of them), in order."""
-
-
-def observe(
-    tick, previous_action: np.ndarray, geometry: SensorGeometry, low: np.ndarray, high: np.ndarray
-) -> np.ndarray:
-    """The observations (B, :data:`OBSERVATION_SIZE`) of a loop tick
-    (:class:`gimbal_sim.loop.Tick`), the fields' values side by side in the table's
-    order, within the bounds ``low`` and ``high``."""
-    m, est = tick.measurement, tick.estimate
-    angle, alpha = pair_angle_and_acceleration(m.accel_pairs, geometry)
-    values = {
-        "estimated_rate": est.rate,
-        "gyro_rate": m.axis_rates(),
-        "pair_angle": angle,
-        "pair_angular_acceleration": alpha,
-        "encoder": m.encoder,
-        "rate_command": tick.command,
-        "gyro_drift_estimate": np.zeros_like(est.rate)
-        if est.gyro_drift is None
-        else est.gyro_drift,
-        "previous_action": previous_action,
-    }
-    obs = np.concatenate(
-        [values[name] if columns is None else values[name][:, columns] for name, columns in _TAKE],
-        axis=1,
-    )
-    # NaN and ±inf to 0, then clip: nan_to_num and np.clip give the same, slower
-    obs = np.minimum(np.maximum(np.where(np.isfinite(obs), obs, 0.0), low), high)
-    return obs.astype(np.float32)
 
 
 def observation_table() -> str:

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_sim.env.task import GimbalTask, action_array, build_environment, info_row
+from gimbal_sim.env.task import GimbalTask, action_array, build_environment
 from gimbal_sim.validation import SpecError
 
 
@@ -143,7 +143,7 @@ class SameStepBatch:
             gimbals = cohort.gimbals[rows]
             obs[gimbals], reward[gimbals], terminated[gimbals] = o[rows], r[rows], t[rows]
             for row, gimbal in zip(rows, gimbals, strict=True):
-                info[gimbal] = info_row(i, row)
+                info[gimbal] = i.row(row)
         self._steps += 1
         truncated = self._steps >= self.max_episode_steps
         ended = np.flatnonzero(terminated | truncated)
@@ -181,4 +181,4 @@ class SameStepBatch:
         for row, gimbal in enumerate(gimbals):
             self._home[int(gimbal)] = (cohort, row)
         self._steps[gimbals] = 0
-        return {int(g): (obs[row], info_row(info, row)) for row, g in enumerate(gimbals)}
+        return {int(g): (obs[row], info.row(row)) for row, g in enumerate(gimbals)}

@@ -22,8 +22,10 @@ from gimbal_sim.env.observation import (
     OBSERVATION_STRUCTURE,
     observation_bounds,
     observation_space,
-    observe,
 )
+from gimbal_sim.env.outcome import INFO_KEYS as INFO_KEYS  # re-exported: the env's info keys
+from gimbal_sim.env.outcome import SCALAR_INFO_KEYS as SCALAR_INFO_KEYS
+from gimbal_sim.env.outcome import Outcome, StepInfo
 from gimbal_sim.limits import MAX_BATCH, MAX_SEED, MAX_STEPS
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant.gimbal_plant import PlantVariation
@@ -31,7 +33,6 @@ from gimbal_sim.plant.model import MOTORS
 from gimbal_sim.scenario.arguments import make_task
 from gimbal_sim.scenario.loader import Scenario
 from gimbal_sim.scenario.task_spec import TaskSpec
-from gimbal_sim.signals import GYRO_COLUMNS
 from gimbal_sim.tunable import TunableStage, check_values
 from gimbal_sim.validation import SpecError, require_int
 
@@ -42,26 +43,6 @@ stages' reset and before the reset's own tick."""
 
 STOP_MARGIN = np.deg2rad(1.0)
 """rad: an episode ends when the elevation comes this close to its mechanical stop."""
-
-INFO_KEYS = (
-    "time",
-    "los_rate",
-    "reference",
-    "los_rate_error",
-    "pointing_error",
-    "carrier_position",
-    "carrier_velocity",
-    "motor_torque",
-    "gyro_bias",
-    "diverged",
-    "at_stop",
-    "action_clipped",
-    "clipped_steps",
-)
-"""The truth an environment reports in ``info`` (never in the observation)."""
-
-SCALAR_INFO_KEYS = frozenset({"time", "diverged", "at_stop", "action_clipped", "clipped_steps"})
-""":data:`INFO_KEYS` with one number per gimbal (a Python scalar in a single gimbal's info)."""
 
 INFO_METRIC_KEYS = {"jitter": "los_jitter_urad"}
 """The info key each ``info_metrics`` name of :class:`~gimbal_sim.scenario.task_spec.TaskSpec` adds
@@ -141,19 +122,21 @@ class GimbalTask:
             [task.rate_weight, task.angle_weight, task.effort_weight]
         )
         self._gyro = getattr(self.loop.sensors, "gyro", None)
-        self._fused_outcome = None
-        if self.loop.spec.fused:
-            from gimbal_sim.fused import FusedOutcome
-
-            self._fused_outcome = FusedOutcome(
-                self.geometry, self.low, self.high, self._reward_scales, self._reward_weights
-            )
-        self.pointing_error = np.zeros((batch, 2))
-        self.previous_action = np.zeros((batch, 2))
-        self.clipped_steps = np.zeros(batch, dtype=np.int64)
-        # rad/s (B, 2): what the last tick's action added to the rate command (0: torque mode)
-        self._rate_offset: np.ndarray | float = 0.0
+        self._no_bias = np.full((batch, 3), np.nan)
         self.dt = self.loop.dt
+        self._outcome = Outcome(
+            batch,
+            self.geometry,
+            self.low,
+            self.high,
+            self._reward_scales,
+            self._reward_weights,
+            self.dt,
+            self._stop_angle,
+        )
+        self.previous_action = np.zeros((batch, 2))
+        # rad/s (B, 2): what the last tick's action added to the rate command (None: torque mode)
+        self._rate_offset: np.ndarray | None = None
         self.step_period = self.dt * task.action_repeat
         """s: simulated time per environment step (``action_repeat`` control ticks)."""
         self.last_tick: Tick | None = None
@@ -184,9 +167,8 @@ class GimbalTask:
         if parameters:
             self.loop.controller.set_parameters(parameters)
         rows = slice(None) if indices is None else indices
-        self.pointing_error[rows] = 0.0
+        self._outcome.reset(rows)
         self.previous_action[rows] = 0.0
-        self.clipped_steps[rows] = 0
         if self._jitter is not None:
             self._jitter.reset(rows)
 
@@ -274,49 +256,26 @@ class GimbalTask:
             total, ended = total + reward, ended | terminated
         return obs, total / repeat, ended, info
 
+    @property
+    def pointing_error(self) -> np.ndarray:
+        """θ (B, 2) rad: the integral of the line-of-sight rate error since each reset."""
+        return self._outcome.pointing_error
+
+    @property
+    def clipped_steps(self) -> np.ndarray:
+        """Steps (B,) with a clipped action since each gimbal's reset."""
+        return self._outcome.clipped_steps
+
     def outcome(
         self, tick: Tick, clipped: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
         """Observation (B, :data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`) float32,
-        reward (B,), terminated (B,) and info arrays (B, ...) of the tick just run; every
-        array is new (the caller's to keep), shared with nothing."""
-        truth = tick.truth
-        los = truth.imu_rate[:, GYRO_COLUMNS]
-        reference = tick.command - self._rate_offset
-        error = los - reference
-        self.pointing_error = self.pointing_error + error * self.dt
-        diverged = self.loop.diverged.copy()
-        if self._fused_outcome is None:
-            obs = observe(tick, self.previous_action, self.geometry, self.low, self.high)
-            raw = self._reward(error, truth.motor_torque)
-        else:
-            obs, raw = self._fused_outcome(
-                tick, self.previous_action, error, self.pointing_error, truth.motor_torque
-            )
-        reward = np.where(diverged, 0.0, raw)
-        at_stop = np.abs(truth.joint_angle[:, 1]) >= self._stop_angle
-        self.clipped_steps += clipped
-        info = {
-            "time": truth.time.copy(),
-            "los_rate": los,
-            "reference": reference,
-            "los_rate_error": error,
-            "pointing_error": self.pointing_error.copy(),
-            "carrier_position": truth.carrier_position.copy(),
-            "carrier_velocity": truth.carrier_velocity.copy(),
-            "motor_torque": truth.motor_torque.copy(),
-            "gyro_bias": self._gyro_bias(),
-            "diverged": diverged,
-            "at_stop": at_stop & ~diverged,
-            "action_clipped": clipped.copy(),
-            "clipped_steps": self.clipped_steps.copy(),
-        }
-        if self._jitter is not None:
-            info[INFO_METRIC_KEYS["jitter"]] = self._jitter.step(self.pointing_error)
-        return obs, reward, diverged | at_stop, info
+        reward (B,), terminated (B,) and info (a :class:`~gimbal_sim.env.outcome.StepInfo`
+        of arrays (B, ...)) of the tick just run, by the one compiled kernel of
+        :mod:`gimbal_sim.env.outcome` on either path; every array is the caller's to keep,
+        shared with nothing the task changes.
 
-    def _reward(self, error: np.ndarray, torque: np.ndarray) -> np.ndarray:
-        """The reward (B,) of :class:`~gimbal_sim.scenario.task_spec.TaskSpec` before divergence,
+        The reward of :class:`~gimbal_sim.scenario.task_spec.TaskSpec` (0 once diverged),
 
         .. math::
 
@@ -325,30 +284,22 @@ class GimbalTask:
                 + w_u \\sum_a \\big(\\tfrac{\\tau_a}{\\tau_{\\max,a}}\\big)^2 \\Big],
 
         from the rate error e (B, 2) (rad/s), the pointing error θ (rad) and the delivered
-        torque τ (B, 2) (N·m): the three terms normalised side by side in one array, each
-        summed over the axes, weighted (the weights halved: the ½), and added in that
-        order, left to right.
+        torque τ (B, 2) (N·m), each term summed over the axes, weighted (the weights
+        halved: the ½), and added in that order, left to right.
         """
-        z = np.concatenate((error, self.pointing_error, torque), axis=1) / self._reward_scales
-        z *= z
-        # adds over columns, not reductions over axes of 2 and 3 (slow at large batches)
-        terms = (z[:, 0::2] + z[:, 1::2]) * self._reward_weights
-        return -(terms[:, 0] + terms[:, 1] + terms[:, 2])
-
-    def _gyro_bias(self) -> np.ndarray:
-        """The gyro's true bias (B, 3) (rad/s): its constant plus its turn-on draw (NaN
-        for a sensor stage without a gyro that states it)."""
         bias = getattr(self._gyro, "true_bias", None)
-        return np.full((self.batch, 3), np.nan) if bias is None else bias.copy()
-
-
-def info_row(info: Mapping[str, np.ndarray], row: int) -> dict[str, Any]:
-    """Gimbal ``row`` of :meth:`GimbalTask.outcome`'s info arrays as a single environment's
-    info: scalars as Python values, vectors as that row of their (new) arrays."""
-    return {
-        key: value.item(row) if key in SCALAR_INFO_KEYS else value[row]
-        for key, value in info.items()
-    }
+        obs, reward, terminated, info = self._outcome.step(
+            tick,
+            self.previous_action,
+            self._rate_offset,
+            self.loop.diverged,
+            self._no_bias if bias is None else bias,
+            clipped,
+        )
+        if self._jitter is not None:
+            jitter = self._jitter.step(self.pointing_error)
+            info = info.with_entries({INFO_METRIC_KEYS["jitter"]: jitter})
+        return obs, reward, terminated, info
 
 
 def action_array(key: str, action: Any, batch: int) -> np.ndarray:

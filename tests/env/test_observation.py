@@ -25,7 +25,6 @@ from gimbal_sim.env.observation import (
     ObservationField,
     ObservationOffsets,
     observation_table,
-    observe,
 )
 from gimbal_sim.fused import numba_available
 
@@ -150,18 +149,17 @@ def test_each_field_holds_its_value_at_its_slice(fused):
     env.close()
 
 
-@pytest.mark.skipif(not numba_available(), reason="numba is not installed")
 def test_the_kernel_writes_each_field_at_the_offsets_it_is_handed(sway):
     """The fields in the reverse order: the kernel's observation, read through that
-    layout, is the environment's (the offsets are an argument, not literals)."""
-    from gimbal_sim.fused._outcome_kernel import observe_and_reward
+    layout, holds each field's value by the design notes' formulas (the offsets are an
+    argument, not literals)."""
+    from gimbal_sim.env.outcome import Outcome, outcome_rows
 
     sway.reset(seed=2)
     for _ in range(5):
         sway.step(np.array([0.3, -0.6], dtype=np.float32))
     task, tick = sway._task, sway._task.last_tick
     action = task.previous_action
-    expected = observe(tick, action, task.geometry, task.low, task.high)
     fields = OBSERVATION_FIELDS[::-1]
     stops = np.cumsum([f.width for f in fields])
     reordered = {
@@ -171,34 +169,24 @@ def test_the_kernel_writes_each_field_at_the_offsets_it_is_handed(sway):
     permutation = np.concatenate(
         [np.arange(OBSERVATION_SIZE)[OBSERVATION_STRUCTURE[f.name]] for f in fields]
     )
-    geometry = np.array([*task.geometry.pair_distance, task.geometry.gravity])
-    got = np.empty((1, OBSERVATION_SIZE), dtype=np.float32)
-    observe_and_reward(
-        tick.estimate.rate,
-        tick.measurement.gyro,
-        np.array([2, 1]),
-        tick.measurement.accel_pairs,
-        tick.measurement.encoder,
-        tick.command,
-        tick.estimate.gyro_drift,
-        action,
-        geometry,
-        offsets,
-        task.low[permutation],
-        task.high[permutation],
-        np.zeros((1, 2)),
-        np.zeros((1, 2)),
-        np.zeros((1, 2)),
-        np.ones(6),
-        np.ones(3),
-        got,
-        np.empty(1),
-    )
-    for name, where in reordered.items():
-        # libm's asin against NumPy's: equal to float32 rounding
+    outcome = Outcome(
+        1, task.geometry, task.low[permutation], task.high[permutation],
+        np.ones(6), np.ones(3), task.dt, 1.0,
+    )  # fmt: skip
+    state = outcome.kernel_state()._replace(offsets=offsets)
+    truth, zeros = tick.truth, np.zeros((1, 2))
+    outcome_rows(
+        state, tick.estimate.rate, tick.measurement.gyro, tick.measurement.accel_pairs,
+        tick.measurement.encoder, tick.command, tick.estimate.gyro_drift, action,
+        truth.imu_rate, zeros, truth.motor_torque, truth.joint_angle, truth.time,
+        truth.carrier_position, truth.carrier_velocity, np.zeros((1, 3)),
+        np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
+    )  # fmt: skip
+    for name, value in _expected_fields(tick, action[0]).items():
         np.testing.assert_allclose(
-            got[0, where], expected[0, OBSERVATION_STRUCTURE[name]], rtol=1e-6, err_msg=name
-        )
+            state.obs[0, reordered[name]], np.asarray(value, dtype=np.float32), rtol=1e-6,
+            err_msg=name,
+        )  # fmt: skip
 
 
 def test_the_docstring_table_is_the_fields_table():

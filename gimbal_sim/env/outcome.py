@@ -1,0 +1,449 @@
+"""The environment's outcome of a control tick: observation, reward, termination and info,
+in one compiled row kernel that both paths run.
+
+:func:`outcome_row` is the one copy of that math (one row = one gimbal), a
+``@kernel`` of :mod:`gimbal_sim.kernels`; :func:`outcome_rows` is its loop over
+the rows. :class:`Outcome` owns the preallocated arrays the kernel writes into
+(and the task's running sums, the pointing error and the clipped-step count)
+and hands them out as :meth:`Outcome.kernel_state`, the stage-kernel contract
+of :mod:`gimbal_sim.kernels`: the general path's
+:meth:`GimbalTask.outcome <gimbal_sim.env.task.GimbalTask.outcome>` calls
+:func:`outcome_rows` through :meth:`Outcome.step`, and a composed fast-path tick
+calls :func:`outcome_row` with the same state.
+
+Per gimbal i, with e the line-of-sight rate error (rad/s), θ the pointing error
+(rad), τ the delivered torque (N·m):
+
+- observation: the fields of :data:`~gimbal_sim.env.observation.OBSERVATION_FIELDS`
+  at :data:`~gimbal_sim.env.observation.OBSERVATION_OFFSETS`: the filter's rate,
+  the gyro's axis columns (IMU z, y), the elevation pair angle
+  asin(clip(−(a₊ + a₋)/(2g), ±1)), each pair's α = (a₊ − a₋)/(2d), the encoders,
+  the command, the drift estimate (none: 0) and the previous action; a
+  non-finite element reads 0, then each is clamped to its bounds;
+- e = ω_los − (command − rate offset), θ ← θ + e·T;
+- reward r = −Σₜ wₜ Σₐ (xₜₐ/sₜₐ)² over e, θ and τ (the weights of
+  :class:`~gimbal_sim.scenario.task_spec.TaskSpec`, halved: each term is the mean over
+  the two axes), 0 for a diverged gimbal;
+- terminated: diverged, or |elevation| ≥ the stop angle.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from collections.abc import Iterator, Mapping
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from gimbal_sim.env.observation import OBSERVATION_OFFSETS, OBSERVATION_SIZE, ObservationOffsets
+from gimbal_sim.kernels import OK, kernel
+from gimbal_sim.loop import Tick
+from gimbal_sim.signals import GYRO_COLUMNS, SensorGeometry
+
+INFO_VALUES = (
+    ("time", 1),
+    ("los_rate", 2),
+    ("reference", 2),
+    ("los_rate_error", 2),
+    ("pointing_error", 2),
+    ("carrier_position", 6),
+    ("carrier_velocity", 6),
+    ("motor_torque", 2),
+    ("gyro_bias", 3),
+)
+"""The info's real-valued entries and their widths, in the order of the kernel's info
+row (``time`` is one number per gimbal, the others vectors)."""
+
+INFO_FLAGS = ("diverged", "at_stop", "action_clipped")
+"""The info's boolean entries, in the order of the kernel's flag row."""
+
+INFO_KEYS = (*(name for name, _ in INFO_VALUES), *INFO_FLAGS, "clipped_steps")
+"""The truth an environment reports in ``info`` (never in the observation)."""
+
+SCALAR_INFO_KEYS = frozenset({"time", *INFO_FLAGS, "clipped_steps"})
+""":data:`INFO_KEYS` with one number per gimbal (a Python scalar in a single gimbal's info)."""
+
+# built from the table, as ObservationOffsets is, so that the names are written once
+InfoOffsets = namedtuple("InfoOffsets", [name for name, _ in INFO_VALUES], module=__name__)
+InfoOffsets.__doc__ = "The index of each real-valued info entry's first element, by key."
+
+
+def _info_slices() -> dict[str, slice | int]:
+    slices, start = {}, 0
+    for name, width in INFO_VALUES:
+        slices[name] = start if name == "time" else slice(start, start + width)
+        start += width
+    return slices
+
+
+INFO_SLICES = _info_slices()
+"""Key → its column(s) of the info row (an int for the scalar ``time``)."""
+
+INFO_WIDTH = sum(width for _, width in INFO_VALUES)
+INFO_OFFSETS = InfoOffsets(*(s if isinstance(s, int) else s.start for s in INFO_SLICES.values()))
+
+
+class OutcomeState(NamedTuple):
+    """An :class:`Outcome`'s live arrays and constants, as its kernels take them.
+
+    Attributes
+    ----------
+    offsets : ObservationOffsets
+        Where each observation field starts.
+    info_offsets : InfoOffsets
+        Where each real-valued info entry starts in ``info``.
+    gyro_columns : ndarray of int, shape (2,)
+        The IMU gyro column of each gimbal axis.
+    geometry : ndarray, shape (3,)
+        The pairs' distances from their axes (m), then g (m/s²).
+    low, high : ndarray of float32, shape (n,)
+        The observation's bounds.
+    scales : ndarray, shape (6,)
+        The reward's scales: rate error (rad/s), pointing error (rad), torque (N·m), per axis.
+    weights : ndarray, shape (3,)
+        The reward's weights of the three terms, halved.
+    dt : float
+        The control period (s).
+    stop_angle : float
+        |elevation| (rad) at which an episode terminates.
+    obs : ndarray of float32, shape (B, n)
+    reward : ndarray, shape (B,)
+    terminated : ndarray of bool, shape (B,)
+    info : ndarray, shape (B, :data:`INFO_WIDTH`)
+        The real-valued info entries of :data:`INFO_VALUES`, side by side.
+    flags : ndarray of bool, shape (B, 3)
+        The info's :data:`INFO_FLAGS`.
+    pointing_error : ndarray, shape (B, 2)
+        θ (rad), the integral of the rate error since each gimbal's reset.
+    clipped_steps : ndarray of int64, shape (B,)
+        Steps with a clipped action since each gimbal's reset.
+    """
+
+    offsets: ObservationOffsets
+    info_offsets: InfoOffsets
+    gyro_columns: np.ndarray
+    geometry: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    scales: np.ndarray
+    weights: np.ndarray
+    dt: float
+    stop_angle: float
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    info: np.ndarray
+    flags: np.ndarray
+    pointing_error: np.ndarray
+    clipped_steps: np.ndarray
+
+
+@kernel
+def _observe(state, i, j, value):
+    """obs[i, j] = value, 0 if not finite, clamped to [low[j], high[j]] (in float64,
+    then rounded to float32)."""
+    finite = value if math.isfinite(value) else 0.0
+    state.obs[i, j] = min(max(finite, np.float64(state.low[j])), np.float64(state.high[j]))
+
+
+@kernel
+def outcome_row(
+    state,
+    i,
+    rate,
+    gyro,
+    pairs,
+    encoder,
+    command,
+    drift,
+    previous_action,
+    imu_rate,
+    rate_offset,
+    torque,
+    joint_angle,
+    time,
+    carrier_position,
+    carrier_velocity,
+    gyro_bias,
+    diverged,
+    clipped,
+):
+    """Row ``i`` of the outcome (module docstring) into ``state``'s arrays; updates its
+    pointing error and clipped-step count. Inputs are a tick's (B, ...) arrays: the
+    estimate's ``rate`` (B, 2) rad/s and ``drift`` (B, 2) rad/s (empty: none), the
+    measurement's ``gyro`` (B, 3) rad/s, ``pairs`` (B, 2, 2) m/s², ``encoder`` (B, 2) rad,
+    the rate ``command`` (B, 2) rad/s, the ``previous_action`` (B, 2), the truth's
+    ``imu_rate`` (B, 3) rad/s, the agent's ``rate_offset`` (B, 2) rad/s, ``torque``
+    (B, 2) N·m, ``joint_angle`` (B, 2) rad, ``time`` (B,) s, the carrier's
+    ``carrier_position`` and ``carrier_velocity`` (B, 6), the gyro's true ``gyro_bias``
+    (B, 3) rad/s, ``diverged`` and ``clipped`` (B,) bool. Returns :data:`OK`."""
+    o, distance, gravity = state.offsets, state.geometry, state.geometry[2]
+    sine = (pairs[i, 1, 0] + pairs[i, 1, 1]) * (-0.5 / gravity)
+    # NaN stays NaN (reads 0); ±inf is clipped, as np.minimum/np.maximum do
+    angle = sine if sine != sine else math.asin(min(max(sine, -1.0), 1.0))
+    _observe(state, i, o.pair_angle, angle)  # elevation only: no angle on the azimuth
+    s, w, n = state.scales, state.weights, state.info_offsets
+    total = 0.0
+    for axis in range(2):
+        _observe(state, i, o.estimated_rate + axis, rate[i, axis])
+        _observe(state, i, o.gyro_rate + axis, gyro[i, state.gyro_columns[axis]])
+        alpha = (pairs[i, axis, 0] - pairs[i, axis, 1]) / (2.0 * distance[axis])
+        _observe(state, i, o.pair_angular_acceleration + axis, alpha)
+        _observe(state, i, o.encoder + axis, encoder[i, axis])
+        _observe(state, i, o.rate_command + axis, command[i, axis])
+        _observe(state, i, o.gyro_drift_estimate + axis, drift[i, axis] if drift.size else 0.0)
+        _observe(state, i, o.previous_action + axis, previous_action[i, axis])
+        los = imu_rate[i, state.gyro_columns[axis]]
+        reference = command[i, axis] - rate_offset[i, axis]
+        error = los - reference
+        theta = state.pointing_error[i, axis] + error * state.dt
+        state.pointing_error[i, axis] = theta
+        state.info[i, n.los_rate + axis] = los
+        state.info[i, n.reference + axis] = reference
+        state.info[i, n.los_rate_error + axis] = error
+        state.info[i, n.pointing_error + axis] = theta
+        state.info[i, n.motor_torque + axis] = torque[i, axis]
+    # the three terms, each summed over the axes, added left to right
+    for term in range(3):
+        info_column = (n.los_rate_error, n.pointing_error, n.motor_torque)[term]
+        a = state.info[i, info_column] / s[2 * term]
+        b = state.info[i, info_column + 1] / s[2 * term + 1]
+        weighted = (a * a + b * b) * w[term]
+        total = weighted if term == 0 else total + weighted
+    state.reward[i] = 0.0 if diverged[i] else -total
+    at_stop = abs(joint_angle[i, 1]) >= state.stop_angle
+    state.terminated[i] = diverged[i] or at_stop
+    state.info[i, n.time] = time[i]
+    for k in range(carrier_position.shape[1]):
+        state.info[i, n.carrier_position + k] = carrier_position[i, k]
+        state.info[i, n.carrier_velocity + k] = carrier_velocity[i, k]
+    for k in range(gyro_bias.shape[1]):
+        state.info[i, n.gyro_bias + k] = gyro_bias[i, k]
+    state.flags[i, 0] = diverged[i]
+    state.flags[i, 1] = at_stop and not diverged[i]
+    state.flags[i, 2] = clipped[i]
+    state.clipped_steps[i] += clipped[i]
+    return OK
+
+
+@kernel
+def outcome_rows(
+    state,
+    rate,
+    gyro,
+    pairs,
+    encoder,
+    command,
+    drift,
+    previous_action,
+    imu_rate,
+    rate_offset,
+    torque,
+    joint_angle,
+    time,
+    carrier_position,
+    carrier_velocity,
+    gyro_bias,
+    diverged,
+    clipped,
+):
+    """:func:`outcome_row` of every row, in order."""
+    for i in range(state.obs.shape[0]):
+        outcome_row(
+            state, i, rate, gyro, pairs, encoder, command, drift, previous_action,
+            imu_rate, rate_offset, torque, joint_angle, time, carrier_position,
+            carrier_velocity, gyro_bias, diverged, clipped,
+        )  # fmt: skip
+    return OK
+
+
+class StepInfo(Mapping):
+    """A step's info (B gimbals): every key of :data:`INFO_KEYS`, each value made when
+    it is read, from one copy of the kernel's info arrays taken at the step (so reading
+    it later gives the step's values, never a later one's).
+
+    A value is a (B, k) array (``time``, the flags and ``clipped_steps``: (B,)): the
+    step's own, shared with nothing the environment changes.
+    """
+
+    __slots__ = ("_extra", "_flags", "_steps", "_values")
+
+    def __init__(
+        self,
+        values: np.ndarray,
+        flags: np.ndarray,
+        steps: np.ndarray,
+        extra: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
+        self._values, self._flags, self._steps = values, flags, steps
+        self._extra = {} if extra is None else dict(extra)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        where = INFO_SLICES.get(key)
+        if where is not None:
+            return self._values[:, where]
+        if key in INFO_FLAGS:
+            return self._flags[:, INFO_FLAGS.index(key)]
+        if key == "clipped_steps":
+            return self._steps
+        return self._extra[key]
+
+    def __iter__(self) -> Iterator[str]:
+        yield from INFO_KEYS
+        yield from self._extra
+
+    def __len__(self) -> int:
+        return len(INFO_KEYS) + len(self._extra)
+
+    def with_entries(self, extra: Mapping[str, np.ndarray]) -> StepInfo:
+        """This info with the entries ``extra`` (key → (B, ...) array) added."""
+        return StepInfo(self._values, self._flags, self._steps, {**self._extra, **extra})
+
+    def row(self, i: int) -> dict[str, Any]:
+        """Gimbal ``i``'s info as a single environment's: scalars as Python values,
+        vectors as that row of their arrays."""
+        values, flags = self._values[i], self._flags[i].tolist()
+        info: dict[str, Any] = {
+            key: values.item(where) if key == "time" else values[where]
+            for key, where in INFO_SLICES.items()
+        }
+        info.update(zip(INFO_FLAGS, flags, strict=True))
+        info["clipped_steps"] = self._steps.item(i)
+        for key, value in self._extra.items():
+            info[key] = value[i]
+        return info
+
+
+class Outcome:
+    """The observation, reward, termination and info of B gimbals' ticks, written by
+    :func:`outcome_rows` into arrays allocated once (module docstring).
+
+    Parameters
+    ----------
+    batch : int
+        B.
+    geometry : SensorGeometry
+    low, high : ndarray of float32, shape (:data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`,)
+        The observation's bounds.
+    scales : ndarray, shape (6,)
+        The reward's scales: rate error (rad/s), pointing error (rad), torque (N·m), per axis.
+    weights : ndarray, shape (3,)
+        The reward's weights of the three terms, halved.
+    dt : float
+        Control period (s).
+    stop_angle : float
+        |elevation| (rad) at which an episode terminates.
+    """
+
+    def __init__(
+        self,
+        batch: int,
+        geometry: SensorGeometry,
+        low: np.ndarray,
+        high: np.ndarray,
+        scales: np.ndarray,
+        weights: np.ndarray,
+        dt: float,
+        stop_angle: float,
+    ) -> None:
+        self._state = OutcomeState(
+            offsets=OBSERVATION_OFFSETS,
+            info_offsets=INFO_OFFSETS,
+            gyro_columns=np.array(GYRO_COLUMNS),
+            geometry=np.array([*geometry.pair_distance, geometry.gravity], dtype=float),
+            low=np.asarray(low, dtype=np.float32),
+            high=np.asarray(high, dtype=np.float32),
+            scales=np.asarray(scales, dtype=float),
+            weights=np.asarray(weights, dtype=float),
+            dt=float(dt),
+            stop_angle=float(stop_angle),
+            obs=np.zeros((batch, OBSERVATION_SIZE), dtype=np.float32),
+            reward=np.zeros(batch),
+            terminated=np.zeros(batch, dtype=bool),
+            info=np.zeros((batch, INFO_WIDTH)),
+            flags=np.zeros((batch, len(INFO_FLAGS)), dtype=bool),
+            pointing_error=np.zeros((batch, 2)),
+            clipped_steps=np.zeros(batch, dtype=np.int64),
+        )
+        self._no_drift = np.empty((0, 2))
+        self._no_offset = np.zeros((batch, 2))
+
+    def kernel_state(self) -> OutcomeState:
+        """The live arrays :func:`outcome_row` reads and writes (module docstring)."""
+        return self._state
+
+    @property
+    def pointing_error(self) -> np.ndarray:
+        """θ (B, 2) rad since each gimbal's reset (the live array)."""
+        return self._state.pointing_error
+
+    @property
+    def clipped_steps(self) -> np.ndarray:
+        """Steps with a clipped action (B,) since each gimbal's reset (the live array)."""
+        return self._state.clipped_steps
+
+    def reset(self, rows: np.ndarray | slice) -> None:
+        """Zero the running sums of ``rows``."""
+        self._state.pointing_error[rows] = 0.0
+        self._state.clipped_steps[rows] = 0
+
+    def step(
+        self,
+        tick: Tick,
+        previous_action: np.ndarray,
+        rate_offset: np.ndarray | None,
+        diverged: np.ndarray,
+        gyro_bias: np.ndarray,
+        clipped: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
+        """The outcome of ``tick``: observation (B, n) float32, reward (B,), terminated (B,)
+        and the info, each a copy of the kernel's arrays (the caller's to keep).
+
+        ``rate_offset`` (B, 2) rad/s is what the action added to the rate command (None:
+        nothing, torque mode); ``gyro_bias`` (B, 3) rad/s the gyro's true bias (NaN: not
+        stated); ``diverged`` and ``clipped`` (B,) bool.
+        """
+        m, est, truth, state = tick.measurement, tick.estimate, tick.truth, self._state
+        outcome_rows(
+            state,
+            est.rate,
+            m.gyro,
+            m.accel_pairs,
+            m.encoder,
+            tick.command,
+            self._no_drift if est.gyro_drift is None else est.gyro_drift,
+            previous_action,
+            truth.imu_rate,
+            self._no_offset if rate_offset is None else rate_offset,
+            truth.motor_torque,
+            truth.joint_angle,
+            truth.time,
+            truth.carrier_position,
+            truth.carrier_velocity,
+            gyro_bias,
+            diverged,
+            clipped,
+        )
+        return self.result()
+
+    def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
+        """The outcome the kernel wrote last (by :meth:`step`, or a composed tick's
+        :func:`outcome_row`): observation, reward, terminated and info, each one copy of
+        the live arrays, the caller's to keep."""
+        state = self._state
+        info = StepInfo(state.info.copy(), state.flags.copy(), state.clipped_steps.copy())
+        return state.obs.copy(), state.reward.copy(), state.terminated.copy(), info
+
+
+__all__ = [
+    "INFO_FLAGS",
+    "INFO_KEYS",
+    "INFO_VALUES",
+    "SCALAR_INFO_KEYS",
+    "Outcome",
+    "OutcomeState",
+    "StepInfo",
+    "outcome_row",
+    "outcome_rows",
+]
