@@ -81,7 +81,12 @@ INFO_SLICES = _info_slices()
 """Key → its column(s) of the info row (an int for the scalar ``time``)."""
 
 INFO_WIDTH = sum(width for _, width in INFO_VALUES)
+"""Number of columns of the info row."""
+
 INFO_OFFSETS = InfoOffsets(*(s if isinstance(s, int) else s.start for s in INFO_SLICES.values()))
+"""Each real-valued info entry's first column: a constant of the kernels (unlike the
+observation's offsets, an argument: the info layout is defined in this kernel module, so
+an edit to it recompiles them, :mod:`gimbal_sim.kernels`)."""
 
 
 class OutcomeState(NamedTuple):
@@ -91,8 +96,6 @@ class OutcomeState(NamedTuple):
     ----------
     offsets : ObservationOffsets
         Where each observation field starts.
-    info_offsets : InfoOffsets
-        Where each real-valued info entry starts in ``info``.
     gyro_columns : ndarray of int, shape (2,)
         The IMU gyro column of each gimbal axis.
     geometry : ndarray, shape (3,)
@@ -121,7 +124,6 @@ class OutcomeState(NamedTuple):
     """
 
     offsets: ObservationOffsets
-    info_offsets: InfoOffsets
     gyro_columns: np.ndarray
     geometry: np.ndarray
     low: np.ndarray
@@ -183,7 +185,7 @@ def outcome_row(
     # NaN stays NaN (reads 0); ±inf is clipped, as np.minimum/np.maximum do
     angle = sine if sine != sine else math.asin(min(max(sine, -1.0), 1.0))
     _observe(state, i, o.pair_angle, angle)  # elevation only: no angle on the azimuth
-    s, w, n = state.scales, state.weights, state.info_offsets
+    s, w, n = state.scales, state.weights, INFO_OFFSETS
     total = 0.0
     for axis in range(2):
         _observe(state, i, o.estimated_rate + axis, rate[i, axis])
@@ -349,7 +351,6 @@ class Outcome:
     ) -> None:
         self._state = OutcomeState(
             offsets=OBSERVATION_OFFSETS,
-            info_offsets=INFO_OFFSETS,
             gyro_columns=np.array(GYRO_COLUMNS),
             geometry=np.array([*geometry.pair_distance, geometry.gravity], dtype=float),
             low=np.asarray(low, dtype=np.float32),
