@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
-from collections.abc import Iterator, Mapping
+from collections.abc import ItemsView, Iterator, Mapping, ValuesView
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -260,6 +260,13 @@ def outcome_rows(
     return OK
 
 
+_PENDING = object()
+"""A :class:`RowInfo` value not made yet."""
+
+_PENDING_ROW = dict.fromkeys(INFO_KEYS, _PENDING)
+"""A :class:`RowInfo`'s storage before it is read: every key, every value pending."""
+
+
 class StepInfo(Mapping):
     """A step's info (B gimbals): every key of :data:`INFO_KEYS`, each value made when
     it is read, from one copy of the kernel's info arrays taken at the step (so reading
@@ -269,7 +276,7 @@ class StepInfo(Mapping):
     step's own, shared with nothing the environment changes.
     """
 
-    __slots__ = ("_extra", "_flags", "_steps", "_values")
+    __slots__ = ("_extra", "_flags", "_keys", "_pending", "_steps", "_values")
 
     def __init__(
         self,
@@ -280,6 +287,8 @@ class StepInfo(Mapping):
     ) -> None:
         self._values, self._flags, self._steps = values, flags, steps
         self._extra = {} if extra is None else dict(extra)
+        self._keys = INFO_KEYS + tuple(self._extra) if self._extra else INFO_KEYS
+        self._pending = dict.fromkeys(self._keys, _PENDING) if self._extra else _PENDING_ROW
 
     def __getitem__(self, key: str) -> np.ndarray:
         where = INFO_SLICES.get(key)
@@ -292,19 +301,22 @@ class StepInfo(Mapping):
         return self._extra[key]
 
     def __iter__(self) -> Iterator[str]:
-        yield from INFO_KEYS
-        yield from self._extra
+        return iter(self._keys)
 
     def __len__(self) -> int:
-        return len(INFO_KEYS) + len(self._extra)
+        return len(self._keys)
 
     def with_entries(self, extra: Mapping[str, np.ndarray]) -> StepInfo:
         """This info with the entries ``extra`` (key → (B, ...) array) added."""
         return StepInfo(self._values, self._flags, self._steps, {**self._extra, **extra})
 
-    def row(self, i: int) -> dict[str, Any]:
-        """Gimbal ``i``'s info as a single environment's: scalars as Python values,
-        vectors as that row of their arrays."""
+    def row(self, i: int) -> RowInfo:
+        """Gimbal ``i``'s info as a single environment's, made when first read
+        (:class:`RowInfo`): scalars as Python values, vectors as that row of their arrays."""
+        return RowInfo(self._pending, self, i)
+
+    def row_values(self, i: int) -> dict[str, Any]:
+        """Gimbal ``i``'s info as :meth:`row` makes it, at once."""
         values, flags = self._values[i], self._flags[i].tolist()
         info: dict[str, Any] = {
             key: values.item(where) if key == "time" else values[where]
@@ -315,6 +327,99 @@ class StepInfo(Mapping):
         for key, value in self._extra.items():
             info[key] = value[i]
         return info
+
+
+class RowInfo(dict):
+    """A single gimbal's info (:meth:`StepInfo.row`), made when it is first read.
+
+    A ``dict`` (Gymnasium requires one) whose keys are there from the start and whose
+    values are made from the step's :class:`StepInfo` at the first read of any value
+    (indexing, ``get``, ``items``, ``values``, ``copy``, ``pop``, comparison, ``repr``,
+    ``dict(info)``, ``{**info}``, pickling): a step whose info nobody reads pays for
+    none of it. Keys set or deleted before that stay as set or deleted. Code that
+    reads a dict's storage directly through CPython's C API, bypassing its methods,
+    would see placeholders; call ``dict(info)`` first there.
+    """
+
+    __slots__ = ("_row", "_source")
+
+    def __init__(self, pending: dict[str, object], source: StepInfo, row: int) -> None:
+        # dict's own __init__, not super()'s lookup: a row is made at every step
+        dict.__init__(self, pending)
+        self._source: StepInfo | None = source
+        self._row = row
+
+    def _fill(self) -> None:
+        source, self._source = self._source, None
+        if source is not None:
+            for key, value in source.row_values(self._row).items():
+                if dict.get(self, key) is _PENDING:
+                    dict.__setitem__(self, key, value)
+
+    def __getitem__(self, key: str) -> Any:
+        self._fill()
+        return dict.__getitem__(self, key)
+
+    def __iter__(self) -> Iterator[str]:
+        # overridden so that dict(info) and {**info} read the values through the
+        # methods (CPython copies a dict subclass's storage directly only when its
+        # iteration is dict's own)
+        return dict.__iter__(self)
+
+    def __eq__(self, other: object) -> bool:
+        self._fill()
+        if isinstance(other, RowInfo):
+            other._fill()
+        return dict.__eq__(self, other)
+
+    def __ne__(self, other: object) -> bool:
+        return not self == other
+
+    __hash__ = None  # type: ignore[assignment]  # as dict's
+
+    def __repr__(self) -> str:
+        self._fill()
+        return dict.__repr__(self)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        self._fill()
+        return (dict, (dict(self.items()),))
+
+    def __or__(self, other: Any) -> dict[str, Any]:
+        self._fill()
+        return dict.__or__(self, other)
+
+    def __ror__(self, other: Any) -> dict[str, Any]:
+        self._fill()
+        return dict.__ror__(self, other)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        self._fill()
+        return dict.get(self, key, default)
+
+    def items(self) -> ItemsView[str, Any]:
+        self._fill()
+        return dict.items(self)
+
+    def values(self) -> ValuesView[str, Any]:
+        self._fill()
+        return dict.values(self)
+
+    def copy(self) -> dict[str, Any]:
+        self._fill()
+        return dict(dict.items(self))
+
+    def pop(self, key: str, *default: Any) -> Any:
+        self._fill()
+        return dict.pop(self, key, *default)
+
+    def popitem(self) -> tuple[str, Any]:
+        self._fill()
+        return dict.popitem(self)
+
+    def setdefault(self, key: str, default: Any = None) -> Any:
+        self._fill()
+        return dict.setdefault(self, key, default)
 
 
 class Outcome:
@@ -444,6 +549,7 @@ __all__ = [
     "SCALAR_INFO_KEYS",
     "Outcome",
     "OutcomeState",
+    "RowInfo",
     "StepInfo",
     "outcome_row",
     "outcome_rows",

@@ -6,13 +6,15 @@ sums and every info entry; the info read row by row equal to the info as arrays.
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 
 import numpy as np
 import pytest
 
 from gimbal_sim.env.observation import OBSERVATION_SIZE, OBSERVATION_STRUCTURE
-from gimbal_sim.env.outcome import INFO_KEYS, SCALAR_INFO_KEYS, Outcome, outcome_rows
+from gimbal_sim.env.outcome import INFO_KEYS, SCALAR_INFO_KEYS, Outcome, RowInfo, outcome_rows
 from gimbal_sim.signals import SensorGeometry
 
 B, DT, STOP, G = 4, 1e-3, 1.2, 9.80665
@@ -174,3 +176,51 @@ def test_the_info_keeps_its_steps_values(tick):
     assert not np.shares_memory(obs, outcome.kernel_state().obs)
     assert not np.shares_memory(reward, outcome.kernel_state().reward)
     assert not np.shares_memory(terminated, outcome.kernel_state().terminated)
+
+
+def _same(a, b):
+    assert list(a) == list(b)
+    for key in b:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        assert type(a[key]) is type(b[key]), key
+
+
+@pytest.mark.parametrize(
+    "read",
+    [
+        lambda info: dict(info),
+        lambda info: {**info},
+        lambda info: info.copy(),
+        lambda info: dict(info.items()),
+        lambda info: dict(zip(info.keys(), info.values(), strict=True)),
+        lambda info: {key: info.get(key) for key in info},
+        lambda info: pickle.loads(pickle.dumps(info)),
+        lambda info: copy.deepcopy(info),
+    ],
+)
+def test_a_lazy_row_reads_as_the_eager_one_however_it_is_read(tick, read):
+    outcome = _outcome()
+    _run(outcome, tick)
+    info = outcome.result()[3]
+    for i in range(B):
+        row = info.row(i)
+        assert isinstance(row, dict) and isinstance(row, RowInfo)
+        assert len(row) == len(INFO_KEYS) and "time" in row and list(row) == list(INFO_KEYS)
+        _same(read(row), info.row_values(i))
+
+
+def test_a_lazy_row_keeps_what_was_set_or_deleted_before_it_was_read(tick):
+    outcome = _outcome()
+    _run(outcome, tick)
+    info = outcome.result()[3]
+    row = info.row(2)
+    row["episode"] = {"r": 1.0}
+    row["time"] = -1.0
+    del row["gyro_bias"]
+    eager = info.row_values(2)
+    assert row["episode"] == {"r": 1.0} and row["time"] == -1.0 and "gyro_bias" not in row
+    assert row["clipped_steps"] == eager["clipped_steps"] == 1
+    expected = {**eager, "time": -1.0, "episode": {"r": 1.0}}
+    del expected["gyro_bias"]
+    _same(dict(row), expected)
+    assert "object at" not in repr(info.row(0))  # no placeholder left
