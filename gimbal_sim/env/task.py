@@ -26,6 +26,7 @@ from gimbal_sim.env.observation import (
 from gimbal_sim.env.outcome import INFO_KEYS as INFO_KEYS  # re-exported: the env's info keys
 from gimbal_sim.env.outcome import SCALAR_INFO_KEYS as SCALAR_INFO_KEYS
 from gimbal_sim.env.outcome import Outcome, StepInfo
+from gimbal_sim.kernels import kernel
 from gimbal_sim.limits import MAX_BATCH, MAX_SEED, MAX_STEPS
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant.gimbal_plant import PlantVariation
@@ -123,6 +124,7 @@ class GimbalTask:
         )
         self._gyro = getattr(self.loop.sensors, "gyro", None)
         self._no_bias = np.full((batch, 3), np.nan)
+        self._gyro_bias = self._no_bias
         self.dt = self.loop.dt
         self._outcome = Outcome(
             batch,
@@ -164,6 +166,9 @@ class GimbalTask:
             for i, rng in zip(rows_reset, rngs, strict=True):
                 self.loop.plant.vary(int(i), PlantVariation(**self.task.randomize.draw(rng)))
         self.loop.reset(self.batch, rngs, indices)
+        # the gyro's true bias changes only here (its turn-on draw): read once per reset
+        bias = getattr(self._gyro, "true_bias", None)
+        self._gyro_bias = self._no_bias if bias is None else bias
         if parameters:
             self.loop.controller.set_parameters(parameters)
         rows = slice(None) if indices is None else indices
@@ -214,8 +219,7 @@ class GimbalTask:
         arr = action_array("action", action, self.batch)
         if ignore is not None and ignore.any():
             arr[ignore] = 0.0
-        # one reduction on the happy path: NaN fails the comparison too
-        if np.abs(arr).max() <= 1.0:
+        if within_unit_box(arr):
             return arr, np.zeros(self.batch, dtype=bool)
         if not np.isfinite(arr).all():
             raise SpecError(f"action = {arr.tolist()} is not finite; allowed: [-1, 1]")
@@ -287,19 +291,29 @@ class GimbalTask:
         torque τ (B, 2) (N·m), each term summed over the axes, weighted (the weights
         halved: the ½), and added in that order, left to right.
         """
-        bias = getattr(self._gyro, "true_bias", None)
         obs, reward, terminated, info = self._outcome.step(
             tick,
             self.previous_action,
             self._rate_offset,
             self.loop.diverged,
-            self._no_bias if bias is None else bias,
+            self._gyro_bias,
             clipped,
         )
         if self._jitter is not None:
             jitter = self._jitter.step(self.pointing_error)
             info = info.with_entries({INFO_METRIC_KEYS["jitter"]: jitter})
         return obs, reward, terminated, info
+
+
+@kernel
+def within_unit_box(values: np.ndarray) -> bool:
+    """True if every element of ``values`` (B, 2) lies in [−1, 1] (NaN does not): the
+    happy path of :meth:`GimbalTask.check_action` in one compiled pass."""
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if not -1.0 <= values[i, j] <= 1.0:
+                return False
+    return True
 
 
 def action_array(key: str, action: Any, batch: int) -> np.ndarray:

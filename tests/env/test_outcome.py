@@ -224,3 +224,19 @@ def test_a_lazy_row_keeps_what_was_set_or_deleted_before_it_was_read(tick):
     del expected["gyro_bias"]
     _same(dict(row), expected)
     assert "object at" not in repr(info.row(0))  # no placeholder left
+
+
+def test_an_environments_info_is_the_truth_of_its_step():
+    """Through the environment: the info's gyro bias is the sensor's true bias (read at
+    the reset), its los_rate the truth's IMU rate (z, y), both of the step returned."""
+    import gymnasium
+
+    env = gymnasium.make("gimbal_sim/Sway-v0").unwrapped
+    env.reset(seed=4)
+    for _ in range(3):
+        *_, info = env.step(np.array([0.2, -0.1], dtype=np.float32))
+    truth = env._task.last_tick.truth
+    np.testing.assert_array_equal(info["gyro_bias"], env.loop.sensors.gyro.true_bias[0])
+    np.testing.assert_array_equal(info["los_rate"], truth.imu_rate[0, [2, 1]])
+    assert info["time"] == truth.time[0]
+    env.close()
