@@ -136,6 +136,10 @@ class GimbalEnv(gym.Env):
     rad), ``motor_torque`` (delivered, N·m), ``gyro_bias`` (the gyro's true
     bias, rad/s, 3), ``diverged``, ``at_stop``, ``action_clipped`` and
     ``clipped_steps``: the same keys after ``reset`` and every ``step``.
+    The info is a ``dict`` whose values are made when it is first read
+    (:class:`~gimbal_sim.env.outcome.RowInfo`), from a copy of the step's truth
+    taken at the step: reading it later gives that step's values, and a step
+    whose info is not read costs nothing for it.
 
     ## Arguments
 

@@ -39,7 +39,8 @@ class GimbalVectorEnv(VectorEnv):
     which returns its first observation with reward 0 and ignores its action.
     The time limit (``max_episode_steps``, the scenario's length by default) is
     kept inside. ``info`` holds every key of the single environment's info as
-    an array over the N gimbals, each with its ``_key`` mask.
+    an array over the N gimbals, each with its ``_key`` mask (the arrays are views
+    of one copy of the step's info, :class:`~gimbal_sim.env.outcome.StepInfo`).
 
     Parameters
     ----------
