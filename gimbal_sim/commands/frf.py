@@ -8,14 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_sim.commands.arguments import count, seed
-from gimbal_sim.commands.sweep import _key_value, toml_value
+from gimbal_sim.commands.arguments import count, key_value, seed, toml_value
 from gimbal_sim.limits import MAX_POINTS
 from gimbal_sim.validation import SpecError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from gimbal_sim.analysis.frf import INJECTIONS, METHODS, OUTPUTS
+    from gimbal_sim.analysis.frf_excitation import INJECTIONS, METHODS, OUTPUTS
 
     p = sub.add_parser(
         "frf",
@@ -74,12 +73,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from gimbal_sim.analysis.frf import FrfSpec, measure_frf, write_frf
+    from gimbal_sim.analysis.frf import measure_frf
+    from gimbal_sim.analysis.frf_excitation import FrfSpec
+    from gimbal_sim.analysis.frf_output import write_frf
     from gimbal_sim.env.episodes import resolve_scenario
     from gimbal_sim.outputs import output_dir
     from gimbal_sim.scenario.edit import with_settings
 
-    settings = dict(_key_value(entry, "--set") for entry in args.set)
+    settings = dict(key_value(entry, "--set") for entry in args.set)
     if len(settings) != len(args.set):
         raise SpecError(f"--set names a key twice: {args.set}")
     spec = FrfSpec(
