@@ -137,7 +137,7 @@ class GimbalEnv(gym.Env):
     bias, rad/s, 3), ``diverged``, ``at_stop``, ``action_clipped`` and
     ``clipped_steps``: the same keys after ``reset`` and every ``step``.
     The info is a ``dict`` whose values are made when it is first read
-    (:class:`~gimbal_sim.env.outcome.RowInfo`), from a copy of the step's truth
+    (:class:`~gimbal_sim.env.info.RowInfo`), from a copy of the step's truth
     taken at the step: reading it later gives that step's values, and a step
     whose info is not read costs nothing for it.
 

@@ -17,15 +17,16 @@ import numpy as np
 from gymnasium import spaces
 
 from gimbal_sim.analysis.metrics import EXPOSURE, URAD, jitter_and_smear
+from gimbal_sim.env.info import INFO_KEYS as INFO_KEYS  # re-exported: the env's info keys
+from gimbal_sim.env.info import SCALAR_INFO_KEYS as SCALAR_INFO_KEYS
+from gimbal_sim.env.info import StepInfo
 from gimbal_sim.env.observation import (
     OBSERVATION_NAMES,
     OBSERVATION_STRUCTURE,
     observation_bounds,
     observation_space,
 )
-from gimbal_sim.env.outcome import INFO_KEYS as INFO_KEYS  # re-exported: the env's info keys
-from gimbal_sim.env.outcome import SCALAR_INFO_KEYS as SCALAR_INFO_KEYS
-from gimbal_sim.env.outcome import Outcome, StepInfo
+from gimbal_sim.env.outcome import Outcome
 from gimbal_sim.kernels import kernel
 from gimbal_sim.limits import MAX_BATCH, MAX_SEED, MAX_STEPS
 from gimbal_sim.loop import ClosedLoop, Tick
@@ -274,7 +275,7 @@ class GimbalTask:
         self, tick: Tick, clipped: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
         """Observation (B, :data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`) float32,
-        reward (B,), terminated (B,) and info (a :class:`~gimbal_sim.env.outcome.StepInfo`
+        reward (B,), terminated (B,) and info (a :class:`~gimbal_sim.env.info.StepInfo`
         of arrays (B, ...)) of the tick just run, by the one compiled kernel of
         :mod:`gimbal_sim.env.outcome` on either path; every array is the caller's to keep,
         shared with nothing the task changes.

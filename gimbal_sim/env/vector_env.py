@@ -40,7 +40,7 @@ class GimbalVectorEnv(VectorEnv):
     The time limit (``max_episode_steps``, the scenario's length by default) is
     kept inside. ``info`` holds every key of the single environment's info as
     an array over the N gimbals, each with its ``_key`` mask (the arrays are views
-    of one copy of the step's info, :class:`~gimbal_sim.env.outcome.StepInfo`).
+    of one copy of the step's info, :class:`~gimbal_sim.env.info.StepInfo`).
 
     Parameters
     ----------

@@ -13,8 +13,9 @@ import pickle
 import numpy as np
 import pytest
 
+from gimbal_sim.env.info import INFO_KEYS, SCALAR_INFO_KEYS, RowInfo
 from gimbal_sim.env.observation import OBSERVATION_SIZE, OBSERVATION_STRUCTURE
-from gimbal_sim.env.outcome import INFO_KEYS, SCALAR_INFO_KEYS, Outcome, RowInfo, outcome_rows
+from gimbal_sim.env.outcome import Outcome, outcome_rows
 from gimbal_sim.signals import SensorGeometry
 
 B, DT, STOP, G = 4, 1e-3, 1.2, 9.80665
