@@ -95,14 +95,6 @@ class OutcomeState(NamedTuple):
 
 
 @kernel
-def _observe(state, i, j, value):
-    """obs[i, j] = value, 0 if not finite, clamped to [low[j], high[j]] (in float64,
-    then rounded to float32)."""
-    finite = value if math.isfinite(value) else 0.0
-    state.obs[i, j] = min(max(finite, np.float64(state.low[j])), np.float64(state.high[j]))
-
-
-@kernel
 def outcome_row(
     state,
     i,
@@ -137,18 +129,19 @@ def outcome_row(
     sine = (pairs[i, 1, 0] + pairs[i, 1, 1]) * (-0.5 / gravity)
     # NaN stays NaN (reads 0); ±inf is clipped, as np.minimum/np.maximum do
     angle = sine if sine != sine else math.asin(min(max(sine, -1.0), 1.0))
-    _observe(state, i, o.pair_angle, angle)  # elevation only: no angle on the azimuth
+    obs = state.obs
+    obs[i, o.pair_angle] = angle  # elevation only: no angle on the azimuth
     s, w, n = state.scales, state.weights, INFO_OFFSETS
     total = 0.0
     for axis in range(2):
-        _observe(state, i, o.estimated_rate + axis, rate[i, axis])
-        _observe(state, i, o.gyro_rate + axis, gyro[i, state.gyro_columns[axis]])
+        obs[i, o.estimated_rate + axis] = rate[i, axis]
+        obs[i, o.gyro_rate + axis] = gyro[i, state.gyro_columns[axis]]
         alpha = (pairs[i, axis, 0] - pairs[i, axis, 1]) / (2.0 * distance[axis])
-        _observe(state, i, o.pair_angular_acceleration + axis, alpha)
-        _observe(state, i, o.encoder + axis, encoder[i, axis])
-        _observe(state, i, o.rate_command + axis, command[i, axis])
-        _observe(state, i, o.gyro_drift_estimate + axis, drift[i, axis] if drift.size else 0.0)
-        _observe(state, i, o.previous_action + axis, previous_action[i, axis])
+        obs[i, o.pair_angular_acceleration + axis] = alpha
+        obs[i, o.encoder + axis] = encoder[i, axis]
+        obs[i, o.rate_command + axis] = command[i, axis]
+        obs[i, o.gyro_drift_estimate + axis] = drift[i, axis] if drift.size else 0.0
+        obs[i, o.previous_action + axis] = previous_action[i, axis]
         los = imu_rate[i, state.gyro_columns[axis]]
         reference = command[i, axis] - rate_offset[i, axis]
         error = los - reference
@@ -159,6 +152,11 @@ def outcome_row(
         state.info[i, n.los_rate_error + axis] = error
         state.info[i, n.pointing_error + axis] = theta
         state.info[i, n.motor_torque + axis] = torque[i, axis]
+    # rounded to float32, then read as 0 if not finite and clamped: as clamping first,
+    # since rounding is monotonic and the bounds are float32 numbers
+    for j in range(obs.shape[1]):
+        value = obs[i, j] if math.isfinite(obs[i, j]) else np.float32(0.0)
+        obs[i, j] = min(max(value, state.low[j]), state.high[j])
     # the three terms, each summed over the axes, added left to right
     for term in range(3):
         info_column = (n.los_rate_error, n.pointing_error, n.motor_torque)[term]

@@ -26,7 +26,6 @@ from gimbal_sim.env.observation import (
     ObservationOffsets,
     observation_table,
 )
-from gimbal_sim.fused import numba_available
 
 # the layout users index by name (README, trained policies): a change is a new version
 PUBLISHED_NAMES = (
@@ -129,8 +128,6 @@ def _expected_fields(tick, action):
 @pytest.mark.parametrize("fused", [False, True])
 def test_each_field_holds_its_value_at_its_slice(fused):
     """A reset's zero-action observation, then a known rate command through the action."""
-    if fused and not numba_available():
-        pytest.skip("numba is not installed")
     env = gymnasium.make("gimbal_sim/Sway-v0", fused=fused).unwrapped
     obs, _ = env.reset(seed=0)
     s = env.observation_structure
