@@ -27,7 +27,6 @@ import gymnasium
 import numpy as np
 import pytest
 
-import gimbal_sim.env.observation as observation
 from gimbal_sim.fused import FusedTick
 from gimbal_sim.loop import ClosedLoop, LoopSpec, Tick
 from gimbal_sim.scenario.loader import load_scenario
@@ -312,23 +311,11 @@ def test_fused_must_be_a_boolean_where_a_user_gives_it():
         LoopSpec(fused=1)
 
 
-def _libm_pair_angle(accel_pairs: np.ndarray, geometry: SensorGeometry):
-    plus, minus = accel_pairs[..., 0], accel_pairs[..., 1]
-    alpha = (plus - minus) / (2.0 * geometry.pair_distance)
-    sine = (plus + minus) * (-0.5 / geometry.gravity)
-    angle = np.vectorize(math.asin)(np.minimum(np.maximum(sine, -1.0), 1.0))
-    angle[..., 0] = np.nan
-    return angle, alpha
-
-
 @pytest.mark.parametrize("env_id", ["gimbal_sim/Sway-v0", "gimbal_sim/TorqueStabilize-v0"])
-def test_a_fused_env_steps_as_the_general_env_bit_for_bit(monkeypatch, env_id):
-    """``gymnasium.make(id, fused=True)``: the observation and reward come from a kernel
-    too; with the general observation's asin swapped for the kernel's (libm), every
-    observation, reward, termination and info entry equals the general environment's,
+def test_a_fused_env_steps_as_the_general_env_bit_for_bit(env_id):
+    """``gymnasium.make(id, fused=True)``: both engines run the same outcome kernel, so
+    every observation, reward, termination and info entry equals the general environment's,
     across its resets (TorqueStabilize drives a gimbal into the stop)."""
-    # the general observation's pair angle with libm's asin, as the outcome kernel's
-    monkeypatch.setattr(observation, "pair_angle_and_acceleration", _libm_pair_angle)
     envs = [gymnasium.make(env_id, fused=fused, max_episode_steps=300) for fused in (False, True)]
     results = [env.reset(seed=3) for env in envs]
     np.testing.assert_array_equal(results[0][0], results[1][0])
