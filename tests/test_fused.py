@@ -20,7 +20,6 @@ and handed to the general path.
 
 from __future__ import annotations
 
-import math
 from dataclasses import fields, replace
 
 import gymnasium
@@ -31,7 +30,7 @@ from gimbal_sim.fused import FusedTick
 from gimbal_sim.loop import ClosedLoop, LoopSpec, Tick
 from gimbal_sim.scenario.loader import load_scenario
 from gimbal_sim.sensors.suite import SensorSuite
-from gimbal_sim.signals import Estimate, Measurement, SensorGeometry
+from gimbal_sim.signals import Estimate, Measurement
 from gimbal_sim.validation import SpecError
 
 TICKS = 2000
