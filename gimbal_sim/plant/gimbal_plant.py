@@ -572,9 +572,16 @@ class GimbalPlant:
         cmd = np.asarray(motor_command, dtype=float)
         if cmd.shape != (self.batch, 2):
             raise SpecError(f"motor_command has shape {cmd.shape}; expected ({self.batch}, 2)")
+        self._check_torque(cmd)
         reference = [np.asarray(r, dtype=float) for r in carrier_reference]
+        if len(reference) != 3 or any(r.shape != (self.batch, 6) for r in reference):
+            raise SpecError(
+                f"carrier_reference holds {len(reference)} array(s) of shape(s) "
+                f"{[r.shape for r in reference]}; expected position, velocity and "
+                f"acceleration, each ({self.batch}, 6)"
+            )
         if write_controls(self.kernel_state(), *reference, cmd) != OK:
-            self._refuse_controls(cmd, reference)
+            self._refuse_servo(self._servo_controls(reference), reference)
         time = self._time.copy()
         self.step_gimbals()
         return self.finish_step(time)
@@ -630,8 +637,9 @@ class GimbalPlant:
             self._live = (self._data[0], *(views[0][None] for views in self._outputs))
         return self._live[1:]
 
-    def _refuse_controls(self, cmd: np.ndarray, reference: list[np.ndarray]) -> None:
-        """Raise the error that names the control :func:`controls_row` refused."""
+    @staticmethod
+    def _check_torque(cmd: np.ndarray) -> None:
+        """Refuse a torque command MuJoCo would zero (before anything changes)."""
         # one reduction on the happy path: NaN fails the comparison too
         if not np.abs(cmd).max(initial=0.0) < MAX_CONTROL:
             require_finite_array("motor_command", cmd)
@@ -640,10 +648,11 @@ class GimbalPlant:
                 f"motor_command = {np.abs(cmd).max():.3g} N·m is beyond MuJoCo's control "
                 f"bound {MAX_CONTROL:g}; a torque command must be finite and below it"
             )
+
+    def _servo_controls(self, reference: list[np.ndarray]) -> np.ndarray:
+        """The servo controls of :func:`controls_row`, (B, 6), for the refusal's message."""
         ff = self._feedforward
-        self._refuse_servo(
-            reference[0] + ff[0] * reference[1] + ff[1] * reference[2] + ff[2], reference
-        )
+        return reference[0] + ff[0] * reference[1] + ff[1] * reference[2] + ff[2]
 
     def _refuse_servo(self, servo: np.ndarray, carrier_reference: list[np.ndarray]) -> None:
         row, column = np.argwhere(~(np.abs(servo) < MAX_CONTROL))[0]
