@@ -39,9 +39,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, NamedTuple, TypeVar
+from typing import Any, NamedTuple
 
-import numba
 import numpy as np
 from numba.extending import overload
 
@@ -60,12 +59,14 @@ class NonFiniteInputError(ValueError):
 
 
 def checked_input(key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """``value`` as a float array of ``shape``; refuses a wrong shape and non-finite entries.
+    """``value`` as a C-contiguous float array of ``shape`` (the one layout the kernels are
+    compiled for: a strided slice would compile each of them a second time); refuses a
+    wrong shape and non-finite entries.
 
     Raises :class:`~gimbal_sim.validation.SpecError` for the shape and
     :class:`NonFiniteInputError` naming the batch elements for NaN or ±inf.
     """
-    arr = np.asarray(value, dtype=float)
+    arr = np.ascontiguousarray(value, dtype=float)
     if arr.shape != shape:
         raise SpecError(f"{key} has shape {arr.shape}; expected {shape}")
     if not np.isfinite(arr).all():
@@ -78,22 +79,10 @@ def checked_input(key: str, value: np.ndarray, shape: tuple[int, ...]) -> np.nda
     return arr
 
 
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def kernel_inline(function: F) -> F:
-    """:func:`~gimbal_sim.kernels.kernel` (cached the same way), inlined into every compiled
-    caller: what a row kernel is made with. Why: a row kernel called through a row loop or
-    a composition is a call per gimbal and tick, and a call that takes a stage's
-    NamedTuple of arrays costs more than the row's arithmetic; inlined, the loop over rows
-    of a whole composition compiles to one function."""
-    return numba.njit(cache=True, inline="always")(function)
-
-
-@kernel_inline
+@kernel
 def all_finite(values: np.ndarray) -> bool:
     """Whether every entry of the 1-D ``values`` is finite."""
-    # one return and no branch per entry: numba inlines it into compact code
+    # one return and no branch per entry: compact code where it is inlined
     finite = True
     for i in range(values.shape[0]):
         finite &= math.isfinite(values[i])
@@ -140,7 +129,7 @@ def controller_row(
     return _KERNELS[type(state)].step(state, row, command, rate, gyro, encoder, torque)
 
 
-@overload(controller_row, inline="always")
+@overload(controller_row)
 def _controller_row(state, row, command, rate, gyro, encoder, torque):
     step = _target(state, "step")
     if step is None:
@@ -157,7 +146,7 @@ def controller_restart_row(state: Any, row: int) -> None:
     _KERNELS[type(state)].restart(state, row)
 
 
-@overload(controller_restart_row, inline="always")
+@overload(controller_restart_row)
 def _controller_restart_row(state, row):
     restart = _target(state, "restart")
     if restart is None:
@@ -176,7 +165,7 @@ def controller_reads_finite(
     return _KERNELS[type(state)].reads_finite(state, command, rate, gyro, encoder)
 
 
-@overload(controller_reads_finite, inline="always")
+@overload(controller_reads_finite)
 def _controller_reads_finite(state, command, rate, gyro, encoder):
     reads_finite = _target(state, "reads_finite")
     if reads_finite is None:

@@ -50,7 +50,6 @@ from gimbal_sim.control.base import (
     controller_reads_finite,
     controller_restart_row,
     controller_row,
-    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.tuning import TunableWrapper, spec_table
@@ -117,7 +116,7 @@ class CalibrationState(NamedTuple):
     dt: float
 
 
-@kernel_inline
+@kernel
 def calibration_rate_row(
     state: CalibrationState,
     row: int,
@@ -162,7 +161,7 @@ def _rate_rows(
         phase[row] = calibration_rate_row(state, row, rate[row], encoder[row], corrected[row])
 
 
-@kernel_inline
+@kernel
 def calibration_clear_row(state: CalibrationState, row: int) -> None:
     """Gimbal ``row`` calibrates again from its next tick."""
     state.total[row] = 0.0
@@ -177,7 +176,7 @@ class CalibrationKernelState(NamedTuple):
     inner: Any
 
 
-@kernel_inline
+@kernel
 def calibration_reads_finite(
     state: CalibrationKernelState,
     command: np.ndarray,
@@ -193,7 +192,7 @@ def calibration_reads_finite(
     )
 
 
-@kernel_inline
+@kernel
 def calibration_row(
     state: CalibrationKernelState,
     row: int,
@@ -216,7 +215,7 @@ def calibration_row(
     return status
 
 
-@kernel_inline
+@kernel
 def calibration_restart_row(state: CalibrationKernelState, row: int) -> None:
     """Gimbal ``row`` calibrates again, the inner controller from rest."""
     controller_restart_row(state.inner, row)

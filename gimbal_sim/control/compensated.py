@@ -15,8 +15,8 @@ left out); the registered ``controller_row`` is
 (the contract of :mod:`gimbal_sim.control.base`): ``compensated_reads_finite``,
 then ``compensated_law_row`` (same arguments, no check, returns nothing), which
 composes the parts' row kernels (:func:`~gimbal_sim.control.rate.rate_law_row`,
-:func:`~gimbal_sim.control.dob.observer_estimate_row`, ...), all inlined into
-it: one compiled kernel serves every composition (a part left out is skipped).
+:func:`~gimbal_sim.control.dob.observer_estimate_row`, ...): one compiled
+kernel serves every composition (a part left out is skipped).
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from gimbal_sim.control.base import (
     ControllerBase,
     all_finite,
     checked_input,
-    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.dob import (
@@ -90,7 +89,7 @@ class CompensatedRateControllerState(NamedTuple):
     has_feedforward: bool
 
 
-@kernel_inline
+@kernel
 def compensated_reads_finite(
     state: CompensatedRateControllerState,
     command: np.ndarray,
@@ -109,7 +108,7 @@ def compensated_reads_finite(
     )
 
 
-@kernel_inline
+@kernel
 def compensated_row(
     state: CompensatedRateControllerState,
     row: int,
@@ -126,7 +125,7 @@ def compensated_row(
     return OK
 
 
-@kernel_inline
+@kernel
 def compensated_law_row(
     state: CompensatedRateControllerState,
     row: int,
@@ -177,7 +176,7 @@ def _law_rows(
         )
 
 
-@kernel_inline
+@kernel
 def compensated_restart_row(state: CompensatedRateControllerState, row: int) -> None:
     """Every part of gimbal ``row`` from rest."""
     rate_restart_row(state.rate, row)

@@ -41,7 +41,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import kernel_inline
 from gimbal_sim.control.nominal import axis_value
 from gimbal_sim.control.tuning import axis_space, axis_values, spec_table
 from gimbal_sim.kernels import kernel
@@ -174,7 +173,7 @@ def no_observer_state() -> DisturbanceObserverState:
     return DisturbanceObserverState(empty, empty, empty, empty, empty, False)
 
 
-@kernel_inline
+@kernel
 def observer_estimate_row(
     state: DisturbanceObserverState,
     row: int,
@@ -200,7 +199,7 @@ def observer_estimate_row(
         estimate[axis] = out
 
 
-@kernel_inline
+@kernel
 def observer_record_row(
     state: DisturbanceObserverState, row: int, torque: tuple[float, float]
 ) -> None:
@@ -226,7 +225,7 @@ def _record_rows(state: DisturbanceObserverState, torque: np.ndarray) -> None:
         observer_record_row(state, row, (torque[row, 0], torque[row, 1]))
 
 
-@kernel_inline
+@kernel
 def observer_restart_row(state: DisturbanceObserverState, row: int) -> None:
     """Gimbal ``row`` from rest: zero states and torques."""
     state.state[row] = 0.0

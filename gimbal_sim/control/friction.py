@@ -24,7 +24,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from gimbal_sim.control.base import kernel_inline
 from gimbal_sim.control.nominal import axis_value
 from gimbal_sim.control.tuning import axis_space, axis_values, spec_table
 from gimbal_sim.kernels import kernel
@@ -102,7 +101,7 @@ def no_feedforward_state() -> FrictionFeedforwardState:
     )
 
 
-@kernel_inline
+@kernel
 def feedforward_row(
     state: FrictionFeedforwardState, row: int, encoder: np.ndarray, torque: np.ndarray
 ) -> None:
@@ -129,7 +128,7 @@ def _feedforward_rows(
         feedforward_row(state, row, encoder[row], torque[row])
 
 
-@kernel_inline
+@kernel
 def feedforward_restart_row(state: FrictionFeedforwardState, row: int) -> None:
     """Gimbal ``row`` at rest: v₋₁ = 0 and θ₋₁ = the next reading."""
     state.rate[row] = 0.0

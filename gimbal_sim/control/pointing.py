@@ -35,7 +35,6 @@ from gimbal_sim.control.base import (
     controller_reads_finite,
     controller_restart_row,
     controller_row,
-    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.tuning import TunableWrapper, axis_space, axis_values, spec_table
@@ -91,7 +90,7 @@ class PointingState(NamedTuple):
     rate_feedforward: bool
 
 
-@kernel_inline
+@kernel
 def pointing_command_row(
     state: PointingState,
     row: int,
@@ -118,7 +117,7 @@ def _command_rows(
         pointing_command_row(state, row, command[row], rate[row], inner[row])
 
 
-@kernel_inline
+@kernel
 def pointing_clear_row(state: PointingState, row: int) -> None:
     """The loop's own state of gimbal ``row`` from rest: e = I = 0."""
     state.error[row] = 0.0
@@ -132,7 +131,7 @@ class PointingKernelState(NamedTuple):
     inner: Any
 
 
-@kernel_inline
+@kernel
 def pointing_reads_finite(
     state: PointingKernelState,
     command: np.ndarray,
@@ -149,7 +148,7 @@ def pointing_reads_finite(
     )
 
 
-@kernel_inline
+@kernel
 def pointing_row(
     state: PointingKernelState,
     row: int,
@@ -167,7 +166,7 @@ def pointing_row(
     return controller_row(state.inner, row, inner, rate, gyro, encoder, torque)
 
 
-@kernel_inline
+@kernel
 def pointing_restart_row(state: PointingKernelState, row: int) -> None:
     """Gimbal ``row`` from rest, the inner controller's too."""
     controller_restart_row(state.inner, row)

@@ -35,7 +35,6 @@ from gimbal_sim.control.base import (
     ControllerBase,
     all_finite,
     checked_input,
-    kernel_inline,
     register_kernels,
     restart_rows,
 )
@@ -176,7 +175,7 @@ class RateControllerState(NamedTuple):
     """The clamp of |elevation| in the secant (rad); 0 without secant compensation."""
 
 
-@kernel_inline
+@kernel
 def secant_scale(state: RateControllerState, encoder: np.ndarray) -> float:
     """sₖ = 1/cos(clip(el, ±limit)) from the encoders (2,); 1 without secant compensation."""
     limit = state.secant_limit
@@ -185,7 +184,7 @@ def secant_scale(state: RateControllerState, encoder: np.ndarray) -> float:
     return 1.0 / math.cos(min(max(encoder[1], -limit), limit))
 
 
-@kernel_inline
+@kernel
 def rate_law_row(
     state: RateControllerState,
     row: int,
@@ -240,7 +239,7 @@ def rate_law_rows(
         rate_law_row(state, row, command[row], rate[row], encoder[row], pair, torque[row])
 
 
-@kernel_inline
+@kernel
 def rate_reads_finite(
     state: RateControllerState,
     command: np.ndarray,
@@ -254,7 +253,7 @@ def rate_reads_finite(
     return all_finite(command) & all_finite(rate) & elevation
 
 
-@kernel_inline
+@kernel
 def rate_row(
     state: RateControllerState,
     row: int,
@@ -271,7 +270,7 @@ def rate_row(
     return OK
 
 
-@kernel_inline
+@kernel
 def rate_restart_row(state: RateControllerState, row: int) -> None:
     """Gimbal ``row`` from rest: I = D = x₋₁ = 0."""
     for axis in range(2):

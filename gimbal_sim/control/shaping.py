@@ -51,7 +51,6 @@ from gimbal_sim.control.base import (
     controller_reads_finite,
     controller_restart_row,
     controller_row,
-    kernel_inline,
     register_kernels,
 )
 from gimbal_sim.control.tuning import TunableWrapper
@@ -277,7 +276,7 @@ class ShapingState(NamedTuple):
     """(s₁, s₂) of each section, (B, 2, n, 2)."""
 
 
-@kernel_inline
+@kernel
 def shaping_filter_row(state: ShapingState, row: int, torque: np.ndarray) -> None:
     """Gimbal ``row``'s torque (2,) through the chain, in place (:class:`TorqueShaping`)."""
     b, a, s = state.b, state.a, state.state
@@ -299,7 +298,7 @@ def _filter_rows(state: ShapingState, torque: np.ndarray) -> None:
         shaping_filter_row(state, row, torque[row])
 
 
-@kernel_inline
+@kernel
 def shaping_clear_row(state: ShapingState, row: int) -> None:
     """Gimbal ``row``'s chain at rest."""
     state.state[row] = 0.0
@@ -312,7 +311,7 @@ class ShapingKernelState(NamedTuple):
     inner: Any
 
 
-@kernel_inline
+@kernel
 def shaping_reads_finite(
     state: ShapingKernelState,
     command: np.ndarray,
@@ -324,7 +323,7 @@ def shaping_reads_finite(
     return controller_reads_finite(state.inner, command, rate, gyro, encoder)
 
 
-@kernel_inline
+@kernel
 def shaping_row(
     state: ShapingKernelState,
     row: int,
@@ -341,7 +340,7 @@ def shaping_row(
     return status
 
 
-@kernel_inline
+@kernel
 def shaping_restart_row(state: ShapingKernelState, row: int) -> None:
     """Gimbal ``row`` from rest, the inner controller's too."""
     controller_restart_row(state.inner, row)
