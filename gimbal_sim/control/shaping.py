@@ -395,6 +395,13 @@ class TorqueShaping(TunableWrapper, ControllerBase):
         for row in rows:
             shaping_clear_row(self._own, row)
 
+    @property
+    def shaping_state(self) -> ShapingState:
+        """The chain's own live arrays (coefficients per gimbal, section states), after a
+        reset: what its kernels read and write, whatever the inner controller is."""
+        self._require_started()
+        return self._own
+
     def kernel_state(self) -> ShapingKernelState | None:
         """Its own live arrays and the inner controller's kernel state, after a reset; None
         where the inner controller has none."""

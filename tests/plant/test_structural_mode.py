@@ -209,14 +209,15 @@ def test_shaping_filters_as_scipy_sosfilt_with_partial_reset():
         encoder=np.zeros((3, 2)),
     )
     out = np.array([shaping.step(np.zeros((3, 2)), dummy, measurement) for _ in range(200)])
-    b, a = shaping._b, shaping._a
+    b, a = shaping.shaping_state.b, shaping.shaping_state.a
     for axis in range(2):
         sos = np.concatenate([b[0, axis], a[0, axis]], axis=-1)
         np.testing.assert_allclose(
             out[:, 0, axis], signal.sosfilt(sos, torque[0, :, axis]), atol=1e-12
         )
     shaping.reset(3, CONTROL_DT, indices=np.array([1]))
-    assert not shaping._state[1].any() and shaping._state[0].any()
+    sections = shaping.shaping_state.state
+    assert not sections[1].any() and sections[0].any()
 
 
 def test_shaping_validation_and_tuning():
@@ -237,7 +238,7 @@ def test_shaping_validation_and_tuning():
     tuned.set_parameters({"shaping_0_frequency_hz_elevation": np.array([150.0, 180.0])})
     again = make_controller(tuned.tuned_table({"shaping_0_frequency_hz_elevation": 180.0}))
     again.reset(1, CONTROL_DT)
-    np.testing.assert_allclose(tuned._b[1], again._b[0], rtol=1e-12)
+    np.testing.assert_allclose(tuned.shaping_state.b[1], again.shaping_state.b[0], rtol=1e-12)
     assert tuned.tuned_table({})["shaping"][0]["frequency_hz"] == [120.0, 150.0]
 
 
