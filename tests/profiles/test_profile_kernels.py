@@ -79,7 +79,9 @@ def test_ideal_square_equals_scipy_square_off_the_edges():
 
 def test_every_mix_of_components_is_one_compiled_signature():
     """The tagged table has one numba type: profiles of different mixes, widths and batch
-    sizes share one compiled profile_rows (no specialisation per mix)."""
+    sizes share one compiled profile_rows (no specialisation per mix). Counted from the
+    first evaluation on, since other tests in this process may have compiled it already."""
+    signatures = None
     for components, channels, batch in (
         (MIXED, CARRIER_CHANNELS, 3),
         (MIXED[:1], CARRIER_CHANNELS, 1),
@@ -87,7 +89,9 @@ def test_every_mix_of_components_is_one_compiled_signature():
         ([{"type": "constant", "channel": "azimuth", "offset": 0.1}], AXES, 1),
     ):
         _profile(components, channels, batch).evaluate(np.zeros((batch, 4)))
-    assert len(profile_rows.signatures) == 1
+        if signatures is None:
+            signatures = len(profile_rows.signatures)
+    assert len(profile_rows.signatures) == signatures
 
 
 def test_a_batch_equals_its_rows_alone_bit_for_bit():
