@@ -12,7 +12,7 @@ the truth of gimbal ``gimbal``: ``imu_rate`` (3,), ``imu_specific_force``
 (azimuth plus, minus, elevation plus, minus: ``accel_specific_force``
 reshaped), ``joint_angle`` (2,); its measurement, written: ``gyro`` (3,),
 ``pairs`` (2, 2), ``encoder`` (2,); ``reading`` (3,) is scratch. Every array
-float64. It runs :func:`~gimbal_sim.sensors.models.sensor_row` for the gyro
+float64. It runs :func:`~gimbal_sim.sensors.kernels.sensor_row` for the gyro
 (row ``gimbal``) and the accelerometers (rows 4·gimbal … 4·gimbal + 3) and
 rounds the encoders, and returns :data:`~gimbal_sim.kernels.OK`, or
 :data:`~gimbal_sim.kernels.HAND_OVER` with nothing changed where a noise
@@ -26,13 +26,8 @@ from typing import NamedTuple
 import numpy as np
 
 from gimbal_sim.kernels import HAND_OVER, OK, kernel
-from gimbal_sim.sensors.models import (
-    AccelerometerModel,
-    GyroModel,
-    InertialSensorState,
-    sensor_ready,
-    sensor_row,
-)
+from gimbal_sim.sensors.kernels import InertialSensorState, sensor_ready, sensor_row
+from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
 from gimbal_sim.sensors.suite_spec import SensorSuiteSpec
 from gimbal_sim.signals import Measurement, PlantTruth
 from gimbal_sim.validation import (

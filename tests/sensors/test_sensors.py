@@ -24,7 +24,7 @@ from gimbal_sim.sensors import (
     simulate_static,
     spec_from_datasheet,
 )
-from gimbal_sim.sensors.models import filter_sample
+from gimbal_sim.sensors.kernels import filter_sample
 from gimbal_sim.sensors.noise import (
     BLOCK,
     FLICKER_FLOOR,
