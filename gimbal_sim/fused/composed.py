@@ -2,9 +2,9 @@
 
 Every piece of per-tick math here is a stage's (:mod:`gimbal_sim.kernels`, the
 stage-kernel contract): the plant's
-(:func:`~gimbal_sim.plant.gimbal_plant.controls_row`,
-:func:`~gimbal_sim.plant.gimbal_plant.unstable_row`,
-:func:`~gimbal_sim.plant.gimbal_plant.record_row`), the profiles'
+(:func:`~gimbal_sim.plant.kernels.controls_row`,
+:func:`~gimbal_sim.plant.kernels.unstable_row`,
+:func:`~gimbal_sim.plant.kernels.record_row`), the profiles'
 (:func:`~gimbal_sim.profiles.kernels.profile_row`), the sensors'
 (:func:`~gimbal_sim.sensors.suite.suite_row`), the filters'
 (:func:`~gimbal_sim.filters.base.filter_rows`) and the controllers'
@@ -16,7 +16,7 @@ module adds is the order, and where a stage's kernel may refuse, the checks
 that let the tick hand over before anything of that stage changed.
 
 Kernels run around each of a tick's physics steps
-(:meth:`~gimbal_sim.plant.gimbal_plant.GimbalPlant.step_gimbals`):
+(:meth:`~gimbal_sim.plant.kernels.GimbalPlant.step_gimbals`):
 :func:`before_physics` before each, :func:`sense` (plant, then sensors) after
 each but the last, :func:`after_physics` (:func:`sense`, then :func:`decide`:
 filter, command, controller) after the last. Each loops over the rows
@@ -31,7 +31,7 @@ import numpy as np
 from gimbal_sim.control.base import controller_reads_finite, controller_row
 from gimbal_sim.filters.base import filter_rows
 from gimbal_sim.kernels import HAND_OVER, NONFINITE_CONTROLLER_INPUT, OK, UNSTABLE, kernel
-from gimbal_sim.plant.gimbal_plant import controls_row, record_row, unstable_row
+from gimbal_sim.plant.kernels import controls_row, record_row, unstable_row
 from gimbal_sim.profiles.kernels import profile_row
 from gimbal_sim.sensors.suite import PAIR_MEMBERS, suite_row
 

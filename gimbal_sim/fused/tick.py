@@ -10,7 +10,8 @@ from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.fused.composed import after_physics, before_physics, sense
 from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, NONFINITE_MEASUREMENT, OK, UNSTABLE
 from gimbal_sim.loop import ClosedLoop, GeneralTick, Tick
-from gimbal_sim.plant.gimbal_plant import GimbalPlant, PlantKernelState
+from gimbal_sim.plant.gimbal_plant import GimbalPlant
+from gimbal_sim.plant.kernels import PlantKernelState
 from gimbal_sim.plant.truth import TruthRows, sensor_spans
 from gimbal_sim.profiles import make_profile
 from gimbal_sim.profiles.base import Profile

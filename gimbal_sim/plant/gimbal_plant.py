@@ -13,8 +13,9 @@ on to t_k+1. A controller acting on that truth acts from the next step on: one
 sample of computational delay, as in a sampled-data servo.
 
 A step's arithmetic besides MuJoCo's is the plant's row kernels
-(:mod:`gimbal_sim.kernels`): :func:`controls_row` (the carrier servos' and
-motors' controls), :func:`unstable_row` (the divergence check) and, in
+(:mod:`gimbal_sim.plant.kernels`, the contract of :mod:`gimbal_sim.kernels`):
+:func:`~gimbal_sim.plant.kernels.controls_row` (the carrier servos' and
+motors' controls), :func:`~gimbal_sim.plant.kernels.unstable_row` (the divergence check) and, in
 :mod:`gimbal_sim.plant.truth`, ``derive_row`` (the derived truth). The fast
 path (:mod:`gimbal_sim.fused`) calls the same kernels with
 :meth:`GimbalPlant.kernel_state`, the plant's live arrays, which it reads and
@@ -25,18 +26,17 @@ and steps the physics through :meth:`GimbalPlant.step_gimbals`.
 from __future__ import annotations
 
 import copy
-import math
 import os
-from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-from gimbal_sim.kernels import HAND_OVER, OK, UNSTABLE, kernel
+from gimbal_sim.kernels import OK
 from gimbal_sim.limits import MAX_RATE_HZ
 from gimbal_sim.plant.compliance import check_physics_rate, mode_edit
 from gimbal_sim.plant.drive import DriveSpec, command_scale, drive_edit
 from gimbal_sim.plant.friction import install_friction
+from gimbal_sim.plant.kernels import MAX_CONTROL, PlantKernelState, unstable_rows, write_controls
 from gimbal_sim.plant.model import (
     GimbalParameters,
     PlantVariation,
@@ -47,7 +47,6 @@ from gimbal_sim.plant.model import (
 )
 from gimbal_sim.plant.truth import (
     Columns,
-    derive_row,
     derived_columns,
     plant_truth,
     sensor_columns,
@@ -74,145 +73,6 @@ _INSTABILITY = np.array(
     ]
 )
 """Warnings MuJoCo raises when it resets an unstable simulation."""
-
-MAX_CONTROL = float(mujoco.mjMAXVAL)
-"""MuJoCo's bound on a control value (``mjMAXVAL``, 1e10): beyond it MuJoCo zeroes the
-control, so a torque command must be finite and below it (the one definition; the
-compiled kernels check against it too)."""
-
-
-class PlantKernelState(NamedTuple):
-    """The plant's arrays as its kernels take them (:meth:`GimbalPlant.kernel_state`): the
-    first four are live (updated in place by the plant's step and by the fast path's),
-    the rest fixed between full resets. Batch B, nu controls, arrays int64 where indices.
-    """
-
-    time: np.ndarray
-    """(B,) s since each gimbal's reset: the time the next step starts from."""
-    diverged: np.ndarray
-    """(B,) bool, gimbals whose simulation went unstable."""
-    ctrl: np.ndarray
-    """(B, nu) the controls :meth:`GimbalPlant.step_gimbals` copies into each ``MjData``."""
-    warnings: np.ndarray
-    """(B, mjNWARNING) int32, MuJoCo's warning counters as last seen."""
-    servo_columns: np.ndarray
-    """(6,) the carrier servos' columns of ``ctrl``."""
-    motor_columns: np.ndarray
-    """(2,) the gimbal motors' columns of ``ctrl``."""
-    feedforward: np.ndarray
-    """(3, 6) the servo control's k_v/k_p, c_a and b/k_p (:func:`controls_row`)."""
-    command_scale: np.ndarray
-    """(2,) control per N·m of torque command, or (0,) for 1 (the torque is the control)."""
-    instability: np.ndarray
-    """MuJoCo's warnings that mean it reset an unstable simulation."""
-    acc_dofs: np.ndarray
-    """(8,) the carrier and gimbal dofs of ``qacc`` the truth keeps."""
-    axes: np.ndarray
-    """(9,) the ``sensordata`` columns of the payload's axes (``truth.derive_row``)."""
-    angacc: np.ndarray
-    """(3,) the ``sensordata`` columns of the payload's angular acceleration."""
-    timestep: float
-    """The physics step h (s)."""
-
-
-@kernel
-def _servo_control(feedforward, channel, position, velocity, acceleration):
-    """u = q_r + (k_v/k_p)·q̇_r + c_a·q̈_r + b/k_p of one carrier channel (GimbalPlant, Notes).
-
-    c_a = (M_ii + k_v·h/2)/k_p: implicitfast evaluates the servo's damping at
-    the end-of-step velocity, which semi-implicit Euler makes the mean
-    velocity over the step, so the reference velocity the damping should meet
-    is the one half a step ahead.
-    """
-    return (
-        position
-        + feedforward[0, channel] * velocity
-        + feedforward[1, channel] * acceleration
-        + feedforward[2, channel]
-    )
-
-
-@kernel
-def controls_row(state, row, position, velocity, acceleration, torque):
-    """The controls of gimbal ``row`` into ``state.ctrl``: the carrier servos following the
-    reference (``position``, ``velocity``, ``acceleration``, (6,) each, SI) and the
-    motors' torque commands ``torque`` (2,) N·m times the command scale.
-
-    Returns :data:`~gimbal_sim.kernels.HAND_OVER`, with the row untouched, where a
-    control is not below MuJoCo's bound (NaN included); else
-    :data:`~gimbal_sim.kernels.OK`.
-    """
-    ff = state.feedforward
-    for a in range(torque.size):
-        if not abs(torque[a]) < MAX_CONTROL:
-            return HAND_OVER
-    for c in range(position.size):
-        u = _servo_control(ff, c, position[c], velocity[c], acceleration[c])
-        if not abs(u) < MAX_CONTROL:
-            return HAND_OVER
-    for c in range(position.size):
-        u = _servo_control(ff, c, position[c], velocity[c], acceleration[c])
-        state.ctrl[row, state.servo_columns[c]] = u
-    scale = state.command_scale
-    for a in range(torque.size):
-        control = torque[a] * scale[a] if scale.size else torque[a]
-        state.ctrl[row, state.motor_columns[a]] = control
-    return OK
-
-
-@kernel
-def write_controls(state, position, velocity, acceleration, torque):
-    """:func:`controls_row` of every gimbal ((B, 6) references, (B, 2) torques); the first
-    status that is not OK, rows from there on untouched."""
-    for row in range(torque.shape[0]):
-        status = controls_row(
-            state, row, position[row], velocity[row], acceleration[row], torque[row]
-        )
-        if status != OK:
-            return status
-    return OK
-
-
-@kernel
-def unstable_row(state, row, sensordata, warnings):
-    """:data:`~gimbal_sim.kernels.UNSTABLE` where gimbal ``row``'s step went unstable: one of
-    MuJoCo's instability warnings counted up from ``state.warnings[row]``, or a
-    non-finite ``sensordata`` value; :data:`~gimbal_sim.kernels.OK` else. Changes
-    nothing."""
-    for w in state.instability:
-        if warnings[w] > state.warnings[row, w]:
-            return UNSTABLE
-    for value in sensordata:
-        if not math.isfinite(value):
-            return UNSTABLE
-    return OK
-
-
-@kernel
-def record_row(state, row, sensordata, qacc, warnings, truth):
-    """The end of a stable step of gimbal ``row`` (``sensordata``, ``qacc``, ``warnings``
-    its outputs): its warning counters kept, its truth into row ``row`` of ``truth``
-    (a :class:`~gimbal_sim.plant.truth.TruthRows`: the step's start time, the outputs,
-    the derived fields of ``derive_row``), its clock advanced by h."""
-    state.warnings[row] = warnings
-    truth.time[row] = state.time[row]
-    truth.rows[row] = sensordata
-    for j in range(state.acc_dofs.size):
-        truth.accelerations[row, j] = qacc[state.acc_dofs[j]]
-    derive_row(
-        state.axes, state.angacc, truth.rows, row, truth.angular_acceleration, truth.los_angles
-    )
-    state.time[row] += state.timestep
-
-
-@kernel
-def unstable_rows(state, sensordata, warnings, unstable):
-    """:func:`unstable_row` of every gimbal into ``unstable`` (B,) bool; True if any."""
-    found = False
-    for row in range(sensordata.shape[0]):
-        unstable[row] = unstable_row(state, row, sensordata[row], warnings[row]) != OK
-        found |= unstable[row]
-    return found
 
 
 class SimulationDiverged(RuntimeError):
@@ -322,7 +182,7 @@ class GimbalPlant:
         kv = -m.actuator_biasprm[act, 2].copy()
         if np.any(kp <= 0):
             raise SpecError("model: carrier servos need a positive gain (gainprm[0] > 0)")
-        # u = q_r + (kv·(q̇_r + q̈_r·dt/2) + M·q̈_r + b)/kp, see _servo_control
+        # u = q_r + (kv·(q̇_r + q̈_r·dt/2) + M·q̈_r + b)/kp, see plant.kernels._servo_control
         self._feedforward = np.array(
             [
                 kv / kp,
@@ -561,7 +421,8 @@ class GimbalPlant:
             limit by the motor, then lagged by its electrical time constant.
         carrier_reference : tuple of 3 ndarrays, shape (B, 6)
             Carrier position, velocity and acceleration at the current time;
-            the servos follow it (:func:`controls_row`, the class's Notes).
+            the servos follow it (:func:`~gimbal_sim.plant.kernels.controls_row`, the
+            class's Notes).
 
         Returns
         -------
@@ -601,7 +462,8 @@ class GimbalPlant:
 
     def finish_step(self, time: np.ndarray) -> PlantTruth:
         """The truth of the step from ``time`` (B,) that :meth:`step_gimbals` took: the
-        divergence marked (:func:`unstable_row`), the clock advanced in place.
+        divergence marked (:func:`~gimbal_sim.plant.kernels.unstable_row`), the clock
+        advanced in place.
 
         A diverged gimbal's truth is NaN.
         """
@@ -650,7 +512,8 @@ class GimbalPlant:
             )
 
     def _servo_controls(self, reference: list[np.ndarray]) -> np.ndarray:
-        """The servo controls of :func:`controls_row`, (B, 6), for the refusal's message."""
+        """The servo controls of :func:`~gimbal_sim.plant.kernels.controls_row`, (B, 6), for
+        the refusal's message."""
         ff = self._feedforward
         return reference[0] + ff[0] * reference[1] + ff[1] * reference[2] + ff[2]
 

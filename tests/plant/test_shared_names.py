@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from gimbal_sim.control.rate import ANTI_WINDUP, ANTI_WINDUP_CODES, RateControllerSpec
-from gimbal_sim.plant.gimbal_plant import MAX_CONTROL, GimbalPlant
+from gimbal_sim.plant.gimbal_plant import GimbalPlant
+from gimbal_sim.plant.kernels import MAX_CONTROL
 from gimbal_sim.plant.model import MOTORS
 from gimbal_sim.signals import AXES
 from gimbal_sim.validation import SpecError
