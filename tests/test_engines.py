@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 
 from gimbal_sim.cli import main
+from gimbal_sim.engine import GeneralTick
 from gimbal_sim.fused import FusedTick
-from gimbal_sim.loop import ClosedLoop, GeneralTick, LoopSpec
+from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.scenario.loader import load_scenario, shipped_scenarios
 
 GENERAL_LOOP = """

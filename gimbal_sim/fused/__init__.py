@@ -1,7 +1,7 @@
 """A compiled tick engine: the stages' own row kernels composed into one tick (numba).
 
 At batch 1 a :meth:`ClosedLoop.step <gimbal_sim.loop.ClosedLoop.step>` on the
-general engine (:class:`~gimbal_sim.loop.GeneralTick`) is one Python call into
+general engine (:class:`~gimbal_sim.engine.GeneralTick`) is one Python call into
 each stage's compiled kernels per stage and physics step, plus the Python
 around them. :class:`FusedTick`, a :class:`~gimbal_sim.loop.TickEngine`,
 calls the same kernels (:mod:`gimbal_sim.kernels`: each stage's per-row

@@ -6,10 +6,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from gimbal_sim.engine import GeneralTick
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.fused.composed import after_physics, before_physics, sense
 from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, NONFINITE_MEASUREMENT, OK, UNSTABLE
-from gimbal_sim.loop import ClosedLoop, GeneralTick, Tick
+from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant.gimbal_plant import GimbalPlant
 from gimbal_sim.plant.kernels import PlantKernelState
 from gimbal_sim.plant.truth import TruthRows, sensor_spans
@@ -50,7 +51,7 @@ class FusedTick(GeneralTick):
 
     A loop built with ``LoopSpec(fused=True)`` makes one and steps through
     it. It returns the same :class:`~gimbal_sim.loop.Tick` and leaves every
-    stage as the general engine (:class:`~gimbal_sim.loop.GeneralTick`), which
+    stage as the general engine (:class:`~gimbal_sim.engine.GeneralTick`), which
     it hands back to for what its kernels do not handle, would: bit for bit, both
     running the stages' own kernels (``tests/test_fused.py``).
 

@@ -70,9 +70,10 @@ from gimbal_sim.control import (
     make_controller,
     shaping_response,
 )
+from gimbal_sim.engine import GeneralTick
 from gimbal_sim.filters import FILTERS, FilterSpec, filter_name, filter_stage, make_filter
 from gimbal_sim.limits import MAX_DURATION, MAX_RATE_HZ, run_ticks
-from gimbal_sim.loop import ClosedLoop, GeneralTick, LoopSpec
+from gimbal_sim.loop import ClosedLoop, LoopSpec
 from gimbal_sim.plant.compliance import check_physics_rate
 from gimbal_sim.plant.drive import DriveSpec
 from gimbal_sim.plant.gimbal_plant import GimbalParameters, GimbalPlant
