@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from gimbal_sim.kernels import HAND_OVER, OK, kernel
-from gimbal_sim.sensors.noise import (
+from gimbal_sim.sensors.stream import (
     NoiseState,
     noise_advance,
     noise_ready,
@@ -159,7 +159,7 @@ class InertialSensorState(NamedTuple):
     delay_line: np.ndarray
     """(B, L, 3) the last L samples, L = delay·f, y_{k−L} at slot k mod L."""
     rate_noise: NoiseState
-    """The rate-noise stream (:data:`~gimbal_sim.sensors.noise.SILENT`: none)."""
+    """The rate-noise stream (:data:`~gimbal_sim.sensors.stream.SILENT`: none)."""
     angle_noise: NoiseState
     """The angle-error stream of the quantization Q (SILENT: none)."""
 

@@ -35,17 +35,9 @@ from scipy.signal import butter, lfilter_zi
 
 from gimbal_sim.kernels import OK
 from gimbal_sim.sensors.kernels import InertialSensorState, sensor_rows
-from gimbal_sim.sensors.noise import (
-    SILENT,
-    FlickerNoise,
-    GaussMarkov,
-    NoiseState,
-    NoiseStream,
-    RandomWalk,
-    Sinusoid,
-    WhiteNoise,
-)
+from gimbal_sim.sensors.noise import FlickerNoise, GaussMarkov, RandomWalk, Sinusoid, WhiteNoise
 from gimbal_sim.sensors.spec import AccelerometerSpec, GyroSpec, InertialSensorSpec
+from gimbal_sim.sensors.stream import SILENT, NoiseState, NoiseStream
 from gimbal_sim.validation import SpecError, require_positive, require_reset_indices
 
 CHANNELS = 3

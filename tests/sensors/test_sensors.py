@@ -30,7 +30,6 @@ from gimbal_sim.sensors.noise import (
     FLICKER_FLOOR,
     FlickerNoise,
     GaussMarkov,
-    NoiseStream,
     RandomWalk,
     Sinusoid,
     WhiteNoise,
@@ -38,6 +37,7 @@ from gimbal_sim.sensors.noise import (
     gauss_markov_avar,
     row_generators,
 )
+from gimbal_sim.sensors.stream import NoiseStream
 from gimbal_sim.sensors.suite import suite_row
 from gimbal_sim.signals import (
     Measurement,
