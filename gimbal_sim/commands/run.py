@@ -19,7 +19,8 @@ from gimbal_sim.env.gimbal_env import GimbalEnv
 from gimbal_sim.limits import MAX_BATCH, MAX_DURATION, run_ticks
 from gimbal_sim.loop import Record
 from gimbal_sim.outputs import atomic_output_dir, output_dir
-from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, Scenario, describe_stage, load_scenario
+from gimbal_sim.scenario.loader import DEFAULT_SCENARIO, Scenario, load_scenario
+from gimbal_sim.scenario.stage_tables import describe_stage
 from gimbal_sim.validation import SpecError, require_range
 
 DEFAULT_SETTLE = 0.5
