@@ -34,9 +34,15 @@ import numpy as np
 from gimbal_sim.kernels import OK
 from gimbal_sim.limits import MAX_RATE_HZ
 from gimbal_sim.plant.compliance import check_physics_rate, mode_edit
+from gimbal_sim.plant.controls import (
+    check_torque,
+    refuse_servo,
+    servo_feedforward,
+    zero_pose_dynamics,
+)
 from gimbal_sim.plant.drive import DriveSpec, command_scale, drive_edit
 from gimbal_sim.plant.friction import install_friction
-from gimbal_sim.plant.kernels import MAX_CONTROL, PlantKernelState, unstable_rows, write_controls
+from gimbal_sim.plant.kernels import PlantKernelState, unstable_rows, write_controls
 from gimbal_sim.plant.model import (
     GimbalParameters,
     PlantVariation,
@@ -51,7 +57,7 @@ from gimbal_sim.plant.truth import (
     plant_truth,
     sensor_columns,
 )
-from gimbal_sim.signals import AXES, CARRIER_CHANNELS, PlantTruth, SensorGeometry
+from gimbal_sim.signals import AXES, PlantTruth, SensorGeometry
 from gimbal_sim.validation import (
     SpecError,
     per_axis,
@@ -152,7 +158,7 @@ class GimbalPlant:
             ]
         )
         self._payload = int(self._gimbal_bodies[-1])
-        self._feedforward_setup()
+        self._feedforward = servo_feedforward(self.model, self._layout, self._timestep)
         self._data: list[mujoco.MjData] = []
         self._models: list[mujoco.MjModel] = []
         self._views: list[tuple] = []
@@ -162,34 +168,6 @@ class GimbalPlant:
         self._time = np.zeros(0)
         self.diverged = np.zeros(0, dtype=bool)
         self._warnings = np.zeros((0, 0), dtype=int)
-
-    # -- model set-up -------------------------------------------------------
-
-    def _zero_pose_dynamics(self) -> tuple[np.ndarray, np.ndarray]:
-        """Diagonal of the joint-space inertia and the bias force at qpos0, at rest."""
-        m = self.model
-        data = mujoco.MjData(m)
-        mujoco.mj_forward(m, data)
-        full = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, data, full)
-        return np.diag(full).copy(), data.qfrc_bias.copy()
-
-    def _feedforward_setup(self) -> None:
-        m, lay = self.model, self._layout
-        inertia, bias = self._zero_pose_dynamics()
-        act = lay.carrier_actuator
-        kp = m.actuator_gainprm[act, 0].copy()
-        kv = -m.actuator_biasprm[act, 2].copy()
-        if np.any(kp <= 0):
-            raise SpecError("model: carrier servos need a positive gain (gainprm[0] > 0)")
-        # u = q_r + (kv·(q̇_r + q̈_r·dt/2) + M·q̈_r + b)/kp, see plant.kernels._servo_control
-        self._feedforward = np.array(
-            [
-                kv / kp,
-                (inertia[lay.carrier_dof] + 0.5 * self.timestep * kv) / kp,
-                bias[lay.carrier_dof] / kp,
-            ]
-        )
 
     # -- properties ---------------------------------------------------------
 
@@ -269,7 +247,7 @@ class GimbalPlant:
     @property
     def effective_inertia(self) -> np.ndarray:
         """Inertia (kg·m²) about each gimbal axis at the zero pose, rotor included, shape (2,)."""
-        return self._zero_pose_dynamics()[0][self._layout.gimbal_dof]
+        return zero_pose_dynamics(self.model)[0][self._layout.gimbal_dof]
 
     @property
     def friction(self) -> np.ndarray:
@@ -309,7 +287,8 @@ class GimbalPlant:
         indices : int array, optional
             Reset only these gimbals; ``None`` resets all.
         carrier_position, carrier_velocity : ndarray, shape (len(indices), 6), optional
-            Initial carrier state (zeros by default), :data:`CARRIER_CHANNELS` order.
+            Initial carrier state (zeros by default), in
+            :data:`~gimbal_sim.signals.CARRIER_CHANNELS` order.
         joint_angle, joint_rate : ndarray, shape (len(indices), 2), optional
             Initial gimbal joint angles (rad) and rates (rad/s).
         """
@@ -433,7 +412,7 @@ class GimbalPlant:
         cmd = np.asarray(motor_command, dtype=float)
         if cmd.shape != (self.batch, 2):
             raise SpecError(f"motor_command has shape {cmd.shape}; expected ({self.batch}, 2)")
-        self._check_torque(cmd)
+        check_torque(cmd)
         reference = [np.asarray(r, dtype=float) for r in carrier_reference]
         if len(reference) != 3 or any(r.shape != (self.batch, 6) for r in reference):
             raise SpecError(
@@ -442,7 +421,7 @@ class GimbalPlant:
                 f"acceleration, each ({self.batch}, 6)"
             )
         if write_controls(self.kernel_state(), *reference, cmd) != OK:
-            self._refuse_servo(self._servo_controls(reference), reference)
+            refuse_servo(self._feedforward, reference)
         time = self._time.copy()
         self.step_gimbals()
         return self.finish_step(time)
@@ -498,32 +477,3 @@ class GimbalPlant:
         if self._live is None or self._live[0] is not self._data[0]:
             self._live = (self._data[0], *(views[0][None] for views in self._outputs))
         return self._live[1:]
-
-    @staticmethod
-    def _check_torque(cmd: np.ndarray) -> None:
-        """Refuse a torque command MuJoCo would zero (before anything changes)."""
-        # one reduction on the happy path: NaN fails the comparison too
-        if not np.abs(cmd).max(initial=0.0) < MAX_CONTROL:
-            require_finite_array("motor_command", cmd)
-            # MuJoCo would zero a control beyond its bound with only a warning
-            raise SpecError(
-                f"motor_command = {np.abs(cmd).max():.3g} N·m is beyond MuJoCo's control "
-                f"bound {MAX_CONTROL:g}; a torque command must be finite and below it"
-            )
-
-    def _servo_controls(self, reference: list[np.ndarray]) -> np.ndarray:
-        """The servo controls of :func:`~gimbal_sim.plant.kernels.controls_row`, (B, 6), for
-        the refusal's message."""
-        ff = self._feedforward
-        return reference[0] + ff[0] * reference[1] + ff[1] * reference[2] + ff[2]
-
-    def _refuse_servo(self, servo: np.ndarray, carrier_reference: list[np.ndarray]) -> None:
-        row, column = np.argwhere(~(np.abs(servo) < MAX_CONTROL))[0]
-        channel = CARRIER_CHANNELS[column]
-        position, velocity, acceleration = (np.asarray(r)[row, column] for r in carrier_reference)
-        raise SpecError(
-            f"the carrier reference of gimbal {row} on {channel} (position {position:.3g}, "
-            f"velocity {velocity:.3g}, acceleration {acceleration:.3g}, SI) needs a servo "
-            f"control {servo[row, column]:.3g}, beyond MuJoCo's bound {MAX_CONTROL:g}: "
-            "the carrier profile is non-finite or far outside gimbal_sim.limits"
-        )
