@@ -12,7 +12,9 @@ The contract between a stage and the fast path:
   read and update in place, so a tick on either path leaves the stage as
   the other would. It returns None where this instance's options have no
   kernel; the fast path then refuses the loop, naming the option.
-- The stage's module defines its per-tick math as ``@kernel`` functions of
+- The stage's module, or the ``kernels`` module of its package
+  (``plant/kernels.py``, ``sensors/kernels.py``, ``profiles/kernels.py``),
+  defines its per-tick math as ``@kernel`` functions of
   one row (one gimbal): ``f(state, row, inputs..., outputs...) -> status``,
   and a ``@kernel`` loop over the rows that the stage's ``step`` calls.
   The fast path imports the row function from that module and calls it
