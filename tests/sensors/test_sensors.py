@@ -24,13 +24,12 @@ from gimbal_sim.sensors import (
     simulate_static,
     spec_from_datasheet,
 )
-from gimbal_sim.sensors.models import filter_sample
+from gimbal_sim.sensors.kernels import filter_sample
 from gimbal_sim.sensors.noise import (
     BLOCK,
     FLICKER_FLOOR,
     FlickerNoise,
     GaussMarkov,
-    NoiseStream,
     RandomWalk,
     Sinusoid,
     WhiteNoise,
@@ -38,6 +37,7 @@ from gimbal_sim.sensors.noise import (
     gauss_markov_avar,
     row_generators,
 )
+from gimbal_sim.sensors.stream import NoiseStream
 from gimbal_sim.sensors.suite import suite_row
 from gimbal_sim.signals import (
     Measurement,
