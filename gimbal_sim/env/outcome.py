@@ -167,17 +167,25 @@ def outcome_row(
     state.reward[i] = 0.0 if diverged[i] else -total
     at_stop = abs(joint_angle[i, 1]) >= state.stop_angle
     state.terminated[i] = diverged[i] or at_stop
+    _episode_row(state, i, time, carrier_position, carrier_velocity, gyro_bias)
+    state.flags[i, 0] = diverged[i]
+    state.flags[i, 1] = at_stop and not diverged[i]
+    state.flags[i, 2] = clipped[i]
+    state.clipped_steps[i] += clipped[i]
+    return OK
+
+
+@kernel(inline=True)
+def _episode_row(state, i, time, carrier_position, carrier_velocity, gyro_bias):
+    """The info's time (s), carrier position and velocity (B, 6) and the gyro's true bias
+    (B, 3) rad/s of row ``i``, copied into ``state.info``."""
+    n = INFO_OFFSETS
     state.info[i, n.time] = time[i]
     for k in range(carrier_position.shape[1]):
         state.info[i, n.carrier_position + k] = carrier_position[i, k]
         state.info[i, n.carrier_velocity + k] = carrier_velocity[i, k]
     for k in range(gyro_bias.shape[1]):
         state.info[i, n.gyro_bias + k] = gyro_bias[i, k]
-    state.flags[i, 0] = diverged[i]
-    state.flags[i, 1] = at_stop and not diverged[i]
-    state.flags[i, 2] = clipped[i]
-    state.clipped_steps[i] += clipped[i]
-    return OK
 
 
 @kernel
