@@ -18,8 +18,8 @@ compiled calls around the plant's ``mj_step`` loop
 A loop built with ``LoopSpec(fused=True)`` (a scenario's ``fused = true``,
 ``gymnasium.make(id, fused=True)``, ``gimbal-sim run --fused``) has it as its
 engine (the scenario injects it; this package builds on :mod:`gimbal_sim.loop`,
-never the other way round); an environment over such a loop also takes its
-observation and reward from one kernel call (:class:`FusedOutcome`).
+never the other way round). An environment's observation, reward and info come
+from one row kernel on either engine (:mod:`gimbal_sim.env.outcome`).
 
 The kernels read and write the stages' own live arrays, so a general tick may
 follow a fused one, or precede it, at any time, and both give the same tick
@@ -39,7 +39,6 @@ compiles the composition for the loop's stage classes, or loads it from the
 kernel cache (:mod:`gimbal_sim.kernels`).
 """
 
-from gimbal_sim.fused.outcome import FusedOutcome
 from gimbal_sim.fused.tick import FusedRefusal, FusedTick
 
-__all__ = ["FusedOutcome", "FusedRefusal", "FusedTick"]
+__all__ = ["FusedRefusal", "FusedTick"]
