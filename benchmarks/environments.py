@@ -146,23 +146,26 @@ def env_for(filter_name: str, fused: bool = False) -> gymnasium.Env:
 
 
 _FIRST_TICK = """
-import time, numpy as np
+import time
+start = time.perf_counter()
+import numpy as np
 from dataclasses import replace
 from gimbal_sim.scenario.loader import load_scenario
 loop = replace(load_scenario({scenario!r}), fused=True).build()
 loop.reset(1, np.random.default_rng(0))
-start = time.perf_counter()
 loop.step()
 print(time.perf_counter() - start)
 """
 
 
 def fused_start() -> dict:
-    """Seconds of the first fused tick of the default scenario in a fresh process, with
-    an empty numba cache (the kernels' compile) and then with the cache it left."""
+    """Seconds from a fresh process's first import to the end of the default scenario's
+    first fused tick (import, build, reset, tick), with an empty kernel cache (every
+    kernel the loop runs compiled: ``GIMBAL_SIM_KERNEL_CACHE`` a new folder) and then
+    with the cache it left."""
     code = _FIRST_TICK.format(scenario=DEFAULT_SCENARIO)
     with tempfile.TemporaryDirectory() as cache:
-        environment = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        environment = {**os.environ, "GIMBAL_SIM_KERNEL_CACHE": cache, "NUMBA_CACHE_DIR": cache}
         seconds = [
             float(
                 subprocess.run(
@@ -425,7 +428,7 @@ def env_text(rows: list[dict], summary: dict) -> str:
     if "fused_start" in summary:
         start = summary["fused_start"]
         lines.append(
-            f"{'first fused tick, empty / warm numba cache':45s} "
+            f"{'start to first fused tick, empty / warm cache':45s} "
             f"{start['first_tick_empty_cache_s']:.2f} s / {start['first_tick_warm_cache_s']:.2f} s"
         )
     return "\n".join(lines)
