@@ -26,8 +26,6 @@ batch-1 loop of it bit for bit.
 
 from __future__ import annotations
 
-import numpy as np
-
 from gimbal_sim.control.base import controller_reads_finite, controller_row
 from gimbal_sim.filters.base import filter_rows
 from gimbal_sim.kernels import HAND_OVER, NONFINITE_CONTROLLER_INPUT, OK, UNSTABLE, kernel
@@ -36,11 +34,12 @@ from gimbal_sim.profiles.kernels import profile_row
 from gimbal_sim.sensors.suite import PAIR_MEMBERS, suite_row
 
 
-@kernel
-def before_physics(plant, carrier, applied):
+@kernel(allocates=False)
+def before_physics(plant, carrier, applied, reference):
     """Servo and motor controls of every gimbal into ``plant.ctrl`` (B, nu), before
     ``mj_step``: the carrier profile's reference (q_r, q̇_r, q̈_r) at the plant's time,
-    then the plant's :func:`controls_row` with the torques ``applied`` (B, 2) N·m.
+    written into ``reference`` (3, B, C), then the plant's :func:`controls_row` with the
+    torques ``applied`` (B, 2) N·m.
 
     Returns :data:`HAND_OVER` for a diverged gimbal or a control not below
     MuJoCo's bound: the general engine then runs the physics step (and names the
@@ -50,8 +49,7 @@ def before_physics(plant, carrier, applied):
     for i in range(batch):
         if plant.diverged[i]:
             return HAND_OVER
-    shape = (batch, plant.servo_columns.size)
-    p, v, acc = np.empty(shape), np.empty(shape), np.empty(shape)
+    p, v, acc = reference[0], reference[1], reference[2]
     for i in range(batch):
         profile_row(carrier, i, plant.time[i], p, v, acc)
         status = controls_row(plant, i, p[i], v[i], acc[i], applied[i])
@@ -60,7 +58,7 @@ def before_physics(plant, carrier, applied):
     return OK
 
 
-@kernel
+@kernel(allocates=False)
 def plant_rows(plant, sensordata, qacc, warnings, truth):
     """The plant's end of a step: :data:`UNSTABLE`, changing nothing, where a gimbal went
     unstable (:func:`unstable_row`); else every row's truth (:func:`record_row`) from
@@ -74,7 +72,7 @@ def plant_rows(plant, sensordata, qacc, warnings, truth):
     return OK
 
 
-@kernel
+@kernel(allocates=False)
 def sense(plant, sensordata, qacc, warnings, truth, columns, sensors, out):
     """The plant and the sensors after one ``mj_step``: :data:`UNSTABLE`, nothing changed
     (:func:`plant_rows`), or :data:`OK` with ``truth`` and every gimbal's measurement
@@ -84,7 +82,7 @@ def sense(plant, sensordata, qacc, warnings, truth, columns, sensors, out):
     status = plant_rows(plant, sensordata, qacc, warnings, truth)
     if status != OK:
         return status
-    reading = np.empty(3)
+    reading = out.reading
     gyro, force, pairs, angle = columns.imu_rate, columns.imu_force, columns.pairs, columns.angle
     for i in range(truth.rows.shape[0]):
         r = truth.rows[i]
@@ -105,7 +103,7 @@ def sense(plant, sensordata, qacc, warnings, truth, columns, sensors, out):
     return OK
 
 
-@kernel
+@kernel(allocates=False)
 def decide(filter_state, command, offset, controller, time, out):
     """The filter, the rate command and the controller on the measurement in ``out``.
 
@@ -119,7 +117,7 @@ def decide(filter_state, command, offset, controller, time, out):
     if status != OK:
         return status
     batch, width = out.command.shape
-    p, v, acc = np.empty((batch, width)), np.empty((batch, width)), np.empty((batch, width))
+    p, v, acc = out.profile[0], out.profile[1], out.profile[2]
     for i in range(batch):
         profile_row(command, i, time[i], p, v, acc)
         for axis in range(width):
@@ -142,7 +140,7 @@ def decide(filter_state, command, offset, controller, time, out):
     return OK
 
 
-@kernel
+@kernel(allocates=False)
 def after_physics(
     plant,
     sensordata,

@@ -125,7 +125,8 @@ class FusedTick(GeneralTick):
         for step in range(substeps):
             held = applied if step == substeps - 1 else self.held
             loop.sensors.ensure(1)
-            if before_physics(state, loop.carrier.kernel_state(), held) != OK:
+            reference = np.empty((3, loop.batch, state.servo_columns.size))
+            if before_physics(state, loop.carrier.kernel_state(), held, reference) != OK:
                 return self._general_from(step, applied, rate_offset, last)
             plant.step_gimbals()
             if step == substeps - 1:
@@ -253,10 +254,15 @@ class _Outputs(NamedTuple):
     rejected: np.ndarray
     command: np.ndarray
     torque: np.ndarray
+    profile: np.ndarray
+    """Scratch: the command profile's p, v, a (3, B, 2)."""
+    reading: np.ndarray
+    """Scratch: one sensor reading (3,)."""
 
     @classmethod
     def empty(cls, batch: int, estimate: int) -> _Outputs:
-        """Uninitialised outputs for ``batch`` gimbals and ``estimate`` estimate columns."""
+        """Uninitialised outputs for ``batch`` gimbals and ``estimate`` estimate columns (the
+        kernels allocate nothing, so they compile without numba's reference counting)."""
         return cls(
             np.empty((batch, 3)),
             np.empty((batch, 2, 2)),
@@ -265,4 +271,6 @@ class _Outputs(NamedTuple):
             np.empty(batch, dtype=bool),
             np.empty((batch, 2)),
             np.empty((batch, 2)),
+            np.empty((3, batch, 2)),
+            np.empty(3),
         )

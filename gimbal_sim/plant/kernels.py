@@ -142,9 +142,13 @@ def record_row(state, row, sensordata, qacc, warnings, truth):
     its outputs): its warning counters kept, its truth into row ``row`` of ``truth``
     (a :class:`~gimbal_sim.plant.truth.TruthRows`: the step's start time, the outputs,
     the derived fields of ``derive_row``), its clock advanced by h."""
-    state.warnings[row] = warnings
+    # element by element: a whole-row copy needs numba's runtime (the composed tick runs
+    # without it)
+    for w in range(warnings.size):
+        state.warnings[row, w] = warnings[w]
     truth.time[row] = state.time[row]
-    truth.rows[row] = sensordata
+    for j in range(sensordata.size):
+        truth.rows[row, j] = sensordata[j]
     for j in range(state.acc_dofs.size):
         truth.accelerations[row, j] = qacc[state.acc_dofs[j]]
     derive_row(
