@@ -5,11 +5,11 @@ measurement or an unbuilt gain changes nothing."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import fields
 
 import numpy as np
 import pytest
+from filter_cases import DT, GEOMETRY, kalman_spec
 from filterpy.kalman import KalmanFilter
 from scipy import signal
 
@@ -30,23 +30,11 @@ from gimbal_sim.filters import (
 from gimbal_sim.filters.base import filter_rows
 from gimbal_sim.filters.kalman.schedule import ScheduleCache
 from gimbal_sim.kernels import HAND_OVER, OK
-from gimbal_sim.signals import Measurement, SensorGeometry
+from gimbal_sim.signals import Measurement
 from gimbal_sim.testing import synthetic_record
 
-DEG = math.pi / 180.0
-DT = 1e-3
-GEOMETRY = SensorGeometry(np.array([0.05, 0.05]))
-KALMAN = FusionKalmanSpec(
-    gyro_noise=1.0 * DEG,
-    acceleration_noise=math.sqrt(5.0) * DEG,
-    angle_noise=2e-4,
-    gyro_drift_noise=1.0 * DEG,
-    accel_drift_noise=10.0 * DEG,
-    initial_gyro_drift_std=0.5 * DEG,
-    initial_accel_drift_std=1.0 * DEG,
-    gain_tolerance=1e-9,  # the schedule's gains equal the exact ones to 1e-9·max|K∞|
-)
-KALMAN_FREEZING = FusionKalmanSpec(**{**KALMAN.__dict__, "gain_tolerance": 1e-2})
+KALMAN = kalman_spec(1e-9)  # the schedule's gains equal the exact ones to 1e-9·max|K∞|
+KALMAN_FREEZING = kalman_spec(1e-2)
 
 
 def _filters(on_nonfinite: str = "skip") -> dict[str, object]:

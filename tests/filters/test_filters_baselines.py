@@ -8,6 +8,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from filter_cases import DT, kalman_spec
 from scipy import signal
 
 from gimbal_sim.filters import (
@@ -18,7 +19,6 @@ from gimbal_sim.filters import (
     ForwardLinearPredictor,
     ForwardLinearPredictorSpec,
     FusionKalmanFilter,
-    FusionKalmanSpec,
     LowPassFilter,
     LowPassSpec,
     PassThrough,
@@ -27,23 +27,11 @@ from gimbal_sim.filters import (
     measurement_at,
     stack_estimates,
 )
-from gimbal_sim.signals import STANDARD_GRAVITY, Measurement, SensorGeometry
+from gimbal_sim.signals import STANDARD_GRAVITY, Measurement
 from gimbal_sim.testing import check_filter
 from gimbal_sim.validation import SpecError
 
-DEG = math.pi / 180.0
-DT = 1e-3
-GEOMETRY = SensorGeometry(np.array([0.05, 0.05]))
-KALMAN = FusionKalmanSpec(
-    gyro_noise=1.0 * DEG,
-    acceleration_noise=math.sqrt(5.0) * DEG,
-    angle_noise=2e-4,
-    gyro_drift_noise=1.0 * DEG,
-    accel_drift_noise=10.0 * DEG,
-    initial_gyro_drift_std=0.5 * DEG,
-    initial_accel_drift_std=1.0 * DEG,
-    gain_tolerance=1e-2,  # freezes after a few hundred ticks: both paths are exercised
-)
+KALMAN = kalman_spec(1e-2)  # freezes after a few hundred ticks: both paths are exercised
 
 
 def random_record(rng: np.random.Generator, batch: int, ticks: int) -> Measurement:
