@@ -26,8 +26,13 @@ batch-1 loop of it bit for bit.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+
 from gimbal_sim.control.base import controller_reads_finite, controller_row
 from gimbal_sim.filters.base import filter_rows
+from gimbal_sim.fused.stored import load
 from gimbal_sim.kernels import HAND_OVER, NONFINITE_CONTROLLER_INPUT, OK, UNSTABLE, kernel
 from gimbal_sim.plant.kernels import controls_row, record_row, unstable_row
 from gimbal_sim.profiles.kernels import profile_row
@@ -161,3 +166,69 @@ def after_physics(
     if status != OK:
         return status
     return decide(filter_state, command, offset, controller, truth.time, out)
+
+
+class FusedState(NamedTuple):
+    """Everything a fused tick's kernels take, stored once
+    (:class:`~gimbal_sim.fused.stored.StoredState`) and read back by :func:`stored_before`,
+    :func:`stored_sense` and :func:`stored_after` from its address. The stages' states
+    are their ``kernel_state()``; the rest are the engine's buffers, (B, ...) each,
+    allocated with the stored state and written in place."""
+
+    plant: NamedTuple
+    carrier: NamedTuple
+    columns: NamedTuple
+    sensors: NamedTuple
+    filter: NamedTuple
+    command: NamedTuple
+    controller: NamedTuple
+    applied: np.ndarray
+    """(B, 2) N·m, the torque switching in at the tick's last physics step."""
+    held: np.ndarray
+    """(B, 2) N·m, the torque acting over a tick's first n − 1 physics steps."""
+    offset: np.ndarray
+    """(B, 2) rad/s, the rate command's offset this tick (read where one is given)."""
+    no_offset: np.ndarray
+    """(0, 2): no offset."""
+    reference: np.ndarray
+    """Scratch: the carrier's reference (3, B, C)."""
+    truth: NamedTuple
+    """The step's :class:`~gimbal_sim.plant.truth.TruthRows`."""
+    out: NamedTuple
+    """The tick's outputs (``gimbal_sim.fused.tick``)."""
+
+
+@kernel
+def stored_before(address, witness, last):
+    """:func:`before_physics` on the stored state at ``address``: with ``applied`` at the
+    tick's ``last`` physics step, else ``held``."""
+    s = load(address, witness)
+    return before_physics(s.plant, s.carrier, s.applied if last else s.held, s.reference)
+
+
+@kernel
+def stored_sense(address, witness, sensordata, qacc, warnings):
+    """:func:`sense` on the stored state at ``address`` and a step's outputs."""
+    s = load(address, witness)
+    return sense(s.plant, sensordata, qacc, warnings, s.truth, s.columns, s.sensors, s.out)
+
+
+@kernel
+def stored_after(address, witness, sensordata, qacc, warnings, offset):
+    """:func:`after_physics` on the stored state at ``address`` and the last step's
+    outputs, with the stored ``offset`` where ``offset`` is true."""
+    s = load(address, witness)
+    return after_physics(
+        s.plant,
+        sensordata,
+        qacc,
+        warnings,
+        s.truth,
+        s.columns,
+        s.sensors,
+        s.filter,
+        s.command,
+        s.offset if offset else s.no_offset,
+        s.controller,
+        s.out,
+    )

@@ -8,11 +8,12 @@ import numpy as np
 
 from gimbal_sim.engine import GeneralTick
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
-from gimbal_sim.fused.composed import after_physics, before_physics, sense
+from gimbal_sim.filters.kalman.schedule import NEVER
+from gimbal_sim.fused.composed import FusedState, stored_after, stored_before, stored_sense
+from gimbal_sim.fused.stored import StoredState, entry_point
 from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, NONFINITE_MEASUREMENT, OK, UNSTABLE
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant.gimbal_plant import GimbalPlant
-from gimbal_sim.plant.kernels import PlantKernelState
 from gimbal_sim.plant.truth import TruthRows, sensor_spans
 from gimbal_sim.profiles import make_profile
 from gimbal_sim.profiles.base import Profile
@@ -71,6 +72,8 @@ class FusedTick(GeneralTick):
         # no command profile: a profile of no components, exactly 0 (the general path's)
         self._zero_command = make_profile([], AXES).kernel_state()
         self._no_offset = np.empty((0, 2))
+        self._stored: StoredState | None = None
+        self._ticks = self._horizon = 0
 
     # -- what the kernels implement ---------------------------------------------------
 
@@ -109,6 +112,79 @@ class FusedTick(GeneralTick):
         """
         return cls.refusal(loop) is None
 
+    # -- the stored state ----------------------------------------------------------------
+
+    def reset(self, batch: int, indices: np.ndarray | None) -> None:
+        """The general engine's reset; the stored state is built again at the next tick
+        (the stages may change theirs until then)."""
+        super().reset(batch, indices)
+        self._drop()
+
+    def _drop(self) -> None:
+        if self._stored is not None:
+            self._stored.close()
+            self._stored = None
+
+    def _current(self) -> StoredState:
+        """The stored state (:class:`FusedState`), stored again where it went stale: after a
+        reset, a refill of the sensors' noise buffers, or where the Kalman gain table the
+        stored one holds does not reach the ages this tick needs."""
+        self._ticks += 1
+        if self._stored is not None and self._ticks > self._horizon:
+            self._drop()
+        if self._stored is None:
+            self._store()
+        return self._stored
+
+    def _store(self) -> None:
+        loop = self.loop
+        filter_state, controller_state = self._decision_states()
+        plant = loop.plant.kernel_state()
+        outputs = loop.plant.outputs()
+        batch, width = outputs[0].shape
+        command = self._zero_command if loop.command is None else loop.command.kernel_state()
+        self._stored = stored = StoredState(
+            FusedState(
+                plant=plant,
+                carrier=loop.carrier.kernel_state(),
+                columns=self._columns,
+                sensors=loop.sensors.kernel_state(),
+                filter=filter_state,
+                command=command,
+                controller=controller_state,
+                applied=np.zeros((batch, 2)),
+                held=np.zeros((batch, 2)),
+                offset=np.zeros((batch, 2)),
+                no_offset=self._no_offset,
+                reference=np.empty((3, batch, plant.servo_columns.size)),
+                truth=TruthRows.empty(batch, width, plant.acc_dofs.size),
+                out=_Outputs.empty(batch, 2 * len(loop.filter.fields)),
+            )
+        )
+        self._before = entry_point(stored_before, stored, True)
+        self._sense = entry_point(stored_sense, stored, *outputs)
+        self._after = entry_point(stored_after, stored, *outputs, True)
+        self._ticks = 0
+
+    def _decision_states(self) -> tuple[NamedTuple, NamedTuple]:
+        """The filter's and the controller's kernel states (the Kalman filter's gain schedule
+        built through its oldest gimbal's age first), and for how many ticks they hold."""
+        loop = self.loop
+        states = []
+        self._horizon = NEVER
+        for name in ("filter", "controller"):
+            stage = getattr(loop, name)
+            state = stage.kernel_state()
+            if state is None:
+                raise FusedRefusal(f"{name} {type(stage).__name__} (it wraps one without kernels)")
+            if isinstance(stage, FusionKalmanFilter):
+                oldest = int(state.age.max())
+                state = stage.extend_schedule(oldest)
+                # ages grow by one a tick at most: a tick early, to stay clear of the edge
+                self._horizon = min(self._horizon, state.gains.built_through - oldest - 1)
+            states.append(state)
+        return tuple(states)
+
     # -- the tick ----------------------------------------------------------------------
 
     def step(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick:
@@ -117,56 +193,40 @@ class FusedTick(GeneralTick):
         loop = self.loop
         if any(getattr(loop, n) is not s for n, s in zip(_STAGE_NAMES, self._stages, strict=True)):
             self._refuse_replaced()
-        filter_state, controller_state = self._decision_states()
         plant, substeps = loop.plant, loop.substeps
-        state = plant.kernel_state()
+        if loop.sensors.ensure(substeps):
+            self._drop()
+        stored = self._current()
+        value, address, witness = stored.value, stored.address, stored.witness
         applied = self.torque_command if torque is None else torque
+        np.copyto(value.applied, applied)
+        if substeps > 1:
+            np.copyto(value.held, self.held)
         last = None
         for step in range(substeps):
-            held = applied if step == substeps - 1 else self.held
-            loop.sensors.ensure(1)
-            reference = np.empty((3, loop.batch, state.servo_columns.size))
-            if before_physics(state, loop.carrier.kernel_state(), held, reference) != OK:
+            final = step == substeps - 1
+            if self._before(address, witness, final) != OK:
                 return self._general_from(step, applied, rate_offset, last)
             plant.step_gimbals()
-            if step == substeps - 1:
+            if final:
                 break
-            outputs = plant.outputs()
-            truth, out = self._rows(state, outputs[0])
-            sensors = self._columns, loop.sensors.kernel_state()
-            if sense(state, *outputs, truth, *sensors, out) != OK:
+            if self._sense(address, witness, *plant.outputs()) != OK:
                 return self._general_from(step + 1, applied, rate_offset, self._unstable())
-            last = self._measured(truth, out)
+            last = self._measured(value)
         if substeps > 1:
             self.held = applied.copy()
-        return self._after_physics(state, filter_state, controller_state, rate_offset)
+        return self._after_physics(value, rate_offset)
 
-    def _decision_states(self) -> tuple[NamedTuple, NamedTuple]:
-        """The filter's and the controller's kernel states for this tick (the Kalman
-        filter's gain schedule built through its oldest gimbal's age first)."""
-        loop = self.loop
-        states = []
-        for name in ("filter", "controller"):
-            stage = getattr(loop, name)
-            state = stage.kernel_state()
-            if state is None:
-                raise FusedRefusal(f"{name} {type(stage).__name__} (it wraps one without kernels)")
-            if isinstance(stage, FusionKalmanFilter):
-                state = stage.extend_schedule(int(state.age.max()))
-            states.append(state)
-        return tuple(states)
-
-    def _rows(self, state: PlantKernelState, sensordata: np.ndarray) -> tuple[TruthRows, _Outputs]:
-        """Fresh arrays for a physics step's truth (``sensordata`` (B, n) its outputs) and
-        the tick's outputs."""
-        batch, width = sensordata.shape
-        truth = TruthRows.empty(batch, width, state.acc_dofs.size)
-        return truth, _Outputs.empty(batch, 2 * len(self.loop.filter.fields))
-
-    def _measured(self, truth: TruthRows, out: _Outputs) -> tuple[PlantTruth, Measurement]:
-        """The truth and the measurement the kernels wrote, as the stages return them."""
+    def _measured(self, value: FusedState) -> tuple[PlantTruth, Measurement]:
+        """Copies of the truth and the measurement the kernels wrote, as the stages return
+        them (the buffers are the next step's)."""
+        truth = TruthRows(*(a.copy() for a in value.truth))
+        out = value.out
         measurement = Measurement(
-            time=truth.time.copy(), gyro=out.gyro, accel_pairs=out.pairs, encoder=out.encoder
+            time=truth.time.copy(),
+            gyro=out.gyro.copy(),
+            accel_pairs=out.pairs.copy(),
+            encoder=out.encoder.copy(),
         )
         return truth.truth(self.loop.plant.columns), measurement
 
@@ -189,47 +249,34 @@ class FusedTick(GeneralTick):
         truth, measurement = self.physics(applied, step, last)
         return self.finish(truth, measurement, self.loop.filter.step(measurement), offset)
 
-    def _after_physics(
-        self,
-        state: PlantKernelState,
-        filter_state: NamedTuple,
-        controller_state: NamedTuple,
-        offset: np.ndarray | None,
-    ) -> Tick:
+    def _after_physics(self, value: FusedState, offset: np.ndarray | None) -> Tick:
         """The kernels after the last physics step
         (:func:`~gimbal_sim.fused.composed.after_physics`) and the tick they give, or the
         general engine's end of it."""
         loop = self.loop
-        plant, filt = loop.plant, loop.filter
-        outputs = plant.outputs()
-        truth, out = self._rows(state, outputs[0])
-        command = self._zero_command if loop.command is None else loop.command.kernel_state()
-        status = after_physics(
-            state,
-            *outputs,
-            truth,
-            self._columns,
-            loop.sensors.kernel_state(),
-            filter_state,
-            command,
-            self._no_offset if offset is None else offset,
-            controller_state,
-            out,
+        stored = self._stored
+        if offset is not None:
+            np.copyto(value.offset, offset)
+        status = self._after(
+            stored.address, stored.witness, *loop.plant.outputs(), offset is not None
         )
+        filt = loop.filter
         if status == UNSTABLE:
             truth, measurement = self._unstable()
             return self.finish(truth, measurement, filt.step(measurement), offset)
-        plant_truth, measurement = self._measured(truth, out)
+        plant_truth, measurement = self._measured(value)
         if status == NONFINITE_MEASUREMENT:
             return self.finish(plant_truth, measurement, filt.step(measurement), offset)
+        out = value.out
+        estimated = out.estimate.copy()
         estimate = Estimate(
-            rejected=out.rejected,
-            **{name: out.estimate[:, 2 * f : 2 * f + 2] for f, name in enumerate(filt.fields)},
+            rejected=out.rejected.copy(),
+            **{name: estimated[:, 2 * f : 2 * f + 2] for f, name in enumerate(filt.fields)},
         )
         if status == NONFINITE_CONTROLLER_INPUT:
             return self.finish(plant_truth, measurement, estimate, offset)
-        self.torque_command = out.torque
-        return Tick(plant_truth, measurement, estimate, out.command, out.torque)
+        self.torque_command = out.torque.copy()
+        return Tick(plant_truth, measurement, estimate, out.command.copy(), self.torque_command)
 
     def _refuse_replaced(self) -> None:
         name = next(
