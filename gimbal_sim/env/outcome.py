@@ -36,9 +36,11 @@ import numpy as np
 
 from gimbal_sim.env.info import INFO_FLAGS, INFO_OFFSETS, INFO_WIDTH, StepInfo
 from gimbal_sim.env.observation import OBSERVATION_OFFSETS, OBSERVATION_SIZE, ObservationOffsets
+from gimbal_sim.fused.stored import StoredState, entry_point, load
 from gimbal_sim.kernels import OK, kernel
 from gimbal_sim.loop import Tick
-from gimbal_sim.signals import GYRO_COLUMNS, SensorGeometry
+from gimbal_sim.plant.truth import Columns
+from gimbal_sim.signals import CARRIER_CHANNELS, GYRO_COLUMNS, SensorGeometry
 
 
 class OutcomeState(NamedTuple):
@@ -219,6 +221,53 @@ def outcome_rows(
     return OK
 
 
+class TickSpans(NamedTuple):
+    """Where the truths the outcome reads start in a ``sensordata`` row of a fused tick's
+    buffers (:class:`~gimbal_sim.fused.composed.FusedState`), and the estimate's first
+    drift column (−1: the filter estimates none)."""
+
+    imu_rate: int
+    motor_torque: int
+    joint_angle: int
+    carrier_position: int
+    carrier_velocity: int
+    drift: int
+
+    @classmethod
+    def of(cls, columns: Columns, fields: tuple[str, ...]) -> TickSpans:
+        """The spans of a plant's :data:`~gimbal_sim.plant.truth.Columns` (contiguous, as a
+        fused loop's are) and a filter's estimate ``fields`` (two columns each)."""
+        names = ("imu_gyro", "motor_torque", "joint_angle", "carrier_position")
+        starts = [columns[name].start for name in (*names, "carrier_velocity")]
+        drift = 2 * fields.index("gyro_drift") if "gyro_drift" in fields else -1
+        return cls(*starts, drift)
+
+
+@kernel
+def stored_outcome(
+    tick_address, tick_witness, address, witness, previous_action, rate_offset, gyro_bias, clipped
+):
+    """:func:`outcome_row` of every row on a fused tick's buffers (stored at
+    ``tick_address``) and the outcome's state (``address``: an :class:`OutcomeState` and
+    the :class:`TickSpans`), with the arguments of :meth:`Outcome.step`."""
+    tick, (state, spans) = load(tick_address, tick_witness), load(address, witness)
+    out, truth = tick.out, tick.truth
+    rows, carrier = truth.rows, len(CARRIER_CHANNELS)
+    start = spans.drift if spans.drift >= 0 else 0
+    drift = out.estimate[:, start : start + (2 if spans.drift >= 0 else 0)]
+    for i in range(state.obs.shape[0]):
+        outcome_row(
+            state, i, out.estimate[:, 0:2], out.gyro, out.pairs, out.encoder, out.command,
+            drift, previous_action, rows[:, spans.imu_rate : spans.imu_rate + 3],
+            rate_offset, rows[:, spans.motor_torque : spans.motor_torque + 2],
+            rows[:, spans.joint_angle : spans.joint_angle + 2], truth.time,
+            rows[:, spans.carrier_position : spans.carrier_position + carrier],
+            rows[:, spans.carrier_velocity : spans.carrier_velocity + carrier],
+            gyro_bias, tick.plant.diverged, clipped,
+        )  # fmt: skip
+    return OK
+
+
 class Outcome:
     """The observation, reward, termination and info of B gimbals' ticks, written by
     :func:`outcome_rows` into arrays allocated once (module docstring).
@@ -271,6 +320,8 @@ class Outcome:
         )
         self._no_drift = np.empty((0, 2))
         self._no_offset = np.zeros((batch, 2))
+        self._stored: StoredState | None = None
+        self._entry = None
 
     def kernel_state(self) -> OutcomeState:
         """The live arrays :func:`outcome_row` reads and writes (module docstring)."""
@@ -330,6 +381,30 @@ class Outcome:
         )
         return self.result()
 
+    def step_stored(
+        self,
+        tick: StoredState,
+        spans: TickSpans,
+        previous_action: np.ndarray,
+        rate_offset: np.ndarray | None,
+        gyro_bias: np.ndarray,
+        clipped: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
+        """:meth:`step` of the tick a fused engine left in its buffers (``tick``, its
+        :attr:`~gimbal_sim.fused.FusedTick.stored` state after an ``advance`` that finished
+        the tick; ``spans`` where its truths are): the same kernel on the same numbers,
+        in one compiled call that reads the buffers where they are."""
+        stored = self._stored
+        if stored is None or stored.value[1] != spans:
+            stored = self._stored = StoredState((self._state, spans))
+            self._entry = None
+        offset = self._no_offset if rate_offset is None else rate_offset
+        arguments = (previous_action, offset, gyro_bias, clipped)
+        if self._entry is None or self._entry[0] is not tick:
+            self._entry = tick, entry_point(stored_outcome, tick, stored, *arguments)
+        self._entry[1](tick.address, tick.witness, stored.address, stored.witness, *arguments)
+        return self.result()
+
     def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
         """The outcome the kernel wrote last (by :meth:`step`, or a composed tick's
         :func:`outcome_row`): observation, reward, terminated and info, each one copy of
@@ -339,4 +414,4 @@ class Outcome:
         return state.obs.copy(), state.reward.copy(), state.terminated.copy(), info
 
 
-__all__ = ["Outcome", "OutcomeState", "outcome_row", "outcome_rows"]
+__all__ = ["Outcome", "OutcomeState", "TickSpans", "outcome_row", "outcome_rows", "stored_outcome"]

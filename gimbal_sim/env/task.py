@@ -26,7 +26,8 @@ from gimbal_sim.env.observation import (
     observation_bounds,
     observation_space,
 )
-from gimbal_sim.env.outcome import Outcome
+from gimbal_sim.env.outcome import Outcome, TickSpans
+from gimbal_sim.fused import FusedTick
 from gimbal_sim.kernels import kernel
 from gimbal_sim.limits import MAX_BATCH, MAX_SEED, MAX_STEPS
 from gimbal_sim.loop import ClosedLoop, Tick
@@ -142,8 +143,11 @@ class GimbalTask:
         self._rate_offset: np.ndarray | None = None
         self.step_period = self.dt * task.action_repeat
         """s: simulated time per environment step (``action_repeat`` control ticks)."""
-        self.last_tick: Tick | None = None
-        """The tick just run (truth beside measurement), for metrics over a whole run."""
+        self._last_tick: Tick | object | None = None
+        # a fused engine's ticks are read from its buffers where they are (TickSpans, of
+        # the filter's fields as a reset makes them)
+        self._fused = isinstance(self.loop.engine, FusedTick)
+        self._spans: TickSpans | None = None
         self._jitter = JitterWindow(batch, self.dt) if "jitter" in task.info_metrics else None
 
     def reset(
@@ -167,6 +171,8 @@ class GimbalTask:
             for i, rng in zip(rows_reset, rngs, strict=True):
                 self.loop.plant.vary(int(i), PlantVariation(**self.task.randomize.draw(rng)))
         self.loop.reset(self.batch, rngs, indices)
+        if self._fused:
+            self._spans = TickSpans.of(self.loop.plant.columns, self.loop.filter.fields)
         # the gyro's true bias changes only here (its turn-on draw): read once per reset
         bias = getattr(self._gyro, "true_bias", None)
         self._gyro_bias = self._no_bias if bias is None else bias
@@ -230,14 +236,32 @@ class GimbalTask:
     def tick(self, action: np.ndarray) -> Tick:
         """One control tick with ``action`` (B, 2) in [−1, 1] (from :meth:`check_action`,
         whose ``ignore`` rows are zero: a gimbal's reset tick acts with zero)."""
+        self._advance(action)
+        return self.last_tick
+
+    def _advance(self, action: np.ndarray) -> Tick | None:
+        """:meth:`tick`, but None where a fused engine left the tick in its buffers
+        (:meth:`~gimbal_sim.fused.FusedTick.advance`), for :meth:`outcome` to read there."""
         if self.task.action_mode == "torque":
-            tick = self.loop.step(torque=action * self.torque_limit)
+            torque, offset = action * self.torque_limit, None
         else:
-            self._rate_offset = action * self.task.max_rate
-            tick = self.loop.step(rate_offset=self._rate_offset)
+            self._rate_offset = offset = action * self.task.max_rate
+            torque = None
+        if self._spans is None:
+            tick = self.loop.step(torque=torque, rate_offset=offset)
+        else:  # the loop's checks hold: a finite action in [-1, 1] times finite limits
+            tick = self.loop.engine.advance(torque, offset)
         self.previous_action = action
-        self.last_tick = tick
+        self._last_tick = _IN_BUFFERS if tick is None else tick
         return tick
+
+    @property
+    def last_tick(self) -> Tick | None:
+        """The tick just run (truth beside measurement), for metrics over a whole run;
+        from a fused engine, made from its buffers when first asked for."""
+        if self._last_tick is _IN_BUFFERS:
+            self._last_tick = self.loop.engine.buffered_tick()
+        return self._last_tick
 
     def step(
         self, action: np.ndarray, clipped: np.ndarray
@@ -251,12 +275,12 @@ class GimbalTask:
         """
         repeat = self.task.action_repeat
         if repeat == 1:  # the common case, without the accumulation
-            return self.outcome(self.tick(action), clipped)
+            return self.outcome(self._advance(action), clipped)
         total, ended = 0.0, np.zeros(self.batch, dtype=bool)
         unclipped = np.zeros(self.batch, dtype=bool)
         for k in range(repeat):
             obs, reward, terminated, info = self.outcome(
-                self.tick(action), clipped if k == repeat - 1 else unclipped
+                self._advance(action), clipped if k == repeat - 1 else unclipped
             )
             total, ended = total + reward, ended | terminated
         return obs, total / repeat, ended, info
@@ -272,12 +296,13 @@ class GimbalTask:
         return self._outcome.clipped_steps
 
     def outcome(
-        self, tick: Tick, clipped: np.ndarray
+        self, tick: Tick | None, clipped: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
         """Observation (B, :data:`~gimbal_sim.env.observation.OBSERVATION_SIZE`) float32,
         reward (B,), terminated (B,) and info (a :class:`~gimbal_sim.env.info.StepInfo`
-        of arrays (B, ...)) of the tick just run, by the one compiled kernel of
-        :mod:`gimbal_sim.env.outcome` on either path; every array is the caller's to keep,
+        of arrays (B, ...)) of the tick just run (``tick``; None: the one in the fused
+        engine's buffers), by the one compiled kernel of :mod:`gimbal_sim.env.outcome`
+        on either path; every array is the caller's to keep,
         shared with nothing the task changes.
 
         The reward of :class:`~gimbal_sim.scenario.task_spec.TaskSpec` (0 once diverged),
@@ -292,18 +317,32 @@ class GimbalTask:
         torque τ (B, 2) (N·m), each term summed over the axes, weighted (the weights
         halved: the ½), and added in that order, left to right.
         """
-        obs, reward, terminated, info = self._outcome.step(
-            tick,
-            self.previous_action,
-            self._rate_offset,
-            self.loop.diverged,
-            self._gyro_bias,
-            clipped,
-        )
+        if tick is None:  # the fused engine's buffers hold the tick (_advance)
+            obs, reward, terminated, info = self._outcome.step_stored(
+                self.loop.engine.stored,
+                self._spans,
+                self.previous_action,
+                self._rate_offset,
+                self._gyro_bias,
+                clipped,
+            )
+        else:
+            obs, reward, terminated, info = self._outcome.step(
+                tick,
+                self.previous_action,
+                self._rate_offset,
+                self.loop.diverged,
+                self._gyro_bias,
+                clipped,
+            )
         if self._jitter is not None:
             jitter = self._jitter.step(self.pointing_error)
             info = info.with_entries({INFO_METRIC_KEYS["jitter"]: jitter})
         return obs, reward, terminated, info
+
+
+_IN_BUFFERS = object()
+"""The last tick is in the fused engine's buffers (:attr:`GimbalTask.last_tick`)."""
 
 
 @kernel

@@ -22,6 +22,7 @@ refill and when the Kalman gain table grows).
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -129,6 +130,8 @@ class StoredState:
         self.witness = types.TypeRef(value_type)
         self._buffer = np.zeros(int(_size_of(value)), dtype=np.uint8)
         self.address = int(self._buffer.ctypes.data)
+        # compiled now: a release at garbage collection must not compile
+        self._release = entry_point(_release, self)
         _write(value, self.address)
         self._open = True
 
@@ -136,20 +139,30 @@ class StoredState:
         """Release the stored references (once; the arrays live on with their owners)."""
         if self._open:
             self._open = False
-            _release(self.address, self.witness)
+            self._release(self.address, self.witness)
 
     def __del__(self) -> None:
-        if getattr(self, "_open", False):
+        # at interpreter exit numba may be gone; the process's memory goes with it
+        if getattr(self, "_open", False) and not sys.is_finalizing():
             self.close()
 
 
-def entry_point(function: Any, stored: StoredState, *arguments: Any) -> Callable[..., Any]:
-    """The compiled entry of ``function(address, witness, *arguments)`` for ``stored``'s
-    type and the types of ``arguments`` (examples of what it will be given): called as
-    ``entry(stored.address, stored.witness, *arguments)``, it runs the machine code
-    without numba's dispatch, so each argument must have the type of its example."""
-    signature = (types.int64, stored.witness, *(numba.typeof(a) for a in arguments))
-    return function.compile(signature)
+def entry_point(function: Any, *arguments: Any) -> Callable[..., Any]:
+    """The compiled entry of ``function`` for the types of ``arguments``, examples of what
+    it will be given, a :class:`StoredState` standing for two: its address and its
+    witness (``function(address, witness, ...)``).
+
+    The entry runs the machine code without numba's dispatch: call it with each
+    argument of its example's type (a stored state's ``address, witness``), or it
+    reads memory wrongly.
+    """
+    signature = []
+    for argument in arguments:
+        if isinstance(argument, StoredState):
+            signature += [types.int64, argument.witness]
+        else:
+            signature.append(numba.typeof(argument))
+    return function.compile(tuple(signature))
 
 
 __all__ = ["StoredState", "entry_point", "load"]

@@ -11,7 +11,7 @@ from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.filters.kalman.schedule import NEVER
 from gimbal_sim.fused.composed import FusedState, stored_after, stored_before, stored_sense
 from gimbal_sim.fused.stored import StoredState, entry_point
-from gimbal_sim.kernels import NONFINITE_CONTROLLER_INPUT, NONFINITE_MEASUREMENT, OK, UNSTABLE
+from gimbal_sim.kernels import NONFINITE_MEASUREMENT, OK, UNSTABLE
 from gimbal_sim.loop import ClosedLoop, Tick
 from gimbal_sim.plant.gimbal_plant import GimbalPlant
 from gimbal_sim.plant.truth import TruthRows, sensor_spans
@@ -74,6 +74,7 @@ class FusedTick(GeneralTick):
         self._no_offset = np.empty((0, 2))
         self._stored: StoredState | None = None
         self._ticks = self._horizon = 0
+        self._buffered = False
 
     # -- what the kernels implement ---------------------------------------------------
 
@@ -190,7 +191,17 @@ class FusedTick(GeneralTick):
     def step(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick:
         """One tick (:meth:`ClosedLoop.step`): the kernels around each physics step, or the
         general engine from where they hand over."""
+        handed = self.advance(torque, rate_offset)
+        return self.buffered_tick() if handed is None else handed
+
+    def advance(self, torque: np.ndarray | None, rate_offset: np.ndarray | None) -> Tick | None:
+        """:meth:`step` leaving the tick in the stored buffers: None where the kernels ran
+        it whole (:meth:`buffered_tick` makes its :class:`~gimbal_sim.loop.Tick`, and
+        :attr:`stored` holds it for other kernels, until the next tick), else the tick of
+        the general engine that took over. ``torque`` and ``rate_offset`` as
+        :meth:`ClosedLoop.step` checks them."""
         loop = self.loop
+        self._buffered = False
         if any(getattr(loop, n) is not s for n, s in zip(_STAGE_NAMES, self._stages, strict=True)):
             self._refuse_replaced()
         plant, substeps = loop.plant, loop.substeps
@@ -216,6 +227,38 @@ class FusedTick(GeneralTick):
         if substeps > 1:
             self.held = applied.copy()
         return self._after_physics(value, rate_offset)
+
+    @property
+    def stored(self) -> StoredState:
+        """The stored state (:class:`~gimbal_sim.fused.composed.FusedState`) the kernels
+        ran the last tick on, its buffers holding that tick after an :meth:`advance` that
+        returned None."""
+        return self._stored
+
+    def buffered_tick(self) -> Tick:
+        """The :class:`~gimbal_sim.loop.Tick` an :meth:`advance` that returned None left in
+        the buffers (copies, the caller's to keep); refused once a later tick ran."""
+        if not self._buffered:
+            raise SpecError(
+                "buffered_tick() after a tick the kernels did not finish, or after the "
+                "next one: the buffers hold only the last tick advance() ran whole"
+            )
+        value = self._stored.value
+        truth, measurement = self._measured(value)
+        command = value.out.command.copy()
+        return Tick(truth, measurement, self._estimate(value), command, self.torque_command)
+
+    def _estimate(self, value: FusedState) -> Estimate:
+        """A copy of the estimate the filter's kernel wrote."""
+        out = value.out
+        estimated = out.estimate.copy()
+        return Estimate(
+            rejected=out.rejected.copy(),
+            **{
+                name: estimated[:, 2 * f : 2 * f + 2]
+                for f, name in enumerate(self.loop.filter.fields)
+            },
+        )
 
     def _measured(self, value: FusedState) -> tuple[PlantTruth, Measurement]:
         """Copies of the truth and the measurement the kernels wrote, as the stages return
@@ -249,10 +292,10 @@ class FusedTick(GeneralTick):
         truth, measurement = self.physics(applied, step, last)
         return self.finish(truth, measurement, self.loop.filter.step(measurement), offset)
 
-    def _after_physics(self, value: FusedState, offset: np.ndarray | None) -> Tick:
+    def _after_physics(self, value: FusedState, offset: np.ndarray | None) -> Tick | None:
         """The kernels after the last physics step
-        (:func:`~gimbal_sim.fused.composed.after_physics`) and the tick they give, or the
-        general engine's end of it."""
+        (:func:`~gimbal_sim.fused.composed.after_physics`): None, the tick in the buffers,
+        or the tick of the general engine's end of it."""
         loop = self.loop
         stored = self._stored
         if offset is not None:
@@ -260,23 +303,20 @@ class FusedTick(GeneralTick):
         status = self._after(
             stored.address, stored.witness, *loop.plant.outputs(), offset is not None
         )
+        if status == OK:
+            self.torque_command = value.out.torque.copy()
+            self._buffered = True
+            return None
         filt = loop.filter
         if status == UNSTABLE:
             truth, measurement = self._unstable()
             return self.finish(truth, measurement, filt.step(measurement), offset)
-        plant_truth, measurement = self._measured(value)
+        truth, measurement = self._measured(value)
         if status == NONFINITE_MEASUREMENT:
-            return self.finish(plant_truth, measurement, filt.step(measurement), offset)
-        out = value.out
-        estimated = out.estimate.copy()
-        estimate = Estimate(
-            rejected=out.rejected.copy(),
-            **{name: estimated[:, 2 * f : 2 * f + 2] for f, name in enumerate(filt.fields)},
-        )
-        if status == NONFINITE_CONTROLLER_INPUT:
-            return self.finish(plant_truth, measurement, estimate, offset)
-        self.torque_command = out.torque.copy()
-        return Tick(plant_truth, measurement, estimate, out.command.copy(), self.torque_command)
+            return self.finish(truth, measurement, filt.step(measurement), offset)
+        # NONFINITE_CONTROLLER_INPUT: the filter's kernel ran, the controller is the
+        # general engine's
+        return self.finish(truth, measurement, self._estimate(value), offset)
 
     def _refuse_replaced(self) -> None:
         name = next(
