@@ -74,6 +74,7 @@ class FusedTick(GeneralTick):
         self._no_offset = np.empty((0, 2))
         self._stored: StoredState | None = None
         self._ticks = self._horizon = 0
+        self._tables: list[tuple] = []
         self._buffered = False
 
     # -- what the kernels implement ---------------------------------------------------
@@ -128,10 +129,16 @@ class FusedTick(GeneralTick):
 
     def _current(self) -> StoredState:
         """The stored state (:class:`FusedState`), stored again where it went stale: after a
-        reset, a refill of the sensors' noise buffers, or where the Kalman gain table the
-        stored one holds does not reach the ages this tick needs."""
+        reset, a refill of the sensors' noise buffers, where the Kalman gain table the
+        stored one holds does not reach the ages this tick needs, or where the schedule
+        has a newer one."""
         self._ticks += 1
-        if self._stored is not None and self._ticks > self._horizon:
+        # the schedule is the process's, shared by every filter of the model: another
+        # may have grown it, and the newest table is the one the general engine reads
+        if self._stored is not None and (
+            self._ticks > self._horizon
+            or any(schedule.table() is not table for schedule, table in self._tables)
+        ):
             self._drop()
         if self._stored is None:
             self._store()
@@ -172,7 +179,7 @@ class FusedTick(GeneralTick):
         built through its oldest gimbal's age first), and for how many ticks they hold."""
         loop = self.loop
         states = []
-        self._horizon = NEVER
+        self._horizon, self._tables = NEVER, []
         for name in ("filter", "controller"):
             stage = getattr(loop, name)
             state = stage.kernel_state()
@@ -183,6 +190,7 @@ class FusedTick(GeneralTick):
                 state = stage.extend_schedule(oldest)
                 # ages grow by one a tick at most: a tick early, to stay clear of the edge
                 self._horizon = min(self._horizon, state.gains.built_through - oldest - 1)
+                self._tables.append((stage.schedule, state.gains))
             states.append(state)
         return tuple(states)
 
