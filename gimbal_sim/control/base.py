@@ -177,7 +177,7 @@ def _controller_reads_finite(state, command, rate, gyro, encoder):
     return implementation
 
 
-@kernel
+@kernel(allocates=False)
 def controller_rows(
     state: Any,
     command: np.ndarray,
@@ -197,7 +197,7 @@ def controller_rows(
     return OK
 
 
-@kernel
+@kernel(allocates=False)
 def restart_rows(state: Any, rows: np.ndarray) -> None:
     """:func:`controller_restart_row` of every row in ``rows`` (a controller's ``_restart``)."""
     for row in rows:

@@ -161,7 +161,7 @@ def compensated_law_row(
         observer_record_row(observer, row, seen)
 
 
-@kernel
+@kernel(allocates=False)
 def _law_rows(
     state: CompensatedRateControllerState,
     command: np.ndarray,

@@ -211,7 +211,7 @@ def observer_record_row(
         torques[row, axis, 0] = torque[axis]
 
 
-@kernel
+@kernel(allocates=False)
 def _estimate_rows(
     state: DisturbanceObserverState, rate: np.ndarray, estimate: np.ndarray
 ) -> None:
@@ -219,7 +219,7 @@ def _estimate_rows(
         observer_estimate_row(state, row, (rate[row, 0], rate[row, 1]), estimate[row])
 
 
-@kernel
+@kernel(allocates=False)
 def _record_rows(state: DisturbanceObserverState, torque: np.ndarray) -> None:
     for row in range(torque.shape[0]):
         observer_record_row(state, row, (torque[row, 0], torque[row, 1]))

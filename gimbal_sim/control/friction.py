@@ -120,7 +120,7 @@ def feedforward_row(
         )
 
 
-@kernel
+@kernel(allocates=False)
 def _feedforward_rows(
     state: FrictionFeedforwardState, encoder: np.ndarray, torque: np.ndarray
 ) -> None:

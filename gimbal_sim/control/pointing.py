@@ -109,7 +109,7 @@ def pointing_command_row(
         inner_command[axis] = inner
 
 
-@kernel
+@kernel(allocates=False)
 def _command_rows(
     state: PointingState, command: np.ndarray, rate: np.ndarray, inner: np.ndarray
 ) -> None:

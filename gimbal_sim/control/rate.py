@@ -229,7 +229,7 @@ def rate_law_row(
         torque[axis] = output * s
 
 
-@kernel
+@kernel(allocates=False)
 def rate_law_rows(
     state: RateControllerState,
     command: np.ndarray,

@@ -292,7 +292,7 @@ def shaping_filter_row(state: ShapingState, row: int, torque: np.ndarray) -> Non
         torque[axis] = signal
 
 
-@kernel
+@kernel(allocates=False)
 def _filter_rows(state: ShapingState, torque: np.ndarray) -> None:
     for row in range(torque.shape[0]):
         shaping_filter_row(state, row, torque[row])

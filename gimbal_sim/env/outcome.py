@@ -190,7 +190,7 @@ def _episode_row(state, i, time, carrier_position, carrier_velocity, gyro_bias):
         state.info[i, n.gyro_bias + k] = gyro_bias[i, k]
 
 
-@kernel
+@kernel(allocates=False)
 def outcome_rows(
     state,
     rate,

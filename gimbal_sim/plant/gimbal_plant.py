@@ -51,6 +51,7 @@ from gimbal_sim.plant.model import (
     load_model,
     resolve_layout,
 )
+from gimbal_sim.plant.threads import default_threads, require_threads, step_batch
 from gimbal_sim.plant.truth import (
     Columns,
     derived_columns,
@@ -168,6 +169,7 @@ class GimbalPlant:
         self._time = np.zeros(0)
         self.diverged = np.zeros(0, dtype=bool)
         self._warnings = np.zeros((0, 0), dtype=int)
+        self._physics_threads = default_threads()
 
     # -- properties ---------------------------------------------------------
 
@@ -426,6 +428,17 @@ class GimbalPlant:
         self.step_gimbals()
         return self.finish_step(time)
 
+    @property
+    def physics_threads(self) -> int:
+        """Threads the physics steps of a batch run on (:mod:`gimbal_sim.plant.threads`;
+        ``$GIMBAL_SIM_PHYSICS_THREADS``, else up to 2). The results are the same bit for
+        bit whatever the count."""
+        return self._physics_threads
+
+    @physics_threads.setter
+    def physics_threads(self, value: int) -> None:
+        self._physics_threads = require_threads("physics_threads", value)
+
     def step_gimbals(self) -> None:
         """``mj_step`` of every gimbal on the controls in ``kernel_state().ctrl``.
 
@@ -434,10 +447,7 @@ class GimbalPlant:
         """
         if self._stribeck is not None:
             self._stribeck.apply()
-        step = mujoco.mj_step
-        for model, d, c, d_ctrl in self._views:
-            d_ctrl[:] = c
-            step(model, d)
+        step_batch(self._views, self._physics_threads)
 
     def finish_step(self, time: np.ndarray) -> PlantTruth:
         """The truth of the step from ``time`` (B,) that :meth:`step_gimbals` took: the

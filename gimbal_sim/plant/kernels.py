@@ -157,7 +157,7 @@ def record_row(state, row, sensordata, qacc, warnings, truth):
     state.time[row] += state.timestep
 
 
-@kernel
+@kernel(allocates=False)
 def unstable_rows(state, sensordata, warnings, unstable):
     """:func:`unstable_row` of every gimbal into ``unstable`` (B,) bool; True if any."""
     found = False

@@ -139,7 +139,7 @@ def derive_row(axes, angacc, rows, row, angular_acceleration, los_angles):
     los_angles[row, 1] = -math.asin(min(max(r[axes[2]], -1.0), 1.0))
 
 
-@kernel
+@kernel(allocates=False)
 def derive_rows(axes, angacc, rows, angular_acceleration, los_angles):
     """:func:`derive_row` of every row."""
     for row in range(rows.shape[0]):
