@@ -36,7 +36,7 @@ from gimbal_sim.fused.stored import load
 from gimbal_sim.kernels import HAND_OVER, NONFINITE_CONTROLLER_INPUT, OK, UNSTABLE, kernel
 from gimbal_sim.plant.kernels import controls_row, record_row, unstable_row
 from gimbal_sim.profiles.kernels import profile_row
-from gimbal_sim.sensors.suite import PAIR_MEMBERS, suite_row
+from gimbal_sim.sensors.suite import PAIR_MEMBERS, suite_ready, suite_row
 
 
 @kernel(allocates=False)
@@ -196,6 +196,12 @@ class FusedState(NamedTuple):
     """The step's :class:`~gimbal_sim.plant.truth.TruthRows`."""
     out: NamedTuple
     """The tick's outputs (``gimbal_sim.fused.tick``)."""
+
+
+@kernel
+def stored_ready(address, witness, ticks):
+    """:func:`~gimbal_sim.sensors.suite.suite_ready` of the stored sensors."""
+    return suite_ready(load(address, witness).sensors, ticks)
 
 
 @kernel

@@ -9,7 +9,13 @@ import numpy as np
 from gimbal_sim.engine import GeneralTick
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.filters.kalman.schedule import NEVER
-from gimbal_sim.fused.composed import FusedState, stored_after, stored_before, stored_sense
+from gimbal_sim.fused.composed import (
+    FusedState,
+    stored_after,
+    stored_before,
+    stored_ready,
+    stored_sense,
+)
 from gimbal_sim.fused.stored import StoredState, entry_point
 from gimbal_sim.kernels import NONFINITE_MEASUREMENT, OK, UNSTABLE
 from gimbal_sim.loop import ClosedLoop, Tick
@@ -67,7 +73,7 @@ class FusedTick(GeneralTick):
         if reason is not None:
             raise FusedRefusal(reason)
         super().__init__(loop)
-        self._stages = tuple(getattr(loop, name) for name in _STAGE_NAMES)
+        self._stages = self._stage_tuple()
         self._columns = sensor_spans(loop.plant.columns)
         # no command profile: a profile of no components, exactly 0 (the general path's)
         self._zero_command = make_profile([], AXES).kernel_state()
@@ -169,6 +175,7 @@ class FusedTick(GeneralTick):
                 out=_Outputs.empty(batch, 2 * len(loop.filter.fields)),
             )
         )
+        self._ready = entry_point(stored_ready, stored, 1)
         self._before = entry_point(stored_before, stored, True)
         self._sense = entry_point(stored_sense, stored, *outputs)
         self._after = entry_point(stored_after, stored, *outputs, True)
@@ -210,12 +217,16 @@ class FusedTick(GeneralTick):
         :meth:`ClosedLoop.step` checks them."""
         loop = self.loop
         self._buffered = False
-        if any(getattr(loop, n) is not s for n, s in zip(_STAGE_NAMES, self._stages, strict=True)):
+        if self._stage_tuple() != self._stages:
             self._refuse_replaced()
         plant, substeps = loop.plant, loop.substeps
-        if loop.sensors.ensure(substeps):
-            self._drop()
         stored = self._current()
+        if not self._ready(stored.address, stored.witness, substeps) and loop.sensors.ensure(
+            substeps
+        ):  # the refill replaced a noise buffer
+            self._drop()
+            self._store()
+            stored = self._stored
         value, address, witness = stored.value, stored.address, stored.witness
         applied = self.torque_command if torque is None else torque
         np.copyto(value.applied, applied)
@@ -325,6 +336,11 @@ class FusedTick(GeneralTick):
         # NONFINITE_CONTROLLER_INPUT: the filter's kernel ran, the controller is the
         # general engine's
         return self.finish(truth, measurement, self._estimate(value), offset)
+
+    def _stage_tuple(self) -> tuple:
+        """The loop's stages in :data:`_STAGE_NAMES` order (spelt out: it runs every tick)."""
+        loop = self.loop
+        return (loop.plant, loop.sensors, loop.filter, loop.controller, loop.carrier, loop.command)
 
     def _refuse_replaced(self) -> None:
         name = next(

@@ -69,7 +69,7 @@ def noise_advance(state: NoiseState, row: int) -> None:
 
 
 @kernel(counted=False)
-def _short(position: np.ndarray, end: np.ndarray, n: int) -> bool:
+def noise_short(position: np.ndarray, end: np.ndarray, n: int) -> bool:
     """Whether a row has fewer than ``n`` samples ready (a loop: no temporaries per tick)."""
     for row in range(position.size):
         if end[row] - position[row] < n:
@@ -126,7 +126,7 @@ class NoiseStream:
         Returns True when that replaced the buffer: a :meth:`kernel_state` taken
         before is then stale and must be taken again.
         """
-        if not _short(self._position, self._end, n):
+        if not noise_short(self._position, self._end, n):
             return False
         buffer = self._buffer
         self._refill(n)

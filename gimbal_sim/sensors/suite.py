@@ -28,6 +28,7 @@ import numpy as np
 from gimbal_sim.kernels import HAND_OVER, OK, kernel
 from gimbal_sim.sensors.kernels import InertialSensorState, sensor_ready, sensor_row
 from gimbal_sim.sensors.models import AccelerometerModel, GyroModel
+from gimbal_sim.sensors.stream import noise_short
 from gimbal_sim.sensors.suite_spec import SensorSuiteSpec
 from gimbal_sim.signals import Measurement, PlantTruth
 from gimbal_sim.validation import (
@@ -87,6 +88,20 @@ def suite_row(
         q = joint_angle[axis]
         encoder[axis] = resolution * np.rint(q / resolution) if resolution > 0 else q
     return OK
+
+
+@kernel(counted=False)
+def suite_ready(state: SensorSuiteState, ticks: int) -> bool:
+    """Whether every noise stream of the suite holds the samples of every gimbal's next
+    ``ticks`` physics ticks (else :meth:`SensorSuite.ensure` refills): the check of
+    ``ensure`` in one compiled call on the live arrays."""
+    g, a = state.gyro, state.accelerometers
+    return not (
+        noise_short(g.rate_noise.position, g.rate_noise.end, ticks)
+        or noise_short(g.angle_noise.position, g.angle_noise.end, ticks)
+        or noise_short(a.rate_noise.position, a.rate_noise.end, ticks)
+        or noise_short(a.angle_noise.position, a.angle_noise.end, ticks)
+    )
 
 
 @kernel(counted=False)
