@@ -243,7 +243,7 @@ class TickSpans(NamedTuple):
         return cls(*starts, drift)
 
 
-@kernel
+@kernel(allocates=False)
 def stored_outcome(
     tick_address, tick_witness, address, witness, previous_action, rate_offset, gyro_bias, clipped
 ):

@@ -198,13 +198,13 @@ class FusedState(NamedTuple):
     """The tick's outputs (``gimbal_sim.fused.tick``)."""
 
 
-@kernel
+@kernel(allocates=False)
 def stored_ready(address, witness, ticks):
     """:func:`~gimbal_sim.sensors.suite.suite_ready` of the stored sensors."""
     return suite_ready(load(address, witness).sensors, ticks)
 
 
-@kernel
+@kernel(allocates=False)
 def stored_before(address, witness, last):
     """:func:`before_physics` on the stored state at ``address``: with ``applied`` at the
     tick's ``last`` physics step, else ``held``."""
@@ -212,14 +212,14 @@ def stored_before(address, witness, last):
     return before_physics(s.plant, s.carrier, s.applied if last else s.held, s.reference)
 
 
-@kernel
+@kernel(allocates=False)
 def stored_sense(address, witness, sensordata, qacc, warnings):
     """:func:`sense` on the stored state at ``address`` and a step's outputs."""
     s = load(address, witness)
     return sense(s.plant, sensordata, qacc, warnings, s.truth, s.columns, s.sensors, s.out)
 
 
-@kernel
+@kernel(allocates=False)
 def stored_after(address, witness, sensordata, qacc, warnings, offset):
     """:func:`after_physics` on the stored state at ``address`` and the last step's
     outputs, with the stored ``offset`` where ``offset`` is true."""

@@ -65,13 +65,16 @@ def _store(typingctx, value, address):
 
 @intrinsic
 def load(typingctx, address, witness):
-    """The value of type ``witness.instance_type`` stored at ``address`` (a new reference,
-    which numba drops where the caller's scope ends)."""
+    """The value of type ``witness.instance_type`` stored at ``address``: a new reference,
+    which numba drops where the caller's scope ends, or, in a kernel compiled without
+    reference counting (``@kernel(allocates=False)``), the stored one, borrowed (the
+    :class:`StoredState` holds it while it is open)."""
     value_type = witness.instance_type
 
     def codegen(context, builder, signature, args):
         value = builder.load(_pointer(context, builder, value_type, args[0]))
-        context.nrt.incref(builder, value_type, value)
+        if context.enable_nrt:
+            context.nrt.incref(builder, value_type, value)
         return value
 
     return value_type(types.int64, witness), codegen

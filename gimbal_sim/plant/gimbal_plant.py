@@ -42,7 +42,14 @@ from gimbal_sim.plant.controls import (
 )
 from gimbal_sim.plant.drive import DriveSpec, command_scale, drive_edit
 from gimbal_sim.plant.friction import install_friction
-from gimbal_sim.plant.kernels import PlantKernelState, unstable_rows, write_controls
+from gimbal_sim.plant.kernels import (
+    DataAddresses,
+    PlantKernelState,
+    gather_outputs,
+    scatter_controls,
+    unstable_rows,
+    write_controls,
+)
 from gimbal_sim.plant.model import (
     GimbalParameters,
     PlantVariation,
@@ -162,7 +169,8 @@ class GimbalPlant:
         self._feedforward = servo_feedforward(self.model, self._layout, self._timestep)
         self._data: list[mujoco.MjData] = []
         self._models: list[mujoco.MjModel] = []
-        self._views: list[tuple] = []
+        self._pairs: list[tuple] = []
+        self._addresses = DataAddresses.of([])
         self._ctrl = np.zeros((0, 0))
         self._outputs: tuple[list[np.ndarray], ...] = ([], [], [])
         self._live: tuple | None = None
@@ -210,14 +218,7 @@ class GimbalPlant:
 
     def _set_model(self, index: int, model: mujoco.MjModel) -> None:
         self._models[index] = model
-        self._views[index] = (model, *self._views[index][1:])
-
-    def _data_views(self, index: int) -> tuple:
-        """What a step hands gimbal ``index``: its model, its data, its row of the control
-        buffer and a view on the data's ``ctrl``. Made once per allocation, so that the
-        per-gimbal loop of :meth:`step` only copies (MjData arrays are never reallocated)."""
-        d = self._data[index]
-        return (self._models[index], d, self._ctrl[index], d.ctrl)
+        self._pairs[index] = (model, self._data[index])
 
     @property
     def models(self) -> tuple[mujoco.MjModel, ...]:
@@ -321,7 +322,8 @@ class GimbalPlant:
             self._data = [mujoco.MjData(self.model) for _ in range(batch)]
             self._models = [self.model] * batch
             self._ctrl = np.zeros((batch, self.model.nu))
-            self._views = [self._data_views(i) for i in range(batch)]
+            self._pairs = list(zip(self._models, self._data, strict=True))
+            self._addresses = DataAddresses.of(self._data)
             # live views: stacked in one call after every gimbal has stepped
             self._outputs = (
                 [d.sensordata for d in self._data],
@@ -447,7 +449,8 @@ class GimbalPlant:
         """
         if self._stribeck is not None:
             self._stribeck.apply()
-        step_batch(self._views, self._physics_threads)
+        scatter_controls(self._addresses, self._ctrl)
+        step_batch(self._pairs, self._physics_threads)
 
     def finish_step(self, time: np.ndarray) -> PlantTruth:
         """The truth of the step from ``time`` (B,) that :meth:`step_gimbals` took: the
@@ -456,7 +459,7 @@ class GimbalPlant:
 
         A diverged gimbal's truth is NaN.
         """
-        rows, qacc, warnings = (np.array(views) for views in self._outputs)
+        rows, qacc, warnings = self._gathered()
         # MuJoCo answers an unstable state by resetting the data with only a
         # warning; a non-finite signal means the same
         unstable = np.empty(len(rows), dtype=bool)
@@ -483,7 +486,19 @@ class GimbalPlant:
         each: at batch 1 views of the live ``MjData`` arrays (made once per allocation;
         MuJoCo never reallocates them), else new arrays stacked from them."""
         if len(self._data) != 1:
-            return tuple(np.array(views) for views in self._outputs)
+            return self._gathered()
         if self._live is None or self._live[0] is not self._data[0]:
             self._live = (self._data[0], *(views[0][None] for views in self._outputs))
         return self._live[1:]
+
+    def _gathered(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """New (B, n) arrays of every gimbal's ``sensordata``, ``qacc`` and warning counters,
+        copied in one compiled pass from the data's own arrays."""
+        batch = len(self._data)
+        outputs = (
+            np.empty((batch, self.model.nsensordata)),
+            np.empty((batch, self.model.nv)),
+            np.empty((batch, int(mujoco.mjtWarning.mjNWARNING)), dtype=np.int32),
+        )
+        gather_outputs(self._addresses, *outputs)
+        return outputs

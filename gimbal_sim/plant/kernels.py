@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from gimbal_sim.kernels import HAND_OVER, OK, UNSTABLE, kernel
 from gimbal_sim.plant.truth import derive_row
@@ -165,3 +167,75 @@ def unstable_rows(state, sensordata, warnings, unstable):
         unstable[row] = unstable_row(state, row, sensordata[row], warnings[row]) != OK
         found |= unstable[row]
     return found
+
+
+def _pointer_intrinsic(item: types.Type):
+    """An intrinsic giving an int64 address as a pointer to ``item`` values."""
+
+    @intrinsic
+    def pointer(typingctx, address):
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(item).as_pointer())
+
+        return types.CPointer(item)(types.int64), codegen
+
+    return pointer
+
+
+_float64_pointer = _pointer_intrinsic(types.float64)
+_int32_pointer = _pointer_intrinsic(types.int32)
+
+
+class DataAddresses(NamedTuple):
+    """Where each gimbal's ``MjData`` keeps the arrays a step reads and writes (MuJoCo
+    never reallocates them): (B,) int64 addresses each."""
+
+    ctrl: np.ndarray
+    sensordata: np.ndarray
+    qacc: np.ndarray
+    warnings: np.ndarray
+    """The first warning counter (``warning.number``, int32, one per ``mjWarningStat``)."""
+    warning_stride: int
+    """int32 values from one counter to the next (the struct's size)."""
+
+    @classmethod
+    def of(cls, datas: list) -> DataAddresses:
+        """The addresses of ``datas``' arrays."""
+
+        def addresses(arrays: list[np.ndarray]) -> np.ndarray:
+            return np.array([a.ctypes.data for a in arrays], dtype=np.int64)
+
+        counters = [d.warning.number for d in datas]
+        stride = counters[0].strides[0] // counters[0].itemsize if counters else 1
+        return cls(
+            addresses([d.ctrl for d in datas]),
+            addresses([d.sensordata for d in datas]),
+            addresses([d.qacc for d in datas]),
+            addresses(counters),
+            stride,
+        )
+
+
+@kernel(allocates=False)
+def scatter_controls(addresses, ctrl):
+    """Each gimbal's row of ``ctrl`` (B, nu) into its ``MjData.ctrl``."""
+    for row in range(ctrl.shape[0]):
+        target = _float64_pointer(addresses.ctrl[row])
+        for c in range(ctrl.shape[1]):
+            target[c] = ctrl[row, c]
+
+
+@kernel(allocates=False)
+def gather_outputs(addresses, sensordata, qacc, warnings):
+    """Every gimbal's ``sensordata``, ``qacc`` and warning counters into the rows of the
+    (B, n) arrays given."""
+    for row in range(sensordata.shape[0]):
+        source = _float64_pointer(addresses.sensordata[row])
+        for c in range(sensordata.shape[1]):
+            sensordata[row, c] = source[c]
+        source = _float64_pointer(addresses.qacc[row])
+        for c in range(qacc.shape[1]):
+            qacc[row, c] = source[c]
+        counts = _int32_pointer(addresses.warnings[row])
+        for c in range(warnings.shape[1]):
+            warnings[row, c] = counts[c * addresses.warning_stride]

@@ -52,26 +52,24 @@ def require_threads(key: str, value: object) -> int:
     return threads
 
 
-def _step_part(views: Sequence[tuple]) -> None:
+def _step_part(pairs: Sequence[tuple]) -> None:
     step = mujoco.mj_step
-    for model, data, ctrl, data_ctrl in views:
-        data_ctrl[:] = ctrl
+    for model, data in pairs:
         step(model, data)
 
 
-def step_batch(views: Sequence[tuple], threads: int) -> None:
-    """``mj_step`` of every gimbal of ``views`` (model, data, controls, the data's ``ctrl``
-    each; the controls are copied in first), on up to ``threads`` threads."""
+def step_batch(pairs: Sequence[tuple], threads: int) -> None:
+    """``mj_step`` of every (model, data) of ``pairs``, on up to ``threads`` threads."""
     global _pool, _pool_size
-    parts = min(threads, len(views) // PARALLEL_BATCH) if len(views) >= PARALLEL_BATCH else 1
+    parts = min(threads, len(pairs) // PARALLEL_BATCH) if len(pairs) >= PARALLEL_BATCH else 1
     if parts <= 1:
-        _step_part(views)
+        _step_part(pairs)
         return
     if _pool_size < parts - 1:
         _pool = ThreadPoolExecutor(max_workers=parts - 1, thread_name_prefix="gimbal_sim-physics")
         _pool_size = parts - 1
-    size = -(-len(views) // parts)
-    chunks = [views[k * size : (k + 1) * size] for k in range(parts)]
+    size = -(-len(pairs) // parts)
+    chunks = [pairs[k * size : (k + 1) * size] for k in range(parts)]
     futures = [_pool.submit(_step_part, chunk) for chunk in chunks[:-1]]
     _step_part(chunks[-1])
     for future in futures:
