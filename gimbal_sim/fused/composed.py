@@ -34,7 +34,7 @@ from gimbal_sim.control.base import controller_reads_finite, controller_row
 from gimbal_sim.filters.base import filter_rows
 from gimbal_sim.fused.stored import load
 from gimbal_sim.kernels import HAND_OVER, NONFINITE_CONTROLLER_INPUT, OK, UNSTABLE, kernel
-from gimbal_sim.plant.kernels import controls_row, record_row, unstable_row
+from gimbal_sim.plant.kernels import controls_row, gather_outputs, record_row, unstable_row
 from gimbal_sim.profiles.kernels import profile_row
 from gimbal_sim.sensors.suite import PAIR_MEMBERS, suite_ready, suite_row
 
@@ -192,6 +192,11 @@ class FusedState(NamedTuple):
     """(0, 2): no offset."""
     reference: np.ndarray
     """Scratch: the carrier's reference (3, B, C)."""
+    sensordata: np.ndarray
+    """(B, nsensordata) the step's outputs, gathered from each ``MjData``; then ``qacc``
+    (B, nv) and the warning counters (B, mjNWARNING) int32."""
+    qacc: np.ndarray
+    warnings: np.ndarray
     truth: NamedTuple
     """The step's :class:`~gimbal_sim.plant.truth.TruthRows`."""
     out: NamedTuple
@@ -213,22 +218,25 @@ def stored_before(address, witness, last):
 
 
 @kernel(allocates=False)
-def stored_sense(address, witness, sensordata, qacc, warnings):
-    """:func:`sense` on the stored state at ``address`` and a step's outputs."""
+def stored_sense(address, witness):
+    """:func:`sense` on the stored state at ``address``, after the step's outputs are
+    gathered from each ``MjData``."""
     s = load(address, witness)
-    return sense(s.plant, sensordata, qacc, warnings, s.truth, s.columns, s.sensors, s.out)
+    gather_outputs(s.plant.addresses, s.sensordata, s.qacc, s.warnings)
+    return sense(s.plant, s.sensordata, s.qacc, s.warnings, s.truth, s.columns, s.sensors, s.out)
 
 
 @kernel(allocates=False)
-def stored_after(address, witness, sensordata, qacc, warnings, offset):
+def stored_after(address, witness, offset):
     """:func:`after_physics` on the stored state at ``address`` and the last step's
-    outputs, with the stored ``offset`` where ``offset`` is true."""
+    outputs (gathered), with the stored ``offset`` where ``offset`` is true."""
     s = load(address, witness)
+    gather_outputs(s.plant.addresses, s.sensordata, s.qacc, s.warnings)
     return after_physics(
         s.plant,
-        sensordata,
-        qacc,
-        warnings,
+        s.sensordata,
+        s.qacc,
+        s.warnings,
         s.truth,
         s.columns,
         s.sensors,

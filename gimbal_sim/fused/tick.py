@@ -154,8 +154,8 @@ class FusedTick(GeneralTick):
         loop = self.loop
         filter_state, controller_state = self._decision_states()
         plant = loop.plant.kernel_state()
-        outputs = loop.plant.outputs()
-        batch, width = outputs[0].shape
+        model = loop.plant.model
+        batch, width = loop.batch, model.nsensordata
         command = self._zero_command if loop.command is None else loop.command.kernel_state()
         self._stored = stored = StoredState(
             FusedState(
@@ -171,14 +171,17 @@ class FusedTick(GeneralTick):
                 offset=np.zeros((batch, 2)),
                 no_offset=self._no_offset,
                 reference=np.empty((3, batch, plant.servo_columns.size)),
+                sensordata=np.empty((batch, width)),
+                qacc=np.empty((batch, model.nv)),
+                warnings=np.empty((batch, plant.warnings.shape[1]), dtype=np.int32),
                 truth=TruthRows.empty(batch, width, plant.acc_dofs.size),
                 out=_Outputs.empty(batch, 2 * len(loop.filter.fields)),
             )
         )
         self._ready = entry_point(stored_ready, stored, 1)
         self._before = entry_point(stored_before, stored, True)
-        self._sense = entry_point(stored_sense, stored, *outputs)
-        self._after = entry_point(stored_after, stored, *outputs, True)
+        self._sense = entry_point(stored_sense, stored)
+        self._after = entry_point(stored_after, stored, True)
         self._ticks = 0
 
     def _decision_states(self) -> tuple[NamedTuple, NamedTuple]:
@@ -240,7 +243,7 @@ class FusedTick(GeneralTick):
             plant.step_gimbals()
             if final:
                 break
-            if self._sense(address, witness, *plant.outputs()) != OK:
+            if self._sense(address, witness) != OK:
                 return self._general_from(step + 1, applied, rate_offset, self._unstable())
             last = self._measured(value)
         if substeps > 1:
@@ -319,9 +322,7 @@ class FusedTick(GeneralTick):
         stored = self._stored
         if offset is not None:
             np.copyto(value.offset, offset)
-        status = self._after(
-            stored.address, stored.witness, *loop.plant.outputs(), offset is not None
-        )
+        status = self._after(stored.address, stored.witness, offset is not None)
         if status == OK:
             self.torque_command = value.out.torque.copy()
             self._buffered = True

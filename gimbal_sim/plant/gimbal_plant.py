@@ -46,7 +46,6 @@ from gimbal_sim.plant.kernels import (
     DataAddresses,
     PlantKernelState,
     gather_outputs,
-    scatter_controls,
     unstable_rows,
     write_controls,
 )
@@ -388,6 +387,7 @@ class GimbalPlant:
             self._acc_dofs,
             *self._derived,
             self._timestep,
+            self._addresses,
         )
 
     def step(
@@ -442,14 +442,14 @@ class GimbalPlant:
         self._physics_threads = require_threads("physics_threads", value)
 
     def step_gimbals(self) -> None:
-        """``mj_step`` of every gimbal on the controls in ``kernel_state().ctrl``.
+        """``mj_step`` of every gimbal on the controls its kernels wrote into each ``MjData``
+        (:func:`~gimbal_sim.plant.kernels.controls_row`).
 
         The physics of :meth:`step`, which the fast path (:mod:`gimbal_sim.fused`) calls
         between its kernels; :meth:`outputs` then holds what the step measured.
         """
         if self._stribeck is not None:
             self._stribeck.apply()
-        scatter_controls(self._addresses, self._ctrl)
         step_batch(self._pairs, self._physics_threads)
 
     def finish_step(self, time: np.ndarray) -> PlantTruth:

@@ -30,6 +30,53 @@ control, so a torque command must be finite and below it (the one definition; th
 compiled kernels check against it too)."""
 
 
+def _pointer_intrinsic(item: types.Type):
+    """An intrinsic giving an int64 address as a pointer to ``item`` values."""
+
+    @intrinsic
+    def pointer(typingctx, address):
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(item).as_pointer())
+
+        return types.CPointer(item)(types.int64), codegen
+
+    return pointer
+
+
+_float64_pointer = _pointer_intrinsic(types.float64)
+_int32_pointer = _pointer_intrinsic(types.int32)
+
+
+class DataAddresses(NamedTuple):
+    """Where each gimbal's ``MjData`` keeps the arrays a step reads and writes (MuJoCo
+    never reallocates them): (B,) int64 addresses each."""
+
+    ctrl: np.ndarray
+    sensordata: np.ndarray
+    qacc: np.ndarray
+    warnings: np.ndarray
+    """The first warning counter (``warning.number``, int32, one per ``mjWarningStat``)."""
+    warning_stride: int
+    """int32 values from one counter to the next (the struct's size)."""
+
+    @classmethod
+    def of(cls, datas: list) -> DataAddresses:
+        """The addresses of ``datas``' arrays."""
+
+        def addresses(arrays: list[np.ndarray]) -> np.ndarray:
+            return np.array([a.ctypes.data for a in arrays], dtype=np.int64)
+
+        counters = [d.warning.number for d in datas]
+        stride = counters[0].strides[0] // counters[0].itemsize if counters else 1
+        return cls(
+            addresses([d.ctrl for d in datas]),
+            addresses([d.sensordata for d in datas]),
+            addresses([d.qacc for d in datas]),
+            addresses(counters),
+            stride,
+        )
+
+
 class PlantKernelState(NamedTuple):
     """The plant's arrays as its kernels take them
     (:meth:`~gimbal_sim.plant.gimbal_plant.GimbalPlant.kernel_state`): the first four are
@@ -42,7 +89,7 @@ class PlantKernelState(NamedTuple):
     diverged: np.ndarray
     """(B,) bool, gimbals whose simulation went unstable."""
     ctrl: np.ndarray
-    """(B, nu) the controls :meth:`GimbalPlant.step_gimbals` copies into each ``MjData``."""
+    """(B, nu) the controls :func:`controls_row` wrote last (and into each ``MjData``)."""
     warnings: np.ndarray
     """(B, mjNWARNING) int32, MuJoCo's warning counters as last seen."""
     servo_columns: np.ndarray
@@ -63,6 +110,8 @@ class PlantKernelState(NamedTuple):
     """(3,) the ``sensordata`` columns of the payload's angular acceleration."""
     timestep: float
     """The physics step h (s)."""
+    addresses: DataAddresses
+    """Where each gimbal's ``MjData`` keeps its ``ctrl`` and outputs."""
 
 
 @kernel
@@ -84,7 +133,8 @@ def _servo_control(feedforward, channel, position, velocity, acceleration):
 
 @kernel
 def controls_row(state, row, position, velocity, acceleration, torque):
-    """The controls of gimbal ``row`` into ``state.ctrl``: the carrier servos following the
+    """The controls of gimbal ``row`` into ``state.ctrl`` and its ``MjData.ctrl``: the
+    carrier servos following the
     reference (``position``, ``velocity``, ``acceleration``, (6,) each, SI) and the
     motors' torque commands ``torque`` (2,) N·m times the command scale.
 
@@ -107,6 +157,9 @@ def controls_row(state, row, position, velocity, acceleration, torque):
     for a in range(torque.size):
         control = torque[a] * scale[a] if scale.size else torque[a]
         state.ctrl[row, state.motor_columns[a]] = control
+    target = _float64_pointer(state.addresses.ctrl[row])  # the MjData's own ctrl
+    for c in range(state.ctrl.shape[1]):
+        target[c] = state.ctrl[row, c]
     return OK
 
 
@@ -167,62 +220,6 @@ def unstable_rows(state, sensordata, warnings, unstable):
         unstable[row] = unstable_row(state, row, sensordata[row], warnings[row]) != OK
         found |= unstable[row]
     return found
-
-
-def _pointer_intrinsic(item: types.Type):
-    """An intrinsic giving an int64 address as a pointer to ``item`` values."""
-
-    @intrinsic
-    def pointer(typingctx, address):
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(item).as_pointer())
-
-        return types.CPointer(item)(types.int64), codegen
-
-    return pointer
-
-
-_float64_pointer = _pointer_intrinsic(types.float64)
-_int32_pointer = _pointer_intrinsic(types.int32)
-
-
-class DataAddresses(NamedTuple):
-    """Where each gimbal's ``MjData`` keeps the arrays a step reads and writes (MuJoCo
-    never reallocates them): (B,) int64 addresses each."""
-
-    ctrl: np.ndarray
-    sensordata: np.ndarray
-    qacc: np.ndarray
-    warnings: np.ndarray
-    """The first warning counter (``warning.number``, int32, one per ``mjWarningStat``)."""
-    warning_stride: int
-    """int32 values from one counter to the next (the struct's size)."""
-
-    @classmethod
-    def of(cls, datas: list) -> DataAddresses:
-        """The addresses of ``datas``' arrays."""
-
-        def addresses(arrays: list[np.ndarray]) -> np.ndarray:
-            return np.array([a.ctypes.data for a in arrays], dtype=np.int64)
-
-        counters = [d.warning.number for d in datas]
-        stride = counters[0].strides[0] // counters[0].itemsize if counters else 1
-        return cls(
-            addresses([d.ctrl for d in datas]),
-            addresses([d.sensordata for d in datas]),
-            addresses([d.qacc for d in datas]),
-            addresses(counters),
-            stride,
-        )
-
-
-@kernel(allocates=False)
-def scatter_controls(addresses, ctrl):
-    """Each gimbal's row of ``ctrl`` (B, nu) into its ``MjData.ctrl``."""
-    for row in range(ctrl.shape[0]):
-        target = _float64_pointer(addresses.ctrl[row])
-        for c in range(ctrl.shape[1]):
-            target[c] = ctrl[row, c]
 
 
 @kernel(allocates=False)
