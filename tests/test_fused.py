@@ -332,3 +332,26 @@ def test_a_fused_env_steps_as_the_general_env_bit_for_bit(env_id):
             for env in envs:
                 env.reset()
     assert resets >= 2
+
+
+def test_a_fused_envs_last_tick_is_the_general_ones_and_made_only_while_it_is_the_last():
+    """The fused task leaves each tick in the engine's buffers (``FusedTick.advance``)
+    and makes ``last_tick`` from them when asked: the general environment's tick bit for
+    bit; the buffers' tick is refused once another tick ran over them."""
+    envs = [gymnasium.make("gimbal_sim/Sway-v0", fused=fused) for fused in (False, True)]
+    for env in envs:
+        env.reset(seed=5)
+    actions = np.random.default_rng(4).uniform(-1, 1, (60, 2))
+    for k, action in enumerate(actions):
+        for env in envs:
+            env.step(action)
+        if k % 7 == 3:
+            general, fast = (_arrays(env.unwrapped._task.last_tick) for env in envs)
+            assert fast.keys() == general.keys()
+            for key, value in general.items():
+                np.testing.assert_array_equal(fast[key], value, err_msg=key)
+    task = envs[1].unwrapped._task
+    envs[1].step(actions[0])
+    task.loop.step()  # a tick of the loop's own, over the buffers of the env's last
+    with pytest.raises(SpecError, match=r"buffered_tick\(\d+\) after a tick the kernels"):
+        _ = task.last_tick

@@ -143,7 +143,7 @@ class GimbalTask:
         self._rate_offset: np.ndarray | None = None
         self.step_period = self.dt * task.action_repeat
         """s: simulated time per environment step (``action_repeat`` control ticks)."""
-        self._last_tick: Tick | object | None = None
+        self._last_tick: Tick | int | None = None
         # a fused engine's ticks are read from its buffers where they are (TickSpans, of
         # the filter's fields as a reset makes them)
         self._fused = isinstance(self.loop.engine, FusedTick)
@@ -252,15 +252,15 @@ class GimbalTask:
         else:  # the loop's checks hold: a finite action in [-1, 1] times finite limits
             tick = self.loop.engine.advance(torque, offset)
         self.previous_action = action
-        self._last_tick = _IN_BUFFERS if tick is None else tick
+        self._last_tick = self.loop.engine.serial if tick is None else tick
         return tick
 
     @property
     def last_tick(self) -> Tick | None:
         """The tick just run (truth beside measurement), for metrics over a whole run;
         from a fused engine, made from its buffers when first asked for."""
-        if self._last_tick is _IN_BUFFERS:
-            self._last_tick = self.loop.engine.buffered_tick()
+        if isinstance(self._last_tick, int):  # the serial of the fused engine's tick
+            self._last_tick = self.loop.engine.buffered_tick(self._last_tick)
         return self._last_tick
 
     def step(
@@ -339,10 +339,6 @@ class GimbalTask:
             jitter = self._jitter.step(self.pointing_error)
             info = info.with_entries({INFO_METRIC_KEYS["jitter"]: jitter})
         return obs, reward, terminated, info
-
-
-_IN_BUFFERS = object()
-"""The last tick is in the fused engine's buffers (:attr:`GimbalTask.last_tick`)."""
 
 
 @kernel

@@ -82,6 +82,8 @@ class FusedTick(GeneralTick):
         self._ticks = self._horizon = 0
         self._tables: list[tuple] = []
         self._buffered = False
+        self.serial = 0
+        """Ticks begun (:meth:`advance`): which one the buffers hold."""
 
     # -- what the kernels implement ---------------------------------------------------
 
@@ -220,6 +222,7 @@ class FusedTick(GeneralTick):
         :meth:`ClosedLoop.step` checks them."""
         loop = self.loop
         self._buffered = False
+        self.serial += 1
         if self._stage_tuple() != self._stages:
             self._refuse_replaced()
         plant, substeps = loop.plant, loop.substeps
@@ -257,13 +260,15 @@ class FusedTick(GeneralTick):
         returned None."""
         return self._stored
 
-    def buffered_tick(self) -> Tick:
+    def buffered_tick(self, serial: int | None = None) -> Tick:
         """The :class:`~gimbal_sim.loop.Tick` an :meth:`advance` that returned None left in
-        the buffers (copies, the caller's to keep); refused once a later tick ran."""
-        if not self._buffered:
+        the buffers (copies, the caller's to keep): that of tick :attr:`serial` ``serial``
+        (the last if None), refused once a later tick ran."""
+        if not self._buffered or serial not in (None, self.serial):
             raise SpecError(
-                "buffered_tick() after a tick the kernels did not finish, or after the "
-                "next one: the buffers hold only the last tick advance() ran whole"
+                f"buffered_tick({serial!r}) after a tick the kernels did not finish, or "
+                f"after the next one (tick {self.serial} ran last): the buffers hold only "
+                "the last tick advance() ran whole"
             )
         value = self._stored.value
         truth, measurement = self._measured(value)
