@@ -6,12 +6,12 @@ each stage's compiled kernels per stage and physics step, plus the Python
 around them. :class:`FusedTick`, a :class:`~gimbal_sim.loop.TickEngine`,
 calls the same kernels (:mod:`gimbal_sim.kernels`: each stage's per-row
 function, reached through the stage's ``kernel_state()``) composed into a few
-compiled calls around the plant's ``mj_step`` loop
+compiled calls around the plant's ``mj_step`` of its batch
 (:mod:`gimbal_sim.fused.composed`):
 
 1. before each physics step: the carrier profile's reference and the plant's
    servo and motor controls;
-2. ``mj_step`` of every gimbal (the plant's own loop);
+2. ``mj_step`` of every gimbal (the plant's, on threads: :mod:`gimbal_sim.plant.threads`);
 3. after each: the plant's divergence check and truth, the sensors; after the
    last of a tick also the filter, the rate command and the controller.
 
@@ -33,6 +33,14 @@ refused when the loop is built (:meth:`FusedTick.refusal`).
 Every row is computed alone, in the same order, whatever the batch and
 whichever rows were reset: gimbal i of a batch equals a batch-1 loop of it
 bit for bit, as on the general path.
+
+The stages' states are stored once per reset (:mod:`gimbal_sim.fused.stored`),
+and each composed kernel is called through its compiled entry with the stored
+state's address: numba would otherwise unbox every array of every state at
+every call, several times the tick's arithmetic. After a tick the kernels ran
+whole, its outputs stay in the stored buffers (:meth:`FusedTick.advance`), where
+an environment's outcome kernel reads them; :meth:`FusedTick.step` copies them
+into the :class:`~gimbal_sim.loop.Tick` it returns.
 
 What it costs (``gimbal-sim bench``): the first fused tick in a process
 compiles the composition for the loop's stage classes, or loads it from the

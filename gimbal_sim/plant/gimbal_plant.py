@@ -171,8 +171,6 @@ class GimbalPlant:
         self._pairs: list[tuple] = []
         self._addresses = DataAddresses.of([])
         self._ctrl = np.zeros((0, 0))
-        self._outputs: tuple[list[np.ndarray], ...] = ([], [], [])
-        self._live: tuple | None = None
         self._time = np.zeros(0)
         self.diverged = np.zeros(0, dtype=bool)
         self._warnings = np.zeros((0, 0), dtype=int)
@@ -323,12 +321,6 @@ class GimbalPlant:
             self._ctrl = np.zeros((batch, self.model.nu))
             self._pairs = list(zip(self._models, self._data, strict=True))
             self._addresses = DataAddresses.of(self._data)
-            # live views: stacked in one call after every gimbal has stepped
-            self._outputs = (
-                [d.sensordata for d in self._data],
-                [d.qacc for d in self._data],
-                [d.warning.number for d in self._data],
-            )
             self._time = np.zeros(batch)
             self.diverged = np.zeros(batch, dtype=bool)
             # MuJoCo's own counters' type, so that a stack of them keeps it
@@ -446,7 +438,7 @@ class GimbalPlant:
         (:func:`~gimbal_sim.plant.kernels.controls_row`).
 
         The physics of :meth:`step`, which the fast path (:mod:`gimbal_sim.fused`) calls
-        between its kernels; :meth:`outputs` then holds what the step measured.
+        between its kernels; :meth:`outputs` then gives what the step measured.
         """
         if self._stribeck is not None:
             self._stribeck.apply()
@@ -459,7 +451,7 @@ class GimbalPlant:
 
         A diverged gimbal's truth is NaN.
         """
-        rows, qacc, warnings = self._gathered()
+        rows, qacc, warnings = self.outputs()
         # MuJoCo answers an unstable state by resetting the data with only a
         # warning; a non-finite signal means the same
         unstable = np.empty(len(rows), dtype=bool)
@@ -482,18 +474,10 @@ class GimbalPlant:
         return self._columns
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every gimbal's ``sensordata``, ``qacc`` and warning counters after a step, (B, n)
-        each: at batch 1 views of the live ``MjData`` arrays (made once per allocation;
-        MuJoCo never reallocates them), else new arrays stacked from them."""
-        if len(self._data) != 1:
-            return self._gathered()
-        if self._live is None or self._live[0] is not self._data[0]:
-            self._live = (self._data[0], *(views[0][None] for views in self._outputs))
-        return self._live[1:]
-
-    def _gathered(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """New (B, n) arrays of every gimbal's ``sensordata``, ``qacc`` and warning counters,
-        copied in one compiled pass from the data's own arrays."""
+        """New (B, n) arrays of every gimbal's ``sensordata``, ``qacc`` and warning counters
+        after a step, copied in one compiled pass from each ``MjData``
+        (:func:`~gimbal_sim.plant.kernels.gather_outputs`; the fused tick gathers them
+        into its own buffers)."""
         batch = len(self._data)
         outputs = (
             np.empty((batch, self.model.nsensordata)),
