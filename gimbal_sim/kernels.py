@@ -43,7 +43,9 @@ kernels go to a folder of the process's own, so they compile once per
 process and nothing is read from beside the sources.
 
 A new stamp's folder removes those of other stamps unused for a week (a
-few MB each); recent ones stay, for other checkouts sharing the cache.
+few MB each); recent ones stay, for other checkouts sharing the cache. A
+kernel's index of cached signatures that names a type this process cannot
+import (a user's own stage state) reads as empty: the kernel compiles here.
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numba
-from numba.core.caching import CacheImpl, _CacheLocator
+from numba.core.caching import CacheImpl, IndexDataCacheFile, _CacheLocator
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -159,6 +161,26 @@ if _KernelCacheLocator not in CacheImpl._locator_classes:
     CacheImpl._locator_classes.insert(0, _KernelCacheLocator)
 
 
+class _TolerantIndex(IndexDataCacheFile):
+    """A kernel's cache index that reads as empty where it names a type this process
+    cannot import: numba keeps every signature a kernel was compiled for in one index,
+    and a signature with a user's own state type (a NamedTuple of a module only that
+    user's process imports) would otherwise stop every other process at the kernel's
+    first call. The kernel then compiles here, as on a cache miss."""
+
+    def _load_index(self) -> dict:
+        try:
+            return super()._load_index()
+        except (ImportError, AttributeError):
+            return {}
+
+
+def _tolerate_foreign_types(dispatcher: Any) -> None:
+    cached = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    if type(cached) is IndexDataCacheFile:
+        cached.__class__ = _TolerantIndex
+
+
 def kernel(
     function: F | None = None,
     *,
@@ -195,7 +217,9 @@ def kernel(
         options["inline"] = "always" if inline or not counted else "never"
         if not allocates or not counted:
             options["_nrt"] = False
-        return numba.njit(**options)(f)
+        dispatcher = numba.njit(**options)(f)
+        _tolerate_foreign_types(dispatcher)
+        return dispatcher
 
     return make if function is None else make(function)
 

@@ -170,8 +170,8 @@ def after_physics(
 
 class FusedState(NamedTuple):
     """Everything a fused tick's kernels take, stored once
-    (:class:`~gimbal_sim.fused.stored.StoredState`) and read back by :func:`stored_before`,
-    :func:`stored_sense` and :func:`stored_after` from its address. The stages' states
+    (:class:`~gimbal_sim.fused.stored.StoredState`) and read back by :func:`stored_step`
+    from its address. The stages' states
     are their ``kernel_state()``; the rest are the engine's buffers, (B, ...) each,
     allocated with the stored state and written in place."""
 
@@ -203,36 +203,36 @@ class FusedState(NamedTuple):
     """The tick's outputs (``gimbal_sim.fused.tick``)."""
 
 
-@kernel(allocates=False)
-def stored_ready(address, witness, ticks):
-    """:func:`~gimbal_sim.sensors.suite.suite_ready` of the stored sensors."""
-    return suite_ready(load(address, witness).sensors, ticks)
+READY, BEFORE, SENSE, AFTER = range(4)
+"""The parts of a tick :func:`stored_step` runs."""
 
 
 @kernel(allocates=False)
-def stored_before(address, witness, last):
-    """:func:`before_physics` on the stored state at ``address``: with ``applied`` at the
-    tick's ``last`` physics step, else ``held``."""
+def stored_step(address, witness, part, flag):
+    """One part of a fused tick on the stored state at ``address`` (one compiled entry
+    for all four, compiled once per combination of stage types):
+
+    - :data:`READY`: :data:`OK` if every noise stream holds the samples of the next
+      ``flag`` physics ticks (:func:`~gimbal_sim.sensors.suite.suite_ready`), else
+      :data:`HAND_OVER` (the sensors must refill);
+    - :data:`BEFORE`: :func:`before_physics`, with ``applied`` where ``flag`` (the tick's
+      last physics step), else ``held``;
+    - :data:`SENSE`: the step's outputs gathered from each ``MjData``, :func:`sense`;
+    - :data:`AFTER`: the same, :func:`after_physics` with the stored ``offset`` where
+      ``flag``; where it finishes, ``applied`` becomes the controller's torque (what the
+      next tick applies unless the caller gives its own).
+    """
     s = load(address, witness)
-    return before_physics(s.plant, s.carrier, s.applied if last else s.held, s.reference)
-
-
-@kernel(allocates=False)
-def stored_sense(address, witness):
-    """:func:`sense` on the stored state at ``address``, after the step's outputs are
-    gathered from each ``MjData``."""
-    s = load(address, witness)
+    if part == READY:
+        return OK if suite_ready(s.sensors, flag) else HAND_OVER
+    if part == BEFORE:
+        return before_physics(s.plant, s.carrier, s.applied if flag else s.held, s.reference)
     gather_outputs(s.plant.addresses, s.sensordata, s.qacc, s.warnings)
-    return sense(s.plant, s.sensordata, s.qacc, s.warnings, s.truth, s.columns, s.sensors, s.out)
-
-
-@kernel(allocates=False)
-def stored_after(address, witness, offset):
-    """:func:`after_physics` on the stored state at ``address`` and the last step's
-    outputs (gathered), with the stored ``offset`` where ``offset`` is true."""
-    s = load(address, witness)
-    gather_outputs(s.plant.addresses, s.sensordata, s.qacc, s.warnings)
-    return after_physics(
+    if part == SENSE:
+        return sense(
+            s.plant, s.sensordata, s.qacc, s.warnings, s.truth, s.columns, s.sensors, s.out
+        )
+    status = after_physics(
         s.plant,
         s.sensordata,
         s.qacc,
@@ -242,7 +242,13 @@ def stored_after(address, witness, offset):
         s.sensors,
         s.filter,
         s.command,
-        s.offset if offset else s.no_offset,
+        s.offset if flag else s.no_offset,
         s.controller,
         s.out,
     )
+    if status == OK:
+        torque = s.out.torque
+        for i in range(torque.shape[0]):
+            for axis in range(torque.shape[1]):
+                s.applied[i, axis] = torque[i, axis]
+    return status

@@ -29,6 +29,7 @@ from typing import Any
 import numba
 import numpy as np
 from numba import types
+from numba.core.registry import cpu_target
 from numba.extending import intrinsic
 
 from gimbal_sim.kernels import kernel
@@ -40,27 +41,22 @@ def _pointer(context, builder, value_type, address):
 
 
 @intrinsic
-def _native_size(typingctx, value):
-    """Bytes of ``value``'s native (LLVM ABI) representation."""
-
-    def codegen(context, builder, signature, args):
-        size = context.get_abi_sizeof(context.get_value_type(signature.args[0]))
-        return context.get_constant(types.int64, size)
-
-    return types.int64(value), codegen
-
-
-@intrinsic
-def _store(typingctx, value, address):
-    """Write ``value`` at ``address``, holding one reference to each of its arrays."""
+def _keep(typingctx, value, address, store):
+    """With ``store`` true, write ``value`` at ``address`` holding one reference to each
+    of its arrays; else release the references the value at ``address`` holds."""
 
     def codegen(context, builder, signature, args):
         value_type = signature.args[0]
-        context.nrt.incref(builder, value_type, args[0])
-        builder.store(args[0], _pointer(context, builder, value_type, args[1]))
+        pointer = _pointer(context, builder, value_type, args[1])
+        with builder.if_else(args[2]) as (then, otherwise):
+            with then:
+                context.nrt.incref(builder, value_type, args[0])
+                builder.store(args[0], pointer)
+            with otherwise:
+                context.nrt.decref(builder, value_type, builder.load(pointer))
         return context.get_dummy_value()
 
-    return types.void(value, types.int64), codegen
+    return types.void(value, types.int64, types.boolean), codegen
 
 
 @intrinsic
@@ -80,32 +76,9 @@ def load(typingctx, address, witness):
     return value_type(types.int64, witness), codegen
 
 
-@intrinsic
-def _drop(typingctx, address, witness):
-    """Release the references the value at ``address`` holds (the inverse of _store)."""
-    value_type = witness.instance_type
-
-    def codegen(context, builder, signature, args):
-        value = builder.load(_pointer(context, builder, value_type, args[0]))
-        context.nrt.decref(builder, value_type, value)
-        return context.get_dummy_value()
-
-    return types.void(types.int64, witness), codegen
-
-
 @kernel
-def _size_of(value):
-    return _native_size(value)
-
-
-@kernel
-def _write(value, address):
-    _store(value, address)
-
-
-@kernel
-def _release(address, witness):
-    _drop(address, witness)
+def _exchange(value, address, store):
+    _keep(value, address, store)
 
 
 class StoredState:
@@ -131,18 +104,21 @@ class StoredState:
         self.value = value
         value_type = numba.typeof(value)
         self.witness = types.TypeRef(value_type)
-        self._buffer = np.zeros(int(_size_of(value)), dtype=np.uint8)
+        context = cpu_target.target_context
+        size = context.get_abi_sizeof(context.get_value_type(value_type))
+        self._buffer = np.zeros(size, dtype=np.uint8)
         self.address = int(self._buffer.ctypes.data)
-        # compiled now: a release at garbage collection must not compile
-        self._release = entry_point(_release, self)
-        _write(value, self.address)
+        # one compiled function stores and, at close (perhaps at garbage collection,
+        # where nothing may compile), releases
+        self._exchange = entry_point(_exchange, value, self.address, True)
+        self._exchange(value, self.address, True)
         self._open = True
 
     def close(self) -> None:
         """Release the stored references (once; the arrays live on with their owners)."""
         if self._open:
             self._open = False
-            self._release(self.address, self.witness)
+            self._exchange(self.value, self.address, False)
 
     def __del__(self) -> None:
         # at interpreter exit numba may be gone; the process's memory goes with it

@@ -9,13 +9,7 @@ import numpy as np
 from gimbal_sim.engine import GeneralTick
 from gimbal_sim.filters.kalman.filter import FusionKalmanFilter
 from gimbal_sim.filters.kalman.schedule import NEVER
-from gimbal_sim.fused.composed import (
-    FusedState,
-    stored_after,
-    stored_before,
-    stored_ready,
-    stored_sense,
-)
+from gimbal_sim.fused.composed import AFTER, BEFORE, READY, SENSE, FusedState, stored_step
 from gimbal_sim.fused.stored import StoredState, entry_point
 from gimbal_sim.kernels import NONFINITE_MEASUREMENT, OK, UNSTABLE
 from gimbal_sim.loop import ClosedLoop, Tick
@@ -81,7 +75,7 @@ class FusedTick(GeneralTick):
         self._stored: StoredState | None = None
         self._ticks = self._horizon = 0
         self._tables: list[tuple] = []
-        self._buffered = False
+        self._buffered = self._applied_current = False
         self.serial = 0
         """Ticks begun (:meth:`advance`): which one the buffers hold."""
 
@@ -180,10 +174,8 @@ class FusedTick(GeneralTick):
                 out=_Outputs.empty(batch, 2 * len(loop.filter.fields)),
             )
         )
-        self._ready = entry_point(stored_ready, stored, 1)
-        self._before = entry_point(stored_before, stored, True)
-        self._sense = entry_point(stored_sense, stored)
-        self._after = entry_point(stored_after, stored, True)
+        self._step = entry_point(stored_step, stored, READY, 1)
+        self._applied_current = False
         self._ticks = 0
 
     def _decision_states(self) -> tuple[NamedTuple, NamedTuple]:
@@ -227,26 +219,28 @@ class FusedTick(GeneralTick):
             self._refuse_replaced()
         plant, substeps = loop.plant, loop.substeps
         stored = self._current()
-        if not self._ready(stored.address, stored.witness, substeps) and loop.sensors.ensure(
-            substeps
-        ):  # the refill replaced a noise buffer
+        ready = self._step(stored.address, stored.witness, READY, substeps) == OK
+        if not ready and loop.sensors.ensure(substeps):  # a refill replaced a noise buffer
             self._drop()
             self._store()
             stored = self._stored
         value, address, witness = stored.value, stored.address, stored.witness
         applied = self.torque_command if torque is None else torque
-        np.copyto(value.applied, applied)
+        # the last tick's kernels left their torque there (stored_step, AFTER)
+        if torque is not None or not self._applied_current:
+            np.copyto(value.applied, applied)
+        self._applied_current = False
         if substeps > 1:
             np.copyto(value.held, self.held)
         last = None
         for step in range(substeps):
             final = step == substeps - 1
-            if self._before(address, witness, final) != OK:
+            if self._step(address, witness, BEFORE, final) != OK:
                 return self._general_from(step, applied, rate_offset, last)
             plant.step_gimbals()
             if final:
                 break
-            if self._sense(address, witness) != OK:
+            if self._step(address, witness, SENSE, 0) != OK:
                 return self._general_from(step + 1, applied, rate_offset, self._unstable())
             last = self._measured(value)
         if substeps > 1:
@@ -327,10 +321,10 @@ class FusedTick(GeneralTick):
         stored = self._stored
         if offset is not None:
             np.copyto(value.offset, offset)
-        status = self._after(stored.address, stored.witness, offset is not None)
+        status = self._step(stored.address, stored.witness, AFTER, offset is not None)
         if status == OK:
             self.torque_command = value.out.torque.copy()
-            self._buffered = True
+            self._buffered = self._applied_current = True
             return None
         filt = loop.filter
         if status == UNSTABLE:
