@@ -395,7 +395,7 @@ class Outcome:
         the tick; ``spans`` where its truths are): the same kernel on the same numbers,
         in one compiled call that reads the buffers where they are."""
         stored = self._stored
-        if stored is None or stored.value[1] != spans:
+        if stored is None or stored.value[1] is not spans:  # the task's, per reset
             stored = self._stored = StoredState((self._state, spans))
             self._entry = None
         offset = self._no_offset if rate_offset is None else rate_offset

@@ -137,11 +137,12 @@ class FusedTick(GeneralTick):
         self._ticks += 1
         # the schedule is the process's, shared by every filter of the model: another
         # may have grown it, and the newest table is the one the general engine reads
-        if self._stored is not None and (
-            self._ticks > self._horizon
-            or any(schedule.table() is not table for schedule, table in self._tables)
-        ):
-            self._drop()
+        if self._stored is not None:
+            stale = self._ticks > self._horizon
+            for schedule, table in self._tables:  # a loop: this runs every tick
+                stale = stale or schedule.table() is not table
+            if stale:
+                self._drop()
         if self._stored is None:
             self._store()
         return self._stored

@@ -11,8 +11,9 @@ time differs. Measured on the shipped model at 256 gimbals (2 vCPU): 3.7 µs
 a gimbal-step one after another, 2.3 µs on two threads, 3.0 µs for
 ``mujoco.rollout`` on two (which also sets and copies out each state).
 
-Below :data:`PARALLEL_BATCH` gimbals the pool's hand-over would cost more
-than it saves, and the steps run on the calling thread.
+Each thread takes at least :data:`PARALLEL_BATCH` gimbals: on fewer the pool's
+hand-over would cost more than it saves, and a small batch steps on the calling
+thread.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import mujoco
 from gimbal_sim.validation import SpecError
 
 PARALLEL_BATCH = 32
-"""The smallest batch whose physics steps are split between threads."""
+"""The fewest gimbals a thread's part of the batch holds."""
 
 _pool: ThreadPoolExecutor | None = None
 _pool_size = 0
@@ -61,10 +62,10 @@ def _step_part(pairs: Sequence[tuple]) -> None:
 def step_batch(pairs: Sequence[tuple], threads: int) -> None:
     """``mj_step`` of every (model, data) of ``pairs``, on up to ``threads`` threads."""
     global _pool, _pool_size
-    parts = min(threads, len(pairs) // PARALLEL_BATCH) if len(pairs) >= PARALLEL_BATCH else 1
-    if parts <= 1:
+    if len(pairs) < 2 * PARALLEL_BATCH or threads == 1:
         _step_part(pairs)
         return
+    parts = min(threads, len(pairs) // PARALLEL_BATCH)
     if _pool_size < parts - 1:
         _pool = ThreadPoolExecutor(max_workers=parts - 1, thread_name_prefix="gimbal_sim-physics")
         _pool_size = parts - 1
