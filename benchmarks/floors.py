@@ -5,8 +5,8 @@ The floors replay states and controls recorded from the closed loop
 physics does (a model at rest steps faster):
 
 - :func:`bare_mj_step`: a bare Python loop of ``mujoco.mj_step`` (setting
-  ``ctrl``), the floor at one gimbal; at N, gimbal after gimbal (one thread:
-  MuJoCo's Python step holds the GIL);
+  ``ctrl``), the floor at one gimbal; at N, gimbal after gimbal on one thread
+  (the plant steps a large batch on two, :mod:`gimbal_sim.plant.threads`);
 - :func:`rollout_floor`: a persistent ``mujoco.rollout.Rollout`` on 2 threads
   replaying N gimbals one tick per call, the floor at N.
 """
@@ -65,9 +65,8 @@ def resting_physics(env: gymnasium.Env, steps: int) -> Physics:
 
 def bare_mj_step(physics: Physics, ticks: int, repeat: int) -> float:
     """A Python loop of ``mj_step`` (with its ``ctrl``) replaying :func:`scenario_physics`,
-    gimbal after gimbal each tick: seconds per tick of the whole batch. MuJoCo's Python
-    step holds the GIL, so this is the best a single thread can do; the ``ctrl`` views
-    are made once, as the plant makes them."""
+    gimbal after gimbal each tick on one thread: seconds per tick of the whole batch (the
+    best one thread can do; the ``ctrl`` views are made once)."""
     model, start, controls = physics
     datas = [mujoco.MjData(model) for _ in start]
     gimbals = [(data, data.ctrl, rows) for data, rows in zip(datas, controls, strict=True)]
