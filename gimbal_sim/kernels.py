@@ -12,6 +12,12 @@ The contract between a stage and the fast path:
   read and update in place, so a tick on either path leaves the stage as
   the other would. It returns None where this instance's options have no
   kernel; the fast path then refuses the loop, naming the option.
+- Those arrays stay the same objects, and the state's numbers the same, from
+  a reset to the next, except where the stage says so (a sensor's ``ensure``
+  returning True after a refill, the Kalman gain table growing): the fast
+  path stores the states once per reset (:mod:`gimbal_sim.fused.stored`) and
+  stores them again only then. A stage that rebinds an array or changes a
+  number of its state between resets in another way must say so the same way.
 - The stage's module, or the ``kernels`` module of its package
   (``plant/kernels.py``, ``sensors/kernels.py``, ``profiles/kernels.py``),
   defines its per-tick math as ``@kernel`` functions of
