@@ -245,7 +245,12 @@ class GimbalTask:
         if self.task.action_mode == "torque":
             torque, offset = action * self.torque_limit, None
         else:
-            self._rate_offset = offset = action * self.task.max_rate
+            buffer = self.loop.engine.offset_buffer() if self._fused else None
+            if buffer is None:
+                offset = action * self.task.max_rate
+            else:  # written where the fused tick reads it
+                offset = np.multiply(action, self.task.max_rate, out=buffer)
+            self._rate_offset = offset
             torque = None
         if self._spans is None:
             tick = self.loop.step(torque=torque, rate_offset=offset)

@@ -248,6 +248,12 @@ class FusedTick(GeneralTick):
             self.held = applied.copy()
         return self._after_physics(value, rate_offset)
 
+    def offset_buffer(self) -> np.ndarray | None:
+        """The stored buffer (B, 2) the next tick reads its rate offset from: a caller that
+        writes the offset there and passes it to :meth:`advance` saves a copy (any other
+        array is copied in). None before the first tick after a reset."""
+        return None if self._stored is None else self._stored.value.offset
+
     @property
     def stored(self) -> StoredState:
         """The stored state (:class:`~gimbal_sim.fused.composed.FusedState`) the kernels
@@ -320,7 +326,7 @@ class FusedTick(GeneralTick):
         or the tick of the general engine's end of it."""
         loop = self.loop
         stored = self._stored
-        if offset is not None:
+        if offset is not None and offset is not value.offset:
             np.copyto(value.offset, offset)
         status = self._step(stored.address, stored.witness, AFTER, offset is not None)
         if status == OK:
