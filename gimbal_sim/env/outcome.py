@@ -247,25 +247,23 @@ class TickSpans(NamedTuple):
 def stored_outcome(
     tick_address, tick_witness, address, witness, previous_action, rate_offset, gyro_bias, clipped
 ):
-    """:func:`outcome_row` of every row on a fused tick's buffers (stored at
-    ``tick_address``) and the outcome's state (``address``: an :class:`OutcomeState` and
-    the :class:`TickSpans`), with the arguments of :meth:`Outcome.step`."""
+    """:func:`outcome_rows` on a fused tick's buffers (stored at ``tick_address``) and the
+    outcome's state (``address``: an :class:`OutcomeState` and the :class:`TickSpans`),
+    with the arguments of :meth:`Outcome.step`."""
     tick, (state, spans) = load(tick_address, tick_witness), load(address, witness)
     out, truth = tick.out, tick.truth
     rows, carrier = truth.rows, len(CARRIER_CHANNELS)
     start = spans.drift if spans.drift >= 0 else 0
     drift = out.estimate[:, start : start + (2 if spans.drift >= 0 else 0)]
-    for i in range(state.obs.shape[0]):
-        outcome_row(
-            state, i, out.estimate[:, 0:2], out.gyro, out.pairs, out.encoder, out.command,
-            drift, previous_action, rows[:, spans.imu_rate : spans.imu_rate + 3],
-            rate_offset, rows[:, spans.motor_torque : spans.motor_torque + 2],
-            rows[:, spans.joint_angle : spans.joint_angle + 2], truth.time,
-            rows[:, spans.carrier_position : spans.carrier_position + carrier],
-            rows[:, spans.carrier_velocity : spans.carrier_velocity + carrier],
-            gyro_bias, tick.plant.diverged, clipped,
-        )  # fmt: skip
-    return OK
+    return outcome_rows(
+        state, out.estimate[:, 0:2], out.gyro, out.pairs, out.encoder, out.command,
+        drift, previous_action, rows[:, spans.imu_rate : spans.imu_rate + 3],
+        rate_offset, rows[:, spans.motor_torque : spans.motor_torque + 2],
+        rows[:, spans.joint_angle : spans.joint_angle + 2], truth.time,
+        rows[:, spans.carrier_position : spans.carrier_position + carrier],
+        rows[:, spans.carrier_velocity : spans.carrier_velocity + carrier],
+        gyro_bias, tick.plant.diverged, clipped,
+    )  # fmt: skip
 
 
 class Outcome:

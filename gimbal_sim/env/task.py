@@ -252,7 +252,7 @@ class GimbalTask:
                 offset = np.multiply(action, self.task.max_rate, out=buffer)
             self._rate_offset = offset
             torque = None
-        if self._spans is None:
+        if not self._fused:
             tick = self.loop.step(torque=torque, rate_offset=offset)
         else:  # the loop's checks hold: a finite action in [-1, 1] times finite limits
             tick = self.loop.engine.advance(torque, offset)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 from typing import NamedTuple
 
 import numpy as np
@@ -22,6 +23,9 @@ from gimbal_sim.signals import AXES, Estimate, Measurement, PlantTruth
 from gimbal_sim.validation import SpecError
 
 _STAGE_NAMES = ("plant", "sensors", "filter", "controller", "carrier", "command")
+_stages_of = operator.attrgetter(*_STAGE_NAMES)
+"""The loop's stages, a tuple in :data:`_STAGE_NAMES` order (one C call: it runs every
+tick)."""
 
 
 class FusedRefusal(SpecError):
@@ -67,7 +71,7 @@ class FusedTick(GeneralTick):
         if reason is not None:
             raise FusedRefusal(reason)
         super().__init__(loop)
-        self._stages = self._stage_tuple()
+        self._stages = _stages_of(loop)
         self._columns = sensor_spans(loop.plant.columns)
         # no command profile: a profile of no components, exactly 0 (the general path's)
         self._zero_command = make_profile([], AXES).kernel_state()
@@ -75,7 +79,9 @@ class FusedTick(GeneralTick):
         self._stored: StoredState | None = None
         self._ticks = self._horizon = 0
         self._tables: list[tuple] = []
-        self._buffered = self._applied_current = False
+        self._buffered = False
+        """The last tick finished in the kernels: its outputs are in the stored buffers, and
+        its torque in ``applied`` (stored_step, AFTER)."""
         self.serial = 0
         """Ticks begun (:meth:`advance`): which one the buffers hold."""
 
@@ -125,6 +131,7 @@ class FusedTick(GeneralTick):
         self._drop()
 
     def _drop(self) -> None:
+        self._buffered = False  # its buffers, and the tick in them, go with it
         if self._stored is not None:
             self._stored.close()
             self._stored = None
@@ -176,7 +183,6 @@ class FusedTick(GeneralTick):
             )
         )
         self._step = entry_point(stored_step, stored, READY, 1)
-        self._applied_current = False
         self._ticks = 0
 
     def _decision_states(self) -> tuple[NamedTuple, NamedTuple]:
@@ -214,9 +220,8 @@ class FusedTick(GeneralTick):
         the general engine that took over. ``torque`` and ``rate_offset`` as
         :meth:`ClosedLoop.step` checks them."""
         loop = self.loop
-        self._buffered = False
         self.serial += 1
-        if self._stage_tuple() != self._stages:
+        if _stages_of(loop) != self._stages:
             self._refuse_replaced()
         plant, substeps = loop.plant, loop.substeps
         stored = self._current()
@@ -227,10 +232,10 @@ class FusedTick(GeneralTick):
             stored = self._stored
         value, address, witness = stored.value, stored.address, stored.witness
         applied = self.torque_command if torque is None else torque
-        # the last tick's kernels left their torque there (stored_step, AFTER)
-        if torque is not None or not self._applied_current:
+        # a tick the kernels finished left its torque there (stored_step, AFTER)
+        if torque is not None or not self._buffered:
             np.copyto(value.applied, applied)
-        self._applied_current = False
+        self._buffered = False
         if substeps > 1:
             np.copyto(value.held, self.held)
         last = None
@@ -331,7 +336,7 @@ class FusedTick(GeneralTick):
         status = self._step(stored.address, stored.witness, AFTER, offset is not None)
         if status == OK:
             self.torque_command = value.out.torque.copy()
-            self._buffered = self._applied_current = True
+            self._buffered = True
             return None
         filt = loop.filter
         if status == UNSTABLE:
@@ -344,12 +349,8 @@ class FusedTick(GeneralTick):
         # general engine's
         return self.finish(truth, measurement, self._estimate(value), offset)
 
-    def _stage_tuple(self) -> tuple:
-        """The loop's stages in :data:`_STAGE_NAMES` order (spelt out: it runs every tick)."""
-        loop = self.loop
-        return (loop.plant, loop.sensors, loop.filter, loop.controller, loop.carrier, loop.command)
-
     def _refuse_replaced(self) -> None:
+        self._buffered = False
         name = next(
             n
             for n, stage in zip(_STAGE_NAMES, self._stages, strict=True)
